@@ -1,0 +1,1 @@
+"""Coverage verification engines and the solvers that loop counterexample -> oracle -> plan."""

@@ -1,0 +1,1 @@
+"""The geometric offline packing oracle (Offline-Pack) and its physics; no SAT here."""

@@ -1,0 +1,1 @@
+"""Certificates and their independent checking (trusts neither the engines nor the encodings)."""
