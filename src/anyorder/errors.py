@@ -51,3 +51,7 @@ class TimeLimitReached(AnyorderError):
         super().__init__(f"time limit of {seconds:g} s reached before an answer")
         self.seconds = seconds
         self.stats = dict(stats or {})
+
+
+class OracleError(AnyorderError):
+    """An oracle broke its contract (a plan that ignores the requested precedences or fixed poses)."""

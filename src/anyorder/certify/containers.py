@@ -1,0 +1,177 @@
+"""Container optimisation (Sec. IV-C, VI-C): the cheapest box with a guarantee.
+
+Two strategies over a catalogue sorted by cost:
+
+``cheapest-first``
+    Try containers in order of increasing cost; in each, first the offline
+    planner (a box that cannot be packed offline cannot be packed in any order),
+    then NDOP or QOP with a cap on plans or tree nodes.  The first success wins.
+``large-to-small``
+    Spend a time budget from the largest box down: the largest is the most
+    likely to succeed quickly, each success lowers the bar, and when the budget
+    runs out the cheapest guarantee found so far is returned.
+
+A container is only ever returned with its guarantee (plans or policy tree).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from anyorder.certify.ndop import NdopResult, certify_ndop
+from anyorder.certify.qop import QopResult, certify_qop
+from anyorder.errors import InputError, TimeLimitReached
+from anyorder.model import Container, Item, ItemId, Plan
+from anyorder.oracle.base import Oracle, PlanFailure
+
+MODES = ("offline", "ndop", "qop")
+STRATEGIES = ("cheapest-first", "large-to-small")
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One container tried: the outcome in a word, and how long it took."""
+
+    container: str
+    outcome: str  # "certified", "offline-failed", "not-certified", "timeout"
+    seconds: float
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class ContainerChoice:
+    """The outcome of :func:`optimise_container`.
+
+    Attributes
+    ----------
+    container : Container or None
+        The cheapest container with a guarantee, or None if none was found.
+    result : Plan, NdopResult or QopResult or None
+        The guarantee for it (an offline plan in ``offline`` mode).
+    attempts : tuple of Attempt
+        Every container tried, in the order tried.
+    stats : dict
+        ``oracle_calls``, ``plans`` / ``nodes`` of the winner, ``seconds``.
+    """
+
+    container: Container | None
+    result: Plan | NdopResult | QopResult | None
+    attempts: tuple[Attempt, ...]
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+def optimise_container(
+    items: Sequence[Item],
+    catalogue: Sequence[Container],
+    oracle: Oracle,
+    *,
+    mode: str = "ndop",
+    strategy: str = "cheapest-first",
+    engine: str = "sat",
+    buffer: int = 0,
+    classes: Mapping[ItemId, str] | None = None,
+    max_plans: int | None = 50,
+    max_nodes: int | None = 5000,
+    time_limit: float | None = None,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> ContainerChoice:
+    """Find the cheapest container of the catalogue with an offline / NDOP / QOP guarantee.
+
+    Parameters
+    ----------
+    items : sequence of Item
+    catalogue : sequence of Container
+        Any order; sorted by cost here.
+    oracle : Oracle
+    mode : {"offline", "ndop", "qop"}
+    strategy : {"cheapest-first", "large-to-small"}
+        ``large-to-small`` needs ``time_limit`` and returns the best found in time.
+    engine : str
+        Coverage engine for NDOP.
+    buffer, classes
+        As in :func:`~anyorder.certify.ndop.certify_ndop`.
+    max_plans, max_nodes : int or None
+        Caps per container (NDOP plans, QOP tree nodes).
+    time_limit : float, optional
+        Seconds overall.
+    progress : callable, optional
+        Receives ``{"stage", "container", ...}`` dicts.
+
+    Returns
+    -------
+    ContainerChoice
+
+    Examples
+    --------
+    >>> from anyorder.model import Item, Container
+    >>> from anyorder.oracle.synthetic import SyntheticOracle
+    >>> items = [Item(f"i{k}", "box:0.1,0.1,0.1") for k in range(3)]
+    >>> boxes = [Container("big", 1, 1, 1), Container("small", 0.5, 0.5, 0.5)]
+    >>> optimise_container(items, boxes, SyntheticOracle(keep_probability=0.5, seed=1)).container.name
+    'small'
+    """
+    if mode not in MODES:
+        raise InputError(f"unknown mode {mode!r} (choose from {', '.join(MODES)})")
+    if strategy not in STRATEGIES:
+        raise InputError(f"unknown strategy {strategy!r} (choose from {', '.join(STRATEGIES)})")
+    if strategy == "large-to-small" and time_limit is None:
+        raise InputError("the large-to-small strategy needs a time limit")
+    if not catalogue:
+        raise InputError("the container catalogue is empty")
+    start = time.perf_counter()
+    deadline = None if time_limit is None else start + time_limit
+    boxes = sorted(catalogue, key=lambda c: (c.cost, c.name))
+    if strategy == "large-to-small":
+        boxes = boxes[::-1]
+    attempts: list[Attempt] = []
+    best: tuple[Container, Any] | None = None
+    oracle_calls = 0
+
+    for box in boxes:
+        if best is not None and strategy == "large-to-small" and box.cost >= best[0].cost:
+            continue
+        left = None if deadline is None else deadline - time.perf_counter()
+        if left is not None and left <= 0:
+            break
+        if progress:
+            progress({"stage": "container", "container": box.name})
+        t0 = time.perf_counter()
+        offline = oracle.plan(items, box)
+        oracle_calls += 1
+        if isinstance(offline, PlanFailure):
+            attempts.append(Attempt(box.name, "offline-failed", time.perf_counter() - t0, offline.reason))
+            continue
+        if mode == "offline":
+            outcome: Any = offline
+            ok = True
+        else:
+            try:
+                if mode == "ndop":
+                    outcome = certify_ndop(items, box, oracle, engine=engine, buffer=buffer, classes=classes,
+                                           max_plans=max_plans, time_limit=left, initial_plans=[offline],
+                                           progress=progress)
+                else:
+                    outcome = certify_qop(items, box, oracle, buffer=buffer, classes=classes, max_nodes=max_nodes,
+                                          time_limit=left, progress=progress)
+            except TimeLimitReached:
+                attempts.append(Attempt(box.name, "timeout", time.perf_counter() - t0))
+                break
+            oracle_calls += outcome.stats.get("oracle_calls", 0)
+            ok = outcome.certified
+        detail = "" if ok else (outcome.failure.reason if outcome.failure else "")
+        attempts.append(Attempt(box.name, "certified" if ok else "not-certified", time.perf_counter() - t0, detail))
+        if ok:
+            best = (box, outcome)
+            if strategy == "cheapest-first":
+                break
+    stats: dict[str, Any] = {"oracle_calls": oracle_calls, "seconds": round(time.perf_counter() - start, 6),
+                             "containers_tried": len(attempts)}
+    if best is None:
+        return ContainerChoice(None, None, tuple(attempts), stats)
+    box, outcome = best
+    if isinstance(outcome, (NdopResult, QopResult)):
+        stats.update({k: outcome.stats[k] for k in ("plans", "nodes", "leaves") if k in outcome.stats})
+    return ContainerChoice(box, outcome, tuple(attempts), stats)

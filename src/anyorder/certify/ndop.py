@@ -1,0 +1,248 @@
+"""NDOP-Solve (Alg. 2): grow a set of offline plans until their CDGs cover every order.
+
+Each round asks a coverage engine for a counterexample, hands its must-precede
+set (plain coverage) or its arrival prefix (with a buffer or classes) to the
+oracle, and adds the plan that comes back.  The loop ends when the engine
+answers "covered" (the plans are a certificate) or when the oracle cannot pack
+a counterexample (the answer is "no guarantee found", with that witness).
+
+Optionally several counterexamples are drawn per round and planned in
+parallel on a process pool: after the first, each further one is found by
+adding a *virtual* CDG that covers every completion of the previous prefixes,
+so they are pairwise different and each needs a plan of its own.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+from anyorder.certify.coverage import verify_instance
+from anyorder.errors import InputError, OracleError, TimeLimitReached
+from anyorder.model import CDG, Container, Counterexample, CoverageInstance, Edge, Item, ItemId, Plan
+from anyorder.oracle.base import Oracle, PlanFailure
+
+Progress = Callable[[dict[str, Any]], None]
+
+
+@dataclass(frozen=True)
+class NdopResult:
+    """The outcome of :func:`certify_ndop`.
+
+    Attributes
+    ----------
+    certified : bool
+        True iff the plans cover every arrival order (under the buffer / classes).
+    plans : tuple of Plan
+        The plans found, in the order they were added.
+    container : Container
+        Where they pack.
+    buffer : int
+        The k they were certified for.
+    classes : dict or None
+        The equivalence classes used.
+    failure : PlanFailure or None
+        Why the oracle could not pack ``counterexample``, when not certified.
+    counterexample : Counterexample or None
+        The arrival order (or prefix) no plan could be found for.
+    stats : dict
+        ``plans``, ``rounds``, ``oracle_calls``, ``verify_calls``, ``verify_seconds``,
+        ``oracle_seconds``, ``seconds``.
+    """
+
+    certified: bool
+    plans: tuple[Plan, ...]
+    container: Container
+    buffer: int = 0
+    classes: Mapping[ItemId, str] | None = None
+    failure: PlanFailure | None = None
+    counterexample: Counterexample | None = None
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+def chain(order: Sequence[ItemId]) -> tuple[Edge, ...]:
+    """Must-precede pairs of a sequence: each item before the next.
+
+    Examples
+    --------
+    >>> chain(["a", "b", "c"])
+    (('a', 'b'), ('b', 'c'))
+    """
+    return tuple(zip(order, order[1:]))
+
+
+def request_for(
+    items: Sequence[ItemId], cx: Counterexample, buffer: int, classes: Mapping[ItemId, str] | None
+) -> tuple[Edge, ...]:
+    """What the oracle is asked to honour for a counterexample.
+
+    Plain coverage: the must-precede set R (any linear extension is uncovered).
+    With a buffer or classes R does not apply: the arrival prefix comes first,
+    in its order, then everything else (:func:`prefix_cover`).
+    """
+    if buffer == 0 and classes is None and cx.precedences:
+        return cx.precedences
+    return prefix_cover(items, cx.prefix).edges
+
+
+def prefix_cover(items: Sequence[ItemId], prefix: Sequence[ItemId]) -> CDG:
+    """A virtual CDG compatible with exactly the orders that start with ``prefix``.
+
+    Examples
+    --------
+    >>> g = prefix_cover(["a", "b", "c"], ["b"])
+    >>> g.is_compatible(["b", "c", "a"]), g.is_compatible(["a", "b", "c"])
+    (True, False)
+    """
+    rest = [v for v in items if v not in set(prefix)]
+    edges = list(chain(prefix))
+    if prefix:
+        edges += [(prefix[-1], v) for v in rest]
+    return CDG(items, edges)
+
+
+def _plan_one(args: tuple[Oracle, tuple[Item, ...], Container, tuple[Edge, ...], int]) -> tuple[Plan | PlanFailure, float]:
+    oracle, items, container, precedences, buffer = args
+    start = time.perf_counter()
+    answer = oracle.plan(items, container, precedences=precedences, buffer=buffer)
+    return answer, time.perf_counter() - start
+
+
+def serves(plan: Plan, precedences: Sequence[Edge]) -> bool:
+    """True iff some order compatible with the plan's CDG honours ``precedences``."""
+    from anyorder.model import _find_cycle
+
+    succ: dict[ItemId, list[ItemId]] = {}
+    for u, v in list(precedences) + list(plan.cdg.edges):
+        succ.setdefault(u, []).append(v)
+    return _find_cycle(list(plan.cdg.items), succ) is None
+
+
+def certify_ndop(
+    items: Sequence[Item],
+    container: Container,
+    oracle: Oracle,
+    *,
+    engine: str = "sat",
+    buffer: int = 0,
+    classes: Mapping[ItemId, str] | None = None,
+    max_plans: int | None = None,
+    time_limit: float | None = None,
+    counterexamples_per_round: int = 1,
+    workers: int = 1,
+    initial_plans: Sequence[Plan] = (),
+    progress: Progress | None = None,
+) -> NdopResult:
+    """NDOP-Solve: plans whose CDGs cover every arrival order, or the order that failed.
+
+    Parameters
+    ----------
+    items : sequence of Item
+        The items (ids must be distinct).
+    container : Container
+        The box to pack.
+    oracle : Oracle
+        The offline planner (heightmap planner, synthetic oracle, ...).
+    engine : {"sat", "cpsat", "recursive"}
+        The coverage engine.
+    buffer : int
+        Certify for a k-item buffer (the oracle is asked buffer-aware).
+    classes : dict, optional
+        Item id -> class name for identical items.
+    max_plans : int, optional
+        Stop (uncertified) after this many plans (container optimisation caps).
+    time_limit : float, optional
+        Seconds overall; raises :class:`~anyorder.errors.TimeLimitReached`.
+    counterexamples_per_round : int
+        Draw this many distinct counterexamples per verification round.
+    workers : int
+        Plan a round's counterexamples on a process pool of this size (1: in-process).
+    initial_plans : sequence of Plan
+        Plans to start from (for example the offline plan of container optimisation).
+    progress : callable, optional
+        Called with a dict (``plans``, ``open``, ``container``, ``stage``) as it goes.
+
+    Returns
+    -------
+    NdopResult
+
+    Examples
+    --------
+    >>> from anyorder.model import Item, Container
+    >>> from anyorder.oracle.synthetic import SyntheticOracle
+    >>> items = [Item(f"i{k}", "box:0.1,0.1,0.1") for k in range(3)]
+    >>> r = certify_ndop(items, Container("box", 1, 1, 1), SyntheticOracle(keep_probability=1.0, seed=0))
+    >>> r.certified, len(r.plans)
+    (True, 6)
+    """
+    ids = tuple(i.id for i in items)
+    if len(set(ids)) != len(ids):
+        raise InputError("item ids must be distinct")
+    if counterexamples_per_round < 1 or workers < 1:
+        raise InputError("counterexamples_per_round and workers must be at least 1")
+    start = time.perf_counter()
+    deadline = None if time_limit is None else start + time_limit
+    plans: list[Plan] = list(initial_plans)
+    stats: dict[str, Any] = {"plans": 0, "rounds": 0, "oracle_calls": 0, "verify_calls": 0,
+                             "verify_seconds": 0.0, "oracle_seconds": 0.0}
+    pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
+
+    def remaining() -> float | None:
+        if deadline is None:
+            return None
+        left = deadline - time.perf_counter()
+        if left <= 0:
+            raise TimeLimitReached(time_limit or 0.0, dict(stats))
+        return left
+
+    def verify(cdgs: Sequence[CDG]) -> Counterexample | None:
+        t0 = time.perf_counter()
+        inst = CoverageInstance(ids, tuple(cdgs), classes, buffer)
+        result = verify_instance(inst, engine, time_limit=remaining())
+        stats["verify_calls"] += 1
+        stats["verify_seconds"] += time.perf_counter() - t0
+        return result.counterexample
+
+    def finish(certified: bool, failure: PlanFailure | None = None, cx: Counterexample | None = None) -> NdopResult:
+        stats["plans"] = len(plans)
+        stats["seconds"] = round(time.perf_counter() - start, 6)
+        stats["verify_seconds"] = round(stats["verify_seconds"], 6)
+        stats["oracle_seconds"] = round(stats["oracle_seconds"], 6)
+        return NdopResult(certified, tuple(plans), container, buffer, classes, failure, cx, dict(stats))
+
+    try:
+        while True:
+            cdgs = [p.cdg for p in plans]
+            cx = verify(cdgs)
+            if cx is None:
+                return finish(True)
+            batch = [cx]
+            virtual = list(cdgs)
+            while len(batch) < counterexamples_per_round:
+                virtual.append(prefix_cover(ids, batch[-1].prefix))
+                more = verify(virtual)
+                if more is None:
+                    break
+                batch.append(more)
+            stats["rounds"] += 1
+            if progress:
+                progress({"stage": "planning", "plans": len(plans), "open": len(batch), "container": container.name})
+            if max_plans is not None and len(plans) + 1 > max_plans:
+                return finish(False, PlanFailure(f"plan cap of {max_plans} reached"), cx)
+            remaining()
+            jobs = [(oracle, tuple(items), container, request_for(ids, c, buffer, classes), buffer) for c in batch]
+            answers = list(pool.map(_plan_one, jobs)) if pool and len(jobs) > 1 else [_plan_one(j) for j in jobs]
+            stats["oracle_calls"] += len(jobs)
+            for (answer, seconds), c, job in zip(answers, batch, jobs):
+                stats["oracle_seconds"] += seconds
+                if isinstance(answer, PlanFailure):
+                    return finish(False, answer, c)
+                if buffer == 0 and classes is None and not serves(answer, job[3]):
+                    raise OracleError("the oracle returned a plan that does not honour the requested precedences")
+                plans.append(answer)
+    finally:
+        if pool:
+            pool.shutdown(cancel_futures=True)

@@ -1,0 +1,78 @@
+"""The contract between the certification solvers and any offline planner.
+
+An oracle is anything with a ``plan`` method of the :class:`Oracle` shape: the
+heightmap planner on real meshes, the artificial planner of the experiments, or
+a user's own.  It answers either a :class:`~anyorder.model.Plan` or a
+:class:`PlanFailure` that says why.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+from anyorder.model import Container, Edge, Item, ItemId, Plan, Pose
+
+
+@dataclass(frozen=True)
+class PhysicsParams:
+    """The physical tolerances every check uses (and a certificate records).
+
+    Attributes
+    ----------
+    mu : float
+        Coulomb friction coefficient between any two surfaces.
+    contact_margin : float
+        Metres; surfaces closer than this are in contact.
+    penetration_tolerance : float
+        Metres; touching is allowed, interpenetration deeper than this is not.
+    """
+
+    mu: float = 0.5
+    contact_margin: float = 0.0025
+    penetration_tolerance: float = 0.0005
+
+
+@dataclass(frozen=True)
+class PlanFailure:
+    """Why an oracle could not produce a plan.
+
+    Attributes
+    ----------
+    reason : str
+        One line, naming the item that could not be placed when there is one.
+    item : str or None
+        That item.
+    stats : dict
+        Counts and times of the failed attempt.
+    """
+
+    reason: str
+    item: ItemId | None = None
+    stats: dict[str, Any] = field(default_factory=dict)
+
+    def __bool__(self) -> bool:
+        return False
+
+
+@runtime_checkable
+class Oracle(Protocol):
+    """Offline-Pack: a feasible plan honouring fixed poses and required precedences.
+
+    ``fixed`` items keep their poses (the items already in the box); every pair
+    ``(before, after)`` of ``precedences`` must hold in the plan's order (an
+    arrival prefix is the chain case); ``prior`` is a plan whose poses should be
+    tried first; with ``buffer = k`` the planner may delay up to k arrived items.
+    """
+
+    def plan(
+        self,
+        items: Sequence[Item],
+        container: Container,
+        *,
+        fixed: Mapping[ItemId, Pose] | None = None,
+        prior: Plan | None = None,
+        precedences: Sequence[Edge] = (),
+        buffer: int = 0,
+    ) -> Plan | PlanFailure: ...
