@@ -8,6 +8,7 @@ The main entry points are re-exported here::
 """
 
 from anyorder.certify.coverage import ENGINES, verify_coverage, verify_instance
+from anyorder.compat import buffer_compatible, class_compatible
 from anyorder.errors import AnyorderError, Infeasible, InputError, TimeLimitReached
 from anyorder.model import CDG, Container, Counterexample, CoverageInstance, CoverageResult, Item, ItemSet, Plan, Pose
 
@@ -26,6 +27,8 @@ __all__ = [
     "Plan",
     "Pose",
     "TimeLimitReached",
+    "buffer_compatible",
+    "class_compatible",
     "verify_coverage",
     "verify_instance",
 ]

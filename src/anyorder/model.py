@@ -477,11 +477,15 @@ class Plan:
         Where each item goes.
     cdg : CDG
         Its dependency graph (transitively reduced).
+    grasps : dict of str to (3,) float
+        Where the gripper holds each item, in the container frame at its pose
+        (empty for oracles without a gripper).
     """
 
     order: tuple[ItemId, ...]
     poses: Mapping[ItemId, Pose]
     cdg: CDG
+    grasps: Mapping[ItemId, tuple[float, float, float]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

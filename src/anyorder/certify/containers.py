@@ -55,12 +55,15 @@ class ContainerChoice:
         Every container tried, in the order tried.
     stats : dict
         ``oracle_calls``, ``plans`` / ``nodes`` of the winner, ``seconds``.
+    last_refuted : NdopResult or QopResult or None
+        The last uncertified NDOP / QOP run (its counterexample explains the refusal).
     """
 
     container: Container | None
     result: Plan | NdopResult | QopResult | None
     attempts: tuple[Attempt, ...]
     stats: dict[str, Any] = field(default_factory=dict)
+    last_refuted: NdopResult | QopResult | None = None
 
 
 def optimise_container(
@@ -128,6 +131,7 @@ def optimise_container(
         boxes = boxes[::-1]
     attempts: list[Attempt] = []
     best: tuple[Container, Any] | None = None
+    refuted: NdopResult | QopResult | None = None
     oracle_calls = 0
 
     for box in boxes:
@@ -161,6 +165,8 @@ def optimise_container(
                 break
             oracle_calls += outcome.stats.get("oracle_calls", 0)
             ok = outcome.certified
+        if not ok:
+            refuted = outcome
         detail = "" if ok else (outcome.failure.reason if outcome.failure else "")
         attempts.append(Attempt(box.name, "certified" if ok else "not-certified", time.perf_counter() - t0, detail))
         if ok:
@@ -170,8 +176,8 @@ def optimise_container(
     stats: dict[str, Any] = {"oracle_calls": oracle_calls, "seconds": round(time.perf_counter() - start, 6),
                              "containers_tried": len(attempts)}
     if best is None:
-        return ContainerChoice(None, None, tuple(attempts), stats)
+        return ContainerChoice(None, None, tuple(attempts), stats, refuted)
     box, outcome = best
     if isinstance(outcome, (NdopResult, QopResult)):
         stats.update({k: outcome.stats[k] for k in ("plans", "nodes", "leaves") if k in outcome.stats})
-    return ContainerChoice(box, outcome, tuple(attempts), stats)
+    return ContainerChoice(box, outcome, tuple(attempts), stats, refuted)

@@ -1,0 +1,245 @@
+"""Exact references by enumeration, for tests: slow, simple, independent of the engines.
+
+Everything here follows DESIGN.md's definitions literally, by listing every
+permutation (or every way of using the buffer), so that each engine can be
+cross-checked on small cases.  Nothing here is meant for more than about eight
+items.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping, Sequence
+from functools import lru_cache
+from itertools import combinations, permutations
+
+from anyorder.errors import InputError
+from anyorder.model import CDG, Edge, ItemId
+
+
+def _ancestors(cdg: CDG) -> dict[ItemId, set[ItemId]]:
+    """Ancestors by repeated relaxation over the edge list (no topological order needed)."""
+    anc: dict[ItemId, set[ItemId]] = {v: set() for v in cdg.items}
+    changed = True
+    while changed:
+        changed = False
+        for u, v in cdg.edges:
+            before = len(anc[v])
+            anc[v] |= {u} | anc[u]
+            changed |= len(anc[v]) != before
+    return anc
+
+
+def is_compatible(order: Sequence[ItemId], cdg: CDG) -> bool:
+    """True iff every edge ``(u, v)`` of ``cdg`` has ``u`` before ``v`` in ``order``.
+
+    Examples
+    --------
+    >>> g = CDG(("a", "b"), [("a", "b")])
+    >>> is_compatible(("a", "b"), g), is_compatible(("b", "a"), g)
+    (True, False)
+    """
+    pos = {v: i for i, v in enumerate(order)}
+    return all(pos[u] < pos[v] for u, v in cdg.edges)
+
+
+def buffer_compatible(order: Sequence[ItemId], cdg: CDG, k: int) -> bool:
+    """DESIGN.md's k-buffer rule: at every time t at most k arrived items have an ancestor still to come.
+
+    Examples
+    --------
+    >>> g = CDG(("a", "b", "c"), [("a", "c"), ("b", "c")])
+    >>> buffer_compatible(("c", "a", "b"), g, 0), buffer_compatible(("c", "a", "b"), g, 1)
+    (False, True)
+    """
+    anc = _ancestors(cdg)
+    arrived: set[ItemId] = set()
+    for v in order:
+        arrived.add(v)
+        waiting = sum(1 for w in arrived if not anc[w] <= arrived)
+        if waiting > k:
+            return False
+    return True
+
+
+def brute_buffer_feasible(order: Sequence[ItemId], cdg: CDG, k: int) -> bool:
+    """Search every way of holding and packing the arriving items with a k-item buffer.
+
+    An arriving item is packed at once (if all its CDG predecessors are packed)
+    or put in the buffer (if it holds fewer than k items); between arrivals any
+    buffered item whose predecessors are packed may be packed.  True iff some
+    sequence of such choices packs every item.  Independent of any greedy rule,
+    so it checks that the greedy pack-as-soon-as-possible policy is optimal.
+
+    Examples
+    --------
+    >>> g = CDG(("a", "b"), [("a", "b")])
+    >>> brute_buffer_feasible(("b", "a"), g, 0), brute_buffer_feasible(("b", "a"), g, 1)
+    (False, True)
+    """
+    if k < 0:
+        raise InputError(f"the buffer must be a non-negative integer, got {k}")
+    order = tuple(order)
+    parents = {v: frozenset(cdg.parents[v]) for v in cdg.items}
+
+    @lru_cache(maxsize=None)
+    def solvable(t: int, packed: frozenset[ItemId], held: frozenset[ItemId]) -> bool:
+        if t == len(order) and not held:
+            return True
+        for h in held:
+            if parents[h] <= packed and solvable(t, packed | {h}, held - {h}):
+                return True
+        if t < len(order):
+            x = order[t]
+            if parents[x] <= packed and solvable(t + 1, packed | {x}, held):
+                return True
+            if len(held) < k and solvable(t + 1, packed, held | {x}):
+                return True
+        return False
+
+    return solvable(0, frozenset(), frozenset())
+
+
+def uncovered_orders(items: Sequence[ItemId], cdgs: Sequence[CDG]) -> Iterator[tuple[ItemId, ...]]:
+    """Every permutation of ``items`` compatible with none of ``cdgs``, in itertools order.
+
+    Examples
+    --------
+    >>> items = ("a", "b", "c")
+    >>> list(uncovered_orders(items, [CDG(items, [("a", "b")]), CDG(items, [("b", "c")])]))
+    [('c', 'b', 'a')]
+    """
+    for order in permutations(items):
+        if not any(is_compatible(order, g) for g in cdgs):
+            yield order
+
+
+def brute_force_coverage(
+    items: Sequence[ItemId],
+    cdgs: Sequence[CDG],
+    *,
+    buffer: int = 0,
+    classes: Mapping[ItemId, str] | None = None,
+) -> tuple[ItemId, ...] | None:
+    """One uncovered arrival order, or None when every order is covered.
+
+    Parameters
+    ----------
+    items : sequence of str
+    cdgs : sequence of CDG
+    buffer : int
+        With ``k > 0`` an order counts as covered when it is buffer-compatible
+        (:func:`buffer_compatible`) with some CDG.
+    classes : dict, optional
+        Item id -> class.  Then a class string is covered iff *some* item order
+        with that class sequence is (buffer-)compatible with some CDG; the
+        answer is an uncovered class string, realised as the item order that
+        takes the items of each class in their listed order.
+
+    Examples
+    --------
+    >>> items = ("a", "b", "c")
+    >>> g1, g2 = CDG(items, [("a", "b")]), CDG(items, [("b", "a"), ("c", "a")])
+    >>> brute_force_coverage(items, [g1, g2])
+    ('b', 'a', 'c')
+    >>> brute_force_coverage(items, [g1, g2], buffer=1) is None
+    True
+    >>> brute_force_coverage(items, [g1, g2], classes={"a": "x", "b": "x", "c": "y"}) is None
+    True
+    """
+    if buffer < 0:
+        raise InputError(f"the buffer must be a non-negative integer, got {buffer}")
+
+    def accepted(order: tuple[ItemId, ...]) -> bool:
+        if buffer:
+            return any(buffer_compatible(order, g, buffer) for g in cdgs)
+        return any(is_compatible(order, g) for g in cdgs)
+
+    if classes is None:
+        return next((o for o in permutations(items) if not accepted(o)), None)
+    missing = [v for v in items if v not in classes]
+    if missing:
+        raise InputError(f"the class map misses item {missing[0]!r}")
+    covered: dict[tuple[str, ...], bool] = {}
+    first: dict[tuple[str, ...], tuple[ItemId, ...]] = {}
+    for order in permutations(items):
+        s = tuple(classes[v] for v in order)
+        if s not in first:
+            first[s] = order  # lexicographically first in item positions: each class in listed order
+            covered[s] = False
+        if not covered[s] and accepted(order):
+            covered[s] = True
+    return next((first[s] for s in first if not covered[s]), None)
+
+
+def _kill_length(order: Sequence[ItemId], cdg: CDG) -> int | None:
+    """The shortest t such that order[:t] leaves no compatible completion, or None."""
+    for t in range(len(order) + 1):
+        placed = set(order[:t])
+        pos = {v: i for i, v in enumerate(order[:t])}
+        if any(v in placed and (u not in placed or pos[u] > pos[v]) for u, v in cdg.edges):
+            return t
+    return None
+
+
+def brute_min_prefix(items: Sequence[ItemId], cdgs: Sequence[CDG]) -> int | None:
+    """Length of the shortest prefix all of whose completions are uncovered; None if covered.
+
+    Examples
+    --------
+    >>> items = ("a", "b", "c")
+    >>> brute_min_prefix(items, [CDG(items, [("a", "b"), ("a", "c")]), CDG(items, [("b", "c")])])
+    1
+    """
+    best: int | None = None
+    for order in uncovered_orders(items, cdgs):
+        length = max((_kill_length(order, g) or 0 for g in cdgs), default=0)
+        if best is None or length < best:
+            best = length
+    return best
+
+
+def _acyclic(pairs: Sequence[Edge]) -> bool:
+    succ: dict[ItemId, set[ItemId]] = {}
+    for a, b in pairs:
+        succ.setdefault(a, set()).add(b)
+    # Repeatedly peel vertices with no incoming pair.
+    nodes = set(succ) | {b for _, b in pairs}
+    indeg = dict.fromkeys(nodes, 0)
+    for a, b in set(pairs):
+        indeg[b] += 1
+    ready = [v for v in nodes if indeg[v] == 0]
+    seen = 0
+    while ready:
+        v = ready.pop()
+        seen += 1
+        for w in succ.get(v, ()):
+            indeg[w] -= 1
+            if indeg[w] == 0:
+                ready.append(w)
+    return seen == len(nodes)
+
+
+def brute_min_pairs(items: Sequence[ItemId], cdgs: Sequence[CDG]) -> int | None:
+    """Fewest distinct pairs in an acyclic must-precede set R that reverses one edge of every CDG.
+
+    R's pairs are reversed CDG edges (as listed in each CDG, not its closure).
+    Every linear extension of such an R is uncovered, and one exists iff the
+    CDGs do not cover the items.  None when covered; 0 when there are no CDGs.
+
+    Examples
+    --------
+    >>> items = ("a", "b", "c")
+    >>> g1, g2 = CDG(items, [("a", "c")]), CDG(items, [("b", "c")])
+    >>> brute_min_pairs(items, [g1, g2]), brute_min_pairs(items, [g1, CDG(items, [("c", "a")])])
+    (2, None)
+    >>> brute_min_pairs(items, [CDG(items, [("a", "c")]), CDG(items, [("a", "c"), ("b", "c")])])
+    1
+    """
+    candidates = sorted({(v, u) for g in cdgs for u, v in g.edges})
+    edge_sets = [set(g.edges) for g in cdgs]
+    for size in range(len(cdgs) + 1):
+        for chosen in combinations(candidates, size):
+            reversed_edges = {(b, a) for a, b in chosen}
+            if all(es & reversed_edges for es in edge_sets) and _acyclic(chosen):
+                return size
+    return None

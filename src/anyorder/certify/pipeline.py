@@ -1,0 +1,161 @@
+"""The whole job for one item set: pick the container, certify, write the certificate.
+
+:func:`certify_item_set` is what ``anyorder certify`` and the batch runner call:
+it resolves classes, runs container optimisation (or a single named container),
+and returns the certificate (or the attempt record of a refutation) ready to save.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from anyorder.certify.containers import ContainerChoice, optimise_container
+from anyorder.certify.export import build_attempt, build_certificate
+from anyorder.certify.ndop import NdopResult
+from anyorder.certify.qop import QopResult
+from anyorder.errors import InputError
+from anyorder.model import Container, Item, ItemId
+
+
+@dataclass(frozen=True)
+class CertifyOutcome:
+    """What :func:`certify_item_set` found.
+
+    Attributes
+    ----------
+    certified : bool
+        True iff some container got a guarantee.
+    container : Container or None
+    result : NdopResult, QopResult or None
+        The winning guarantee.
+    document : dict
+        The certificate (``anyorder-certificate/1``) or attempt (``anyorder-attempt/1``).
+    choice : ContainerChoice
+        Every container tried.
+    stats : dict
+        ``seconds``, ``oracle_calls``, ``plans`` / ``nodes``.
+    """
+
+    certified: bool
+    container: Container | None
+    result: NdopResult | QopResult | None
+    document: dict[str, Any]
+    choice: ContainerChoice
+    stats: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> str:
+        """One line for a person."""
+        tried = ", ".join(f"{a.container}: {a.outcome}" for a in self.choice.attempts)
+        if not self.certified or self.result is None or self.container is None:
+            return f"no guarantee found ({tried})"
+        kind = "QOP" if isinstance(self.result, QopResult) else "NDOP"
+        size = (f"{self.result.stats.get('nodes', 0)} tree nodes, {len(self.result.plans)} plans"
+                if kind == "QOP" else f"{len(self.result.plans)} plans")
+        extra = f", buffer {self.result.buffer}" if self.result.buffer else ""
+        extra += ", with classes" if self.result.classes else ""
+        return (f"{kind} guarantee in container {self.container.name} (cost {self.container.cost:g}){extra}: "
+                f"{size}, {self.stats.get('oracle_calls', 0)} planner calls, {self.stats.get('seconds', 0):.2f} s "
+                f"[{tried}]")
+
+
+def resolve_classes(items: Sequence[Item], mode: str) -> dict[ItemId, str] | None:
+    """``auto``: the items' classes when some class has two or more items; ``none``: no classes.
+
+    Examples
+    --------
+    >>> resolve_classes([Item("a", "ycb:x"), Item("b", "ycb:x")], "auto")
+    {'a': 'ycb:x', 'b': 'ycb:x'}
+    >>> resolve_classes([Item("a", "ycb:x"), Item("b", "ycb:y")], "auto") is None
+    True
+    """
+    if mode == "none":
+        return None
+    if mode != "auto":
+        raise InputError(f"unknown --classes {mode!r} (choose auto or none)")
+    classes = {i.id: (i.class_name or i.source) for i in items}
+    counts: dict[str, int] = {}
+    for c in classes.values():
+        counts[c] = counts.get(c, 0) + 1
+    return classes if any(n > 1 for n in counts.values()) else None
+
+
+def certify_item_set(
+    items: Sequence[Item],
+    catalogue: Sequence[Container],
+    oracle: Any,
+    *,
+    mode: str = "ndop",
+    buffer: int = 0,
+    classes: str | Mapping[ItemId, str] | None = "auto",
+    engine: str = "sat",
+    strategy: str = "cheapest-first",
+    max_plans: int | None = 50,
+    max_nodes: int | None = 5000,
+    time_limit: float | None = None,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+    oracle_name: str = "",
+) -> CertifyOutcome:
+    """Certify one item set over a catalogue (give a one-container list to force a box).
+
+    Parameters
+    ----------
+    items : sequence of Item
+    catalogue : sequence of Container
+    oracle : Oracle
+        The offline planner.
+    mode : {"ndop", "qop"}
+    buffer : int
+    classes : "auto", "none", a class map, or None
+    engine, strategy, max_plans, max_nodes, time_limit, progress
+        As in :func:`~anyorder.certify.containers.optimise_container`.
+    oracle_name : str
+        Recorded in the certificate's informational ``solver`` block.
+
+    Returns
+    -------
+    CertifyOutcome
+
+    Examples
+    --------
+    >>> from anyorder.oracle.synthetic import SyntheticOracle
+    >>> items = [Item(f"i{k}", "box:0.1,0.1,0.1") for k in range(3)]
+    >>> out = certify_item_set(items, [Container("c", 1, 1, 1)], SyntheticOracle(0.5, seed=0))
+    >>> out.certified, out.document["format"]
+    (True, 'anyorder-certificate/1')
+    """
+    if mode not in ("ndop", "qop"):
+        raise InputError(f"unknown mode {mode!r} (choose ndop or qop)")
+    start = time.perf_counter()
+    if isinstance(classes, str) or classes is None:
+        class_map = resolve_classes(items, classes or "none")
+    else:
+        class_map = dict(classes)
+    choice = optimise_container(items, catalogue, oracle, mode=mode, strategy=strategy, engine=engine, buffer=buffer,
+                                classes=class_map, max_plans=max_plans, max_nodes=max_nodes, time_limit=time_limit,
+                                progress=progress)
+    stats = dict(choice.stats)
+    stats["seconds"] = round(time.perf_counter() - start, 6)
+    attempts = [{"container": a.container, "outcome": a.outcome, "seconds": round(a.seconds, 6), "detail": a.detail}
+                for a in choice.attempts]
+    if choice.container is None or not isinstance(choice.result, (NdopResult, QopResult)):
+        reason = "no container of the catalogue has a guarantee"
+        cx = _last_counterexample(choice)
+        return CertifyOutcome(False, None, None, build_attempt(items, attempts, reason, cx), choice, stats)
+    solver = {"mode": mode, "engine": engine, "oracle": oracle_name or type(oracle).__name__, "attempts": attempts}
+    document = build_certificate(choice.result, items, oracle, solver)
+    return CertifyOutcome(True, choice.container, choice.result, document, choice, stats)
+
+
+def _last_counterexample(choice: ContainerChoice) -> dict[str, Any] | None:
+    """The arrival order that could not be packed in the last container that got as far as certifying."""
+    last = choice.last_refuted
+    if isinstance(last, NdopResult) and last.counterexample is not None:
+        return {"container": last.container.name, "reason": last.failure.reason if last.failure else "",
+                **last.counterexample.to_json()}
+    if isinstance(last, QopResult):
+        return {"container": last.container.name, "reason": last.failure.reason if last.failure else "",
+                "prefix": list(last.failed_prefix)}
+    return None

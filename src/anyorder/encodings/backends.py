@@ -1,0 +1,378 @@
+"""Run formulas: PySAT solvers with time limits, proofs and count minimisation; CP-SAT.
+
+Nothing here knows what the variables mean; :mod:`anyorder.encodings.depset`
+builds the formulas and decodes the models.
+
+Examples
+--------
+>>> with SatRun([[1, 2], [-1, 2], [1, -2]]) as run:
+...     run.solve(), run.model
+(True, [1, 2])
+>>> with SatRun([[1], [-1]], proof=True) as run:
+...     run.solve(), "0" in run.proof()
+(False, True)
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pysat.card import ITotalizer
+from pysat.solvers import Solver
+
+from anyorder.errors import InputError
+
+SAT_SOLVERS = ("cadical195", "cadical153", "glucose4", "glucose42", "lingeling", "maplechrono", "minisat22")
+PROOF_SOLVERS = ("cadical195", "cadical153", "glucose4", "glucose42", "lingeling")
+PROOF_FORMAT = "anyorder-drup/1"
+
+
+def deadline_after(seconds: float | None) -> float | None:
+    """The ``time.perf_counter()`` instant ``seconds`` from now (None: no limit)."""
+    return None if seconds is None else time.perf_counter() + seconds
+
+
+def remaining(deadline: float | None) -> float | None:
+    """Seconds left before ``deadline`` (None: no limit; never negative)."""
+    return None if deadline is None else max(0.0, deadline - time.perf_counter())
+
+
+class SatRun:
+    """One incremental PySAT solver, with a deadline on every call.
+
+    Parameters
+    ----------
+    clauses : iterable of list of int
+        The formula (DIMACS literals).
+    solver : str
+        A PySAT solver name, see ``SAT_SOLVERS``.
+    proof : bool
+        Log a DRUP proof (solvers in ``PROOF_SOLVERS``).
+
+    Attributes
+    ----------
+    model : list of int or None
+        The last model found.
+    calls : int
+        Number of ``solve`` calls.
+    solve_seconds : float
+        Time spent inside the solver.
+
+    Examples
+    --------
+    >>> with SatRun([[1, 2]], solver="glucose4") as run:
+    ...     run.solve(assumptions=[-1]), run.solve(assumptions=[-1, -2]), run.core()
+    (True, False, [-2, -1])
+    """
+
+    def __init__(self, clauses: Iterable[Sequence[int]], *, solver: str = "cadical195", proof: bool = False) -> None:
+        if solver not in SAT_SOLVERS:
+            raise InputError(f"unknown SAT solver {solver!r} (choose from {', '.join(SAT_SOLVERS)})")
+        if proof and solver not in PROOF_SOLVERS:
+            raise InputError(f"SAT solver {solver!r} cannot log proofs (choose from {', '.join(PROOF_SOLVERS)})")
+        self.name = solver
+        self._solver = Solver(name=solver, with_proof=proof)
+        self.clauses: list[list[int]] = [list(c) for c in clauses]
+        self._solver.append_formula(self.clauses)
+        self.model: list[int] | None = None
+        self.calls = 0
+        self.cuts = 0
+        self.solve_seconds = 0.0
+
+    def add_clauses(self, clauses: Iterable[Sequence[int]]) -> None:
+        """Add clauses for the next calls (kept in ``clauses``, the formula as solved)."""
+        new = [list(c) for c in clauses]
+        self.clauses.extend(new)
+        self._solver.append_formula(new)
+
+    def solve_refined(
+        self,
+        refine: Callable[[list[int]], list[list[int]]] | None,
+        assumptions: Sequence[int] = (),
+        deadline: float | None = None,
+    ) -> bool | None:
+        """:meth:`solve`, then while ``refine(model)`` returns clauses, add them and solve again.
+
+        This is the lazy-cut loop: ``refine`` returns the constraints a model
+        breaks (an empty list accepts it).  Cuts are counted in ``cuts``.
+        """
+        while True:
+            answer = self.solve(assumptions, deadline)
+            if not answer or refine is None:
+                return answer
+            cuts = refine(self.model)  # type: ignore[arg-type]
+            if not cuts:
+                return True
+            self.cuts += len(cuts)
+            self.add_clauses(cuts)
+
+    def solve(self, assumptions: Sequence[int] = (), deadline: float | None = None) -> bool | None:
+        """Solve under ``assumptions``; None when ``deadline`` passes first.
+
+        Solvers that can be interrupted get a timer thread that interrupts them
+        at the deadline (``solve_limited(expect_interrupt=True)``); CaDiCaL,
+        which cannot, runs in conflict-budget slices with the clock checked
+        between them (learnt clauses persist across slices).
+        """
+        left = remaining(deadline)
+        if left is not None and left <= 0:
+            return None
+        self.calls += 1
+        start = time.perf_counter()
+        try:
+            if left is None:
+                answer: bool | None = self._solver.solve(assumptions=list(assumptions))
+            elif self.name.startswith("cadical"):
+                answer = self._solve_in_slices(assumptions, deadline)  # type: ignore[arg-type]
+            else:
+                answer = self._solve_with_timer(assumptions, left)
+        finally:
+            self.solve_seconds += time.perf_counter() - start
+        if answer:
+            self.model = self._solver.get_model()
+        return answer
+
+    def _solve_with_timer(self, assumptions: Sequence[int], left: float) -> bool | None:
+        timer = threading.Timer(left, self._solver.interrupt)
+        timer.daemon = True
+        timer.start()
+        try:
+            return self._solver.solve_limited(assumptions=list(assumptions), expect_interrupt=True)
+        finally:
+            timer.cancel()
+            self._solver.clear_interrupt()
+
+    def _solve_in_slices(self, assumptions: Sequence[int], deadline: float) -> bool | None:
+        budget = 1000
+        while True:
+            self._solver.conf_budget(budget)
+            answer = self._solver.solve_limited(assumptions=list(assumptions))
+            if answer is not None:
+                return answer
+            if time.perf_counter() >= deadline:
+                return None
+            budget = min(2 * budget, 64000)
+
+    def core(self) -> list[int]:
+        """The failed assumptions of the last unsatisfiable call."""
+        return list(self._solver.get_core() or [])
+
+    def proof(self) -> list[str]:
+        """The DRUP proof lines logged so far (needs ``proof=True``)."""
+        return list(self._solver.get_proof() or [])
+
+    def stats(self) -> dict[str, Any]:
+        """Solver counters (conflicts, decisions, propagations, restarts) plus calls and time."""
+        out: dict[str, Any] = dict(self._solver.accum_stats() or {})
+        out["solver"] = self.name
+        out["solve_calls"] = self.calls
+        if self.cuts:
+            out["cuts"] = self.cuts
+        out["solve_seconds"] = round(self.solve_seconds, 6)
+        return out
+
+    def close(self) -> None:
+        """Free the solver."""
+        self._solver.delete()
+
+    def __enter__(self) -> SatRun:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@dataclass
+class Minimum:
+    """The outcome of :func:`minimise_count`.
+
+    Attributes
+    ----------
+    model : list of int
+        The best model found.
+    cost : int
+        Its cost.
+    rounds : int
+        Satisfiable calls that lowered the bound.
+    optimal : bool
+        True when a call with bound ``cost - 1`` came back unsatisfiable (or cost is 0).
+    """
+
+    model: list[int]
+    cost: int
+    rounds: int
+    optimal: bool
+
+
+def minimise_count(
+    run: SatRun,
+    soft: Sequence[int],
+    cost_of: Callable[[list[int]], int],
+    *,
+    top_id: int,
+    deadline: float | None = None,
+    refine: Callable[[list[int]], list[list[int]]] | None = None,
+) -> Minimum:
+    """Fewest true ``soft`` literals: SAT-UNSAT linear search with an incremental totalizer.
+
+    ``run`` must already hold a model.  ``cost_of(model)`` may report less than
+    the number of true soft literals when the caller can read a cheaper
+    solution off a model (it must then be a real solution of that cost); the
+    next bound is below it.  ``refine`` is the lazy-cut callback of
+    :meth:`SatRun.solve_refined`.  Stops early, with ``optimal=False``, at the
+    deadline.
+
+    Examples
+    --------
+    >>> with SatRun([[1, 2], [2, 3]]) as run:
+    ...     run.solve([1, 3])
+    ...     best = minimise_count(run, [1, 2, 3], lambda m: sum(m[v - 1] > 0 for v in (1, 2, 3)), top_id=3)
+    True
+    >>> best.cost, best.optimal
+    (1, True)
+    """
+    if run.model is None:
+        raise ValueError("minimise_count needs a satisfiable run with a model")
+    model = run.model
+    cost = cost_of(model)
+    rounds = 0
+    if cost == 0 or not soft:
+        return Minimum(model, cost, rounds, True)
+    totalizer = ITotalizer(lits=list(soft), ubound=cost, top_id=top_id)
+    run.add_clauses(totalizer.cnf.clauses)
+    try:
+        while cost > 0:
+            # rhs[k] is true when at least k + 1 soft literals are true.
+            answer = run.solve_refined(refine, [-totalizer.rhs[cost - 1]], deadline)
+            if answer is None:
+                return Minimum(model, cost, rounds, False)
+            if not answer:
+                break
+            rounds += 1
+            model = run.model  # type: ignore[assignment]
+            cost = cost_of(model)
+    finally:
+        totalizer.delete()
+    return Minimum(model, cost, rounds, True)
+
+
+@dataclass
+class CpsatOutcome:
+    """The outcome of :func:`solve_cpsat`.
+
+    Attributes
+    ----------
+    status : {"infeasible", "optimal", "feasible", "unknown"}
+        ``optimal`` also stands for a satisfiable model without objective;
+        ``feasible`` means the time limit cut the optimisation short.
+    model : list of int or None
+        The assignment in PySAT form.
+    stats : dict
+        ``branches``, ``conflicts``, ``solve_seconds``, and with an objective
+        ``objective_value`` and ``objective_bound``.
+    """
+
+    status: str
+    model: list[int] | None
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+def solve_cpsat(formula: Any, *, deadline: float | None = None, workers: int = 1) -> CpsatOutcome:
+    """Solve a :class:`~anyorder.encodings.depset.CpsatFormula` with OR-Tools CP-SAT.
+
+    Examples
+    --------
+    >>> from anyorder.encodings.depset import encode_depset_cpsat
+    >>> from anyorder.model import CDG
+    >>> formula, _ = encode_depset_cpsat(("a", "b"), [CDG(("a", "b"), [("a", "b")])])
+    >>> solve_cpsat(formula).status
+    'optimal'
+    """
+    from ortools.sat.python import cp_model
+
+    solver = cp_model.CpSolver()
+    solver.parameters.num_workers = workers
+    left = remaining(deadline)
+    if left is not None:
+        if left <= 0:
+            return CpsatOutcome("unknown", None, {"branches": 0, "conflicts": 0, "solve_seconds": 0.0})
+        solver.parameters.max_time_in_seconds = left
+    code = solver.Solve(formula.model)
+    names = {
+        cp_model.OPTIMAL: "optimal",
+        cp_model.FEASIBLE: "feasible",
+        cp_model.INFEASIBLE: "infeasible",
+    }
+    status = names.get(code, "unknown")
+    if code == cp_model.MODEL_INVALID:
+        raise RuntimeError(f"CP-SAT rejected the model: {formula.model.Validate()}")
+    stats: dict[str, Any] = {
+        "solver": "cp-sat",
+        "workers": workers,
+        "branches": solver.NumBranches(),
+        "conflicts": solver.NumConflicts(),
+        "solve_seconds": round(solver.WallTime(), 6),
+    }
+    model = None
+    if status in ("optimal", "feasible"):
+        model = formula.signed_model(solver)
+        if formula.model.HasObjective():
+            stats["objective_value"] = int(round(solver.ObjectiveValue()))
+            stats["objective_bound"] = int(round(solver.BestObjectiveBound()))
+    return CpsatOutcome(status, model, stats)
+
+
+def dimacs_text(clauses: Sequence[Sequence[int]], num_vars: int, comments: Sequence[str] = ()) -> str:
+    """A DIMACS CNF, with ``c`` comment lines first.
+
+    Examples
+    --------
+    >>> print(dimacs_text([[1, -2]], 2, ["var 1 x"]), end="")
+    c var 1 x
+    p cnf 2 1
+    1 -2 0
+    """
+    lines = [f"c {c}" for c in comments]
+    lines.append(f"p cnf {num_vars} {len(clauses)}")
+    lines.extend(" ".join(map(str, c)) + (" 0" if c else "0") for c in clauses)
+    return "\n".join(lines) + "\n"
+
+
+def write_proof_file(
+    path: str | Path,
+    cnf_text: str,
+    proof_lines: Sequence[str],
+    meta: dict[str, Any],
+) -> Path:
+    """Write a refutation as one JSON object (format ``anyorder-drup/1``).
+
+    The object holds ``format``, the ``meta`` keys, ``cnf`` (the DIMACS text)
+    and ``drup`` (the proof text, one lemma or ``d`` deletion a line, ending
+    with the empty clause ``0``, added when the solver left it implicit).
+    Written to a temporary file beside ``path`` and renamed into place.
+    """
+    target = Path(path)
+    lines = list(proof_lines)
+    if not lines or lines[-1].strip() != "0":
+        lines.append("0")
+    body = {"format": PROOF_FORMAT, **meta, "cnf": cnf_text, "drup": "\n".join(lines) + "\n"}
+    tmp: Path | None = None
+    try:
+        with tempfile.NamedTemporaryFile(
+            "w", encoding="utf-8", dir=target.parent, prefix=f".{target.name}.", suffix=".tmp", delete=False
+        ) as out:
+            tmp = Path(out.name)
+            out.write(json.dumps(body, indent=1) + "\n")
+        tmp.replace(target)
+    except OSError as exc:
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
+        raise InputError(f"cannot write the proof to {str(target)!r}: {exc.strerror or exc}") from None
+    return target

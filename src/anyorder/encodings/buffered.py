@@ -1,0 +1,180 @@
+"""k-buffered coverage -> CNF (PySAT) and -> CP-SAT.
+
+The question encoded is the complement of coverage: *is there an arrival order
+that overflows the greedy buffer of every plan?*  A model is such an order.
+
+Variables (PySAT names are domain tuples in an :class:`~pysat.formula.IDPool`):
+
+``("pos", v, j)``
+    item v arrives at position j (0-based); exactly one per item and per position.
+``("arr", v, t)``, 1 <= t <= n - 1
+    v is among the first t arrivals: ``arr(v, 1) <-> pos(v, 0)``,
+    ``arr(v, t + 1) <-> arr(v, t) or pos(v, t)``.
+``("blk", i, v, t)``, k + 1 <= t <= n - 1, v with an ancestor in plan i
+    v waits in plan i's buffer after t arrivals: ``blk -> arr(v, t)`` and
+    ``blk -> OR_{u ancestor of v} not arr(u, t)`` (ancestors: the transitive
+    closure of the CDG).  Only this direction is needed: the encoding asks for
+    *at least* k + 1 waiting items.
+``("sel", i, t)``
+    plan i overflows after t arrivals: ``sel -> atleast_{k+1} blk(i, ., t)``
+    (a sequential counter, each clause guarded by ``not sel``), and
+    ``OR_t sel(i, t)`` for every plan.
+
+Sizes (n items, m plans, k buffer, ``T = n - 1 - k`` overflow times, ``d_i``
+items with an ancestor in plan i, ``a_i`` ancestor pairs): ``n^2`` position and
+``n (n - 1)`` arrival variables, ``sum_i T d_i`` waiting and ``m T`` selector
+variables, plus ``O(sum_i T d_i k)`` counter auxiliaries; clauses
+``O(n^2)`` for the permutation (sequential counters), ``3 n^2`` for arrivals,
+``sum_i T (d_i + a_i)`` for waiting, ``O(sum_i T d_i k)`` for the counters.
+The CP-SAT model has the same Booleans with ``AddExactlyOne``, linear arrival
+definitions and enforced linear ``>= k + 1`` constraints.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+from pysat.card import CardEnc, EncType
+from pysat.formula import CNF, IDPool
+
+from anyorder.model import CDG, ItemId
+
+def _overflow_candidates(cdg: CDG, items: Sequence[ItemId]) -> list[tuple[ItemId, list[ItemId]]]:
+    """Items that can wait in the buffer, with their ancestors (in item order)."""
+    return [(v, sorted(cdg.ancestors[v], key=items.index)) for v in items if cdg.ancestors[v]]
+
+
+def buffered_cnf(
+    items: Sequence[ItemId], cdgs: Sequence[CDG], k: int
+) -> tuple[CNF, Callable[[Sequence[int]], tuple[ItemId, ...]]]:
+    """The CNF of "some arrival order overflows every plan's k-buffer".
+
+    Parameters
+    ----------
+    items : sequence of str
+        The item ids.
+    cdgs : sequence of CDG
+        One per plan.
+    k : int
+        Buffer capacity.
+
+    Returns
+    -------
+    (CNF, decoder)
+        The formula, satisfiable iff the plans do not cover every arrival order,
+        and a function mapping a model (list of signed ints) to the arrival order.
+
+    Examples
+    --------
+    >>> from pysat.solvers import Solver
+    >>> items = ("a", "b", "c")
+    >>> cnf, decode = buffered_cnf(items, [CDG(items, [("a", "b"), ("a", "c")])], 1)
+    >>> with Solver(name="g4", bootstrap_with=cnf.clauses) as s:
+    ...     s.solve(), decode(s.get_model())[0] != "a"
+    (True, True)
+    """
+    items = tuple(items)
+    n = len(items)
+    pool = IDPool()
+    cnf = CNF()
+    pos = {(v, j): pool.id(("pos", v, j)) for v in items for j in range(n)}
+    for v in items:
+        cnf.extend(CardEnc.equals([pos[v, j] for j in range(n)], 1, vpool=pool, encoding=EncType.seqcounter).clauses)
+    for j in range(n):
+        cnf.extend(CardEnc.equals([pos[v, j] for v in items], 1, vpool=pool, encoding=EncType.seqcounter).clauses)
+    arr: dict[tuple[ItemId, int], int] = {}
+    for v in items:
+        for t in range(1, n):
+            arr[v, t] = pool.id(("arr", v, t))
+        if n > 1:
+            cnf.append([-arr[v, 1], pos[v, 0]])
+            cnf.append([arr[v, 1], -pos[v, 0]])
+        for t in range(1, n - 1):
+            cnf.append([-arr[v, t + 1], arr[v, t], pos[v, t]])
+            cnf.append([-arr[v, t], arr[v, t + 1]])
+            cnf.append([-pos[v, t], arr[v, t + 1]])
+    for i, g in enumerate(cdgs):
+        candidates = _overflow_candidates(g, items)
+        selectors = []
+        if len(candidates) > k:
+            for t in range(k + 1, n):
+                sel = pool.id(("sel", i, t))
+                selectors.append(sel)
+                waiting = []
+                for v, before in candidates:
+                    b = pool.id(("blk", i, v, t))
+                    waiting.append(b)
+                    cnf.append([-b, arr[v, t]])
+                    cnf.append([-b] + [-arr[u, t] for u in before])
+                counter = CardEnc.atleast(waiting, k + 1, vpool=pool, encoding=EncType.seqcounter)
+                for clause in counter.clauses:
+                    cnf.append([-sel, *clause])
+        cnf.append(selectors)  # empty when plan i can never overflow: then unsatisfiable
+
+    def decode(model: Sequence[int]) -> tuple[ItemId, ...]:
+        true = {lit for lit in model if lit > 0}
+        slots: list[ItemId | None] = [None] * n
+        for (v, j), var in pos.items():
+            if var in true:
+                slots[j] = v
+        return tuple(v for v in slots if v is not None)
+
+    return cnf, decode
+
+
+def buffered_cpsat(items: Sequence[ItemId], cdgs: Sequence[CDG], k: int):  # type: ignore[no-untyped-def]
+    """The CP-SAT model of "some arrival order overflows every plan's k-buffer".
+
+    Returns
+    -------
+    (CpModel, decoder)
+        The model (feasible iff not covered) and a function mapping a solved
+        ``CpSolver`` to the arrival order.
+
+    Examples
+    --------
+    >>> from ortools.sat.python import cp_model
+    >>> items = ("a", "b", "c")
+    >>> model, decode = buffered_cpsat(items, [CDG(items, [("a", "b"), ("a", "c")])], 2)
+    >>> cp_model.CpSolver().Solve(model) == cp_model.INFEASIBLE
+    True
+    """
+    from ortools.sat.python import cp_model
+
+    items = tuple(items)
+    n = len(items)
+    model = cp_model.CpModel()
+    pos = {(v, j): model.NewBoolVar(f"pos[{v},{j}]") for v in items for j in range(n)}
+    for v in items:
+        model.AddExactlyOne(pos[v, j] for j in range(n))
+    for j in range(n):
+        model.AddExactlyOne(pos[v, j] for v in items)
+    arr = {}
+    for v in items:
+        for t in range(1, n):
+            arr[v, t] = model.NewBoolVar(f"arr[{v},{t}]")
+            model.Add(arr[v, t] == sum(pos[v, j] for j in range(t)))
+    for i, g in enumerate(cdgs):
+        candidates = _overflow_candidates(g, items)
+        selectors = []
+        if len(candidates) > k:
+            for t in range(k + 1, n):
+                sel = model.NewBoolVar(f"sel[{i},{t}]")
+                selectors.append(sel)
+                waiting = []
+                for v, before in candidates:
+                    b = model.NewBoolVar(f"blk[{i},{v},{t}]")
+                    waiting.append(b)
+                    model.AddImplication(b, arr[v, t])
+                    model.AddBoolOr([arr[u, t].Not() for u in before]).OnlyEnforceIf(b)
+                model.Add(sum(waiting) >= k + 1).OnlyEnforceIf(sel)
+        model.AddBoolOr(selectors)  # empty when plan i can never overflow: then infeasible
+
+    def decode(solver: object) -> tuple[ItemId, ...]:
+        slots: list[ItemId | None] = [None] * n
+        for (v, j), var in pos.items():
+            if solver.BooleanValue(var):  # type: ignore[attr-defined]
+                slots[j] = v
+        return tuple(v for v in slots if v is not None)
+
+    return model, decode

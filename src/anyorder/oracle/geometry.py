@@ -1,0 +1,622 @@
+"""Item shapes: solid meshes centred on their centre of mass, resting poses, placement.
+
+An :class:`ItemShape` is what the oracle knows of one item: a closed triangle
+mesh in a local frame whose origin is the centre of mass, the mass, and the
+rotations under which the item rests stably on a horizontal plane.
+:func:`place` puts a shape at a pose in the container frame
+(see :mod:`anyorder.oracle.bodies`).
+
+Mesh preparation (:func:`prepare_mesh`) is one fixed pipeline so that every
+check sees the same solid:
+
+1. reject empty or non-finite meshes;
+2. a mesh that is not a closed, consistently oriented volume is repaired
+   (merge vertices, drop degenerate faces, fill holes, fix normals); if that
+   fails it is replaced by its convex hull, which contains the true solid, so
+   collision and loading checks stay on the safe side;
+3. meshes with more than ``max_faces`` faces (the YCB scans have 16384) are
+   decimated by quadric edge collapse (``fast-simplification``) when the result
+   is still a closed volume within 2 % of the original volume; otherwise the
+   full mesh is kept;
+4. the mesh is translated so that its centre of mass is the origin.
+
+:func:`surface_heights` gives the upper or lower envelope of a mesh along
+vertical lines (a z-buffer), which the loading check and grasp search use.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+
+from anyorder.errors import InputError
+from anyorder.model import Item, Pose
+from anyorder.oracle.bodies import PlacedBody
+
+MAX_FACES = 3000
+MAX_RESTING_POSES = 4
+_DECIMATION_TARGETS = (3000, 5000)
+_SNAP = 1e-9
+
+
+# --- mesh preparation -------------------------------------------------------
+
+
+def _is_solid(mesh: trimesh.Trimesh) -> bool:
+    if not (len(mesh.faces) and mesh.is_watertight and mesh.is_winding_consistent):
+        return False
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return bool(mesh.volume > 0)
+
+
+def _repaired(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    out = mesh.copy()
+    out.merge_vertices()
+    out.update_faces(out.nondegenerate_faces())
+    out.update_faces(out.unique_faces())
+    out.remove_unreferenced_vertices()
+    trimesh.repair.fill_holes(out)
+    if not out.is_winding_consistent or out.volume <= 0:
+        trimesh.repair.fix_normals(out)
+    return out
+
+
+def _without_folded_pairs(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """Drop faces that occur more than once on the same vertices (collapsed sheets)."""
+    groups = trimesh.grouping.group_rows(np.sort(mesh.faces, axis=1), require_count=None)
+    keep = np.ones(len(mesh.faces), dtype=bool)
+    for group in groups:
+        if len(group) > 1:
+            keep[group] = False
+    out = mesh.copy()
+    out.update_faces(keep)
+    out.remove_unreferenced_vertices()
+    return out
+
+
+def _decimated(mesh: trimesh.Trimesh, max_faces: int) -> trimesh.Trimesh:
+    if len(mesh.faces) <= max_faces:
+        return mesh
+    for target in sorted({max_faces, *(t for t in _DECIMATION_TARGETS if t > max_faces)}):
+        if target >= len(mesh.faces):
+            break
+        try:
+            small = mesh.simplify_quadric_decimation(face_count=target)
+        except (ImportError, ValueError):
+            return mesh
+        if not _is_solid(small):
+            small = _without_folded_pairs(small)
+        if _is_solid(small) and abs(small.volume - mesh.volume) <= 0.02 * mesh.volume:
+            return small
+    return mesh
+
+
+def prepare_mesh(mesh: trimesh.Trimesh, name: str, max_faces: int = MAX_FACES) -> trimesh.Trimesh:
+    """Turn any triangle mesh into the closed solid the oracle works with.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The raw surface, metres.  It is not modified.
+    name : str
+        Named in warnings and error messages (an item id or a source).
+    max_faces : int
+        Decimate larger meshes towards this many faces when that keeps a closed
+        volume.
+
+    Returns
+    -------
+    trimesh.Trimesh
+        A watertight, consistently wound mesh of positive volume, in the same
+        frame as the input (not yet centred).
+
+    Raises
+    ------
+    InputError
+        If the mesh has no faces, non-finite vertices or no volume.
+
+    Warns
+    -----
+    UserWarning
+        When the mesh was not closed and had to be repaired or replaced by its
+        convex hull (the message names ``name``).
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> box = trimesh.creation.box((0.1, 0.2, 0.3))
+    >>> round(float(prepare_mesh(box, "brick").volume), 6)
+    0.006
+    """
+    # trimesh divides by the volume of flat meshes; those are rejected below anyway.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return _prepare(mesh, name, max_faces)
+
+
+def _prepare(mesh: trimesh.Trimesh, name: str, max_faces: int) -> trimesh.Trimesh:
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    faces = np.asarray(mesh.faces)
+    if len(faces) == 0 or len(vertices) < 4:
+        raise InputError(f"the mesh of {name} has no faces")
+    if not np.all(np.isfinite(vertices)):
+        raise InputError(f"the mesh of {name} has non-finite vertex coordinates")
+    work = trimesh.Trimesh(vertices=vertices, faces=faces, process=True)
+    if not _is_solid(work):
+        repaired = _repaired(work)
+        if _is_solid(repaired):
+            warnings.warn(f"the mesh of {name} was not closed; repaired it (holes filled)", stacklevel=4)
+            work = repaired
+        else:
+            try:
+                hull = work.convex_hull
+            except Exception:  # qhull rejects flat or collinear point sets
+                raise InputError(f"the mesh of {name} is degenerate (it has no volume)") from None
+            if not _is_solid(hull) or hull.volume < 1e-12:
+                raise InputError(f"the mesh of {name} is degenerate (it has no volume)")
+            warnings.warn(f"the mesh of {name} was not closed; replaced it by its convex hull", stacklevel=4)
+            work = hull
+    if work.volume < 1e-12:
+        raise InputError(f"the mesh of {name} is degenerate (it has no volume)")
+    return _decimated(work, max_faces)
+
+
+# --- rotations ----------------------------------------------------------------
+
+
+def yaw_matrix(angle: float) -> np.ndarray:
+    """(3, 3) float, the rotation by ``angle`` radians about the vertical axis.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> np.round(yaw_matrix(np.pi / 2) @ [1.0, 0.0, 0.0], 9).tolist()
+    [0.0, 1.0, 0.0]
+    """
+    c, s = np.cos(angle), np.sin(angle)
+    return _snapped(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]))
+
+
+def _snapped(rotation: np.ndarray) -> np.ndarray:
+    """Round entries within 1e-9 of -1, 0 or 1 so axis-aligned poses are exact."""
+    out = np.array(rotation, dtype=float)
+    for value in (-1.0, 0.0, 1.0):
+        out[np.abs(out - value) < _SNAP] = value
+    return out + 0.0  # no negative zeros
+
+
+def _vertex_key(vertices: np.ndarray) -> bytes:
+    """A hashable fingerprint of a vertex set (order-free, rounded to a micrometre)."""
+    rounded = np.round(vertices, 6) + 0.0
+    rows = np.unique(rounded, axis=0)
+    return rows.tobytes()
+
+
+def _yaw_signature(vertices: np.ndarray) -> bytes:
+    """A fingerprint unchanged by turns about the vertical axis: sorted (z, radius) pairs."""
+    pairs = np.round(np.c_[vertices[:, 2], np.hypot(vertices[:, 0], vertices[:, 1])], 6) + 0.0
+    return np.unique(pairs, axis=0).tobytes()
+
+
+def _yaw_equivalent(a: np.ndarray, b: np.ndarray) -> bool:
+    """True iff vertex set ``b`` is vertex set ``a`` turned about the vertical axis."""
+    if len(a) != len(b):
+        return False
+    sig_a = np.round(np.c_[a[:, 2], np.hypot(a[:, 0], a[:, 1])], 6) + 0.0
+    sig_b = np.round(np.c_[b[:, 2], np.hypot(b[:, 0], b[:, 1])], 6) + 0.0
+    if np.unique(sig_a, axis=0).tobytes() != np.unique(sig_b, axis=0).tobytes():
+        return False
+    key_b = _vertex_key(b)
+    radius = np.hypot(a[:, 0], a[:, 1])
+    pivot = a[int(np.argmax(radius))]
+    if radius.max() < 1e-9:
+        return _vertex_key(a) == key_b
+    same = np.all(np.abs(sig_b - np.round([pivot[2], np.hypot(pivot[0], pivot[1])], 6)) < 1e-9, axis=1)
+    for target in b[same]:
+        angle = np.arctan2(target[1], target[0]) - np.arctan2(pivot[1], pivot[0])
+        if _vertex_key(a @ yaw_matrix(angle).T) == key_b:
+            return True
+    return False
+
+
+def resting_rotations(
+    mesh: trimesh.Trimesh, limit: int = MAX_RESTING_POSES
+) -> tuple[tuple[np.ndarray, ...], tuple[float, ...]]:
+    """The stable resting rotations of a centred mesh, most probable first.
+
+    Poses that differ only by a turn about the vertical axis (a box upside
+    down, a cylinder rolled on its side) are merged and their probabilities
+    added.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        A closed mesh with its centre of mass at the origin.
+    limit : int
+        Keep at most this many poses.
+
+    Returns
+    -------
+    rotations : tuple of (3, 3) float
+    probabilities : tuple of float
+        Of resting in each pose when dropped at random (they sum to at most 1).
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> rots, probs = resting_rotations(trimesh.creation.box((0.3, 0.2, 0.1)))
+    >>> len(rots)
+    3
+    """
+    transforms, probs = trimesh.poses.compute_stable_poses(mesh, center_mass=np.zeros(3))
+    vertices = np.asarray(mesh.vertices)
+    hull_vertices = np.asarray(mesh.convex_hull.vertices)
+    kept: list[list] = []  # [rotation, turned vertices, probability]
+    by_signature: dict[bytes, list[int]] = {}
+    for transform, prob in zip(transforms, probs):
+        rotation = _snapped(np.asarray(transform)[:3, :3])
+        signature = _yaw_signature(hull_vertices @ rotation.T)
+        turned = vertices @ rotation.T
+        for i in by_signature.get(signature, []):
+            if _yaw_equivalent(kept[i][1], turned):
+                kept[i][2] += float(prob)
+                break
+        else:
+            by_signature.setdefault(signature, []).append(len(kept))
+            kept.append([rotation, turned, float(prob)])
+    kept.sort(key=lambda entry: -entry[2])
+    kept = kept[:limit]
+    return tuple(r for r, _, _ in kept), tuple(p for _, _, p in kept)
+
+
+# --- shapes and placement -----------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class ItemShape:
+    """The solid of one item in its local frame (origin = centre of mass).
+
+    Attributes
+    ----------
+    item : Item
+        The item it belongs to.
+    mesh : trimesh.Trimesh
+        Closed mesh, metres, centre of mass at the origin.  Shared between
+        shapes of the same source: never modify it, :func:`place` copies it.
+    mass : float
+        Kilograms.
+    resting : tuple of (3, 3) float
+        Rotations under which the item rests stably on a horizontal plane, most
+        probable first.
+    resting_probabilities : tuple of float
+        The probability of each resting pose.
+
+    Examples
+    --------
+    >>> from anyorder.model import Item
+    >>> shape = shape_from_mesh(Item("brick", "box:0.3,0.2,0.1"), trimesh.creation.box((0.3, 0.2, 0.1)), mass=2.0)
+    >>> len(shape.resting), len(shape.orientations(4))
+    (3, 6)
+    """
+
+    item: Item
+    mesh: trimesh.Trimesh
+    mass: float
+    resting: tuple[np.ndarray, ...]
+    resting_probabilities: tuple[float, ...] = field(default=())
+
+    @property
+    def extents(self) -> np.ndarray:
+        """(3,) float, the axis-aligned size in the local frame."""
+        return np.asarray(self.mesh.extents, dtype=float)
+
+    def orientations(self, yaw_steps: int = 4) -> list[np.ndarray]:
+        """Every resting rotation turned by ``yaw_steps`` equal yaw angles.
+
+        Rotations giving the same vertex set (a box turned by 180 degrees) are
+        listed once.
+
+        Parameters
+        ----------
+        yaw_steps : int
+            Number of yaw angles ``2 pi k / yaw_steps``, at least 1.
+
+        Returns
+        -------
+        list of (3, 3) float
+            Rotations from the local frame to the container frame, resting
+            pose by resting pose.
+        """
+        if yaw_steps < 1:
+            raise InputError(f"yaw_steps must be at least 1, got {yaw_steps}")
+        vertices = np.asarray(self.mesh.vertices)
+        seen: set[bytes] = set()
+        out: list[np.ndarray] = []
+        for rest in self.resting:
+            for k in range(yaw_steps):
+                rotation = _snapped(yaw_matrix(2 * np.pi * k / yaw_steps) @ rest)
+                key = _vertex_key(vertices @ rotation.T)
+                if key not in seen:
+                    seen.add(key)
+                    out.append(rotation)
+        return out
+
+
+def shape_from_mesh(
+    item: Item, mesh: trimesh.Trimesh, mass: float | None = None, max_faces: int = MAX_FACES
+) -> ItemShape:
+    """Build an :class:`ItemShape` from a raw mesh (prepared, centred, weighed).
+
+    Parameters
+    ----------
+    item : Item
+        Its ``mass`` is used when ``mass`` is not given, else its ``density``.
+    mesh : trimesh.Trimesh
+        Any triangle mesh in metres.
+    mass : float, optional
+        Overrides the item's mass.
+    max_faces : int
+        See :func:`prepare_mesh`.
+
+    Examples
+    --------
+    >>> from anyorder.model import Item
+    >>> shape = shape_from_mesh(Item("b", "box:0.1,0.1,0.1", density=1000.0), trimesh.creation.box((0.1, 0.1, 0.1)))
+    >>> round(shape.mass, 6), len(shape.resting)
+    (1.0, 1)
+    """
+    solid = prepare_mesh(mesh, item.id, max_faces)
+    solid = solid.copy()
+    solid.apply_translation(-np.asarray(solid.center_mass, dtype=float))
+    if mass is None:
+        mass = item.mass
+    if mass is None:
+        mass = float(solid.volume) * float(item.density)
+    if not np.isfinite(mass) or mass <= 0:
+        raise InputError(f"the mass of {item.id} must be positive, got {mass!r}")
+    rotations, probabilities = resting_rotations(solid)
+    return ItemShape(item, solid, float(mass), rotations, probabilities)
+
+
+def pose_matrix(pose: Pose | np.ndarray) -> np.ndarray:
+    """(4, 4) float homogeneous matrix of a :class:`Pose` or an array.
+
+    Examples
+    --------
+    >>> pose_matrix(Pose.identity()).shape
+    (4, 4)
+    """
+    matrix = np.asarray(pose.matrix() if isinstance(pose, Pose) else pose, dtype=float)
+    if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
+        raise InputError(f"a pose must be a finite (4, 4) matrix, got shape {matrix.shape}")
+    return matrix
+
+
+def make_pose(rotation: np.ndarray, translation: Sequence[float]) -> Pose:
+    """A :class:`Pose` from a (3, 3) rotation and a (3,) translation.
+
+    Examples
+    --------
+    >>> make_pose(np.eye(3), [0.1, 0.2, 0.0]).translation
+    (0.1, 0.2, 0.0)
+    """
+    matrix = np.eye(4)
+    matrix[:3, :3] = rotation
+    matrix[:3, 3] = translation
+    return Pose.from_matrix(matrix)
+
+
+def place(shape: ItemShape, pose: Pose | np.ndarray) -> PlacedBody:
+    """The item at ``pose``: its mesh and centre of mass in the container frame.
+
+    Parameters
+    ----------
+    shape : ItemShape
+    pose : Pose or (4, 4) float
+        Local frame -> container frame; the translation is where the centre of
+        mass goes.
+
+    Examples
+    --------
+    >>> from anyorder.model import Item
+    >>> shape = shape_from_mesh(Item("b", "box:0.1,0.1,0.1"), trimesh.creation.box((0.1, 0.1, 0.1)))
+    >>> body = place(shape, make_pose(np.eye(3), [0.05, 0.05, 0.05]))
+    >>> body.id, body.mesh.bounds[0].round(6).tolist()
+    ('b', [0.0, 0.0, 0.0])
+    """
+    matrix = pose_matrix(pose)
+    mesh = shape.mesh.copy()
+    mesh.apply_transform(matrix)
+    return PlacedBody(shape.item.id, mesh, shape.mass, matrix[:3, 3].copy())
+
+
+def resting_pose(shape: ItemShape, rotation: np.ndarray, x: float, y: float, floor: float = 0.0) -> Pose:
+    """The pose that turns ``shape`` by ``rotation`` and sets its lowest point on ``z = floor``.
+
+    ``x, y`` is where the centre of mass goes horizontally.
+
+    Examples
+    --------
+    >>> from anyorder.model import Item
+    >>> shape = shape_from_mesh(Item("b", "box:0.1,0.1,0.2"), trimesh.creation.box((0.1, 0.1, 0.2)))
+    >>> resting_pose(shape, np.eye(3), 0.05, 0.05).translation
+    (0.05, 0.05, 0.1)
+    """
+    lowest = float((np.asarray(shape.mesh.vertices) @ np.asarray(rotation).T)[:, 2].min())
+    return make_pose(rotation, [x, y, floor - lowest])
+
+
+# --- vertical envelopes ---------------------------------------------------------
+
+
+def _facing(mesh: trimesh.Trimesh, side: str) -> np.ndarray:
+    normals_z = np.asarray(mesh.face_normals)[:, 2]
+    if side == "top":
+        return np.nonzero(normals_z > 1e-9)[0]
+    if side == "bottom":
+        return np.nonzero(normals_z < -1e-9)[0]
+    raise ValueError(f"side must be 'top' or 'bottom', got {side!r}")
+
+
+def surface_heights(
+    mesh: trimesh.Trimesh, points_xy: np.ndarray, side: str = "top", return_faces: bool = False
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """Highest (``side="top"``) or lowest (``"bottom"``) point of a mesh above each xy point.
+
+    This is a vertical ray cast from above (or below) done as a z-buffer: for a
+    closed mesh the first hit from above lies on an upward-facing triangle, so
+    only those are rasterised.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        A closed mesh.
+    points_xy : (N, 2) float
+        Query points.
+    side : {"top", "bottom"}
+    return_faces : bool
+        Also return the index of the face hit (-1 where none).
+
+    Returns
+    -------
+    heights : (N,) float
+        ``nan`` where the vertical line misses the mesh.
+    faces : (N,) int
+        Only with ``return_faces``.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> box = trimesh.creation.box((0.2, 0.2, 0.1))
+    >>> surface_heights(box, np.array([[0.0, 0.0], [0.5, 0.5]])).round(6).tolist()
+    [0.05, nan]
+    >>> surface_heights(box, np.array([[0.0, 0.0]]), side="bottom").round(6).tolist()
+    [-0.05]
+    """
+    points = np.asarray(points_xy, dtype=float).reshape(-1, 2)
+    faces = _facing(mesh, side)
+    triangles = np.asarray(mesh.vertices)[np.asarray(mesh.faces)[faces]]
+    heights, hit = _envelope(triangles, points, highest=(side == "top"))
+    if return_faces:
+        return heights, np.where(hit >= 0, faces[np.maximum(hit, 0)], -1)
+    return heights
+
+
+def _covering(triangles: np.ndarray, points: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every (point, triangle) pair whose vertical projection contains the point, with the height there.
+
+    Triangles and points are matched through a uniform bucket grid so the work
+    is proportional to the number of (triangle, nearby point) pairs.  ``eps``
+    widens (> 0) or narrows (< 0) each triangle in barycentric terms.
+
+    Returns
+    -------
+    point_index, triangle_index : (K,) int
+    z : (K,) float
+    """
+    empty = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
+    if len(points) == 0 or len(triangles) == 0:
+        return empty
+    xy = triangles[:, :, :2]
+    lo = xy.min(axis=1)
+    hi = xy.max(axis=1)
+    p_lo = points.min(axis=0)
+    p_hi = points.max(axis=0)
+    keep = np.all(hi >= p_lo - 1e-12, axis=1) & np.all(lo <= p_hi + 1e-12, axis=1)
+    tri_index = np.nonzero(keep)[0]
+    if len(tri_index) == 0:
+        return empty
+    lo, hi = lo[tri_index], hi[tri_index]
+    span = np.maximum(p_hi - p_lo, 1e-9)
+    cell = max(float(np.median(np.max(hi - lo, axis=1))), float(np.max(span)) / 512.0, 1e-6)
+    shape = np.maximum(np.ceil(span / cell).astype(np.int64), 1)
+    point_cell = np.minimum(((points - p_lo) / cell).astype(np.int64), shape - 1)
+    point_bucket = point_cell[:, 0] * shape[1] + point_cell[:, 1]
+    order = np.argsort(point_bucket, kind="stable")
+    sorted_buckets = point_bucket[order]
+
+    c_lo = np.clip(np.floor((lo - p_lo) / cell).astype(np.int64), 0, shape - 1)
+    c_hi = np.clip(np.floor((hi - p_lo) / cell).astype(np.int64), 0, shape - 1)
+    counts = (c_hi - c_lo + 1).prod(axis=1)
+    pair_tri = np.repeat(np.arange(len(tri_index)), counts)
+    local = np.arange(len(pair_tri)) - np.repeat(np.cumsum(counts) - counts, counts)
+    width_y = (c_hi[:, 1] - c_lo[:, 1] + 1)[pair_tri]
+    bx = c_lo[pair_tri, 0] + local // width_y
+    by = c_lo[pair_tri, 1] + local % width_y
+    bucket = bx * shape[1] + by
+    start = np.searchsorted(sorted_buckets, bucket, side="left")
+    stop = np.searchsorted(sorted_buckets, bucket, side="right")
+    many = stop - start
+    tri_of_pair = np.repeat(pair_tri, many)
+    offsets = np.arange(int(many.sum())) - np.repeat(np.cumsum(many) - many, many)
+    point_of_pair = order[np.repeat(start, many) + offsets]
+    if len(point_of_pair) == 0:
+        return empty
+
+    tri = triangles[tri_index[tri_of_pair]]
+    p = points[point_of_pair]
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    v0 = b[:, :2] - a[:, :2]
+    v1 = c[:, :2] - a[:, :2]
+    v2 = p - a[:, :2]
+    det = v0[:, 0] * v1[:, 1] - v1[:, 0] * v0[:, 1]
+    ok = np.abs(det) > 1e-18
+    safe = np.where(ok, det, 1.0)
+    u = (v2[:, 0] * v1[:, 1] - v1[:, 0] * v2[:, 1]) / safe
+    v = (v0[:, 0] * v2[:, 1] - v2[:, 0] * v0[:, 1]) / safe
+    inside = ok & (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps)
+    z = a[:, 2] + u * (b[:, 2] - a[:, 2]) + v * (c[:, 2] - a[:, 2])
+    return point_of_pair[inside], tri_index[tri_of_pair[inside]], z[inside]
+
+
+def _envelope(triangles: np.ndarray, points: np.ndarray, highest: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Max (or min) over triangles covering each point of the triangle's height there."""
+    heights = np.full(len(points), np.nan)
+    best_face = np.full(len(points), -1, dtype=np.int64)
+    pts, tris, z = _covering(triangles, points, eps=1e-9)
+    if len(pts) == 0:
+        return heights, best_face
+    # Sort so the winning triangle per point comes first, then keep the first.
+    key = -z if highest else z
+    order = np.lexsort((key, pts))
+    pts, z, tris = pts[order], z[order], tris[order]
+    first = np.ones(len(pts), dtype=bool)
+    first[1:] = pts[1:] != pts[:-1]
+    heights[pts[first]] = z[first]
+    best_face[pts[first]] = tris[first]
+    return heights, best_face
+
+
+# An irrational-looking shift keeps vertical rays off mesh edges and vertices.
+_RAY_SHIFT = np.array([1.2345678e-9, 2.3456789e-9])
+
+
+def contains_points(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    """Which points lie inside a closed mesh (vertical ray parity).
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Closed (watertight) mesh.
+    points : (N, 3) float
+
+    Returns
+    -------
+    (N,) bool
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> box = trimesh.creation.box((0.2, 0.2, 0.1))
+    >>> contains_points(box, np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.2], [0.3, 0.0, 0.0]])).tolist()
+    [True, False, False]
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    triangles = np.asarray(mesh.triangles)
+    pts, _, z = _covering(triangles, points[:, :2] + _RAY_SHIFT, eps=0.0)
+    above = z > points[pts, 2]
+    crossings = np.bincount(pts[above], minlength=len(points))
+    return crossings % 2 == 1

@@ -1,0 +1,228 @@
+"""Top-down loading: can the item and the gripper holding it come straight down to the pose?
+
+The paper's swept volume (eqs. 3-4) is ``SV = [0, h] e_z (+) (item u gripper)``:
+everything the item and gripper pass through while descending from height
+``h`` above the pose.  A body ``B`` blocks the load iff some point of ``B``
+lies in the interior of ``SV``, i.e. iff on some vertical line the highest
+point of ``B`` is above the lowest point of the item-and-gripper union ``M``:
+
+    blocked  <=>  exists (x, y) in footprint(M):  top_B(x, y) > bottom_M(x, y) + tolerance.
+
+This is why the support under an item never blocks it (it is below ``M``
+wherever their footprints overlap), while a shelf above it, or a wall under the
+gripper's overhang, does.  Touching is allowed: the footprint of ``M`` is
+shrunk by ``tolerance`` (so a neighbour flush against the item's side does not
+count) and heights must differ by more than ``tolerance``.  ``h`` is taken
+above everything in the container, so no body is above the top of ``SV``.
+
+The test is evaluated at the vertices of both meshes inside the shrunken
+footprint plus a grid of ``resolution`` spacing over the overlap; a blocking
+overlap narrower than the grid spacing and containing no vertex can be missed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import shapely
+import trimesh
+
+from anyorder.model import Container
+from anyorder.oracle.bodies import PlacedBody
+from anyorder.oracle.collision import DEFAULT_TOLERANCE, cached_walls
+from anyorder.oracle.geometry import surface_heights
+
+DEFAULT_RESOLUTION = 0.002
+SWEEP_MARGIN = 0.05
+
+
+def sweep_height(container: Container, mesh: trimesh.Trimesh, margin: float = SWEEP_MARGIN) -> float:
+    """The paper's safe height ``h``: container height + the mesh's height + margin.
+
+    Examples
+    --------
+    >>> sweep_height(Container("c", 0.3, 0.2, 0.1), trimesh.creation.box((0.1, 0.1, 0.04)))
+    0.19
+    """
+    return round(float(container.height + mesh.extents[2] + margin), 12)
+
+
+def swept_volume(mesh: trimesh.Trimesh, height: float) -> trimesh.Trimesh:
+    """The exact region a closed mesh passes through when lifted by ``height``.
+
+    ``SV = (mesh + height e_z)  u  prisms of the downward-facing triangles`` --
+    a point is swept iff the vertical segment of length ``height`` below it
+    meets the mesh, and the lowest point of the mesh on that segment is either
+    the segment's lower end or on a downward-facing triangle.  It is returned
+    as one mesh of overlapping closed pieces (the lifted mesh and one prism per
+    triangle), good for collision tests and display, not a single manifold.
+
+    Examples
+    --------
+    >>> sv = swept_volume(trimesh.creation.box(bounds=[[0, 0, 0], [0.1, 0.1, 0.1]]), 0.5)
+    >>> sv.bounds.round(6).tolist()
+    [[0.0, 0.0, 0.0], [0.1, 0.1, 0.6]]
+    """
+    lifted = mesh.copy()
+    lifted.apply_translation([0.0, 0.0, height])
+    down = np.asarray(mesh.face_normals)[:, 2] < -1e-12
+    tris = np.asarray(mesh.triangles)[down]
+    n = len(tris)
+    if n == 0:
+        return lifted
+    up = tris + np.array([0.0, 0.0, height])
+    vertices = np.concatenate([tris, up], axis=1).reshape(-1, 3)  # per prism: a b c a' b' c'
+    # A downward triangle winds clockwise seen from above, so "outward" of edge
+    # a -> b is on its left; faces are wound accordingly.
+    local = np.array(
+        [[0, 1, 2], [3, 5, 4], [0, 4, 1], [0, 3, 4], [1, 5, 2], [1, 4, 5], [2, 3, 0], [2, 5, 3]], dtype=np.int64
+    )
+    faces = (local[None, :, :] + 6 * np.arange(n)[:, None, None]).reshape(-1, 3)
+    prisms = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
+    return trimesh.util.concatenate([lifted, prisms])
+
+
+def _outline(meshes: Sequence[trimesh.Trimesh]) -> shapely.Geometry:
+    """The vertical projection of the meshes: union of their downward triangles' shadows."""
+    shadows = []
+    for mesh in meshes:
+        down = np.asarray(mesh.face_normals)[:, 2] < -1e-9
+        tris = np.asarray(mesh.triangles)[down][:, :, :2]
+        if len(tris):
+            rings = np.concatenate([tris, tris[:, :1]], axis=1)
+            shadows.append(shapely.polygons(rings))
+    if not shadows:
+        return shapely.Polygon()
+    polys = np.concatenate(shadows)
+    polys = polys[shapely.area(polys) > 1e-14]
+    return shapely.union_all(polys)
+
+
+def _lowest(meshes: Sequence[trimesh.Trimesh], points: np.ndarray) -> np.ndarray:
+    low = np.full(len(points), np.inf)
+    for mesh in meshes:
+        h = surface_heights(mesh, points, side="bottom")
+        low = np.fmin(low, np.where(np.isnan(h), np.inf, h))
+    return low
+
+
+def _query_points(
+    region: shapely.Geometry, meshes: Sequence[trimesh.Trimesh], obstacle: trimesh.Trimesh, resolution: float
+) -> np.ndarray:
+    x0, y0, x1, y1 = region.bounds
+    xs = np.arange(x0 + resolution / 2, x1, resolution)
+    ys = np.arange(y0 + resolution / 2, y1, resolution)
+    parts = [np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)]
+    parts.append(np.asarray(obstacle.vertices)[:, :2])
+    parts.extend(np.asarray(m.vertices)[:, :2] for m in meshes)
+    points = np.concatenate(parts)
+    inside = (points[:, 0] >= x0) & (points[:, 0] <= x1) & (points[:, 1] >= y0) & (points[:, 1] <= y1)
+    points = points[inside]
+    return points[shapely.contains_xy(region, points[:, 0], points[:, 1])]
+
+
+def _blocks(
+    meshes: Sequence[trimesh.Trimesh],
+    footprint: shapely.Geometry,
+    obstacle: trimesh.Trimesh,
+    tolerance: float,
+    resolution: float,
+) -> bool:
+    o_lo, o_hi = np.asarray(obstacle.bounds)
+    low = min(float(m.bounds[0][2]) for m in meshes)
+    if o_hi[2] <= low + tolerance:
+        return False
+    region = footprint.intersection(shapely.box(o_lo[0], o_lo[1], o_hi[0], o_hi[1]))
+    if region.is_empty or region.area <= 0:
+        return False
+    points = _query_points(region, meshes, obstacle, resolution)
+    if len(points) == 0:
+        return False
+    top = surface_heights(obstacle, points, side="top")
+    bottom = _lowest(meshes, points)
+    with np.errstate(invalid="ignore"):
+        return bool(np.any(top > bottom + tolerance))
+
+
+def loading_obstructions(
+    body: PlacedBody,
+    gripper_mesh: trimesh.Trimesh | None,
+    others: Sequence[PlacedBody],
+    container: Container | None,
+    tolerance: float = DEFAULT_TOLERANCE,
+    resolution: float = DEFAULT_RESOLUTION,
+) -> list[str]:
+    """What blocks loading ``body`` (held by the gripper) straight down to its pose.
+
+    Parameters
+    ----------
+    body : PlacedBody
+        The item at its final pose.
+    gripper_mesh : trimesh.Trimesh or None
+        The gripper holding it (:func:`~anyorder.oracle.gripper.gripper_mesh`);
+        ``None`` checks the item alone.
+    others : sequence of PlacedBody
+        Items already in the container.
+    container : Container or None
+        Its walls (and floor) are checked too; ``None`` skips them.
+    tolerance : float
+        Metres of allowed touching, horizontally and vertically.
+    resolution : float
+        Grid spacing of the test, metres.
+
+    Returns
+    -------
+    list of str
+        Ids of blocking items, then blocking wall names
+        (``"wall x-"``, ...; see :mod:`anyorder.oracle.collision`); empty
+        means loadable.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> def body(name, lo, hi):
+    ...     mesh = trimesh.creation.box(bounds=[lo, hi])
+    ...     return PlacedBody(name, mesh, 1.0, mesh.center_mass)
+    >>> item = body("item", [0.05, 0.05, 0.0], [0.1, 0.1, 0.05])
+    >>> shelf = body("shelf", [0.0, 0.0, 0.08], [0.2, 0.2, 0.09])
+    >>> loading_obstructions(item, None, [shelf], Container("c", 0.3, 0.3, 0.2))
+    ['shelf']
+    >>> loading_obstructions(item, None, [], Container("c", 0.3, 0.3, 0.2))
+    []
+    """
+    meshes = [body.mesh] if gripper_mesh is None else [body.mesh, gripper_mesh]
+    footprint = _outline(meshes).buffer(-tolerance)
+    if footprint.is_empty:
+        return []
+    blocked = [o.id for o in others if o.id != body.id and _blocks(meshes, footprint, o.mesh, tolerance, resolution)]
+    if container is not None:
+        for name, wall in cached_walls(container):
+            if _blocks(meshes, footprint, wall, tolerance, resolution):
+                blocked.append(name)
+    return blocked
+
+
+def blocks_loading(
+    earlier: PlacedBody,
+    later: PlacedBody,
+    later_gripper: trimesh.Trimesh | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+    resolution: float = DEFAULT_RESOLUTION,
+) -> bool:
+    """Does ``earlier`` being in place block the top-down load of ``later`` (and its gripper)?
+
+    The pairwise test behind a CDG edge ``later -> earlier``: if it is true,
+    ``later`` must be packed first.
+
+    Examples
+    --------
+    >>> def body(name, lo, hi):
+    ...     mesh = trimesh.creation.box(bounds=[lo, hi])
+    ...     return PlacedBody(name, mesh, 1.0, mesh.center_mass)
+    >>> low = body("low", [0, 0, 0], [0.1, 0.1, 0.05])
+    >>> high = body("high", [0, 0, 0.05], [0.1, 0.1, 0.1])
+    >>> blocks_loading(low, high), blocks_loading(high, low)
+    (False, True)
+    """
+    return bool(loading_obstructions(later, later_gripper, [earlier], None, tolerance, resolution))

@@ -1,0 +1,655 @@
+"""Offline-Pack on heightmaps: constructive placement scored by HM + DC, every placement verified.
+
+Items are placed one at a time (paper Sec. V-A, VI-A, VI-B).  For an item, every
+orientation (resting rotation x yaw) and every cell position is scored at once
+on the heightmap (:mod:`anyorder.oracle.heightmap`):
+
+* **HM** (heightmap minimisation): the height the item's top reaches, plus the
+  mean empty gap left beneath it, both over the container height;
+* **DC** (dependency count): how many placed items would become its
+  ancestors, i.e. the items under its footprint and their own ancestors,
+  times ``dc_weight``;
+* a small pull towards the ``(0, 0)`` corner to break ties.
+
+The prior plan's pose of a free item is tried before anything else (Sec. VI-B
+matching).  Candidates are then verified best first, at most ``max_tries`` per
+item; a heightmap position is first lowered onto the real surfaces below it
+(the heightmap is conservative by up to one cell's slope), then checked for
+containment, non-interference (python-fcl, touching within the penetration
+tolerance), a collision-free top-down load of item plus gripper, and static
+equilibrium of the whole new pile (osqp).  Finally the plan's CDG is built from
+the placed bodies and repaired so that every down-set is a stable pile.
+
+Order and buffer
+----------------
+With ``buffer = 0`` the plan's order puts the fixed items first and extends
+``precedences``; among the items free to go next the planner prefers those
+named in ``precedences``, then the prior plan's order, then the largest volume.
+When the preferred item cannot be placed, the next free-to-go item is tried
+(deferral keeps the order an extension of the precedences).
+
+With ``buffer = k > 0`` (Offline-Pack-Buf, Sec. VIII-A) the precedences describe
+an *arrival* order: the arrival order ``a`` is the fixed items, then a linear
+extension of ``precedences`` chosen as above (reported in ``stats["arrival"]``).
+Items are packed while they arrive, and up to k arrived items may wait in the
+buffer: one is held back while a larger item is still to come (and the buffer
+has room), or while it does not fit yet.  The returned plan promises: packing
+``plan.order`` while items arrive in ``a`` never holds more than k arrived,
+unpacked items, so ``a`` is k-buffer-compatible with ``plan.cdg``
+(:func:`buffer_load` measures it).  ``plan.order`` need not extend the
+precedences then.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import trimesh
+from scipy import signal
+
+from anyorder.errors import Infeasible, InputError
+from anyorder.model import CDG, Container, Edge, Item, ItemId, Plan, Pose
+from anyorder.oracle.base import PhysicsParams, PlanFailure
+from anyorder.oracle.bodies import PlacedBody
+from anyorder.oracle.cdg import exact_cdg
+from anyorder.oracle.collision import CollisionScene, contained
+from anyorder.oracle.contacts import environment_contacts, pair_contacts
+from anyorder.oracle.geometry import ItemShape, make_pose, place, surface_heights
+from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
+from anyorder.oracle.heightmap import DEFAULT_RESOLUTION, Heightmap, OrientedMaps, oriented_maps
+from anyorder.oracle.items import load_shape
+from anyorder.oracle.loading import loading_obstructions
+from anyorder.oracle.stability import pile_equilibrium
+from anyorder.oracle.synthetic import check_request, linear_extension
+
+# A settled item is left this far above the surfaces it was lowered onto, well
+# inside the contact margin and far below the penetration tolerance.
+_SETTLE_CLEARANCE = 5e-5
+_CORNER_WEIGHT = 1e-3
+
+
+def buffer_load(arrival: Sequence[ItemId], order: Sequence[ItemId]) -> int:
+    """The most arrived-but-unpacked items held when packing ``order`` as items arrive in ``arrival``.
+
+    Items are packed greedily: after each arrival, the next items of ``order``
+    are packed as long as they have arrived.
+
+    Examples
+    --------
+    >>> buffer_load(["a", "b", "c"], ["a", "b", "c"])
+    0
+    >>> buffer_load(["a", "b", "c"], ["c", "a", "b"])
+    2
+    """
+    arrived: set[ItemId] = set()
+    packed = 0
+    worst = 0
+    for v in arrival:
+        arrived.add(v)
+        while packed < len(order) and order[packed] in arrived:
+            packed += 1
+        worst = max(worst, len(arrived) - packed)
+    return worst
+
+
+@dataclass
+class _Candidate:
+    score: float
+    orientation: int
+    i: int
+    j: int
+    z: float
+
+
+@dataclass
+class _Verdict:
+    """The outcome of verifying one placement: why not, or the gripper mesh and new contacts."""
+
+    reason: str | None
+    tool: Any = None
+    contacts: list = field(default_factory=list)
+
+
+@dataclass
+class _Pile:
+    """What is in the container while one plan is built."""
+
+    container: Container
+    heightmap: Heightmap
+    scene: CollisionScene
+    bodies: dict[ItemId, PlacedBody] = field(default_factory=dict)
+    poses: dict[ItemId, Pose] = field(default_factory=dict)
+    contacts: list = field(default_factory=list)
+    cells: dict[ItemId, tuple[int, int, int, int]] = field(default_factory=dict)
+    ancestors: dict[ItemId, frozenset[ItemId]] = field(default_factory=dict)
+    tools: dict[ItemId, Any] = field(default_factory=dict)
+    order: list[ItemId] = field(default_factory=list)
+
+
+class HeightmapPlanner:
+    """The geometric Offline-Pack oracle: constructive HM + DC search on heightmaps, verified.
+
+    Parameters
+    ----------
+    resolution : float
+        Heightmap cell side, metres.
+    yaw_steps : int
+        Yaw angles tried per resting rotation.
+    gripper : Gripper, optional
+        The tool loaded with each item (default ``Gripper()``).
+    params : PhysicsParams
+        Friction, contact margin and penetration tolerance of every check.
+    dc_weight : float
+        Weight of one would-be ancestor against HM (which is in container heights).
+    gap_weight : float
+        Weight of the mean empty gap beneath the item.
+    max_tries : int
+        Verified candidates per item before it is declared not to fit.
+    score_pool : int
+        Positions are scored on heightmaps pooled over this many cells a side
+        (a safe over-estimate of the resting height, much faster); the chosen
+        ones are then evaluated exactly.  1 scores exactly.
+
+    Attributes
+    ----------
+    stats : dict
+        Of the last :meth:`plan` call: ``candidates`` (positions scored),
+        ``verifications`` (candidates verified), ``rejections`` (by check),
+        ``seconds``, ``arrival`` (buffered requests).
+
+    Examples
+    --------
+    >>> from anyorder.model import Container, Item
+    >>> planner = HeightmapPlanner(resolution=0.01)
+    >>> items = [Item("a", "box:0.1,0.1,0.05"), Item("b", "box:0.1,0.1,0.05")]
+    >>> plan = planner.plan(items, Container("c", 0.3, 0.2, 0.1))
+    >>> sorted(plan.order), plan.cdg.edges
+    (['a', 'b'], ())
+    """
+
+    def __init__(
+        self,
+        resolution: float = DEFAULT_RESOLUTION,
+        yaw_steps: int = 4,
+        gripper: Gripper | None = None,
+        params: PhysicsParams = PhysicsParams(),
+        dc_weight: float = 0.1,
+        gap_weight: float = 1.0,
+        max_tries: int = 12,
+        score_pool: int = 3,
+    ) -> None:
+        if not resolution > 0:
+            raise InputError(f"the heightmap resolution must be positive, got {resolution!r}")
+        if yaw_steps < 1:
+            raise InputError(f"yaw_steps must be at least 1, got {yaw_steps!r}")
+        if max_tries < 1:
+            raise InputError(f"max_tries must be at least 1, got {max_tries!r}")
+        if score_pool < 1:
+            raise InputError(f"score_pool must be at least 1, got {score_pool!r}")
+        self.resolution = float(resolution)
+        self.yaw_steps = int(yaw_steps)
+        self.gripper = gripper if gripper is not None else Gripper()
+        self.params = params
+        self.dc_weight = float(dc_weight)
+        self.gap_weight = float(gap_weight)
+        self.max_tries = int(max_tries)
+        self.score_pool = int(score_pool)
+        self.stats: dict[str, Any] = {}
+        self._maps: dict[tuple[str, float, float, int], list[OrientedMaps]] = {}
+        self._grasped: dict[tuple[str, float, float, int], list[OrientedMaps]] = {}
+
+    # --- shapes -------------------------------------------------------------
+
+    def _orientations(self, shape: ItemShape) -> list[OrientedMaps]:
+        item = shape.item
+        key = (item.source, -1.0 if item.mass is None else item.mass, item.density, self.yaw_steps)
+        if key not in self._maps:
+            self._maps[key] = [
+                oriented_maps(shape.mesh, rotation, self.resolution) for rotation in shape.orientations(self.yaw_steps)
+            ]
+        return self._maps[key]
+
+    def _graspable(self, shape: ItemShape) -> list[OrientedMaps]:
+        """The orientations in which the gripper finds a grasp on the item (a grasp moves with the item)."""
+        item = shape.item
+        key = (item.source, -1.0 if item.mass is None else item.mass, item.density, self.yaw_steps)
+        if key not in self._grasped:
+            self._grasped[key] = [
+                m for m in self._orientations(shape)
+                if grasp_candidates(self.gripper, place(shape, make_pose(m.rotation, m.shift)))
+            ]
+        return self._grasped[key]
+
+    # --- the public entry ---------------------------------------------------
+
+    def plan(
+        self,
+        items: Sequence[Item],
+        container: Container,
+        *,
+        fixed: Mapping[ItemId, Pose] | None = None,
+        prior: Plan | None = None,
+        precedences: Sequence[Edge] = (),
+        buffer: int = 0,
+    ) -> Plan | PlanFailure:
+        """Pack ``items`` into ``container`` (see the module docstring for the order and buffer rules).
+
+        Returns
+        -------
+        Plan or PlanFailure
+            A failure names the first item that could not be placed.
+
+        Raises
+        ------
+        InputError
+            On a malformed request (unknown or duplicate items, cyclic precedences,
+            a free item required before a fixed one) or a bad item source.
+        """
+        start = time.perf_counter()
+        fixed = dict(fixed or {})
+        ids, required = check_request(items, fixed, precedences, buffer)
+        by_id = {it.id: it for it in items}
+        shapes = {v: load_shape(by_id[v]) for v in ids}
+        self.stats = {"candidates": 0, "verifications": 0, "rejections": {}, "seconds": 0.0}
+        try:
+            too_big = self._too_big(shapes, container, fixed)
+            if too_big is not None:
+                return self._fail(too_big[1], too_big[0], start)
+            pile = self._start_pile(container, fixed, shapes)
+            named = {v for e in required.edges for v in e}
+            prior_rank = {v: i for i, v in enumerate(prior.order)} if prior is not None else {}
+            volume = {v: float(shapes[v].mesh.volume) for v in ids}
+
+            def priority(v: ItemId) -> tuple[int, int, float]:
+                return (0 if v in named else 1, prior_rank.get(v, len(ids)), -volume[v])
+
+            prior_poses = {} if prior is None else dict(prior.poses)
+            if buffer == 0:
+                failure = self._pack_unbuffered(pile, required, fixed, shapes, priority, prior_poses)
+            else:
+                arrival = linear_extension(required, list(fixed), priority)
+                self.stats["arrival"] = list(arrival)
+                failure = self._pack_buffered(pile, arrival, fixed, shapes, priority, prior_poses, buffer)
+            if failure is not None:
+                return self._fail(*failure, start)
+            try:
+                cdg = self._cdg(pile)
+            except Infeasible as exc:  # every prefix was verified, so this flags a disagreement between checks
+                return self._fail(f"the packed plan fails its own dependency check: {exc.reason}", None, start)
+        finally:
+            self.stats["seconds"] = time.perf_counter() - start
+        return Plan(tuple(pile.order), {v: pile.poses[v] for v in pile.order}, cdg)
+
+    # --- request-level steps --------------------------------------------------
+
+    def _fail(self, reason: str, item: ItemId | None, start: float) -> PlanFailure:
+        self.stats["seconds"] = time.perf_counter() - start
+        return PlanFailure(reason, item=item, stats=dict(self.stats))
+
+    def _too_big(
+        self, shapes: Mapping[ItemId, ItemShape], container: Container, fixed: Mapping[ItemId, Pose]
+    ) -> tuple[ItemId, str] | None:
+        """The first free item no orientation of which fits the empty container, with the reason."""
+        inner = np.array([container.length, container.width, container.height])
+        for v, shape in shapes.items():
+            if v in fixed:
+                continue
+            maps = self._orientations(shape)
+            if not any(np.all(m.extents <= inner + 1e-9) for m in maps):
+                smallest = min(maps, key=lambda m: float(np.max(m.extents / inner)))
+                size = " x ".join(f"{e:.3f}" for e in smallest.extents)
+                box = " x ".join(f"{e:.3f}" for e in inner)
+                return v, f"item {v} does not fit: even its best orientation ({size} m) exceeds container {container.name} ({box} m)"
+        return None
+
+    def _start_pile(
+        self, container: Container, fixed: Mapping[ItemId, Pose], shapes: Mapping[ItemId, ItemShape]
+    ) -> _Pile:
+        pile = _Pile(container, Heightmap(container, self.resolution), CollisionScene())
+        for v, pose in fixed.items():
+            self._accept(pile, v, place(shapes[v], pose), pose, None, None)
+        return pile
+
+    def _pack_unbuffered(self, pile, required: CDG, fixed, shapes, priority, prior_poses) -> tuple[str, ItemId] | None:
+        waiting = {v: len(required.parents[v]) for v in required.items}
+        for v in fixed:
+            for w in required.children[v]:
+                waiting[w] -= 1
+        ready = [v for v in required.items if v not in fixed and waiting[v] == 0]
+        while ready:
+            ready.sort(key=priority)
+            first_failure: tuple[str, ItemId] | None = None
+            for v in ready:
+                reason = self._place_item(pile, shapes[v], prior_poses.get(v))
+                if reason is None:
+                    ready.remove(v)
+                    for w in required.children[v]:
+                        waiting[w] -= 1
+                        if waiting[w] == 0:
+                            ready.append(w)
+                    break
+                if first_failure is None:
+                    first_failure = (f"item {v} does not fit: {reason}", v)
+            else:
+                return first_failure
+        return None
+
+    def _pack_buffered(self, pile, arrival, fixed, shapes, priority, prior_poses, buffer: int) -> tuple[str, ItemId] | None:
+        held: list[ItemId] = []
+        stuck: dict[ItemId, str] = {}
+        incoming = [v for v in arrival if v not in fixed]
+        for step, v in enumerate(incoming):
+            held.append(v)
+            future = incoming[step + 1 :]
+            best_future = min(future, key=priority) if future else None
+            progress = True
+            while held and progress:
+                progress = False
+                for u in sorted(held, key=priority):
+                    room = len(held) <= buffer
+                    if room and best_future is not None and priority(best_future) < priority(u):
+                        break  # a better item is still to come and u may wait for it
+                    if u in stuck and room:
+                        continue
+                    reason = self._place_item(pile, shapes[u], prior_poses.get(u))
+                    if reason is None:
+                        held.remove(u)
+                        stuck.clear()  # the pile changed: retry waiting items
+                        progress = True
+                        break
+                    stuck[u] = reason
+                if len(held) > buffer and not progress:
+                    u = min(held, key=priority)
+                    return f"item {u} does not fit (buffer of {buffer} full): {stuck.get(u, 'no placement')}", u
+        while held:
+            for u in sorted(held, key=priority):
+                reason = self._place_item(pile, shapes[u], prior_poses.get(u))
+                if reason is None:
+                    held.remove(u)
+                    break
+                stuck[u] = reason
+            else:
+                u = min(held, key=priority)
+                return f"item {u} does not fit: {stuck[u]}", u
+        return None
+
+    def _cdg(self, pile: _Pile) -> CDG:
+        tol = self.params.penetration_tolerance
+
+        # Loading is blocked item by item, so one sweep per loaded item against all the
+        # others answers every pair (n sweeps instead of n^2).
+        blockers: dict[ItemId, set[ItemId]] = {}
+
+        def blocks(present: ItemId, loaded: ItemId) -> bool:
+            if loaded not in pile.tools:  # a fixed item: it is in the box already, nothing is loaded
+                return False
+            if loaded not in blockers:
+                others = [b for u, b in pile.bodies.items() if u != loaded]
+                blockers[loaded] = set(loading_obstructions(pile.bodies[loaded], pile.tools[loaded], others, None, tol))
+            return present in blockers[loaded]
+
+        repaired = exact_cdg(
+            pile.order, pile.bodies, pile.container, blocks_loading=blocks, params=self.params, contacts=pile.contacts
+        )
+        self.stats["cdg"] = dict(repaired.stats)
+        self.stats["cdg_repairs"] = len(repaired.added)
+        return repaired.cdg
+
+    # --- one item -------------------------------------------------------------
+
+    def _place_item(self, pile: _Pile, shape: ItemShape, prior_pose: Pose | None) -> str | None:
+        """Place one item (prior pose first, then the best candidates); None on success, else why not."""
+        v = shape.item.id
+        reasons: list[str] = []
+        if prior_pose is not None:
+            body = place(shape, prior_pose)
+            verdict = self._verify(pile, body)
+            if verdict.reason is None:
+                self._accept(pile, v, body, prior_pose, verdict, None)
+                return None
+            reasons.append(f"prior pose rejected ({verdict.reason})")
+        maps = self._graspable(shape)
+        if not maps:
+            return "the gripper finds no grasp on it in any resting orientation"
+        candidates = self._candidates(pile, maps)
+        if not candidates:
+            return "no free position leaves it inside the container"
+        tried: list[_Candidate] = []
+        for cand in candidates:
+            if len(tried) >= self.max_tries:
+                break
+            if any(t.orientation == cand.orientation and abs(t.i - cand.i) + abs(t.j - cand.j) <= 1 for t in tried):
+                continue
+            tried.append(cand)
+            m = maps[cand.orientation]
+            z = self._settled(pile, shape, m, cand)
+            # rounding to a nanometre keeps poses readable (0.15, not 0.15000000000000002)
+            pose = make_pose(m.rotation, np.round(pile.heightmap.translation(m, cand.i, cand.j, z), 9))
+            body = place(shape, pose)
+            verdict = self._verify(pile, body)
+            if verdict.reason is None:
+                self._accept(pile, v, body, pose, verdict, (m, cand.i, cand.j, z))
+                return None
+            reasons.append(verdict.reason)
+        common = max(set(reasons), key=reasons.count)
+        return f"{len(tried)} best placements rejected, most often: {common}"
+
+    def _candidates(self, pile: _Pile, maps: Sequence[OrientedMaps]) -> list[_Candidate]:
+        """Every orientation x position scored; the best few per orientation, best first."""
+        hm = pile.heightmap
+        height = pile.container.height
+        placed = list(pile.cells)
+        closure = np.zeros((len(placed), len(placed)))
+        for a, u in enumerate(placed):
+            for b, w in enumerate(placed):
+                closure[a, b] = 1.0 if (w == u or w in pile.ancestors[u]) else 0.0
+        out: list[_Candidate] = []
+        for index, m in enumerate(maps):
+            z = hm.resting_heights(m, self.score_pool)
+            if z.size == 0:
+                continue
+            valid = np.isfinite(z)
+            if not valid.any():
+                continue
+            count_x, count_y = z.shape
+            self.stats["candidates"] += int(valid.sum())
+            zz = np.where(valid, z, 0.0)
+            footprint = m.footprint
+            cells = float(footprint.sum())
+            under = signal.correlate(hm.heights, footprint.astype(float), mode="valid")[:count_x, :count_y]
+            gap = (cells * zz + float(m.bottom[footprint].sum()) - under) / cells
+            score = (zz + m.extents[2]) / height + self.gap_weight * np.maximum(gap, 0.0) / height
+            if placed:
+                na, nb = m.cell_shape
+                ii, jj = np.arange(count_x), np.arange(count_y)
+                overlap = np.stack(
+                    [
+                        ((ii < x1) & (ii + na > x0))[:, None] & ((jj < y1) & (jj + nb > y0))[None, :]
+                        for (x0, x1, y0, y1) in (pile.cells[u] for u in placed)
+                    ],
+                    axis=-1,
+                ).astype(float)
+                dc = ((overlap @ closure) > 0).sum(axis=-1)
+                score = score + self.dc_weight * dc
+            corner = np.arange(count_x)[:, None] / max(count_x, 1) + np.arange(count_y)[None, :] / max(count_y, 1)
+            score = score + _CORNER_WEIGHT * corner
+            score = np.where(valid, score, np.inf)
+            flat = score.ravel()
+            keep = min(self.max_tries * 3, int(valid.sum()))
+            best = np.argpartition(flat, keep - 1)[:keep]
+            for k in best:
+                i, j = divmod(int(k), count_y)
+                exact = hm.resting_height_at(m, i, j)
+                if np.isfinite(exact):
+                    out.append(_Candidate(float(flat[k]), index, i, j, exact))
+        out.sort(key=lambda c: (c.score, c.orientation, c.i, c.j))
+        return out
+
+    def _settled(self, pile: _Pile, shape: ItemShape, m: OrientedMaps, cand: _Candidate) -> float:
+        """Lower a heightmap position onto the real surfaces beneath (the map over-estimates by a slope x cell).
+
+        The drop is the smallest vertical gap between the item and the pile,
+        measured at item vertices over each body and at body vertices under the
+        item.  Only vertices within ``band`` of the other surface can give a gap
+        below ``band``, so the others are skipped and the drop is capped at
+        ``band``; a wrong drop is caught by the collision check anyway.
+        """
+        if cand.z <= 0.0 or not pile.bodies:
+            return cand.z
+        band = 4.0 * self.resolution
+        translation = pile.heightmap.translation(m, cand.i, cand.j, cand.z)
+        verts = np.asarray(shape.mesh.vertices) @ m.rotation.T + translation
+        lo, hi = verts.min(axis=0), verts.max(axis=0)
+        item_mesh: trimesh.Trimesh | None = None
+        drop = min(cand.z, band)  # never below the floor
+        for body in pile.bodies.values():
+            b_lo, b_hi = body.mesh.bounds
+            if np.any(b_lo[:2] > hi[:2]) or np.any(b_hi[:2] < lo[:2]) or b_hi[2] < lo[2] - band:
+                continue
+            own = verts[
+                (verts[:, 2] <= b_hi[2] + band)
+                & (verts[:, 0] >= b_lo[0]) & (verts[:, 0] <= b_hi[0]) & (verts[:, 1] >= b_lo[1]) & (verts[:, 1] <= b_hi[1])
+            ]
+            if len(own):
+                below = surface_heights(body.mesh, own[:, :2], side="top")
+                ok = np.isfinite(below)
+                if ok.any():
+                    drop = min(drop, float(np.min(own[ok, 2] - below[ok])))
+            other = np.asarray(body.mesh.vertices)
+            other = other[
+                (other[:, 2] >= lo[2] - band)
+                & (other[:, 0] >= lo[0]) & (other[:, 0] <= hi[0]) & (other[:, 1] >= lo[1]) & (other[:, 1] <= hi[1])
+            ]
+            if len(other):
+                if item_mesh is None:
+                    item_mesh = trimesh.Trimesh(verts, shape.mesh.faces, process=False)
+                above = surface_heights(item_mesh, other[:, :2], side="bottom")
+                ok = np.isfinite(above)
+                if ok.any():
+                    drop = min(drop, float(np.min(above[ok] - other[ok, 2])))
+        return cand.z - max(drop - _SETTLE_CLEARANCE, 0.0)
+
+    def _verify(self, pile: _Pile, body: PlacedBody) -> _Verdict:
+        """Check that the body can join the pile; the verdict names the first failed check."""
+        self.stats["verifications"] += 1
+        tol = self.params.penetration_tolerance
+        if not contained(body.mesh, pile.container, tol):
+            return self._rejected("containment", "it sticks out of the container")
+        hits = pile.scene.penetrations(body.mesh, tol)
+        if hits:
+            depths = ", ".join(f"{name} by {1000 * depth:.1f} mm" for name, depth in hits)
+            return self._rejected("collision", f"it interpenetrates {depths}")
+        others = list(pile.bodies.values())
+        tool = None
+        for grasp in grasp_candidates(self.gripper, body):
+            candidate = gripper_mesh(self.gripper, body, grasp)
+            if not loading_obstructions(body, candidate, others, pile.container, tol):
+                tool = candidate
+                break
+        if tool is None:
+            return self._rejected("loading", "no collision-free top-down load of item and gripper")
+        contacts = self._new_contacts(pile, body)
+        result = pile_equilibrium(others + [body], pile.contacts + contacts, self.params)
+        if not result.stable:
+            return self._rejected("equilibrium", f"the pile is not in equilibrium ({result.worst_body} moves)")
+        return _Verdict(None, tool, contacts)
+
+    def _rejected(self, check: str, reason: str) -> _Verdict:
+        self.stats["rejections"][check] = self.stats["rejections"].get(check, 0) + 1
+        return _Verdict(reason)
+
+    def _new_contacts(self, pile: _Pile, body: PlacedBody) -> list:
+        margin = self.params.contact_margin
+        out = list(environment_contacts(body, pile.container, margin))
+        for other in pile.bodies.values():
+            out.extend(pair_contacts(other, body, margin))
+        return out
+
+    def _accept(self, pile: _Pile, v: ItemId, body: PlacedBody, pose: Pose, verdict: _Verdict | None, grid) -> None:
+        """Put the body in the pile (``verdict`` None for a fixed item: nothing is loaded)."""
+        if verdict is None:
+            pile.contacts.extend(self._new_contacts(pile, body))
+        else:
+            pile.contacts.extend(verdict.contacts)
+            pile.tools[v] = verdict.tool
+        if grid is None:
+            pile.heightmap.add_mesh(body.mesh)
+        else:
+            pile.heightmap.place(*grid)
+        r = self.resolution
+        lo, hi = body.mesh.bounds
+        cells = (int(np.floor(lo[0] / r)), int(np.ceil(hi[0] / r)), int(np.floor(lo[1] / r)), int(np.ceil(hi[1] / r)))
+        under = [u for u, (x0, x1, y0, y1) in pile.cells.items() if x0 < cells[1] and cells[0] < x1 and y0 < cells[3] and cells[2] < y1]
+        ancestors: set[ItemId] = set(under)
+        for u in under:
+            ancestors |= pile.ancestors[u]
+        pile.cells[v] = cells
+        pile.ancestors[v] = frozenset(ancestors)
+        pile.scene.add(body)
+        pile.bodies[v] = body
+        pile.poses[v] = pose
+        pile.order.append(v)
+
+
+def first_fitting_container(
+    planner: HeightmapPlanner, items: Sequence[Item], containers: Sequence[Container]
+) -> tuple[Container | None, Plan | PlanFailure, list[tuple[str, str]]]:
+    """Plan in each container, cheapest (length + girth) first; stop at the first that packs.
+
+    Returns
+    -------
+    container : Container or None
+        The first container that packs, else None.
+    result : Plan or PlanFailure
+        Its plan, or the failure in the last container tried.
+    tried : list of (str, str)
+        ``(container name, outcome)`` for each container tried.
+
+    Raises
+    ------
+    InputError
+        If ``containers`` is empty.
+    """
+    if not containers:
+        raise InputError("the container catalogue is empty")
+    tried: list[tuple[str, str]] = []
+    result: Plan | PlanFailure = PlanFailure("no container tried")
+    for container in sorted(containers, key=lambda c: (c.cost, c.name)):
+        result = planner.plan(items, container)
+        if isinstance(result, Plan):
+            tried.append((container.name, "packed"))
+            return container, result, tried
+        tried.append((container.name, result.reason))
+    return None, result, tried
+
+
+def plan_to_json(plan: Plan, container: Container, stats: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """A plan as the JSON object ``anyorder plan -o`` writes.
+
+    Poses are (4, 4) matrices mapping the item's frame (origin at its centre of
+    mass) to the container frame; ``cdg`` is the edge list.
+
+    Examples
+    --------
+    >>> from anyorder.model import CDG, Pose
+    >>> doc = plan_to_json(Plan(("a",), {"a": Pose.identity()}, CDG(("a",))), Container("c", 1, 1, 1))
+    >>> doc["format"], doc["order"], doc["cdg"]
+    ('anyorder-plan/1', ['a'], [])
+    """
+    return {
+        "format": "anyorder-plan/1",
+        "container": {
+            "name": container.name,
+            "length": container.length,
+            "width": container.width,
+            "height": container.height,
+        },
+        "order": list(plan.order),
+        "poses": {v: plan.poses[v].matrix() for v in plan.order},
+        "cdg": plan.cdg.to_json(),
+        "stats": {k: v for k, v in (stats or {}).items() if isinstance(v, (int, float, str, list, dict))},
+    }

@@ -1,0 +1,339 @@
+"""Static equilibrium of a pile under gravity with Coulomb friction (osqp).
+
+Every body of the pile is balanced at once.  Each contact force lies in a
+polyhedral friction cone: ``f = sum_k lambda_k (n + mu (cos t_k u + sin t_k v))``
+with ``lambda_k >= 0`` and ``_CONE_EDGES`` generators on the circle of the true
+cone, an inner approximation (never more friction than Coulomb allows; with
+``mu = 0`` the single generator is the normal).  A body-body contact pushes its
+``a`` body with ``f`` and its ``b`` body with ``-f``; a contact with the floor,
+a wall or a body named in ``fixed`` acts on ``a`` only.
+
+The balance is solved as a least-squares problem with nonnegative generator
+weights, a convex QP for osqp::
+
+    minimise   |r|^2 + eps |lambda|^2
+    subject to S (G lambda - w) = r,   lambda >= 0
+
+where ``G lambda`` are the contact forces and torques on each body (torques
+about its centre of mass), ``w`` cancels the weights and ``S`` scales body j's
+force rows by ``1 / W_j`` (its weight, N) and its torque rows by
+``1 / (W_j l_j)`` with ``l_j`` the largest side of its bounding box (m).  The
+residual of body j is the larger of the norms of its scaled force and torque
+imbalance, recomputed from the solver's weights clipped to be nonnegative, so
+a "stable" answer is backed by forces that really balance.
+
+**Tolerance.**  The pile is stable iff every body's residual is at most
+``RESIDUAL_TOLERANCE = 1e-3``: an unbalanced force below 0.1 % of the body's own
+weight and an unbalanced torque below the torque of that weight at a lever of
+0.1 % of the body's size (0.1 mm for a 10 cm item).  A body with no support has
+residual 1 (its whole weight).  Being relative to each body's own weight, a
+light item cannot hide in a heavy pile.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from anyorder.errors import InputError
+from anyorder.model import Container
+from anyorder.oracle.base import PhysicsParams
+from anyorder.oracle.bodies import GRAVITY, PlacedBody
+from anyorder.oracle.contacts import ENVIRONMENT, Contact, find_contacts, tangent_basis
+
+RESIDUAL_TOLERANCE = 1e-3
+_CONE_EDGES = 8
+_REGULARISER = 1e-9
+
+
+@dataclass(frozen=True)
+class EquilibriumResult:
+    """The answer of a pile equilibrium check.
+
+    Attributes
+    ----------
+    stable : bool
+        True iff every body's residual is at most the tolerance.
+    residual : float
+        The largest per-body residual (dimensionless, see the module docstring).
+    forces : dict of int to (3,) float
+        Index into the contacts given -> the contact force on its ``a`` body (N).
+        Only contacts that acted (both sides present) appear.
+    worst_body : str or None
+        The body with the largest residual when unstable, else None.
+    message : str
+        One line stating the answer.
+    residuals : dict of str to float
+        Each body's residual.
+    """
+
+    stable: bool
+    residual: float
+    forces: dict[int, np.ndarray]
+    worst_body: str | None
+    message: str
+    residuals: dict[str, float] = field(default_factory=dict)
+
+    def __bool__(self) -> bool:
+        return self.stable
+
+
+def _cone_generators(normal: np.ndarray, mu: float) -> np.ndarray:
+    """(k, 3) float, the edges of the inner polyhedral friction cone around ``normal``."""
+    if mu <= 0.0:
+        return normal[None, :].copy()
+    t1, t2 = tangent_basis(normal)
+    angles = 2.0 * np.pi * np.arange(_CONE_EDGES) / _CONE_EDGES
+    return normal[None, :] + mu * (np.cos(angles)[:, None] * t1 + np.sin(angles)[:, None] * t2)
+
+
+def pile_equilibrium(
+    bodies: Sequence[PlacedBody],
+    contacts: Iterable[Contact],
+    params: PhysicsParams = PhysicsParams(),
+    fixed: Iterable[str] = ENVIRONMENT,
+) -> EquilibriumResult:
+    """Can every body of the pile stand still under gravity and friction?
+
+    Parameters
+    ----------
+    bodies : sequence of PlacedBody
+        The pile.  Bodies whose id is in ``fixed`` are supports and need no balance.
+    contacts : iterable of Contact
+        Typically those of a larger pile; only contacts between bodies of
+        ``bodies`` (or with something in ``fixed``) are used, so one contact
+        computation serves every sub-pile.
+    params : PhysicsParams
+        ``mu`` is used.
+    fixed : iterable of str
+        Names that never move: by default the floor and the four walls.
+
+    Returns
+    -------
+    EquilibriumResult
+
+    Raises
+    ------
+    InputError
+        On a repeated body id or a mass that is not positive.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> from anyorder.model import Container
+    >>> box = trimesh.creation.box((0.1, 0.1, 0.1))
+    >>> box.apply_translation((0.1, 0.1, 0.05))
+    <trimesh.Trimesh(vertices.shape=(8, 3), faces.shape=(12, 3))>
+    >>> body = PlacedBody("b", box, 1.0, box.center_mass)
+    >>> pile_equilibrium([body], find_contacts([body], Container("C", 0.3, 0.3, 0.3))).stable
+    True
+    >>> res = pile_equilibrium([body], [])
+    >>> res.stable, round(res.residual, 6), res.worst_body
+    (False, 1.0, 'b')
+    """
+    _check_bodies(bodies)
+    fixed_names = set(fixed)
+    moving = [b for b in bodies if b.id not in fixed_names]
+    if not moving:
+        return EquilibriumResult(True, 0.0, {}, None, "stable: nothing to balance")
+    present = {b.id for b in bodies}
+    row_of = {b.id: 6 * k for k, b in enumerate(moving)}
+    com = {b.id: np.asarray(b.com, dtype=np.float64) for b in moving}
+    weight = {b.id: b.mass * GRAVITY for b in moving}
+    size = {b.id: max(float(np.max(b.mesh.extents)), 1e-6) for b in moving}
+    force_unit = float(np.mean(list(weight.values())))
+
+    rows: list[np.ndarray] = []
+    cols: list[np.ndarray] = []
+    vals: list[np.ndarray] = []
+    used: list[tuple[int, int, np.ndarray]] = []  # (contact index, first column, generators)
+    n_cols = 0
+    for index, c in enumerate(contacts):
+        if c.a not in present or not (c.b in present or c.b in fixed_names):
+            continue
+        if c.a not in row_of and c.b not in row_of:
+            continue
+        gens = _cone_generators(np.asarray(c.normal, dtype=np.float64), params.mu) * force_unit
+        k = len(gens)
+        col = np.arange(n_cols, n_cols + k)
+        for body, sign in ((c.a, 1.0), (c.b, -1.0)):
+            if body not in row_of:
+                continue
+            lever = np.asarray(c.point, dtype=np.float64) - com[body]
+            block = np.hstack((gens / weight[body], np.cross(lever, gens) / (weight[body] * size[body])))
+            r0 = row_of[body]
+            rows.append(np.repeat(np.arange(r0, r0 + 6)[None, :], k, axis=0).ravel())
+            cols.append(np.repeat(col, 6))
+            vals.append(sign * block.ravel())
+        used.append((index, n_cols, gens))
+        n_cols += k
+
+    n_rows = 6 * len(moving)
+    target = np.zeros(n_rows)
+    for b in moving:
+        target[row_of[b.id] + 2] = 1.0  # the contacts must lift the whole weight
+    if n_cols == 0:
+        lam = np.zeros(0)
+        g_mat = sp.csc_matrix((n_rows, 0))
+    else:
+        g_mat = sp.csc_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_rows, n_cols)
+        )
+        lam = _solve_nonnegative_least_squares(g_mat, target)
+    scaled = g_mat @ lam - target
+    residuals = {}
+    for b in moving:
+        r0 = row_of[b.id]
+        residuals[b.id] = float(max(np.linalg.norm(scaled[r0 : r0 + 3]), np.linalg.norm(scaled[r0 + 3 : r0 + 6])))
+    worst = max(residuals, key=residuals.__getitem__)
+    residual = residuals[worst]
+    forces = {index: lam[c0 : c0 + len(gens)] @ gens for index, c0, gens in used}
+    stable = residual <= RESIDUAL_TOLERANCE
+    if stable:
+        message = f"stable: largest residual {residual:.2e} (tolerance {RESIDUAL_TOLERANCE:.0e})"
+        return EquilibriumResult(True, residual, forces, None, message, residuals)
+    message = f"unstable: body {worst!r} unbalanced, residual {residual:.3g} (tolerance {RESIDUAL_TOLERANCE:.0e})"
+    return EquilibriumResult(False, residual, forces, worst, message, residuals)
+
+
+def _check_bodies(bodies: Sequence[PlacedBody]) -> None:
+    """Reject repeated ids and non-positive masses (the residuals are relative to each weight)."""
+    seen: set[str] = set()
+    for b in bodies:
+        if b.id in seen:
+            raise InputError(f"body {b.id!r} appears twice in the pile")
+        seen.add(b.id)
+        if not b.mass > 0:
+            raise InputError(f"body {b.id!r} has mass {b.mass}, not a positive number")
+
+
+def _solve_nonnegative_least_squares(g_mat: sp.csc_matrix, target: np.ndarray) -> np.ndarray:
+    """argmin |G x - t|^2 + eps |x|^2 over x >= 0, by osqp with residual variables."""
+    n_rows, n_cols = g_mat.shape
+    p_mat = sp.diags(np.concatenate([np.full(n_cols, 2.0 * _REGULARISER), np.full(n_rows, 2.0)])).tocsc()
+    a_mat = sp.vstack(
+        [
+            sp.hstack([g_mat, -sp.identity(n_rows)]),
+            sp.hstack([sp.identity(n_cols), sp.csc_matrix((n_cols, n_rows))]),
+        ]
+    ).tocsc()
+    lower = np.concatenate([target, np.zeros(n_cols)])
+    upper = np.concatenate([target, np.full(n_cols, np.inf)])
+    solver = osqp.OSQP()
+    solver.setup(
+        p_mat,
+        np.zeros(n_cols + n_rows),
+        a_mat,
+        lower,
+        upper,
+        verbose=False,
+        eps_abs=1e-9,
+        eps_rel=1e-9,
+        max_iter=20000,
+        polishing=True,
+    )
+    result = solver.solve(raise_error=False)
+    x = result.x
+    if x is None or not np.all(np.isfinite(x[:n_cols])):
+        return np.zeros(n_cols)
+    return np.clip(x[:n_cols], 0.0, None)
+
+
+def is_stable(
+    bodies: Sequence[PlacedBody], container: Container, params: PhysicsParams = PhysicsParams()
+) -> bool:
+    """Find the pile's contacts (within ``params.contact_margin``) and check its equilibrium.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> from anyorder.model import Container
+    >>> box = trimesh.creation.box((0.1, 0.1, 0.1))
+    >>> box.apply_translation((0.1, 0.1, 0.2))
+    <trimesh.Trimesh(vertices.shape=(8, 3), faces.shape=(12, 3))>
+    >>> is_stable([PlacedBody("floating", box, 1.0, box.center_mass)], Container("C", 0.3, 0.3, 0.3))
+    False
+    """
+    return pile_equilibrium(bodies, find_contacts(bodies, container, params.contact_margin), params).stable
+
+
+class PileCheck:
+    """Equilibrium of sub-piles of one pile, sharing its contacts and remembering answers.
+
+    Calling it with a set of ids checks the pile of those bodies.  Bodies that
+    touch no common body exchange no force, so the pile splits into connected
+    groups (through body-body contacts) that are solved separately and
+    remembered by group: the many down-sets of a plan share few groups.
+
+    Parameters
+    ----------
+    bodies : mapping of str to PlacedBody
+        The whole pile by id.
+    contacts : sequence of Contact
+        The whole pile's contacts.
+    params : PhysicsParams
+
+    Attributes
+    ----------
+    solved : int
+        How many equilibrium problems (one per group) were solved so far.
+
+    Examples
+    --------
+    >>> check = PileCheck({}, [], PhysicsParams())
+    >>> check(frozenset()).stable, check.solved
+    (True, 0)
+    """
+
+    def __init__(self, bodies: Mapping[str, PlacedBody], contacts: Sequence[Contact], params: PhysicsParams) -> None:
+        self.bodies = dict(bodies)
+        self.contacts = list(contacts)
+        self.params = params
+        self.solved = 0
+        self._groups: dict[frozenset[str], EquilibriumResult] = {}
+        self._touching: dict[str, set[str]] = {v: set() for v in self.bodies}
+        for c in self.contacts:
+            if c.a in self._touching and c.b in self._touching:
+                self._touching[c.a].add(c.b)
+                self._touching[c.b].add(c.a)
+
+    def _split(self, ids: frozenset[str]) -> list[frozenset[str]]:
+        """The connected groups of the pile ``ids``."""
+        left = set(ids)
+        groups = []
+        while left:
+            stack = [left.pop()]
+            group = set(stack)
+            while stack:
+                for w in self._touching.get(stack.pop(), ()):
+                    if w in left:
+                        left.discard(w)
+                        group.add(w)
+                        stack.append(w)
+            groups.append(frozenset(group))
+        return groups
+
+    def _group(self, group: frozenset[str]) -> EquilibriumResult:
+        if group not in self._groups:
+            self.solved += 1
+            pile = [self.bodies[i] for i in self.bodies if i in group]
+            self._groups[group] = pile_equilibrium(pile, self.contacts, self.params)
+        return self._groups[group]
+
+    def __call__(self, ids: frozenset[str]) -> EquilibriumResult:
+        unknown = set(ids) - set(self.bodies)
+        if unknown:
+            raise InputError(f"no placed body for item {sorted(unknown)[0]!r}")
+        results = [self._group(g) for g in self._split(frozenset(ids))]
+        if not results:
+            return EquilibriumResult(True, 0.0, {}, None, "stable: nothing to balance")
+        if len(results) == 1:
+            return results[0]
+        worst = max(results, key=lambda r: r.residual)
+        forces = {k: f for r in results for k, f in r.forces.items()}
+        residuals = {k: v for r in results for k, v in r.residuals.items()}
+        return EquilibriumResult(worst.stable, worst.residual, forces, worst.worst_body, worst.message, residuals)

@@ -1,0 +1,199 @@
+"""An artificial offline planner for the scaling experiments (the paper's Fig. 14).
+
+It always succeeds: the order is a linear extension of the requested
+precedences with the fixed items first, and the CDG keeps each edge of that
+order's maximally dependent CDG (every item after every earlier one) with
+probability ``keep_probability``
+(:func:`anyorder.encodings.instances.artificial_cdg`), transitively reduced.  There is no geometry, but poses are not
+placeholders: the k-th item packed goes to the k-th free slot of a grid over
+the container floor, so two plans agree on an item's pose exactly when they
+put it in the same slot, as QOP matching needs.
+
+This module also holds the request checks every oracle shares
+(:func:`check_request`, :func:`linear_extension`).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from anyorder.encodings.instances import artificial_cdg
+from anyorder.errors import InputError
+from anyorder.model import CDG, Container, Edge, Item, ItemId, Plan, Pose
+from anyorder.oracle.base import PlanFailure
+
+
+def check_request(
+    items: Sequence[Item], fixed: Mapping[ItemId, Pose] | None, precedences: Sequence[Edge], buffer: int = 0
+) -> tuple[tuple[ItemId, ...], CDG]:
+    """Validate an Offline-Pack request; return the item ids and the precedences as a DAG.
+
+    Raises
+    ------
+    InputError
+        On duplicate or unknown items, a cyclic precedence set, a negative buffer, or
+        a precedence that puts a free item before an item already fixed in the box.
+
+    Examples
+    --------
+    >>> ids, req = check_request([Item("a", "box:1,1,1"), Item("b", "box:1,1,1")], None, [("b", "a")])
+    >>> ids, req.edges
+    (('a', 'b'), (('b', 'a'),))
+    """
+    ids = tuple(it.id for it in items)
+    if not ids:
+        raise InputError("the item list is empty")
+    try:
+        required = CDG(ids, precedences)
+    except InputError as exc:
+        raise InputError(f"{exc} in the requested precedences") from None
+    fixed = fixed or {}
+    known = set(ids)
+    for v in fixed:
+        if v not in known:
+            raise InputError(f"fixed item {v!r} is not among the items")
+    for u, v in required.edges:
+        if v in fixed and u not in fixed:
+            raise InputError(f"precedence ({u!r}, {v!r}) puts free item {u!r} before fixed item {v!r}")
+    if isinstance(buffer, bool) or not isinstance(buffer, int) or buffer < 0:
+        raise InputError(f"the buffer must be a non-negative integer, got {buffer!r}")
+    return ids, required
+
+
+def linear_extension(required: CDG, first: Sequence[ItemId], rank: Callable[[ItemId], Any]) -> list[ItemId]:
+    """An order honouring ``required`` with the items of ``first`` at the front.
+
+    The items of ``first`` come in their given order as far as ``required``
+    allows; the rest are taken, among those whose predecessors are all placed,
+    smallest ``rank`` first (any sort key: a number or a tuple).
+
+    Examples
+    --------
+    >>> g = CDG(("a", "b", "c", "d"), [("c", "b")])
+    >>> linear_extension(g, ["d"], {"a": 2, "b": 0, "c": 1, "d": 3}.__getitem__)
+    ['d', 'c', 'b', 'a']
+    """
+    head = set(first)
+    first_index = {v: i for i, v in enumerate(first)}
+    waiting = {v: len(required.parents[v]) for v in required.items}
+    ready: list[tuple[int, Any, int, ItemId]] = []
+    position = {v: i for i, v in enumerate(required.items)}
+
+    def push(v: ItemId) -> None:
+        if v in head:
+            heapq.heappush(ready, (0, first_index[v], position[v], v))
+        else:
+            heapq.heappush(ready, (1, rank(v), position[v], v))
+
+    for v in required.items:
+        if waiting[v] == 0:
+            push(v)
+    out: list[ItemId] = []
+    while ready:
+        v = heapq.heappop(ready)[3]
+        out.append(v)
+        for w in required.children[v]:
+            waiting[w] -= 1
+            if waiting[w] == 0:
+                push(w)
+    return out
+
+
+def grid_slots(container: Container, count: int) -> list[Pose]:
+    """``count`` distinct poses on a regular grid over the container floor.
+
+    Examples
+    --------
+    >>> [p.translation for p in grid_slots(Container("c", 0.2, 0.1, 0.1), 2)]
+    [(0.05, 0.05, 0.0), (0.15, 0.05, 0.0)]
+    """
+    columns = max(math.ceil(math.sqrt(count * container.length / container.width)), 1)
+    rows = max(math.ceil(count / columns), 1)
+    step_x, step_y = container.length / columns, container.width / rows
+    out = []
+    for k in range(count):
+        r, c = divmod(k, columns)
+        out.append(Pose(Pose.identity().rotation, (round((c + 0.5) * step_x, 12), round((r + 0.5) * step_y, 12), 0.0)))
+    return out
+
+
+class SyntheticOracle:
+    """Offline-Pack without geometry: valid plans whose CDGs are random subsets of a chain.
+
+    Parameters
+    ----------
+    keep_probability : float
+        Each edge of the maximally dependent CDG survives with this probability
+        (1: one compatible order per plan, the worst case; 0: no dependencies).
+    seed : int or None
+        Seeds the edge draws and the order of unconstrained free items.
+
+    Attributes
+    ----------
+    calls : int
+        How many plans were requested.
+
+    Examples
+    --------
+    >>> items = [Item(v, "box:0.1,0.1,0.1") for v in "abc"]
+    >>> oracle = SyntheticOracle(keep_probability=1.0, seed=0)
+    >>> plan = oracle.plan(items, Container("c", 0.3, 0.3, 0.3), precedences=[("c", "b"), ("b", "a")])
+    >>> plan.order, plan.cdg.edges
+    (('c', 'b', 'a'), (('c', 'b'), ('b', 'a')))
+    """
+
+    def __init__(self, keep_probability: float = 0.5, seed: int | None = None) -> None:
+        if not 0.0 <= keep_probability <= 1.0:
+            raise InputError(f"keep_probability must lie in [0, 1], got {keep_probability!r}")
+        self.keep_probability = float(keep_probability)
+        self.rng = np.random.default_rng(seed)
+        self.calls = 0
+
+    def plan(
+        self,
+        items: Sequence[Item],
+        container: Container,
+        *,
+        fixed: Mapping[ItemId, Pose] | None = None,
+        prior: Plan | None = None,
+        precedences: Sequence[Edge] = (),
+        buffer: int = 0,
+    ) -> Plan | PlanFailure:
+        """A plan whose order extends ``precedences`` (fixed items first).
+
+        Free items keep their pose in ``prior`` when it has one not taken by
+        another item, and follow ``prior``'s order where the precedences leave a
+        choice; the others take the free grid slots in packing order.  The plan
+        is buffer-free, so it serves any ``buffer``.
+        """
+        self.calls += 1
+        fixed = dict(fixed or {})
+        ids, required = check_request(items, fixed, precedences, buffer)
+        prior_rank: dict[ItemId, float] = {}
+        if prior is not None:
+            prior_rank = {v: float(i) for i, v in enumerate(prior.order)}
+        tie_break = dict(zip(ids, self.rng.permutation(len(ids)).tolist()))
+
+        def rank(v: ItemId) -> float:
+            return prior_rank.get(v, len(ids)) * (len(ids) + 1) + tie_break[v]
+
+        order = linear_extension(required, [v for v in ids if v in fixed], rank)
+        poses: dict[ItemId, Pose] = dict(fixed)
+        taken = set(poses.values())
+        if prior is not None:
+            for v in order:
+                pose = prior.poses.get(v)
+                if v not in poses and pose is not None and pose not in taken:
+                    poses[v] = pose
+                    taken.add(pose)
+        slots = iter(p for p in grid_slots(container, 2 * len(ids)) if p not in taken)
+        for v in order:
+            if v not in poses:
+                poses[v] = next(slots)
+        cdg = artificial_cdg(order, self.keep_probability, self.rng).transitive_reduction()
+        return Plan(tuple(order), {v: poses[v] for v in order}, cdg)

@@ -1,0 +1,319 @@
+"""A small forward DRUP checker of its own (no solver, no external tool).
+
+A DRUP proof is a list of lines, each a clause in DIMACS literals ending in
+``0``: a *lemma* to add, or, with a ``d`` prefix, a clause to delete.  Lines
+starting with ``c`` and blank lines are ignored.  This is the text PySAT's
+proof-logging solvers return from ``get_proof()``.
+
+The checker keeps the clause database (the formula, then every accepted
+lemma, minus deletions) and, for each lemma in turn, checks *reverse unit
+propagation*: assigning every literal of the lemma false and propagating the
+database must reach a conflict.  The proof is valid once unit propagation on
+the database alone reaches a conflict (normally because the empty clause was
+added); lines after that point are not read.
+
+Propagation uses two watched literals per clause.  The literals implied by
+the database alone (level 0) are kept between lemmas, and stay implied when a
+clause that implied them is deleted later: deletions remove clauses, never
+level-0 literals.  This is drat-trim's default ("ignoring deletion of unit
+clauses"), and it is sound because every level-0 literal follows from the
+formula; solvers such as Glucose delete satisfied reason clauses and still rely
+on the units they implied.  A deletion of a clause that is not in the database
+is ignored (deleting only weakens the database) and counted.
+
+Examples
+--------
+>>> formula = [[1, 2], [-1, 2], [1, -2], [-1, -2]]
+>>> check_drup(formula, ["2 0", "0"]).valid
+True
+>>> r = check_drup(formula, ["d -1 2 0", "2 0", "0"])
+>>> r.valid, r.line, r.reason
+(False, 2, 'lemma 2 0 is not implied by unit propagation')
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class DrupResult:
+    """The verdict of :func:`check_drup`.
+
+    Attributes
+    ----------
+    valid : bool
+        True iff every lemma up to the conflict is RUP and a conflict was reached.
+    reason : str
+        Why the proof fails (empty when valid).
+    line : int or None
+        1-based number of the first failing proof line (None when valid, or when
+        every line passed but no conflict was reached).
+    lemmas : int
+        Lemmas checked.
+    deletions : int
+        Deletion lines applied.
+    missing_deletions : int
+        Deletion lines naming a clause not in the database (ignored).
+    """
+
+    valid: bool
+    reason: str = ""
+    line: int | None = None
+    lemmas: int = 0
+    deletions: int = 0
+    missing_deletions: int = 0
+
+    def __bool__(self) -> bool:
+        return self.valid
+
+
+class _MalformedLine(ValueError):
+    pass
+
+
+def parse_drup_line(text: str) -> tuple[bool, list[int]] | None:
+    """``(is_deletion, literals)`` of one proof line; None for a comment or blank line.
+
+    Raises
+    ------
+    ValueError
+        If the line is not a clause ending in ``0``.
+
+    Examples
+    --------
+    >>> parse_drup_line("d 1 -2 0"), parse_drup_line("c hello"), parse_drup_line("0")
+    ((True, [1, -2]), None, (False, []))
+    """
+    words = text.split()
+    if not words or words[0].startswith("c"):
+        return None
+    deletion = words[0] == "d"
+    if deletion:
+        words = words[1:]
+    try:
+        numbers = [int(w) for w in words]
+    except ValueError:
+        raise _MalformedLine(f"not a clause: {text.strip()!r}") from None
+    if not numbers or numbers[-1] != 0 or 0 in numbers[:-1]:
+        raise _MalformedLine(f"a clause line must end with a single 0: {text.strip()!r}")
+    return deletion, numbers[:-1]
+
+
+def _proof_lines(proof: Iterable[str] | str) -> Iterator[str]:
+    if isinstance(proof, str):
+        yield from proof.splitlines()
+        return
+    for entry in proof:
+        # A solver may hand back one line per entry, or a block of lines.
+        if "\n" in entry:
+            yield from entry.splitlines()
+        else:
+            yield entry
+
+
+def _key(lits: Iterable[int]) -> tuple[int, ...]:
+    return tuple(sorted(set(lits)))
+
+
+_DELETED = [-1, -1]  # no literal is coded -1, so a deleted clause never matches a watch
+
+
+class _Database:
+    """Clauses with two watched literals; literal ``l`` is stored as ``2|l| + (l < 0)``."""
+
+    def __init__(self) -> None:
+        self.size = 2  # number of literal slots (2 * (max variable + 1))
+        self.value = bytearray(self.size)  # value[x] = 1 iff literal x is true
+        self.watches: list[list[int]] = [[] for _ in range(self.size)]
+        self.clauses: list[list[int]] = []
+        self.by_key: dict[tuple[int, ...], list[int]] = {}
+        self.trail: list[int] = []
+        self.head = 0
+        self.level0 = 0  # trail length of the level-0 assignments
+        self.conflict = False  # level 0 propagation reached a conflict
+
+    def grow(self, lits: Iterable[int]) -> None:
+        top = max((abs(x) for x in lits), default=0)
+        need = 2 * (top + 1)
+        if need > self.size:
+            self.value.extend(bytes(need - self.size))
+            self.watches.extend([] for _ in range(need - self.size))
+            self.size = need
+
+    @staticmethod
+    def code(lit: int) -> int:
+        return 2 * lit if lit > 0 else -2 * lit + 1
+
+    def is_false(self, x: int) -> bool:
+        return bool(self.value[x ^ 1])
+
+    def assign(self, x: int) -> None:
+        self.value[x] = 1
+        self.trail.append(x)
+
+    def propagate(self) -> bool:
+        """Unit propagation from ``head``; True on conflict."""
+        value, watches, clauses, trail = self.value, self.watches, self.clauses, self.trail
+        head = self.head
+        while head < len(trail):
+            false_lit = trail[head] ^ 1
+            head += 1
+            ws = watches[false_lit]
+            i = j = 0
+            end = len(ws)
+            while i < end:
+                cid = ws[i]
+                i += 1
+                c = clauses[cid]
+                if c[1] != false_lit:
+                    if c[0] != false_lit:
+                        continue  # a deleted clause (its literals were replaced): drop the entry
+                    c[0] = c[1]
+                    c[1] = false_lit
+                other = c[0]
+                if value[other]:
+                    ws[j] = cid
+                    j += 1
+                    continue
+                for t in range(2, len(c)):
+                    cand = c[t]
+                    if not value[cand ^ 1]:
+                        c[1] = cand
+                        c[t] = false_lit
+                        watches[cand].append(cid)
+                        break
+                else:
+                    ws[j] = cid
+                    j += 1
+                    if value[other ^ 1]:
+                        while i < end:
+                            ws[j] = ws[i]
+                            i += 1
+                            j += 1
+                        del ws[j:]
+                        self.head = head
+                        return True
+                    value[other] = 1
+                    trail.append(other)
+            del ws[j:]
+        self.head = head
+        return False
+
+    def add(self, lits: Sequence[int]) -> None:
+        """Add a clause to the database and propagate it at level 0."""
+        key = _key(lits)
+        if any(-x in key for x in key if x > 0):
+            return  # a tautology constrains nothing; deleting it later is a missing deletion
+        self.grow(key)
+        coded = [self.code(x) for x in key]
+        cid = len(self.clauses)
+        self.clauses.append(coded)
+        self.by_key.setdefault(key, []).append(cid)
+        if len(coded) == 0:
+            self.conflict = True
+        if self.conflict:
+            return
+        # Non-false literals first so that the watches obey the invariant at level 0.
+        coded.sort(key=lambda x: self.value[x ^ 1])
+        if len(coded) >= 2:
+            self.watches[coded[0]].append(cid)
+            self.watches[coded[1]].append(cid)
+        first = coded[0]
+        if self.value[first ^ 1]:
+            self.conflict = True
+        elif not self.value[first] and (len(coded) == 1 or self.value[coded[1] ^ 1]):
+            self.assign(first)
+            self.conflict = self.propagate()
+            self.level0 = len(self.trail)
+
+    def delete(self, lits: Sequence[int]) -> bool:
+        """Delete one copy of a clause; False if it is not in the database."""
+        key = _key(lits)
+        ids = self.by_key.get(key)
+        if not ids:
+            return False
+        cid = ids.pop()
+        if not ids:
+            del self.by_key[key]
+        self.clauses[cid] = _DELETED  # dropped from its watch lists lazily, by propagate
+        return True
+
+    def implied(self, lits: Sequence[int]) -> bool:
+        """Reverse unit propagation: does falsifying ``lits`` propagate to a conflict?"""
+        self.grow(lits)
+        conflict = False
+        for lit in lits:
+            x = self.code(lit)
+            if self.value[x]:
+                conflict = True  # the lemma is already satisfied at level 0 (or is a tautology)
+                break
+            if not self.value[x ^ 1]:
+                self.assign(x ^ 1)
+        if not conflict:
+            conflict = self.propagate()
+        for x in self.trail[self.level0 :]:
+            self.value[x] = 0
+        del self.trail[self.level0 :]
+        self.head = self.level0
+        return conflict
+
+
+def _show(lits: Sequence[int]) -> str:
+    return " ".join(map(str, [*lits, 0]))
+
+
+def check_drup(clauses: Iterable[Sequence[int]], proof: Iterable[str] | str) -> DrupResult:
+    """Check a DRUP refutation of ``clauses`` by forward reverse unit propagation.
+
+    Parameters
+    ----------
+    clauses : iterable of sequence of int
+        The formula, DIMACS literals (no trailing 0).
+    proof : iterable of str, or str
+        The proof lines (``"1 -2 0"``, ``"d 3 0"``, comments ``"c ..."``), or
+        the whole proof as one text.
+
+    Returns
+    -------
+    DrupResult
+        ``valid``; otherwise ``line`` and ``reason`` of the first failure.
+
+    Examples
+    --------
+    >>> check_drup([[1], [-1, 2], [-2]], []).valid  # unit propagation refutes it already
+    True
+    >>> r = check_drup([[1, 2], [-1, 2]], ["2 0", "0"])
+    >>> r.valid, r.line, r.reason
+    (False, 2, 'lemma 0 is not implied by unit propagation')
+    """
+    db = _Database()
+    for c in clauses:
+        db.add(list(c))
+    lemmas = deletions = missing = 0
+    if db.conflict:
+        return DrupResult(True, lemmas=0)
+    for number, text in enumerate(_proof_lines(proof), start=1):
+        try:
+            parsed = parse_drup_line(text)
+        except _MalformedLine as exc:
+            return DrupResult(False, str(exc), number, lemmas, deletions, missing)
+        if parsed is None:
+            continue
+        deletion, lits = parsed
+        if deletion:
+            if db.delete(lits):
+                deletions += 1
+            else:
+                missing += 1
+            continue
+        if not db.implied(lits):
+            reason = f"lemma {_show(lits)} is not implied by unit propagation"
+            return DrupResult(False, reason, number, lemmas, deletions, missing)
+        lemmas += 1
+        db.add(lits)
+        if db.conflict:
+            return DrupResult(True, "", None, lemmas, deletions, missing)
+    reason = "the proof ends without a conflict (no empty clause derived)"
+    return DrupResult(False, reason, None, lemmas, deletions, missing)

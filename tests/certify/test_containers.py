@@ -1,0 +1,85 @@
+"""Container optimisation: the cheapest box with a guarantee, never one without."""
+
+from __future__ import annotations
+
+import pytest
+
+from anyorder.certify.brute import brute_force_coverage
+from anyorder.certify.containers import optimise_container
+from anyorder.errors import InputError
+from anyorder.model import Container, Item
+from anyorder.oracle.base import PlanFailure
+from anyorder.oracle.synthetic import SyntheticOracle
+
+BOXES = [Container("xl", 1.0, 1.0, 1.0), Container("s", 0.3, 0.3, 0.3), Container("m", 0.5, 0.5, 0.5),
+         Container("l", 0.7, 0.7, 0.7)]
+
+
+def _items(n: int) -> list[Item]:
+    return [Item(f"i{k}", "box:0.1,0.1,0.1") for k in range(n)]
+
+
+class PickyOracle(SyntheticOracle):
+    """Nothing fits in "s"; in "m" only orders starting with i0 fit (offline packs, NDOP fails)."""
+
+    def plan(self, items, container, *, fixed=None, prior=None, precedences=(), buffer=0):
+        if container.name == "s":
+            return PlanFailure("too small")
+        if container.name == "m":
+            first = [("i0", it.id) for it in items if it.id != "i0"]
+            try:
+                return super().plan(items, container, fixed=fixed, prior=prior,
+                                    precedences=list(precedences) + first, buffer=buffer)
+            except InputError:
+                return PlanFailure("only i0 can go first in m")
+        return super().plan(items, container, fixed=fixed, prior=prior, precedences=precedences, buffer=buffer)
+
+
+@pytest.mark.parametrize("mode", ["offline", "ndop", "qop"])
+def test_cheapest_first_when_everything_packs(mode):
+    choice = optimise_container(_items(3), BOXES, SyntheticOracle(0.5, seed=0), mode=mode)
+    assert choice.container.name == "s"
+    assert [a.container for a in choice.attempts] == ["s"]
+
+
+def test_offline_and_ndop_disagree_and_the_guarantee_is_real():
+    offline = optimise_container(_items(3), BOXES, PickyOracle(1.0, seed=0), mode="offline")
+    assert offline.container.name == "m"
+    ndop = optimise_container(_items(3), BOXES, PickyOracle(1.0, seed=0), mode="ndop")
+    assert ndop.container.name == "l"
+    assert [(a.container, a.outcome) for a in ndop.attempts] == [
+        ("s", "offline-failed"), ("m", "not-certified"), ("l", "certified")]
+    assert brute_force_coverage([i.id for i in _items(3)], [p.cdg for p in ndop.result.plans]) is None
+    qop = optimise_container(_items(3), BOXES, PickyOracle(1.0, seed=0), mode="qop")
+    assert qop.container.name == "l" and qop.result.certified
+
+
+def test_large_to_small_returns_the_best_found_in_time():
+    choice = optimise_container(_items(3), BOXES, PickyOracle(1.0, seed=0), mode="ndop",
+                                strategy="large-to-small", time_limit=30)
+    assert choice.container.name == "l"
+    assert [a.container for a in choice.attempts][:2] == ["xl", "l"]
+
+
+def test_no_container_means_no_answer():
+    class Never:
+        def plan(self, items, container, **kw):
+            return PlanFailure("no")
+
+    choice = optimise_container(_items(2), BOXES, Never())
+    assert choice.container is None and choice.result is None
+    assert all(a.outcome == "offline-failed" for a in choice.attempts)
+
+
+def test_caps_count_as_no_guarantee():
+    choice = optimise_container(_items(4), BOXES[:1], SyntheticOracle(1.0, seed=0), max_plans=3)
+    assert choice.container is None and choice.attempts[0].outcome == "not-certified"
+
+
+def test_bad_arguments():
+    with pytest.raises(InputError, match="mode"):
+        optimise_container(_items(2), BOXES, SyntheticOracle(), mode="best")
+    with pytest.raises(InputError, match="time limit"):
+        optimise_container(_items(2), BOXES, SyntheticOracle(), strategy="large-to-small")
+    with pytest.raises(InputError, match="empty"):
+        optimise_container(_items(2), [], SyntheticOracle())

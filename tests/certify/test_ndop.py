@@ -1,0 +1,101 @@
+"""NDOP-Solve with the synthetic oracle, checked by brute force over every arrival order."""
+
+from __future__ import annotations
+
+import pytest
+
+from anyorder.certify.brute import brute_force_coverage
+from anyorder.certify.ndop import certify_ndop, prefix_cover
+from anyorder.model import Container, Item
+from anyorder.oracle.base import PlanFailure
+from anyorder.oracle.synthetic import SyntheticOracle
+
+BOX = Container("box", 1.0, 1.0, 1.0)
+
+
+def _items(n: int) -> list[Item]:
+    return [Item(f"i{k}", "box:0.1,0.1,0.1") for k in range(n)]
+
+
+def _classes(n: int, k: int) -> dict[str, str]:
+    return {f"i{j}": f"c{j % k}" for j in range(n)}
+
+
+@pytest.mark.parametrize("engine", ["recursive", "sat", "cpsat"])
+@pytest.mark.parametrize("p", [1.0, 0.5, 0.0])
+@pytest.mark.parametrize("n", [3, 4, 5])
+def test_every_order_has_a_compatible_plan(engine, p, n):
+    items = _items(n)
+    r = certify_ndop(items, BOX, SyntheticOracle(p, seed=n), engine=engine)
+    assert r.certified
+    ids = [i.id for i in items]
+    assert brute_force_coverage(ids, [pl.cdg for pl in r.plans]) is None
+    if p == 1.0:
+        assert len(r.plans) == [1, 1, 2, 6, 24, 120][n]  # one order per plan: n! plans
+    assert r.stats["oracle_calls"] == len(r.plans)
+
+
+@pytest.mark.parametrize("engine", ["recursive", "sat", "cpsat"])
+@pytest.mark.parametrize("k", [1, 2])
+@pytest.mark.parametrize("n", [4, 5])
+def test_buffered_ndop_covers_every_order_under_the_buffer(engine, k, n):
+    items = _items(n)
+    r = certify_ndop(items, BOX, SyntheticOracle(1.0, seed=7), engine=engine, buffer=k)
+    assert r.certified
+    ids = [i.id for i in items]
+    assert brute_force_coverage(ids, [pl.cdg for pl in r.plans], buffer=k) is None
+    plain = certify_ndop(items, BOX, SyntheticOracle(1.0, seed=7), engine=engine)
+    assert len(r.plans) < len(plain.plans)
+
+
+@pytest.mark.parametrize("engine", ["recursive", "sat", "cpsat"])
+@pytest.mark.parametrize("n, k", [(4, 2), (5, 2), (5, 3), (6, 2)])
+def test_class_ndop_covers_every_class_string(engine, n, k):
+    items = _items(n)
+    classes = _classes(n, k)
+    r = certify_ndop(items, BOX, SyntheticOracle(1.0, seed=3), engine=engine, classes=classes)
+    assert r.certified
+    ids = [i.id for i in items]
+    assert brute_force_coverage(ids, [pl.cdg for pl in r.plans], classes=classes) is None
+
+
+def test_classes_with_buffer():
+    items = _items(5)
+    classes = _classes(5, 2)
+    r = certify_ndop(items, BOX, SyntheticOracle(0.7, seed=1), engine="recursive", classes=classes, buffer=1)
+    assert r.certified
+    assert brute_force_coverage([i.id for i in items], [pl.cdg for pl in r.plans], classes=classes, buffer=1) is None
+
+
+def test_several_counterexamples_per_round_on_a_pool():
+    items = _items(4)
+    r = certify_ndop(items, BOX, SyntheticOracle(1.0, seed=0), engine="sat", counterexamples_per_round=3, workers=2)
+    # Parallel rounds trade a few extra plans (two counterexamples may be planned alike) for fewer rounds.
+    assert r.certified and len(r.plans) >= 24
+    assert r.stats["rounds"] < 24 and r.stats["oracle_calls"] == len(r.plans)
+    assert brute_force_coverage([i.id for i in items], [pl.cdg for pl in r.plans]) is None
+
+
+def test_prefix_cover_covers_exactly_the_orders_with_that_prefix():
+    import itertools
+
+    g = prefix_cover(["a", "b", "c", "d"], ["c", "a"])
+    ok = [o for o in itertools.permutations("abcd") if g.is_compatible(o)]
+    assert sorted(ok) == [("c", "a", "b", "d"), ("c", "a", "d", "b")]
+
+
+class _Refusing:
+    def plan(self, items, container, **kw):
+        return PlanFailure("nothing fits", item=items[0].id)
+
+
+def test_failure_reports_the_counterexample():
+    r = certify_ndop(_items(3), BOX, _Refusing(), engine="sat")
+    assert not r.certified
+    assert r.failure.reason == "nothing fits"
+    assert r.counterexample is not None and len(r.counterexample.order) == 3
+
+
+def test_plan_cap():
+    r = certify_ndop(_items(4), BOX, SyntheticOracle(1.0, seed=0), max_plans=5)
+    assert not r.certified and len(r.plans) == 5 and "cap" in r.failure.reason

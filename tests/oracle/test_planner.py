@@ -1,0 +1,233 @@
+"""The heightmap planner: every placement verified, CDG orders feasible, requests honoured."""
+
+from __future__ import annotations
+
+import warnings
+from functools import lru_cache
+from itertools import permutations
+
+import numpy as np
+import pytest
+
+from anyorder.errors import InputError
+from anyorder.model import Container, Item, Plan, Pose
+from anyorder.oracle.base import Oracle, PhysicsParams, PlanFailure
+from anyorder.oracle.collision import CollisionScene, contained
+from anyorder.oracle.contacts import find_contacts
+from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
+from anyorder.oracle.loading import loading_obstructions
+from anyorder.oracle.planner import HeightmapPlanner, buffer_load, first_fitting_container, plan_to_json
+from anyorder.oracle.render import plan_bodies
+from anyorder.oracle.stability import pile_equilibrium
+
+PARAMS = PhysicsParams()
+TOL = PARAMS.penetration_tolerance
+BOXES = [Item("a", "box:0.1,0.1,0.05"), Item("b", "box:0.1,0.1,0.05"), Item("c", "box:0.2,0.1,0.05")]
+YCB = [Item(n, f"ycb:{n}") for n in ("077_rubiks_cube", "061_foam_brick", "009_gelatin_box", "007_tuna_fish_can")]
+SNUG = Container("snug", 0.2, 0.1, 0.2)  # the three boxes must stack: c below, a and b on top
+
+
+@pytest.fixture(autouse=True)
+def _quiet():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # open YCB scans are closed by their hulls
+        yield
+
+
+def _planner(**kw) -> HeightmapPlanner:
+    return HeightmapPlanner(resolution=kw.pop("resolution", 0.01), **kw)
+
+
+class _Checker:
+    """Re-runs every feasibility check of a plan on any set of placed items."""
+
+    def __init__(self, plan: Plan, items, container: Container) -> None:
+        self.bodies = plan_bodies(plan, items)
+        self.container = container
+        self.contacts = find_contacts(list(self.bodies.values()), container, PARAMS.contact_margin)
+        self.gripper = Gripper()
+
+    def pairwise_clear(self) -> bool:
+        scene = CollisionScene()
+        for body in self.bodies.values():
+            if not contained(body.mesh, self.container, TOL) or scene.penetrations(body.mesh, TOL):
+                return False
+            scene.add(body)
+        return True
+
+    @lru_cache(maxsize=None)
+    def stable(self, placed: frozenset) -> bool:
+        pile = [b for v, b in self.bodies.items() if v in placed]
+        return pile_equilibrium(pile, self.contacts, PARAMS).stable
+
+    @lru_cache(maxsize=None)
+    def loadable(self, item: str, present: frozenset) -> bool:
+        body = self.bodies[item]
+        others = [b for v, b in self.bodies.items() if v in present]
+        return any(
+            not loading_obstructions(body, gripper_mesh(self.gripper, body, g), others, self.container, TOL)
+            for g in grasp_candidates(self.gripper, body)
+        )
+
+    def order_feasible(self, order) -> bool:
+        placed: frozenset = frozenset()
+        for v in order:
+            if not self.loadable(v, placed):
+                return False
+            placed = placed | {v}
+            if not self.stable(placed):
+                return False
+        return True
+
+
+def test_it_is_an_oracle():
+    assert isinstance(_planner(), Oracle)
+
+
+def test_three_boxes_every_placement_passes_every_check():
+    plan = _planner().plan(BOXES, SNUG)
+    assert isinstance(plan, Plan), plan
+    assert sorted(plan.order) == ["a", "b", "c"]
+    check = _Checker(plan, BOXES, SNUG)
+    assert check.pairwise_clear()
+    assert check.order_feasible(plan.order)
+    # a and b rest on c, nothing else fits
+    assert plan.order[0] == "c"
+    assert {tuple(e) for e in plan.cdg.edges} == {("c", "a"), ("c", "b")}
+    for order in permutations("abc"):
+        assert plan.cdg.is_compatible(order) == check.order_feasible(order)
+
+
+def test_ycb_set_every_compatible_order_is_feasible():
+    box = Container("small", 0.16, 0.12, 0.16)
+    planner = _planner()
+    plan = planner.plan(YCB, box)
+    assert isinstance(plan, Plan), plan
+    check = _Checker(plan, YCB, box)
+    assert check.pairwise_clear()
+    for k in range(1, len(plan.order) + 1):
+        assert check.stable(frozenset(plan.order[:k]))
+    compatible = [o for o in permutations(plan.order) if plan.cdg.is_compatible(o)]
+    assert plan.order in compatible
+    for order in compatible:
+        assert check.order_feasible(order), order
+    assert planner.stats["verifications"] >= len(YCB)
+    assert planner.stats["seconds"] > 0
+
+
+def test_precedences_are_respected():
+    plan = _planner().plan(BOXES, Container("wide", 0.4, 0.2, 0.1), precedences=[("b", "a"), ("a", "c")])
+    assert isinstance(plan, Plan), plan
+    assert plan.order == ("b", "a", "c")
+
+
+def test_fixed_items_keep_their_poses_and_come_first():
+    fixed = {"a": Pose(Pose.identity().rotation, (0.25, 0.05, 0.025))}
+    plan = _planner().plan(BOXES, Container("wide", 0.4, 0.2, 0.1), fixed=fixed)
+    assert isinstance(plan, Plan), plan
+    assert plan.order[0] == "a" and plan.poses["a"] == fixed["a"]
+    assert _Checker(plan, BOXES, Container("wide", 0.4, 0.2, 0.1)).pairwise_clear()
+
+
+def test_prior_poses_are_matched_first():
+    wide = Container("wide", 0.4, 0.2, 0.1)
+    planner = _planner()
+    first = planner.plan(BOXES, wide)
+    assert isinstance(first, Plan)
+    head = first.order[0]
+    again = planner.plan(BOXES, wide, fixed={head: first.poses[head]}, prior=first)
+    assert isinstance(again, Plan)
+    assert dict(again.poses) == dict(first.poses)
+
+
+def test_an_item_larger_than_the_container_fails_clearly():
+    items = BOXES + [Item("plank", "box:0.5,0.05,0.05")]
+    result = _planner().plan(items, Container("wide", 0.4, 0.2, 0.1))
+    assert isinstance(result, PlanFailure) and not result
+    assert result.item == "plank"
+    assert "item plank does not fit" in result.reason and "exceeds container wide" in result.reason
+    assert "seconds" in result.stats
+
+
+def test_no_room_fails_naming_the_item():
+    result = _planner().plan(BOXES, Container("tiny", 0.2, 0.1, 0.06))
+    assert isinstance(result, PlanFailure)
+    assert result.item in {"a", "b"} and result.reason.startswith(f"item {result.item} does not fit")
+
+
+def test_first_fitting_container_takes_the_cheapest_that_packs():
+    small, snug, big = Container("small", 0.15, 0.1, 0.1), SNUG, Container("big", 0.5, 0.4, 0.3)
+    container, plan, tried = first_fitting_container(_planner(), BOXES, [big, snug, small])
+    assert container == snug and isinstance(plan, Plan)
+    assert [t[0] for t in tried] == ["small", "snug"] and tried[-1][1] == "packed"
+    doc = plan_to_json(plan, container)
+    assert doc["order"] == list(plan.order) and len(doc["poses"]["a"]) == 4
+    with pytest.raises(InputError, match="empty"):
+        first_fitting_container(_planner(), BOXES, [])
+
+
+def test_buffer_lets_a_later_larger_item_go_first():
+    # c (largest) arrives last; with a buffer of 2 the planner holds a and b for it
+    wide = Container("wide", 0.4, 0.2, 0.1)
+    arrival = [("a", "b"), ("b", "c")]
+    planner = _planner()
+    plan = planner.plan(BOXES, wide, precedences=arrival, buffer=2)
+    assert isinstance(plan, Plan), plan
+    assert planner.stats["arrival"] == ["a", "b", "c"]
+    assert plan.order[0] == "c"
+    assert buffer_load(["a", "b", "c"], plan.order) <= 2
+    assert _Checker(plan, BOXES, wide).order_feasible(plan.order)
+    unbuffered = planner.plan(BOXES, wide, precedences=arrival)
+    assert unbuffered.order == ("a", "b", "c")
+
+
+def test_buffer_rescues_an_arrival_order_that_cannot_be_packed_directly():
+    # in the snug box a and b only fit on top of c; arriving first, they must wait
+    arrival = [("a", "b"), ("b", "c")]
+    assert isinstance(_planner().plan(BOXES, SNUG, precedences=arrival), PlanFailure)
+    too_small = _planner().plan(BOXES, SNUG, precedences=arrival, buffer=1)
+    assert isinstance(too_small, PlanFailure) and "buffer of 1 full" in too_small.reason
+    plan = _planner().plan(BOXES, SNUG, precedences=arrival, buffer=2)
+    assert isinstance(plan, Plan) and plan.order[0] == "c"
+    assert buffer_load(["a", "b", "c"], plan.order) == 2
+
+
+def test_buffer_load_brute_force():
+    ids = ["a", "b", "c", "d"]
+    for arrival in permutations(ids):
+        for order in permutations(ids):
+            held, packed, worst = set(), 0, 0
+            for v in arrival:
+                held.add(v)
+                while packed < 4 and order[packed] in held:
+                    held.discard(order[packed])
+                    packed += 1
+                worst = max(worst, len(held))
+            assert buffer_load(arrival, order) == worst
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"precedences": [("a", "zz")]}, "unknown item 'zz'"),
+        ({"precedences": [("a", "b"), ("b", "a")]}, "cycle"),
+        ({"fixed": {"b": Pose.identity()}, "precedences": [("a", "b")]}, "before fixed item"),
+        ({"buffer": -1}, "buffer"),
+    ],
+)
+def test_bad_requests(kwargs, message):
+    with pytest.raises(InputError, match=message):
+        _planner().plan(BOXES, SNUG, **kwargs)
+
+
+def test_bad_parameters():
+    for kw in ({"resolution": 0.0}, {"yaw_steps": 0}, {"max_tries": 0}, {"score_pool": 0}):
+        with pytest.raises(InputError):
+            HeightmapPlanner(**kw)
+
+
+def test_poses_are_rigid_and_inside():
+    plan = _planner().plan(BOXES, SNUG)
+    for pose in plan.poses.values():
+        r = np.array(pose.rotation)
+        assert np.allclose(r @ r.T, np.eye(3)) and np.isclose(np.linalg.det(r), 1.0)
