@@ -173,6 +173,8 @@ def _run_plan(args: argparse.Namespace) -> int:
 
 
 def _plan_text(doc: dict, tried: list[tuple[str, str]]) -> str:
+    import warnings
+
     import numpy as np
     from scipy.spatial.transform import Rotation
 
@@ -182,7 +184,9 @@ def _plan_text(doc: dict, tried: list[tuple[str, str]]) -> str:
     lines.append("order  item                      x      y      z (m)   roll  pitch    yaw (deg)")
     for rank, v in enumerate(doc["order"], start=1):
         m = np.asarray(doc["poses"][v])
-        roll, pitch, yaw = Rotation.from_matrix(m[:3, :3]).as_euler("xyz", degrees=True) + 0.0
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # gimbal lock: the angles are still a valid triple
+            roll, pitch, yaw = Rotation.from_matrix(m[:3, :3]).as_euler("xyz", degrees=True) + 0.0
         x, y, z = m[:3, 3]
         lines.append(f"{rank:5d}  {v:22.22s} {x:6.3f} {y:6.3f} {z:6.3f}   {roll:6.1f} {pitch:6.1f} {yaw:6.1f}")
     edges = ", ".join(f"{u} -> {w}" for u, w in doc["cdg"]) or "none (any order works)"
@@ -393,14 +397,466 @@ def _run_complexity(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# --- demo ---------------------------------------------------------------------
+
+
+def _add_demo(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demo",
+        help="verify built-in instances, a small complexity table, and certify a real packing",
+        description="Runs the product end to end on built-in examples (about a minute); files go to --out.",
+    )
+    p.add_argument("--out", type=Path, default=Path("out"), help="folder for the certificate and picture (default out)")
+
+
+def _run_demo(args: argparse.Namespace) -> int:
+    from anyorder.demo import run_demo
+
+    return run_demo(args.out)
+
+
+# --- check --------------------------------------------------------------------
+
+
+def _add_check(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "check",
+        help="recheck a certificate without trusting any solver (exit 0 valid, 1 rejected, 2 unreadable)",
+        description=(
+            "Recheck a certificate from its own data: structure, physics limits, the coverage proof or policy "
+            "tree, and (for geometric certificates) every plan's containment, non-interference, top-down "
+            "loading and equilibrium on every down-set of its CDG. Every reason for rejecting is listed."
+        ),
+    )
+    p.add_argument("certificate", type=Path, help="certificate file (anyorder-certificate/1)")
+    p.add_argument("--max-mu", type=_positive_float, default=0.5, metavar="MU",
+                   help="largest friction coefficient accepted (default 0.5)")
+    p.add_argument("--max-contact-margin", type=_positive_float, default=0.0025, metavar="M",
+                   help="largest contact margin accepted, metres (default 0.0025)")
+    p.add_argument("--max-penetration", type=_positive_float, default=0.0005, metavar="M",
+                   help="largest penetration tolerance accepted, metres (default 0.0005)")
+    p.add_argument("--max-down-sets", type=_non_negative_int, default=100_000, metavar="N",
+                   help="reject a plan whose CDG has more down-sets than this (default 100000)")
+    p.add_argument("--no-geometry", action="store_true", help="skip the geometric recheck")
+    p.add_argument("--json", action="store_true", help="print the report as one JSON object")
+
+
+def _run_check(args: argparse.Namespace) -> int:
+    from anyorder.proofs.certificate import load_certificate
+    from anyorder.proofs.check import CheckLimits, check_certificate
+
+    data = load_certificate(args.certificate)
+    limits = CheckLimits(max_mu=args.max_mu, max_contact_margin=args.max_contact_margin,
+                         max_penetration_tolerance=args.max_penetration, max_down_sets=args.max_down_sets)
+    report = check_certificate(data, args.certificate.parent, limits=limits, geometry=not args.no_geometry)
+    if args.json:
+        _print_json({"valid": report.valid, "reasons": report.reasons, "stats": report.stats})
+    elif report.valid:
+        claim = data["claim"]
+        extra = f", buffer {claim['buffer']}" if claim.get("buffer") else ""
+        extra += ", with classes" if claim.get("classes") else ""
+        sys.stdout.write(f"valid: {claim['kind'].upper()} certificate{extra}, {len(data['items'])} items, "
+                         f"{len(data['plans'])} plans, container {data['container'].get('name', '')!s} "
+                         f"(checked in {report.stats['seconds']:.2f} s)\n")
+    else:
+        sys.stdout.write(f"rejected: {len(report.reasons)} reason{'s' if len(report.reasons) != 1 else ''}\n")
+        for reason in report.reasons:
+            sys.stdout.write(reason + "\n")
+    return EXIT_OK if report.valid else EXIT_REJECTED
+
+
+# --- pack ---------------------------------------------------------------------
+
+
+def _add_pack(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "pack",
+        help="run a certificate: arrivals in, placements out",
+        description=(
+            "QOP: give arrivals one by one (as arguments, or on stdin one item a line); for each, the pose to "
+            "place it at or the buffer action. NDOP: give the whole order at once (--order a,b,c); prints the "
+            "plan to follow and its placements. The certificate's structure is checked first (--no-check skips)."
+        ),
+    )
+    p.add_argument("certificate", type=Path, help="certificate file (anyorder-certificate/1)")
+    p.add_argument("arrivals", nargs="*", metavar="ITEM", help="arriving items in order (default: read stdin)")
+    p.add_argument("--order", default=None, metavar="A,B,C", help="NDOP: the whole arrival order, comma-separated")
+    p.add_argument("--rotation", choices=("axis-angle", "matrix"), default="axis-angle",
+                   help="how rotations are printed (default axis-angle)")
+    p.add_argument("--json", action="store_true", help="one JSON object per line")
+    p.add_argument("--no-check", action="store_true", help="skip the structural check of the certificate")
+
+
+def _axis_angle(rotation) -> tuple[list[float], float]:
+    """Unit axis and angle (radians) of a rotation matrix."""
+    import numpy as np
+
+    r = np.asarray(rotation, dtype=float)
+    angle = float(np.arccos(np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)))
+    if angle < 1e-9:
+        return [0.0, 0.0, 1.0], 0.0
+    if np.pi - angle < 1e-6:  # half turn: the axis is the dominant column of (R + I) / 2
+        b = (r + np.eye(3)) / 2.0
+        k = int(np.argmax(np.diag(b)))
+        axis = b[:, k] / np.sqrt(b[k, k])
+    else:
+        axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / (2.0 * np.sin(angle))
+    axis = axis / np.linalg.norm(axis)
+    return [round(float(a), 9) for a in axis], angle
+
+
+class _PackRunner:
+    """A certificate's plans and policy, ready to answer arrivals."""
+
+    def __init__(self, data: dict, checked: bool) -> None:
+        from anyorder.model import CDG, Plan
+        from anyorder.proofs.certificate import pose_from_json
+
+        self.data = data
+        self.kind = data.get("claim", {}).get("kind")
+        self.buffer = int(data.get("claim", {}).get("buffer") or 0)
+        self.classes = data.get("claim", {}).get("classes")
+        try:
+            self.items = [str(i["id"]) for i in data["items"]]
+            self.plans = [Plan(tuple(p["order"]), {v: pose_from_json(m) for v, m in p["poses"].items()},
+                               CDG(self.items, [tuple(e) for e in p["cdg"]])) for p in data["plans"]]
+            self.grasps = [dict(p.get("grasps") or {}) for p in data["plans"]]
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"the certificate's plans cannot be read ({exc.__class__.__name__}: {exc})") from None
+        self.checked = checked
+
+    def _class(self, v: str) -> str:
+        return self.classes[v] if self.classes else v
+
+    def grasp_of(self, item: str, pose, prefer: int | None = None) -> list[float] | None:
+        """The grasp a plan gives an item of ``item``'s class at ``pose``."""
+        import numpy as np
+
+        target = np.asarray(pose.matrix())
+        order = list(range(len(self.plans)))
+        if prefer is not None:
+            order.remove(prefer)
+            order.insert(0, prefer)
+        for k in order:
+            plan = self.plans[k]
+            for u, p in plan.poses.items():
+                if (u in self.grasps[k] and self._class(u) == self._class(item)
+                        and np.allclose(np.asarray(p.matrix()), target, rtol=0.0, atol=1e-9)):
+                    return [float(g) for g in self.grasps[k][u]]
+        return None
+
+    def policy(self):
+        from anyorder.certify.qop import PolicyNode
+        from anyorder.policy import Packer
+        from anyorder.proofs.certificate import pose_from_json
+
+        def node(raw: dict) -> PolicyNode:
+            leaf = raw.get("leaf")
+            return PolicyNode(
+                arrival=raw.get("arrival"), item=raw.get("item"),
+                packed=[(str(v), pose_from_json(m)) for v, m in raw.get("packed") or []],
+                buffer=tuple(raw.get("buffer") or ()),
+                children={str(c["arrival"]): node(c) for c in raw.get("children") or []},
+                leaf_plan=None if leaf is None else int(leaf["plan"]),
+                leaf_assignment={} if leaf is None else dict(leaf.get("assignment") or {}),
+            )
+
+        try:
+            root = node(self.data["policy"]["root"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"the certificate's policy tree cannot be read ({exc.__class__.__name__})") from None
+        return Packer(root, self.plans, self.items, buffer=self.buffer, classes=self.classes or None)
+
+
+def _action_json(runner: _PackRunner, action, prefer: int | None = None) -> dict:
+    if action.kind == "hold":
+        return {"action": "hold", "item": action.item}
+    m = action.pose.matrix()
+    axis, angle = _axis_angle([row[:3] for row in m[:3]])
+    return {"action": "place", "item": action.item, "position": [row[3] for row in m[:3]],
+            "rotation": [row[:3] for row in m[:3]], "axis": axis, "angle_degrees": round(angle * 180 / 3.141592653589793, 6),
+            "grasp": runner.grasp_of(action.item, action.pose, prefer)}
+
+
+def _action_text(entry: dict, rotation: str) -> str:
+    if entry["action"] == "hold":
+        return f"hold {entry['item']} in the buffer"
+    x, y, z = entry["position"]
+    if rotation == "matrix":
+        rot = "rotation [" + ", ".join("[" + ", ".join(f"{v:.6f}" for v in row) + "]" for row in entry["rotation"]) + "]"
+    else:
+        ax, ay, az = entry["axis"]
+        rot = f"rotation {entry['angle_degrees']:.3f} deg about ({ax:.4f}, {ay:.4f}, {az:.4f})"
+    grasp = entry["grasp"]
+    where = "grasp " + ("(" + ", ".join(f"{g:.4f}" for g in grasp) + ")" if grasp is not None else "none recorded")
+    return f"place {entry['item']} at ({x:.4f}, {y:.4f}, {z:.4f}), {rot}, {where}"
+
+
+def _pack_ndop(runner: _PackRunner, order: list[str], args: argparse.Namespace) -> int:
+    from anyorder.policy import PolicyBroken, ndop_schedule
+
+    unknown = [v for v in order if v not in runner.items]
+    if unknown:
+        raise InputError(f"item {unknown[0]!r} is not in the certificate")
+    repeated = sorted({v for v in order if order.count(v) > 1})
+    if repeated:
+        raise InputError(f"item {repeated[0]!r} arrives twice")
+    missing = [v for v in runner.items if v not in order]
+    if missing:
+        raise InputError(f"the order misses item {missing[0]!r} (NDOP needs the whole order)")
+    try:
+        index, actions = ndop_schedule(runner.plans, order, buffer=runner.buffer, classes=runner.classes or None)
+    except PolicyBroken as exc:
+        sys.stderr.write(f"anyorder: the certificate does not handle this order: {exc}\n")
+        return EXIT_REJECTED
+    entries = [_action_json(runner, a, index) for a in actions]
+    if args.json:
+        _print_json({"plan": index, "order": order, "actions": entries})
+    else:
+        sys.stdout.write(f"plan {index}\n")
+        for entry in entries:
+            sys.stdout.write(_action_text(entry, args.rotation) + "\n")
+    return EXIT_OK
+
+
+def _pack_qop(runner: _PackRunner, arrivals, interactive: bool, args: argparse.Namespace) -> int:
+    from anyorder.policy import PolicyBroken
+
+    packer = runner.policy()
+    for raw in arrivals:
+        item = raw.strip()
+        if not item:
+            continue
+        try:
+            actions = packer.arrive(item)
+        except InputError as exc:
+            if not interactive:
+                raise
+            if args.json:
+                _print_json({"arrival": item, "error": str(exc)})
+            else:
+                sys.stdout.write(f"error: {exc}\n")
+            sys.stdout.flush()
+            continue
+        except PolicyBroken as exc:
+            sys.stderr.write(f"anyorder: the certificate's policy fails: {exc}\n")
+            return EXIT_REJECTED
+        entries = [_action_json(runner, a) for a in actions]
+        if args.json:
+            _print_json({"arrival": item, "actions": entries})
+        else:
+            for entry in entries:
+                sys.stdout.write(_action_text(entry, args.rotation) + "\n")
+        sys.stdout.flush()
+    return EXIT_OK
+
+
+def _run_pack(args: argparse.Namespace) -> int:
+    from anyorder.proofs.certificate import load_certificate
+    from anyorder.proofs.check import check_structure
+
+    data = load_certificate(args.certificate)
+    if not args.no_check:
+        reasons, _ = check_structure(data)
+        if reasons:
+            sys.stderr.write("anyorder: the certificate fails its structural check:\n")
+            for reason in reasons:
+                sys.stderr.write(reason + "\n")
+            return EXIT_REJECTED
+    elif data.get("format") != "anyorder-certificate/1":
+        raise InputError("only a certificate can be packed, not a refuted attempt")
+    runner = _PackRunner(data, not args.no_check)
+    if runner.kind == "ndop":
+        if args.order is not None and args.arrivals:
+            raise InputError("give the order either with --order or as arguments, not both")
+        if args.order is not None:
+            order = [v.strip() for v in args.order.split(",") if v.strip()]
+        elif args.arrivals:
+            order = list(args.arrivals)
+        else:
+            order = [line.strip() for line in sys.stdin if line.strip()]
+        return _pack_ndop(runner, order, args)
+    if args.order is not None:
+        arrivals, interactive = args.order.split(","), False
+    elif args.arrivals:
+        arrivals, interactive = args.arrivals, False
+    else:
+        arrivals, interactive = sys.stdin, True
+    return _pack_qop(runner, arrivals, interactive, args)
+
+
+# --- dataset / batch / report -------------------------------------------------
+
+
+def _add_dataset(sub: argparse._SubParsersAction) -> None:
+    from anyorder.datasets import CATEGORIES
+
+    p = sub.add_parser(
+        "dataset",
+        help="draw seeded random YCB item sets that pack offline",
+        description=(
+            "Draw random item sets of YCB objects (paper Sec. IX): 2-5 items (equally many of each size), 5 items, "
+            "10 items, or 10 items of two objects with 4-6 copies each. A set is kept only if the offline planner "
+            "packs it in some container of the catalogue; the cheapest such container is recorded. Writes one JSON "
+            "object per line: id, category, items (items-file JSON), offline_container."
+        ),
+    )
+    p.add_argument("--category", choices=CATEGORIES, required=True)
+    p.add_argument("--count", type=_non_negative_int, required=True, metavar="N", help="item sets to keep")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the draws (default 0)")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="DATASET.jsonl", help="file to write")
+    p.add_argument("--containers", type=Path, default=None, metavar="CATALOGUE",
+                   help="container catalogue (JSON or TOML); default: the built-in five boxes")
+    p.add_argument("--oracle", choices=("heightmap", "synthetic"), default="heightmap",
+                   help="planner deciding which sets are kept; synthetic keeps every set (for combinatorial tests)")
+    p.add_argument("--oracle-seed", type=int, default=0, help="synthetic oracle seed (default 0)")
+    p.add_argument("--resolution", type=_positive_float, default=None, metavar="M",
+                   help="heightmap planner: cell size in metres")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+
+
+def _run_dataset(args: argparse.Namespace) -> int:
+    from anyorder.datasets import draw_item_sets, write_dataset
+    from anyorder.oracle.catalogue import default_catalogue, load_catalogue
+    from anyorder.progress import ProgressLine
+
+    inputs = [args.containers] if args.containers else []
+    _refuse_overwrite(args.output, inputs)
+    boxes = load_catalogue(args.containers) if args.containers else default_catalogue()
+    if args.oracle == "synthetic":
+        from anyorder.oracle.synthetic import SyntheticOracle
+
+        oracle = SyntheticOracle(seed=args.oracle_seed)
+    else:
+        from anyorder.oracle.planner import HeightmapPlanner
+
+        oracle = HeightmapPlanner() if args.resolution is None else HeightmapPlanner(resolution=args.resolution)
+    show = None if args.quiet else ProgressLine()
+    try:
+        n = write_dataset(draw_item_sets(args.category, args.count, args.seed, catalogue=boxes, oracle=oracle,
+                                         progress=show), args.output)
+    finally:
+        if show:
+            show.close()
+    sys.stderr.write(f"{n} {args.category} item sets written to {args.output}\n")
+    return EXIT_OK
+
+
+def _add_batch(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "batch",
+        help="certify every item set of a dataset (resumable; process pool or Dask)",
+        description=(
+            "Certify each item set of DATASET.jsonl and append its result to RESULTS.jsonl as soon as it finishes "
+            "(one JSON line, flushed to disk). Rerunning skips the ids already in RESULTS.jsonl, so an interrupted "
+            "batch resumes where it stopped. Runs on a local process pool by default; --dask local starts a Dask "
+            "LocalCluster, --dask tcp://HOST:PORT uses a running scheduler (its workers need anyorder installed)."
+        ),
+    )
+    p.add_argument("dataset", type=Path, help="dataset file from 'anyorder dataset'")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="RESULTS.jsonl",
+                   help="results file (created, or resumed if it exists)")
+    p.add_argument("--mode", choices=("ndop", "qop"), default="ndop", help="default: ndop")
+    p.add_argument("--buffer", type=_non_negative_int, default=0, metavar="K", help="k-item buffer (default 0)")
+    p.add_argument("--classes", choices=("auto", "none"), default="auto",
+                   help="auto: items of one object are interchangeable (default)")
+    p.add_argument("--containers", type=Path, default=None, metavar="CATALOGUE",
+                   help="container catalogue (JSON or TOML); default: the built-in five boxes")
+    p.add_argument("--container", default=None, metavar="NAME",
+                   help="certify in this container only (default: container optimisation)")
+    p.add_argument("--engine", choices=("recursive", "sat", "cpsat"), default="sat", help="coverage engine")
+    p.add_argument("--max-plans", type=_non_negative_int, default=50, metavar="N",
+                   help="NDOP: give up on a container after N plans (default 50)")
+    p.add_argument("--max-nodes", type=_non_negative_int, default=5000, metavar="N",
+                   help="QOP: give up on a container past N tree nodes (default 5000)")
+    p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S", help="seconds per item set")
+    p.add_argument("--workers", type=_non_negative_int, default=None, metavar="N",
+                   help="worker processes (default: one per CPU; 0: run here, one set at a time)")
+    p.add_argument("--dask", default=None, metavar="local|tcp://HOST:PORT", help="run the tasks on a Dask cluster")
+    p.add_argument("--certificates", type=Path, default=None, metavar="DIR",
+                   help="write DIR/<id>.json (certificate) or DIR/<id>.attempt.json (refuted attempt)")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    _add_oracle_options(p)
+
+
+def _run_batch(args: argparse.Namespace) -> int:
+    from anyorder.batch import BatchConfig, run_batch
+    from anyorder.datasets import read_dataset
+    from anyorder.oracle.catalogue import default_catalogue, find_container, load_catalogue
+    from anyorder.progress import ProgressLine
+
+    inputs = [args.dataset] + ([args.containers] if args.containers else [])
+    for p in inputs:
+        if p.exists() and args.output.exists() and p.resolve() == args.output.resolve():
+            raise InputError(f"output {str(args.output)!r} is also an input; choose another name")
+    records = read_dataset(args.dataset)
+    boxes = load_catalogue(args.containers) if args.containers else default_catalogue()
+    if args.container:
+        find_container(boxes, args.container)
+    if not 0.0 <= args.keep_probability <= 1.0:
+        raise InputError(f"--keep-probability must lie in [0, 1], got {args.keep_probability}")
+    config = BatchConfig(
+        mode=args.mode, buffer=args.buffer, classes=args.classes, container=args.container,
+        time_limit=args.time_limit, engine=args.engine, max_plans=args.max_plans, max_nodes=args.max_nodes,
+        oracle=args.oracle, keep_probability=args.keep_probability, seed=args.seed, resolution=args.resolution,
+        catalogue=tuple(boxes) if args.containers else (),
+        certificates=str(args.certificates) if args.certificates else None,
+    )
+    show = None if args.quiet else ProgressLine()
+    try:
+        summary = run_batch(records, args.output, config, workers=args.workers, dask=args.dask,
+                            base_dir=str(args.dataset.resolve().parent), progress=show)
+    finally:
+        if show:
+            show.close()
+    sys.stderr.write(
+        f"{summary.done} sets run, {summary.skipped} already done, {summary.certified}/{summary.total} certified"
+        + (f", {summary.errors} errors" if summary.errors else "") + f" ({summary.seconds:.1f} s): {args.output}\n"
+    )
+    return EXIT_OK
+
+
+def _add_report(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "report",
+        help="tables and figures of batch results beside the paper's numbers",
+        description=(
+            "Summarise results files from 'anyorder batch': Table I (NDOP container optimisation), Table II (QOP "
+            "in a fixed container), Fig. 11 (container found, offline vs NDOP), Fig. 15 (standard vs "
+            "equivalence-class NDOP), Fig. 16 (buffer sizes), each beside the paper's numbers. Prints Markdown; "
+            "with -o also writes FOLDER/report.md and the PNGs."
+        ),
+    )
+    p.add_argument("results", type=Path, nargs="+", help="results files (JSON lines)")
+    p.add_argument("-o", "--output", type=Path, default=None, metavar="FOLDER", help="write report.md and PNGs here")
+    p.add_argument("--force", action="store_true", help="replace an existing report in FOLDER")
+
+
+def _run_report(args: argparse.Namespace) -> int:
+    from anyorder.report import build_report
+
+    report = build_report(args.results, args.output, force=args.force)
+    sys.stdout.write(report.markdown)
+    if args.output is not None:
+        names = ", ".join(["report.md", *report.figures])
+        sys.stderr.write(f"written to {args.output}: {names}\n")
+    return EXIT_OK
+
+
 # --- registry -----------------------------------------------------------------
 
 _COMMANDS: dict[str, tuple[Callable[[argparse._SubParsersAction], None], Callable[[argparse.Namespace], int]]] = {
     "verify": (_add_verify, _run_verify),
     "certify": (_add_certify, _run_certify),
+    "check": (_add_check, _run_check),
+    "pack": (_add_pack, _run_pack),
+    "demo": (_add_demo, _run_demo),
     "plan": (_add_plan, _run_plan),
     "reduce": (_add_reduce, _run_reduce),
     "complexity": (_add_complexity, _run_complexity),
+    "dataset": (_add_dataset, _run_dataset),
+    "batch": (_add_batch, _run_batch),
+    "report": (_add_report, _run_report),
 }
 
 

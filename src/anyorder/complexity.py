@@ -216,15 +216,41 @@ def summarize(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def disagreements(rows: Iterable[dict[str, Any]]) -> list[tuple[str, int, float, int]]:
-    """Formulas on which two engines that both answered disagree (sweep, variables, ratio, seed)."""
+def _answers(rows: Iterable[dict[str, Any]]) -> dict[tuple[str, int, float, int], set[bool]]:
+    """(sweep, variables, ratio, seed) -> the set of answers the engines that did not time out gave."""
     answers: dict[tuple[str, int, float, int], set[bool]] = {}
     for row in rows:
+        key = (row["sweep"], row["num_vars"], row["ratio"], row["seed"])
+        seen = answers.setdefault(key, set())
         if not row["timeout"]:
-            answers.setdefault((row["sweep"], row["num_vars"], row["ratio"], row["seed"]), set()).add(
-                row["satisfiable"]
-            )
-    return sorted(key for key, seen in answers.items() if len(seen) > 1)
+            seen.add(row["satisfiable"])
+    return answers
+
+
+def disagreements(rows: Iterable[dict[str, Any]]) -> list[tuple[str, int, float, int]]:
+    """Formulas on which two engines that both answered disagree (sweep, variables, ratio, seed)."""
+    return sorted(key for key, seen in _answers(rows).items() if len(seen) > 1)
+
+
+def satisfiable_fraction(rows: Iterable[dict[str, Any]], sweep: str = "ratio") -> dict[float, float]:
+    """Ratio (ratio sweep) or variable count (size sweep) -> fraction of formulas found satisfiable.
+
+    A formula counts once, answered by whichever engine finished; formulas no
+    engine answered are left out.
+
+    Examples
+    --------
+    >>> base = {"sweep": "ratio", "num_vars": 5, "ratio": 3.0, "timeout": False}
+    >>> rows = [dict(base, seed=0, satisfiable=True), dict(base, seed=1, satisfiable=False),
+    ...         dict(base, seed=1, satisfiable=None, timeout=True)]
+    >>> satisfiable_fraction(rows)
+    {3.0: 0.5}
+    """
+    points: dict[float, list[bool]] = {}
+    for (s, n, r, _), seen in _answers(rows).items():
+        if s == sweep and len(seen) == 1:
+            points.setdefault(r if sweep == "ratio" else n, []).append(next(iter(seen)))
+    return {x: sum(v) / len(v) for x, v in sorted(points.items())}
 
 
 def _fmt(value: Any, digits: int = 3) -> str:
@@ -273,6 +299,7 @@ def plot_complexity(rows: Iterable[dict[str, Any]], path: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    rows = list(rows)
     groups = summarize(rows)
     size_groups = [g for g in groups if g["sweep"] == "size"]
     ratio_groups = [g for g in groups if g["sweep"] == "ratio"]
@@ -303,18 +330,14 @@ def plot_complexity(rows: Iterable[dict[str, Any]], path: str | Path) -> Path:
         ax.set_ylabel("median time per instance (s)")
         ax.set_title(f"random 3-SAT, {ratio_groups[0]['num_vars']} variables")
         ax.grid(True, which="both", alpha=0.3)
-        frac: dict[float, list[float]] = {}
-        for g in ratio_groups:
-            if g["satisfiable"] is not None:
-                frac.setdefault(g["ratio"], []).append(g["satisfiable"])
+        frac = satisfiable_fraction(rows, "ratio")
         twin = ax.twinx()
-        xs = sorted(frac)
-        twin.plot(xs, [statistics.mean(frac[x]) for x in xs], color="black", linestyle="--", label="satisfiable")
+        twin.plot(list(frac), list(frac.values()), color="black", linestyle="--", label="satisfiable")
         twin.set_ylim(-0.05, 1.05)
         twin.set_ylabel("fraction satisfiable (not covered)")
         lines, labels = ax.get_legend_handles_labels()
         lines2, labels2 = twin.get_legend_handles_labels()
-        ax.legend(lines + lines2, labels + labels2, loc="upper right")
+        ax.legend(lines + lines2, labels + labels2, loc="best", fontsize="small")
     fig.tight_layout()
     out = Path(path)
     fig.savefig(out, dpi=110)

@@ -172,15 +172,33 @@ class CDG:
         return tuple(v for v in self.items if not self.parents[v])
 
     @cached_property
+    def _index(self) -> dict[ItemId, int]:
+        return {v: i for i, v in enumerate(self.items)}
+
+    @cached_property
+    def ancestor_masks(self) -> dict[ItemId, int]:
+        """The ancestors of each item as a bitmask over ``items`` (bit i = ``items[i]``)."""
+        index = self._index
+        out: dict[ItemId, int] = {}
+        for v in topological_order(self.items, self.edges):
+            acc = 0
+            for p in self.parents[v]:
+                acc |= out[p] | (1 << index[p])
+            out[v] = acc
+        return out
+
+    @cached_property
     def ancestors(self) -> dict[ItemId, frozenset[ItemId]]:
         """All items that must come before each item (transitive)."""
+        items = self.items
         out: dict[ItemId, frozenset[ItemId]] = {}
-        for v in topological_order(self.items, self.edges):
-            acc: set[ItemId] = set()
-            for p in self.parents[v]:
-                acc.add(p)
-                acc |= out[p]
-            out[v] = frozenset(acc)
+        for v, mask in self.ancestor_masks.items():
+            members = []
+            while mask:
+                low = mask & -mask
+                members.append(items[low.bit_length() - 1])
+                mask ^= low
+            out[v] = frozenset(members)
         return out
 
     def is_compatible(self, order: Sequence[ItemId]) -> bool:
@@ -195,11 +213,13 @@ class CDG:
 
     def transitive_reduction(self) -> CDG:
         """The CDG with every edge implied by others removed (same compatible orders)."""
-        keep = []
-        for u, v in self.edges:
-            # (u, v) is redundant iff u is an ancestor of another parent of v.
-            if not any(u in self.ancestors[p] for p in self.parents[v] if p != u):
-                keep.append((u, v))
+        masks, index = self.ancestor_masks, self._index
+        # (u, v) is redundant iff u is an ancestor of some parent of v (never of u itself).
+        implied = {v: 0 for v in self.items}
+        for v in self.items:
+            for p in self.parents[v]:
+                implied[v] |= masks[p]
+        keep = [(u, v) for u, v in self.edges if not implied[v] >> index[u] & 1]
         return CDG(self.items, keep)
 
     def transitive_closure_edges(self) -> frozenset[Edge]:

@@ -99,3 +99,22 @@ def test_failure_reports_the_counterexample():
 def test_plan_cap():
     r = certify_ndop(_items(4), BOX, SyntheticOracle(1.0, seed=0), max_plans=5)
     assert not r.certified and len(r.plans) == 5 and "cap" in r.failure.reason
+
+
+def test_fig8_needs_the_buffer():
+    """Three explicit plans: no plain NDOP guarantee, but a 1-buffer covers all 4! orders."""
+    from anyorder.model import CDG, Plan, Pose
+    from anyorder.oracle.table import TableOracle
+
+    ids = ("A", "B", "C", "D")
+    edges = ([("A", "C"), ("B", "C"), ("C", "D")], [("D", "C"), ("C", "A"), ("C", "B")],
+             [("C", "D"), ("D", "A"), ("D", "B")])
+    plans = [Plan(ids, {v: Pose(Pose.identity().rotation, (float(j), float(i), 0.0)) for i, v in enumerate(ids)},
+                  CDG(ids, e)) for j, e in enumerate(edges)]
+    items = [Item(v, "box:0.1,0.1,0.1") for v in ids]
+    for engine in ("recursive", "sat", "cpsat"):
+        plain = certify_ndop(items, BOX, TableOracle(plans), engine=engine)
+        assert not plain.certified and plain.failure.reason == "no listed plan serves the request"
+        buffered = certify_ndop(items, BOX, TableOracle(plans), engine=engine, buffer=1)
+        assert buffered.certified and len(buffered.plans) <= 3
+        assert brute_force_coverage(list(ids), [p.cdg for p in buffered.plans], buffer=1) is None

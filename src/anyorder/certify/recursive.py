@@ -77,7 +77,7 @@ class _Search:
         index = {v: i for i, v in enumerate(items)}
         n, m = len(items), len(cdgs)
         self.n = n
-        self.succ: list[list[list[int]]] = []
+        self.succ: list[list[Sequence[int]]] = []
         self.indeg: list[list[int]] = []
         self.deg: list[list[int]] = []
         self.touched: list[list[int]] = []
@@ -88,10 +88,12 @@ class _Search:
                 if w not in index:
                     raise InputError(f"unknown item {w!r} in CDG {g}")
             edges = _transitive_reduction(n, [(index[u], index[v]) for u, v in cdg.edges])
-            succ = [[] for _ in range(n)]
+            succ: list = [()] * n  # one shared empty tuple for the many vertices without successors
             indeg = [0] * n
             deg = [0] * n
             for iu, iv in edges:
+                if not succ[iu]:
+                    succ[iu] = []
                 succ[iu].append(iv)
                 indeg[iv] += 1
                 deg[iu] += 1

@@ -1,7 +1,10 @@
 """An oracle that knows a finite list of feasible plans and nothing else.
 
 It answers a request with the first listed plan that keeps the fixed items at
-their poses and admits an order honouring the precedences.  Over the list it is
+their poses and admits an order honouring the precedences — with a buffer of k,
+one whose greedy buffer never overflows on such an arrival order (the plan's
+own order breaks ties, which is optimal: after the forced part, arrivals in a
+topological order of the plan never add to the buffer).  Over the list it is
 complete, which makes it the right tool for worked examples (the paper's Fig. 5
 and Fig. 8) and for replaying plans found elsewhere.
 """
@@ -10,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
+from anyorder.compat import buffer_compatible
 from anyorder.errors import InputError
 from anyorder.model import Container, Edge, Item, ItemId, Plan, Pose, topological_order
 from anyorder.oracle.base import PlanFailure
@@ -64,9 +68,14 @@ class TableOracle:
                 raise InputError("a listed plan is over other items than the request")
             if any(not self._same(plan.poses[v], pose) for v, pose in fixed.items()):
                 continue
+            if buffer:
+                arrival = topological_order(list(plan.order), precedences)
+                if buffer_compatible(arrival, plan.cdg, buffer).compatible:
+                    return plan
+                continue
             try:
                 order = topological_order(list(plan.order), list(plan.cdg.edges) + list(precedences))
             except InputError:
                 continue
-            return Plan(tuple(order), dict(plan.poses), plan.cdg)
+            return Plan(tuple(order), dict(plan.poses), plan.cdg, dict(plan.grasps))
         return PlanFailure("no listed plan serves the request")
