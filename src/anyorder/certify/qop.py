@@ -361,8 +361,8 @@ def certify_qop(
     >>> from anyorder.oracle.synthetic import SyntheticOracle
     >>> items = [Item(f"i{k}", "box:0.1,0.1,0.1") for k in range(3)]
     >>> r = certify_qop(items, Container("box", 1, 1, 1), SyntheticOracle(keep_probability=0.0, seed=0))
-    >>> r.certified, r.stats["leaves"]
-    (True, 1)
+    >>> r.certified, r.stats["leaves"], r.stats["plans"]
+    (True, 3, 1)
     """
     ids = tuple(i.id for i in items)
     if len(set(ids)) != len(ids):

@@ -24,8 +24,9 @@ Sizes (n items, m plans, k buffer, ``T = n - 1 - k`` overflow times, ``d_i``
 items with an ancestor in plan i, ``a_i`` ancestor pairs): ``n^2`` position and
 ``n (n - 1)`` arrival variables, ``sum_i T d_i`` waiting and ``m T`` selector
 variables, plus ``O(sum_i T d_i k)`` counter auxiliaries; clauses
-``O(n^2)`` for the permutation (sequential counters), ``3 n^2`` for arrivals,
-``sum_i T (d_i + a_i)`` for waiting, ``O(sum_i T d_i k)`` for the counters.
+``O(n^2)`` for the permutation (sequential counters), ``3 n (n - 2) + 2 n`` for
+arrivals, ``2 sum_i T d_i`` for waiting (total width ``sum_i T (3 d_i + a_i)``),
+``O(sum_i T d_i k)`` for the counters (see ``docs/encodings-variants.md``).
 The CP-SAT model has the same Booleans with ``AddExactlyOne``, linear arrival
 definitions and enforced linear ``>= k + 1`` constraints.
 """
