@@ -1,34 +1,35 @@
-"""Coverage verification time with a k-item buffer and with classes (the paper's Fig. 14).
+"""The paper's Fig. 14: NDOP-Solve with the artificial oracle, standard / buffered / equivalence classes.
 
-Plan sets are grown the way NDOP-Solve grows them, with an always-succeeding
-artificial oracle: start with no plan, verify, take the counterexample's order,
-add the random subset of its maximally dependent CDG (each pair kept with
-probability 1.0 or 0.5, ``anyorder.encodings.instances.artificial_cdg``), repeat
-until covered.  Each engine grows its own plan set from the same seed (so the
-plan counts may differ slightly) and only the verification calls are timed.
+NDOP-Solve (``anyorder.certify.ndop.certify_ndop``) runs with the synthetic
+oracle of ``anyorder.oracle.synthetic``: every requested plan is granted, and
+its CDG keeps each edge of the maximally dependent CDG with probability 1.0
+(Fig. 14a, the worst case: one compatible order per plan) or 0.5 (Fig. 14b).
+Planning is free, so what is measured is the number of plans needed and the
+coverage-verification time of each engine.
 
 Variants: ``Std`` (plain), ``Buf k`` for k = 1..3 and ``Equiv c`` for c = 1..4
 balanced classes (item i in class i mod c).  A cell stops at ``--cap-seconds``
-of verification or ``--cap-plans`` plans and is then reported as capped.
+of solving (the paper used 10 minutes) or ``--cap-plans`` plans and is then
+reported as capped; larger n of a capped variant and engine are skipped.
 
 Usage::
 
     python benchmarks/buffer_classes.py --quick
-    python benchmarks/buffer_classes.py --max-n 10 --cap-seconds 60 --markdown
+    python benchmarks/buffer_classes.py --max-n 12 --cap-seconds 600 --markdown --plot fig14.png
 """
 
 from __future__ import annotations
 
 import argparse
-import random
 import sys
-import time
 from dataclasses import dataclass
 
-from anyorder.certify.coverage import verify_instance
-from anyorder.encodings.instances import artificial_cdg
+from anyorder.certify.ndop import certify_ndop
 from anyorder.errors import TimeLimitReached
-from anyorder.model import CDG, CoverageInstance
+from anyorder.model import Container, Item
+from anyorder.oracle.synthetic import SyntheticOracle
+
+BOX = Container("abstract", 1.0, 1.0, 1.0)
 
 
 @dataclass
@@ -55,30 +56,18 @@ def variants(quick: bool) -> list[tuple[str, int, int]]:
 
 def grow(n: int, keep: float, buffer: int, n_classes: int, engine: str, cap_seconds: float, cap_plans: int,
          seed: int) -> Cell:
-    """NDOP-Solve with the artificial oracle; time every verification call."""
-    rng = random.Random(seed)
-    items = tuple(f"i{j}" for j in range(n))
-    classes = {v: f"c{j % n_classes}" for j, v in enumerate(items)} if n_classes else None
-    cdgs: list[CDG] = []
-    spent = 0.0
-    calls = 0
-    while True:
-        inst = CoverageInstance(items, tuple(cdgs), classes, buffer)
-        left = cap_seconds - spent
-        if left <= 0:
-            return Cell(len(cdgs), calls, spent, "time")
-        start = time.perf_counter()
-        try:
-            result = verify_instance(inst, engine, time_limit=left)
-        except TimeLimitReached:
-            return Cell(len(cdgs), calls + 1, cap_seconds, "time")
-        spent += time.perf_counter() - start
-        calls += 1
-        if result.covered:
-            return Cell(len(cdgs), calls, spent, "")
-        if len(cdgs) >= cap_plans:
-            return Cell(len(cdgs), calls, spent, "plans")
-        cdgs.append(artificial_cdg(result.counterexample.order, keep, rng))
+    """NDOP-Solve with the artificial oracle; the verification time is the engine's."""
+    items = [Item(f"i{j}", "box:0.1,0.1,0.1") for j in range(n)]
+    classes = {f"i{j}": f"c{j % n_classes}" for j in range(n)} if n_classes else None
+    oracle = SyntheticOracle(keep_probability=keep, seed=seed)
+    try:
+        r = certify_ndop(items, BOX, oracle, engine=engine, buffer=buffer, classes=classes,
+                         max_plans=cap_plans, time_limit=cap_seconds)
+    except TimeLimitReached as exc:
+        return Cell(exc.stats.get("oracle_calls", 0), exc.stats.get("verify_calls", 0),
+                    exc.stats.get("verify_seconds", cap_seconds), "time")
+    stats = r.stats
+    return Cell(len(r.plans), stats["verify_calls"], stats["verify_seconds"], "" if r.certified else "plans")
 
 
 def fmt_cell(cell: Cell) -> str:
@@ -97,37 +86,90 @@ def table(title: str, header: list[str], rows: list[list[str]], markdown: bool) 
     return "\n".join(lines) + "\n"
 
 
+def plot(results: dict, engines: list[str], path: str) -> None:
+    """Plans and verification time against n, one panel pair per keep probability (log scales)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
+
+    keeps = sorted({k for k, *_ in results}, reverse=True)
+    fig, axes = plt.subplots(2, len(keeps), figsize=(6.5 * len(keeps), 8), squeeze=False)
+    styles = {"recursive": "-", "sat": "--", "cpsat": ":"}
+    for col, keep in enumerate(keeps):
+        labels = sorted({lab for k, lab, *_ in results if k == keep}, key=lambda x: (x[0] != "S", x))
+        for li, label in enumerate(labels):
+            colour = f"C{li}"
+            for engine in engines:
+                pts = sorted((n, c) for (k, lab, n, e), c in results.items()
+                             if k == keep and lab == label and e == engine and not c.capped)
+                if not pts:
+                    continue
+                ns = [n for n, _ in pts]
+                axes[0][col].plot(ns, [c.plans for _, c in pts], styles.get(engine, "-"), color=colour,
+                                  marker="o", ms=3, label=f"{label} ({engine})" if engine == engines[0] else None)
+                axes[1][col].plot(ns, [max(c.seconds, 1e-4) for _, c in pts], styles.get(engine, "-"),
+                                  color=colour, marker="o", ms=3, label=f"{label} {engine}")
+        axes[0][col].set_title(f"Fig. 14{'ab'[col] if len(keeps) == 2 else ''}: edges kept with p = {keep}")
+        axes[0][col].set_ylabel("offline plans")
+        axes[1][col].set_ylabel("coverage verification time (s)")
+        for row in (0, 1):
+            axes[row][col].set_yscale("log")
+            axes[row][col].set_xlabel("items n")
+            axes[row][col].xaxis.set_major_locator(MaxNLocator(integer=True))
+            axes[row][col].grid(True, which="both", alpha=0.3)
+        axes[0][col].legend(fontsize=7, ncol=2)
+        axes[1][col].legend(fontsize=6, ncol=3)
+    fig.text(0.5, 0.005, "line style: recursive solid, sat dashed, cpsat dotted; capped cells omitted",
+             ha="center", fontsize=8)
+    fig.tight_layout(rect=(0, 0.02, 1, 1))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="n = 4..7, 5 s caps, fewer variants")
     parser.add_argument("--min-n", type=int, default=4)
     parser.add_argument("--max-n", type=int, default=12)
-    parser.add_argument("--cap-seconds", type=float, default=60.0, help="verification time per cell")
+    parser.add_argument("--cap-seconds", type=float, default=60.0, help="solving time per cell (paper: 600)")
     parser.add_argument("--cap-plans", type=int, default=400)
     parser.add_argument("--engines", default="recursive,sat,cpsat")
     parser.add_argument("--keep", default="1.0,0.5", help="edge keep probabilities")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--markdown", action="store_true")
+    parser.add_argument("--plot", default=None, metavar="PNG", help="write the Fig. 14 plot here")
     args = parser.parse_args(argv)
     if args.quick:
         args.max_n = min(args.max_n, 7)
         args.cap_seconds = min(args.cap_seconds, 5.0)
     engines = args.engines.split(",")
     sizes = list(range(args.min_n, args.max_n + 1))
+    results: dict[tuple[float, str, int, str], Cell] = {}
     for keep in (float(p) for p in args.keep.split(",")):
         for label, buffer, n_classes in variants(args.quick):
             rows = []
+            stopped: set[str] = set()
             for n in sizes:
                 row = [str(n)]
                 for engine in engines:
-                    cell = grow(n, keep, buffer, n_classes, engine, args.cap_seconds, args.cap_plans,
-                                args.seed + n)
+                    if engine in stopped:
+                        row.append("skipped")
+                        continue
+                    cell = grow(n, keep, buffer, n_classes, engine, args.cap_seconds, args.cap_plans, args.seed + n)
+                    results[(keep, label, n, engine)] = cell
+                    if cell.capped:
+                        stopped.add(engine)
                     row.append(fmt_cell(cell))
                 rows.append(row)
-                sys.stdout.flush()
+                print(f"  [{label} p={keep} n={n}] " + " | ".join(row[1:]), file=sys.stderr, flush=True)
             title = f"{label}, edges kept with p = {keep}: plans / verify s total / ms per call"
             print(table(title, ["n", *engines], rows, args.markdown))
             sys.stdout.flush()
+    if args.plot:
+        plot(results, engines, args.plot)
+        print(f"plot written to {args.plot}", file=sys.stderr)
     return 0
 
 
