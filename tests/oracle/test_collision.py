@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 import pytest
 import trimesh
@@ -180,5 +178,4 @@ def test_ycb_pair_touching_versus_overlapping():
     assert scene.penetrations(above.mesh) == []
     sunk = place(can, resting_pose(can, rotation, 0.1, 0.1, floor=top - 0.02))
     assert [n for n, _ in scene.penetrations(sunk.mesh)] == ["can"]
-    for a, b in itertools.combinations([first.mesh, sunk.mesh], 2):
-        assert penetration_depth(a, b, tolerance=float("inf")) > 0.005
+    assert penetration_depth(first.mesh, sunk.mesh, tolerance=float("inf")) > 0.005

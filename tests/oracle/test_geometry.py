@@ -235,3 +235,13 @@ def test_large_meshes_are_decimated_only_if_still_solid():
 def test_resting_rotations_limit():
     rots, probs = resting_rotations(trimesh.creation.box((0.1, 0.06, 0.04)), limit=2)
     assert len(rots) == len(probs) == 2
+
+
+def test_contains_points_matches_trimesh_ray_test():
+    from anyorder.oracle.geometry import contains_points
+
+    mesh = trimesh.creation.annulus(r_min=0.02, r_max=0.05, height=0.04, sections=20)
+    mesh.apply_transform(trimesh.transformations.rotation_matrix(0.7, [0.3, 1, 0]))
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(-0.06, 0.06, size=(500, 3))
+    assert np.array_equal(contains_points(mesh, pts), mesh.contains(pts))

@@ -91,7 +91,7 @@ def test_mesh_files_load(name, volume):
 
 
 def test_open_mesh_file_warns_naming_it():
-    with pytest.warns(UserWarning, match="open_cup.stl.*convex hull"):
+    with pytest.warns(UserWarning, match="item cup: .*open_cup.stl.*convex hull"):
         load_shape(Item("cup", str(MESHES / "open_cup.stl"), density=123.0))
 
 

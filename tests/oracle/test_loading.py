@@ -7,12 +7,13 @@ import math
 import numpy as np
 import pytest
 import trimesh
-from hypothesis import given, settings
+from hypothesis import assume, event, given, settings
 from hypothesis import strategies as st
 
 from anyorder.errors import InputError
 from anyorder.model import Container
 from anyorder.oracle.bodies import PlacedBody
+from anyorder.oracle.geometry import surface_heights
 from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
 from anyorder.oracle.loading import blocks_loading, loading_obstructions, sweep_height, swept_volume
 
@@ -127,14 +128,16 @@ def test_sweep_height_and_swept_volume_of_a_box():
     assert sv.volume == pytest.approx(0.1 * 0.05 * (0.04 + h))
 
 
-def test_swept_volume_of_a_tilted_shape_contains_its_lift():
-    mesh = trimesh.creation.icosphere(subdivisions=1, radius=0.03)
-    sv = swept_volume(mesh, 0.1)
-    pieces = sv.split(only_watertight=False)
-    assert len(pieces) >= 2
-    probe = np.array([[0.0, 0.0, 0.05], [0.0, 0.0, 0.12], [0.0, 0.0, -0.02]])
-    inside = [any(p.contains(probe[k : k + 1])[0] for p in pieces if p.is_watertight) for k in range(3)]
-    assert inside == [True, True, False]
+def test_swept_volume_of_a_convex_shape_is_its_volume_plus_shadow_prism():
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.03)
+    mesh.apply_transform(trimesh.transformations.rotation_matrix(0.3, [1, 0, 0]))
+    h = 0.1
+    sv = swept_volume(mesh, h)
+    down = mesh.face_normals[:, 2] < 0
+    shadow = float(np.sum(np.abs(mesh.area_faces[down] * mesh.face_normals[down, 2])))
+    # for a convex body the prisms and the lifted copy do not overlap
+    assert sv.volume == pytest.approx(mesh.volume + shadow * h, rel=1e-9)
+    assert np.allclose(sv.bounds[0], mesh.bounds[0]) and sv.bounds[1][2] == pytest.approx(mesh.bounds[1][2] + h)
 
 
 # --- gripper ----------------------------------------------------------------------
@@ -194,3 +197,45 @@ def test_gripper_validation_and_json_round_trip():
     item = body("item", [0.1, 0.1, 0.0], [0.2, 0.16, 0.04])
     with pytest.raises(InputError, match="suction grasp"):
         gripper_mesh(Gripper(), item, np.zeros(4))
+
+
+def _tilted_box(name, centre, dims, angles):
+    mesh = trimesh.creation.box(dims)
+    mesh.apply_transform(trimesh.transformations.euler_matrix(*angles))
+    mesh.apply_translation(centre)
+    return PlacedBody(name, mesh, 1.0, np.asarray(centre, dtype=float))
+
+
+_RING = 0.002 * np.array([[np.cos(a), np.sin(a)] for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)])
+
+
+def _gaps(item, other, points):
+    # surface_heights is checked against trimesh's ray casting in test_geometry
+    return surface_heights(other.mesh, points, "top") - surface_heights(item.mesh, points, "bottom")
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.tuples(st.floats(0.05, 0.15), st.floats(0.05, 0.15), st.floats(0.02, 0.1)),
+    st.tuples(st.floats(-0.6, 0.6), st.floats(-0.6, 0.6), st.floats(0, 3.1)),
+    st.tuples(st.floats(-0.6, 0.6), st.floats(-0.6, 0.6), st.floats(0, 3.1)),
+)
+def test_tilted_boxes_agree_with_a_dense_definition(offset, angles_a, angles_b):
+    item = _tilted_box("item", [0.1, 0.1, 0.05], (0.06, 0.04, 0.03), angles_a)
+    other = _tilted_box("other", offset, (0.05, 0.03, 0.04), angles_b)
+    lo = np.maximum(item.mesh.bounds[0][:2], other.mesh.bounds[0][:2]) - 0.002
+    hi = np.minimum(item.mesh.bounds[1][:2], other.mesh.bounds[1][:2]) + 0.002
+    strong, free = False, True
+    if np.all(hi > lo):
+        xs, ys = np.arange(lo[0], hi[0], 0.001), np.arange(lo[1], hi[1], 0.001)
+        grid = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)
+        around = (grid[:, None, :] + np.vstack([[0.0, 0.0], _RING])[None]).reshape(-1, 2)
+        gaps = _gaps(item, other, around).reshape(len(grid), -1)
+        with np.errstate(invalid="ignore"):
+            # blocked with margin: a 3 mm height overlap all over a 2 mm disc
+            strong = bool(np.any(np.all(gaps > 0.003, axis=1)))
+            # free with margin: nowhere within 2 mm of any point an overlap over -3 mm
+            free = not np.any(np.nan_to_num(gaps, nan=-1.0) > -0.003)
+    assume(strong or free)
+    event("blocked" if strong else "free")
+    assert blocks_loading(other, item) == strong

@@ -127,7 +127,10 @@ def _surface_points(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray, budge
     pts = np.concatenate(points)
     pts = pts[np.all(pts >= lo - 1e-12, axis=1) & np.all(pts <= hi + 1e-12, axis=1)]
     # One point per spacing-sized cell bounds the count on dense scans.
-    _, first = np.unique(np.floor((pts - lo) / spacing).astype(np.int64), axis=0, return_index=True)
+    cells = np.floor((pts - lo) / spacing).astype(np.int64)
+    cells -= cells.min(axis=0, initial=0)
+    dims = cells.max(axis=0, initial=0) + 1
+    _, first = np.unique((cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2], return_index=True)
     return pts[np.sort(first)]
 
 

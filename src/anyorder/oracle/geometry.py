@@ -39,6 +39,7 @@ from anyorder.oracle.bodies import PlacedBody
 
 MAX_FACES = 3000
 MAX_RESTING_POSES = 4
+MAX_SUPPORT_FACES = 400
 _DECIMATION_TARGETS = (3000, 5000)
 _SNAP = 1e-9
 
@@ -222,6 +223,22 @@ def _yaw_equivalent(a: np.ndarray, b: np.ndarray) -> bool:
     return False
 
 
+def _support_hull(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """The convex hull, coarsened for smooth scans whose hulls have thousands of facets.
+
+    Resting poses only depend on the hull; on a ball-like scan every facet is a
+    barely stable pose, so a coarser hull gives the same few meaningful ones.
+    """
+    hull = mesh.convex_hull
+    if len(hull.faces) <= MAX_SUPPORT_FACES:
+        return hull
+    try:
+        coarse = hull.simplify_quadric_decimation(face_count=MAX_SUPPORT_FACES)
+    except ImportError:
+        return hull
+    return trimesh.convex.convex_hull(coarse.vertices)
+
+
 def resting_rotations(
     mesh: trimesh.Trimesh, limit: int = MAX_RESTING_POSES
 ) -> tuple[tuple[np.ndarray, ...], tuple[float, ...]]:
@@ -229,7 +246,9 @@ def resting_rotations(
 
     Poses that differ only by a turn about the vertical axis (a box upside
     down, a cylinder rolled on its side) are merged and their probabilities
-    added.
+    added.  Hulls of more than ``MAX_SUPPORT_FACES`` facets (smooth scans) are
+    coarsened first, so there the poses are approximate: each still sets a
+    facet of a slightly simplified hull on the plane.
 
     Parameters
     ----------
@@ -251,9 +270,10 @@ def resting_rotations(
     >>> len(rots)
     3
     """
-    transforms, probs = trimesh.poses.compute_stable_poses(mesh, center_mass=np.zeros(3))
+    support = _support_hull(mesh)
+    transforms, probs = trimesh.poses.compute_stable_poses(support, center_mass=np.zeros(3))
     vertices = np.asarray(mesh.vertices)
-    hull_vertices = np.asarray(mesh.convex_hull.vertices)
+    hull_vertices = np.asarray(support.vertices)
     kept: list[list] = []  # [rotation, turned vertices, probability]
     by_signature: dict[bytes, list[int]] = {}
     for transform, prob in zip(transforms, probs):

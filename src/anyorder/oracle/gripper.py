@@ -69,10 +69,10 @@ class Gripper:
     """
 
     kind: str = "suction"
-    cup_radius: float = 0.015
+    cup_radius: float = 0.01
     length: float = 0.3
-    max_tilt_degrees: float = 15.0
-    seal_tolerance: float = 0.003
+    max_tilt_degrees: float = 20.0
+    seal_tolerance: float = 0.006
     finger_width: float = 0.02
     finger_thickness: float = 0.01
     finger_length: float = 0.06

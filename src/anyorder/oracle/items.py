@@ -20,12 +20,12 @@ import json
 import math
 import os
 import re
+import warnings
 from collections.abc import Mapping
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import trimesh
 
 from anyorder.errors import InputError
@@ -200,7 +200,11 @@ def load_shape(item: Item) -> ItemShape:
     """
     source = parse_source(item.source)
     mass = None if item.mass is None else float(item.mass)
-    cached = _cached_shape(source, mass, float(item.density), _stamp(source))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        cached = _cached_shape(source, mass, float(item.density), _stamp(source))
+    for warning in caught:
+        warnings.warn(f"item {item.id}: {warning.message}", warning.category, stacklevel=2)
     return ItemShape(item, cached.mesh, cached.mass, cached.resting, cached.resting_probabilities)
 
 

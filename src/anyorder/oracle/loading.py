@@ -10,14 +10,16 @@ point of ``B`` is above the lowest point of the item-and-gripper union ``M``:
 
 This is why the support under an item never blocks it (it is below ``M``
 wherever their footprints overlap), while a shelf above it, or a wall under the
-gripper's overhang, does.  Touching is allowed: the footprint of ``M`` is
-shrunk by ``tolerance`` (so a neighbour flush against the item's side does not
-count) and heights must differ by more than ``tolerance``.  ``h`` is taken
+gripper's overhang, does.  Touching is allowed: the relation must hold at a
+point and all around it on a circle of radius ``tolerance`` (sampled at eight
+points), so a neighbour or a wall flush against the item's side does not
+block, and heights must differ by more than ``tolerance``.  ``h`` is taken
 above everything in the container, so no body is above the top of ``SV``.
 
-The test is evaluated at the vertices of both meshes inside the shrunken
-footprint plus a grid of ``resolution`` spacing over the overlap; a blocking
-overlap narrower than the grid spacing and containing no vertex can be missed.
+The test is evaluated at the vertices of both meshes plus a grid over the
+overlap of the bounding boxes, ``resolution`` apart or finer (at least eight
+points across each axis of the overlap); a blocking overlap narrower than the
+grid spacing and containing no vertex can be missed.
 """
 
 from __future__ import annotations
@@ -25,7 +27,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import shapely
 import trimesh
 
 from anyorder.model import Container
@@ -35,6 +36,7 @@ from anyorder.oracle.geometry import surface_heights
 
 DEFAULT_RESOLUTION = 0.002
 SWEEP_MARGIN = 0.05
+_MIN_SAMPLES = 8
 
 
 def sweep_height(container: Container, mesh: trimesh.Trimesh, margin: float = SWEEP_MARGIN) -> float:
@@ -83,23 +85,8 @@ def swept_volume(mesh: trimesh.Trimesh, height: float) -> trimesh.Trimesh:
     return trimesh.util.concatenate([lifted, prisms])
 
 
-def _outline(meshes: Sequence[trimesh.Trimesh]) -> shapely.Geometry:
-    """The vertical projection of the meshes: union of their downward triangles' shadows."""
-    shadows = []
-    for mesh in meshes:
-        down = np.asarray(mesh.face_normals)[:, 2] < -1e-9
-        tris = np.asarray(mesh.triangles)[down][:, :, :2]
-        if len(tris):
-            rings = np.concatenate([tris, tris[:, :1]], axis=1)
-            shadows.append(shapely.polygons(rings))
-    if not shadows:
-        return shapely.Polygon()
-    polys = np.concatenate(shadows)
-    polys = polys[shapely.area(polys) > 1e-14]
-    return shapely.union_all(polys)
-
-
 def _lowest(meshes: Sequence[trimesh.Trimesh], points: np.ndarray) -> np.ndarray:
+    """Lowest point of the union above each xy point (``inf`` where none)."""
     low = np.full(len(points), np.inf)
     for mesh in meshes:
         h = surface_heights(mesh, points, side="bottom")
@@ -107,24 +94,17 @@ def _lowest(meshes: Sequence[trimesh.Trimesh], points: np.ndarray) -> np.ndarray
     return low
 
 
-def _query_points(
-    region: shapely.Geometry, meshes: Sequence[trimesh.Trimesh], obstacle: trimesh.Trimesh, resolution: float
-) -> np.ndarray:
-    x0, y0, x1, y1 = region.bounds
-    xs = np.arange(x0 + resolution / 2, x1, resolution)
-    ys = np.arange(y0 + resolution / 2, y1, resolution)
-    parts = [np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)]
-    parts.append(np.asarray(obstacle.vertices)[:, :2])
-    parts.extend(np.asarray(m.vertices)[:, :2] for m in meshes)
-    points = np.concatenate(parts)
-    inside = (points[:, 0] >= x0) & (points[:, 0] <= x1) & (points[:, 1] >= y0) & (points[:, 1] <= y1)
-    points = points[inside]
-    return points[shapely.contains_xy(region, points[:, 0], points[:, 1])]
+_RING = np.array([[np.cos(a), np.sin(a)] for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)])
+
+
+def _bounds_xy(meshes: Sequence[trimesh.Trimesh]) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.min([m.bounds[0][:2] for m in meshes], axis=0)
+    hi = np.max([m.bounds[1][:2] for m in meshes], axis=0)
+    return lo, hi
 
 
 def _blocks(
     meshes: Sequence[trimesh.Trimesh],
-    footprint: shapely.Geometry,
     obstacle: trimesh.Trimesh,
     tolerance: float,
     resolution: float,
@@ -133,16 +113,38 @@ def _blocks(
     low = min(float(m.bounds[0][2]) for m in meshes)
     if o_hi[2] <= low + tolerance:
         return False
-    region = footprint.intersection(shapely.box(o_lo[0], o_lo[1], o_hi[0], o_hi[1]))
-    if region.is_empty or region.area <= 0:
+    m_lo, m_hi = _bounds_xy(meshes)
+    lo = np.maximum(m_lo + tolerance, o_lo[:2])
+    hi = np.minimum(m_hi - tolerance, o_hi[:2])
+    if np.any(hi <= lo):
         return False
-    points = _query_points(region, meshes, obstacle, resolution)
+    # At least _MIN_SAMPLES per axis, so narrow overlaps are sampled inside too.
+    counts = np.maximum(np.ceil((hi - lo) / resolution).astype(int), _MIN_SAMPLES)
+    xs, ys = (lo[k] + (np.arange(counts[k]) + 0.5) * (hi[k] - lo[k]) / counts[k] for k in (0, 1))
+    parts = [np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)]
+    parts.append(np.asarray(obstacle.vertices)[:, :2])
+    parts.extend(np.asarray(m.vertices)[:, :2] for m in meshes)
+    points = np.concatenate(parts)
+    points = points[np.all((points >= lo) & (points <= hi), axis=1)]
     if len(points) == 0:
         return False
     top = surface_heights(obstacle, points, side="top")
-    bottom = _lowest(meshes, points)
     with np.errstate(invalid="ignore"):
-        return bool(np.any(top > bottom + tolerance))
+        candidate = top > low + tolerance
+    points, top = points[candidate], top[candidate]
+    if len(points) == 0:
+        return False
+    bottom = _lowest(meshes, points)
+    hit = top > bottom + tolerance
+    points = points[hit]
+    if len(points) == 0:
+        return False
+    # Touching is not blocking: the relation must hold on the whole circle of
+    # radius `tolerance` around the point, not just on a shared edge.
+    ring = (points[:, None, :] + tolerance * _RING[None, :, :]).reshape(-1, 2)
+    with np.errstate(invalid="ignore"):
+        ring_hit = surface_heights(obstacle, ring, side="top") > _lowest(meshes, ring) + tolerance
+    return bool(np.any(ring_hit.reshape(len(points), -1).all(axis=1)))
 
 
 def loading_obstructions(
@@ -192,13 +194,10 @@ def loading_obstructions(
     []
     """
     meshes = [body.mesh] if gripper_mesh is None else [body.mesh, gripper_mesh]
-    footprint = _outline(meshes).buffer(-tolerance)
-    if footprint.is_empty:
-        return []
-    blocked = [o.id for o in others if o.id != body.id and _blocks(meshes, footprint, o.mesh, tolerance, resolution)]
+    blocked = [o.id for o in others if o.id != body.id and _blocks(meshes, o.mesh, tolerance, resolution)]
     if container is not None:
         for name, wall in cached_walls(container):
-            if _blocks(meshes, footprint, wall, tolerance, resolution):
+            if _blocks(meshes, wall, tolerance, resolution):
                 blocked.append(name)
     return blocked
 
