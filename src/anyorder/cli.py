@@ -508,7 +508,7 @@ def _axis_angle(rotation) -> tuple[list[float], float]:
 class _PackRunner:
     """A certificate's plans and policy, ready to answer arrivals."""
 
-    def __init__(self, data: dict, checked: bool) -> None:
+    def __init__(self, data: dict) -> None:
         from anyorder.model import CDG, Plan
         from anyorder.proofs.certificate import pose_from_json
 
@@ -523,7 +523,6 @@ class _PackRunner:
             self.grasps = [dict(p.get("grasps") or {}) for p in data["plans"]]
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"the certificate's plans cannot be read ({exc.__class__.__name__}: {exc})") from None
-        self.checked = checked
 
     def _class(self, v: str) -> str:
         return self.classes[v] if self.classes else v
@@ -569,12 +568,14 @@ class _PackRunner:
 
 
 def _action_json(runner: _PackRunner, action, prefer: int | None = None) -> dict:
+    import math
+
     if action.kind == "hold":
         return {"action": "hold", "item": action.item}
     m = action.pose.matrix()
     axis, angle = _axis_angle([row[:3] for row in m[:3]])
     return {"action": "place", "item": action.item, "position": [row[3] for row in m[:3]],
-            "rotation": [row[:3] for row in m[:3]], "axis": axis, "angle_degrees": round(angle * 180 / 3.141592653589793, 6),
+            "rotation": [row[:3] for row in m[:3]], "axis": axis, "angle_degrees": round(math.degrees(angle), 6),
             "grasp": runner.grasp_of(action.item, action.pose, prefer)}
 
 
@@ -583,7 +584,8 @@ def _action_text(entry: dict, rotation: str) -> str:
         return f"hold {entry['item']} in the buffer"
     x, y, z = entry["position"]
     if rotation == "matrix":
-        rot = "rotation [" + ", ".join("[" + ", ".join(f"{v:.6f}" for v in row) + "]" for row in entry["rotation"]) + "]"
+        rows = ("[" + ", ".join(f"{v:.6f}" for v in row) + "]" for row in entry["rotation"])
+        rot = "rotation [" + ", ".join(rows) + "]"
     else:
         ax, ay, az = entry["axis"]
         rot = f"rotation {entry['angle_degrees']:.3f} deg about ({ax:.4f}, {ay:.4f}, {az:.4f})"
@@ -665,7 +667,7 @@ def _run_pack(args: argparse.Namespace) -> int:
             return EXIT_REJECTED
     elif data.get("format") != "anyorder-certificate/1":
         raise InputError("only a certificate can be packed, not a refuted attempt")
-    runner = _PackRunner(data, not args.no_check)
+    runner = _PackRunner(data)
     if runner.kind == "ndop":
         if args.order is not None and args.arrivals:
             raise InputError("give the order either with --order or as arguments, not both")
@@ -731,10 +733,21 @@ def _run_dataset(args: argparse.Namespace) -> int:
         from anyorder.oracle.planner import HeightmapPlanner
 
         oracle = HeightmapPlanner() if args.resolution is None else HeightmapPlanner(resolution=args.resolution)
+    names = None
+    if args.oracle != "synthetic":
+        import warnings
+
+        from anyorder.datasets import usable_ycb_names
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # mesh repairs are reported when the planner loads the items
+            names, too_large = usable_ycb_names(boxes)
+        if too_large:
+            sys.stderr.write(f"left out, too large for the largest container: {', '.join(too_large)}\n")
     show = None if args.quiet else ProgressLine()
     try:
         n = write_dataset(draw_item_sets(args.category, args.count, args.seed, catalogue=boxes, oracle=oracle,
-                                         progress=show), args.output)
+                                         names=names, skip_too_large=False, progress=show), args.output)
     finally:
         if show:
             show.close()
@@ -837,6 +850,7 @@ def _run_report(args: argparse.Namespace) -> int:
 
     report = build_report(args.results, args.output, force=args.force)
     sys.stdout.write(report.markdown)
+    sys.stdout.flush()
     if args.output is not None:
         names = ", ".join(["report.md", *report.figures])
         sys.stderr.write(f"written to {args.output}: {names}\n")

@@ -207,10 +207,10 @@ class Packer:
                 raise PolicyBroken(f"the policy tree has no branch for {item!r} here")
             self.tree_to_real[child.item] = item
             self.node = child
-            if child.packed:
-                actions = [Action("place", self.tree_to_real[t], pose) for t, pose in child.packed]
-            else:
-                actions = [Action("hold", item)]
+            actions = [Action("place", self.tree_to_real[t], pose) for t, pose in child.packed]
+            if child.item not in {t for t, _ in child.packed}:
+                # The arrival waits: nothing is packed, or a held item is packed first, making room.
+                actions.append(Action("hold", item))
             if child.leaf_plan is not None:
                 actions += self._enter_leaf()
         self.arrived.append(item)

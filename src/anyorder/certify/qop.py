@@ -30,7 +30,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from anyorder.certify.ndop import prefix_cover
@@ -173,6 +173,8 @@ class _QopSearch:
         self.deadline = None if time_limit is None else time.perf_counter() + time_limit
         self.progress = progress
         self.plans: list[Plan] = []
+        # Grasp of each placement made in the tree, so plans planned around it can record it too.
+        self.grasp_at: dict[tuple[ItemId, tuple[float, ...]], tuple[float, float, float]] = {}
         self.stats: dict[str, Any] = {"nodes": 1, "leaves": 0, "plans": 0, "oracle_calls": 0, "oracle_seconds": 0.0}
 
     # --- plan-state helpers -------------------------------------------------
@@ -230,7 +232,9 @@ class _QopSearch:
         for v, pose in fixed:
             if pose_key(answer.poses[v]) != pose_key(pose):
                 raise OracleError(f"the oracle's plan moved fixed item {v!r}")
-        return answer
+        missing = {v: self.grasp_at[(v, pose_key(p))] for v, p in fixed
+                   if v not in answer.grasps and (v, pose_key(p)) in self.grasp_at}
+        return replace(answer, grasps={**answer.grasps, **missing}) if missing else answer
 
     def make_leaf(self, node: PolicyNode, state: _State) -> None:
         node.leaf_plan = state.plan
@@ -294,7 +298,10 @@ class _QopSearch:
         rank = {x: i for i, x in enumerate(candidates)}
         (x, _), members = max(groups.items(), key=lambda kv: (len(kv[1]), -rank[kv[0][0]]))
         first_state, first_root = members[0]
-        pose = self.plans[first_state.plan].poses[first_root]
+        plan = self.plans[first_state.plan]
+        pose = plan.poses[first_root]
+        if first_root in plan.grasps:
+            self.grasp_at[(x, pose_key(pose))] = plan.grasps[first_root]
         advanced = [_State(s.plan, s.packed | {r}, {**s.assignment, x: r}) for s, r in members]
         return x, pose, advanced
 
@@ -315,6 +322,8 @@ class _QopSearch:
                 done = [v for v, _ in packed[: frame.packed_count]]
                 frame.states.append(_State(idx, frozenset(done), {v: v for v in done}))
             placed = [v for v, _ in packed] + [x]
+            if x in plan.grasps:
+                self.grasp_at[(x, pose_key(plan.poses[x]))] = plan.grasps[x]
             return x, plan.poses[x], [_State(idx, frozenset(placed), {v: v for v in placed})]
         if last is None:
             raise OracleError("no item to pack")

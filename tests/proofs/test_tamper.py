@@ -1,0 +1,472 @@
+"""Tampered certificates are rejected, each with a reason naming what was changed.
+
+Real certificates are built once per module: with the synthetic oracle (NDOP and
+QOP, with and without a buffer, with classes) and with the heightmap planner on
+real meshes (three boxes that must stack in the smallest default container, and
+three boxes side by side).  Every mutation below breaks the certificate; whether
+a mutation of the coverage proof really breaks it is decided independently of
+the checker (brute force over permutations, a naive RUP check).
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from anyorder.certify.pipeline import certify_item_set
+from anyorder.cli import main
+from anyorder.model import Container, Item
+from anyorder.oracle.catalogue import default_catalogue
+from anyorder.oracle.planner import HeightmapPlanner
+from anyorder.oracle.synthetic import SyntheticOracle
+from anyorder.proofs import check_certificate
+from anyorder.proofs.canonical import canonical_cnf
+from anyorder.proofs.certificate import decode_mesh
+
+
+def _synthetic(mode: str, buffer: int, classes: bool, seed: int = 1) -> dict:
+    items = [Item(f"m{k}", "box:0.1,0.1,0.1") for k in range(3)] + [Item(f"b{k}", "box:0.2,0.1,0.1") for k in range(2)]
+    out = certify_item_set(items, [Container("c", 1, 1, 1)], SyntheticOracle(0.5, seed=seed), mode=mode,
+                           buffer=buffer, classes="auto" if classes else "none")
+    assert out.certified
+    return out.document
+
+
+def _real(mode: str, sources: list[str]) -> dict:
+    items = [Item(v, s) for v, s in zip("abc", sources)]
+    out = certify_item_set(items, default_catalogue()[:1], HeightmapPlanner(), mode=mode, classes="none")
+    assert out.certified
+    return out.document
+
+
+STACK = ["box:0.19,0.14,0.025", "box:0.18,0.13,0.025", "box:0.17,0.12,0.025"]
+FLOOR = ["box:0.1,0.08,0.06", "box:0.09,0.07,0.05", "box:0.12,0.06,0.04"]
+
+
+@pytest.fixture(scope="module")
+def certs() -> dict[str, dict]:
+    out = {}
+    for mode in ("ndop", "qop"):
+        for buffer in (0, 1):
+            for classes in (False, True):
+                out[f"syn-{mode}-k{buffer}{'-classes' if classes else ''}"] = _synthetic(mode, buffer, classes)
+        out[f"stack-{mode}"] = _real(mode, STACK)
+        out[f"floor-{mode}"] = _real(mode, FLOOR)
+    return out
+
+
+# --- independent judges ----------------------------------------------------------
+
+
+def _covered_by_brute_force(items: list[str], cdgs: list[list[list[str]]]) -> bool:
+    """Every permutation is compatible with some CDG (plain NDOP, no buffer, no classes)."""
+    for perm in itertools.permutations(items):
+        pos = {v: i for i, v in enumerate(perm)}
+        if not any(all(pos[u] < pos[v] for u, v in g) for g in cdgs):
+            return False
+    return True
+
+
+def _naive_rup_refutes(clauses: list[list[int]], lines: list[str]) -> bool:
+    """Does the proof derive the empty clause by RUP steps? Deletions are ignored (more permissive)."""
+    db = [list(c) for c in clauses]
+
+    def propagates_to_conflict(assumed: list[int]) -> bool:
+        value = {abs(x): x > 0 for x in assumed}
+        changed = True
+        while changed:
+            changed = False
+            for clause in db:
+                free, satisfied = [], False
+                for lit in clause:
+                    v = value.get(abs(lit))
+                    if v is None:
+                        free.append(lit)
+                    elif v == (lit > 0):
+                        satisfied = True
+                        break
+                if satisfied:
+                    continue
+                if not free:
+                    return True
+                if len(free) == 1:
+                    value[abs(free[0])] = free[0] > 0
+                    changed = True
+        return False
+
+    for line in lines:
+        text = line.strip()
+        if not text or text.startswith(("c", "d")):
+            continue
+        try:
+            lits = [int(x) for x in text.split()]
+        except ValueError:
+            return False
+        if not lits or lits[-1] != 0:
+            return False
+        lemma = lits[:-1]
+        if not propagates_to_conflict([-x for x in lemma]):
+            return False
+        if not lemma:
+            return True
+        db.append(lemma)
+    return propagates_to_conflict([])  # the final database may be refuted by propagation alone
+
+
+def _cnf(cert: dict) -> list[list[int]]:
+    items = [i["id"] for i in cert["items"]]
+    return [list(c) for c in canonical_cnf(items, [p["cdg"] for p in cert["plans"]], cert["claim"]["buffer"]).clauses]
+
+
+# --- mutations -------------------------------------------------------------------
+
+
+@dataclass
+class Mutation:
+    name: str
+    cert: str
+    change: Callable[[dict], None]
+    expect: tuple[str, ...]  # every string must appear in one reason
+
+
+def _shift(plan: int, item: str, dz: float) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        c["plans"][plan]["poses"][item][2][3] += dz
+        _follow_in_policy(c, plan, item)
+    return change
+
+
+def _rotate(plan: int, item: str, degrees: float) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        m = np.asarray(c["plans"][plan]["poses"][item], dtype=float)
+        t = np.radians(degrees)
+        tilt = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
+        m[:3, :3] = tilt @ m[:3, :3]
+        c["plans"][plan]["poses"][item] = m.tolist()
+        _follow_in_policy(c, plan, item)
+    return change
+
+
+def _follow_in_policy(c: dict, plan: int, item: str) -> None:
+    """In a QOP tree, move the placements that used the plan's old pose too (so only the geometry is wrong)."""
+    if not c.get("policy"):
+        return
+    new = c["plans"][plan]["poses"][item]
+    stack = [c["policy"]["root"]]
+    while stack:
+        node = stack.pop()
+        stack.extend(node.get("children") or [])
+        leaf = node.get("leaf")
+        if leaf is not None and leaf["plan"] == plan:
+            for entry in node.get("packed") or []:
+                if entry[0] == item:
+                    entry[1] = new
+
+
+def _non_rigid(plan: int, item: str, how: str) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        m = c["plans"][plan]["poses"][item]
+        if how == "scale":
+            for r in range(3):
+                m[r][0] *= 1.01
+        elif how == "shear":
+            m[0][1] += 0.05
+        elif how == "reflect":
+            for r in range(3):
+                m[r][0] = -m[r][0]
+        else:
+            m[3][2] = 0.5
+    return change
+
+
+def _swap(plan: int, i: int, j: int) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        order = c["plans"][plan]["order"]
+        order[i], order[j] = order[j], order[i]
+    return change
+
+
+def _drop_edge(plan: int, edge: int) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        del c["plans"][plan]["cdg"][edge]
+    return change
+
+
+def _drop_plan(plan: int) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        del c["plans"][plan]
+    return change
+
+
+def _set(path: tuple, value) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        target = c
+        for key in path[:-1]:
+            target = target[key]
+        target[path[-1]] = value
+    return change
+
+
+def _reach(cert: dict, axis: int) -> float:
+    """The farthest any placed item reaches along an axis, in any plan."""
+    far = 0.0
+    meshes = {i["id"]: decode_mesh(i["mesh"])[0] for i in cert["items"]}
+    for plan in cert["plans"]:
+        for v, pose in plan["poses"].items():
+            m = np.asarray(pose)
+            far = max(far, float((meshes[v] @ m[:3, :3].T + m[:3, 3])[:, axis].max()))
+    return far
+
+
+def _shrink_container(key: str, reach: float) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        c["container"][key] = round(reach - 0.005, 6)
+    return change
+
+
+def _lines(new_lines: list[str]) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        c["coverage_proof"]["lines"] = list(new_lines)
+    return change
+
+
+def _policy_nodes(root: dict) -> list[tuple[tuple[int, ...], dict]]:
+    out, stack = [], [((), root)]
+    while stack:
+        path, node = stack.pop()
+        out.append((path, node))
+        for k, child in enumerate(node.get("children") or []):
+            stack.append((path + (k,), child))
+    return out
+
+
+def _remove_policy_child(path: tuple[int, ...], k: int) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        node = c["policy"]["root"]
+        for step in path:
+            node = node["children"][step]
+        del node["children"][k]
+    return change
+
+
+def _remove_tree_branch(node: int, symbol: str) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        del c["coverage_proof"]["tree"]["nodes"][node]["branch"][symbol]
+    return change
+
+
+def _corrupt_mesh(item: int) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        mesh = c["items"][item]["mesh"]
+        mesh["sha256"] = "0" * 64
+    return change
+
+
+def _geometric_mutations(name: str, cert: dict, plans: list[int]) -> list[Mutation]:
+    out = []
+    for p in plans:
+        plan = cert["plans"][p]
+        for v in plan["order"]:
+            out.append(Mutation(f"{name}: plan {p} {v} 1 cm down", name, _shift(p, v, -0.01), (repr(v),)))
+            out.append(Mutation(f"{name}: plan {p} {v} 1 cm up", name, _shift(p, v, 0.01), (repr(v),)))
+            out.append(Mutation(f"{name}: plan {p} {v} tilted", name, _rotate(p, v, 15.0), (repr(v),)))
+    out.append(Mutation(f"{name}: friction 0.8", name, _set(("physics", "mu"), 0.8),
+                        ("friction coefficient 0.8 exceeds the accepted 0.5",)))
+    out.append(Mutation(f"{name}: contact margin 1 cm", name, _set(("physics", "contact_margin"), 0.01),
+                        ("contact margin", "exceeds")))
+    out.append(Mutation(f"{name}: penetration 2 mm", name, _set(("physics", "penetration_tolerance"), 0.002),
+                        ("penetration tolerance", "exceeds")))
+    for axis, key in enumerate(("length", "width", "height")):
+        out.append(Mutation(f"{name}: container {key} below the reach of the items", name,
+                            _shrink_container(key, _reach(cert, axis)), ("sticks out of the container",)))
+    for k, entry in enumerate(cert["items"]):
+        out.append(Mutation(f"{name}: mesh of {entry['id']} corrupted", name, _corrupt_mesh(k),
+                            (repr(entry["id"]), "SHA-256")))
+    return out
+
+
+def _edge_drops(name: str, cert: dict) -> list[Mutation]:
+    """Drop each CDG edge whose removal lets an unsupported item be alone in the box (all, for a stack)."""
+    out = []
+    for p, plan in enumerate(cert["plans"]):
+        for e, (u, v) in enumerate(plan["cdg"]):
+            out.append(Mutation(f"{name}: plan {p} edge {u}->{v} dropped", name, _drop_edge(p, e),
+                                (f"plan {p}", "down-set", "not in equilibrium")))
+    return out
+
+
+def _structural_mutations(name: str, cert: dict) -> list[Mutation]:
+    out = []
+    items = [i["id"] for i in cert["items"]]
+    for p, plan in enumerate(cert["plans"][:4]):
+        v = plan["order"][0]
+        for how in ("scale", "shear", "reflect", "last-row"):
+            out.append(Mutation(f"{name}: plan {p} {v} pose {how}", name, _non_rigid(p, v, how),
+                                (f"plan {p}", repr(v), "not a rigid transform")))
+        order = plan["order"]
+        position = {w: k for k, w in enumerate(order)}
+        swaps = 0
+        for (a, b) in plan["cdg"]:
+            if swaps >= 2:
+                break
+            out.append(Mutation(f"{name}: plan {p} swap {a},{b}", name, _swap(p, position[a], position[b]),
+                                (f"plan {p}", "its own order")))
+            swaps += 1
+        if plan["cdg"]:
+            u, w = plan["cdg"][0]
+            out.append(Mutation(f"{name}: plan {p} cycle", name,
+                                lambda c, p=p, u=u, w=w: c["plans"][p]["cdg"].append([w, u]),
+                                (f"plan {p}", "cycle")))
+        out.append(Mutation(f"{name}: plan {p} unknown item", name,
+                            lambda c, p=p: c["plans"][p]["cdg"].append([items[0], "ghost"]),
+                            (f"plan {p}", "ghost")))
+    out.append(Mutation(f"{name}: item listed twice", name, lambda c: c["items"].append(copy.deepcopy(c["items"][0])),
+                        (repr(items[0]), "twice")))
+    out.append(Mutation(f"{name}: kind", name, _set(("claim", "kind"), "magic"), ("claim kind",)))
+    out.append(Mutation(f"{name}: negative buffer", name, _set(("claim", "buffer"), -1), ("buffer",)))
+    return out
+
+
+def _coverage_mutations(name: str, cert: dict) -> list[Mutation]:
+    out = []
+    items = [i["id"] for i in cert["items"]]
+    claim = cert["claim"]
+    proof = cert.get("coverage_proof")
+    if claim["classes"]:
+        classes = claim["classes"]
+        for v in items[:3]:
+            other = next(c for c in sorted(set(classes.values())) if c != classes[v])
+            out.append(Mutation(f"{name}: class of {v}", name,
+                                lambda c, v=v, o=other: c["claim"]["classes"].__setitem__(v, o), (repr(v), "class")))
+    if claim["kind"] == "qop":
+        for path, node in _policy_nodes(cert["policy"]["root"]):
+            for k, child in enumerate(node.get("children") or []):
+                out.append(Mutation(f"{name}: policy branch {path}+{k} removed", name, _remove_policy_child(path, k),
+                                    ("policy tree", "missing", repr(child["arrival"]))))
+        used = {node["leaf"]["plan"] for _, node in _policy_nodes(cert["policy"]["root"]) if node.get("leaf")}
+        for p in sorted(used):
+            expect = ("policy tree", "plan") if len(cert["plans"]) > 1 else ("'plans' must be a non-empty list",)
+            out.append(Mutation(f"{name}: plan {p} dropped", name, _drop_plan(p), expect))
+        return out
+    if proof["kind"] == "search-tree":
+        nodes = proof["tree"]["nodes"]
+        for n, node in enumerate(nodes):
+            for symbol in sorted(node.get("branch") or {}):
+                out.append(Mutation(f"{name}: tree branch {n}/{symbol} removed", name, _remove_tree_branch(n, symbol),
+                                    ("proof", "missing branch")))
+        leaves = {node["leaf"] for node in nodes if "leaf" in node}
+        out.append(Mutation(f"{name}: plan {max(leaves)} dropped", name, _drop_plan(max(leaves)), ("proof",)))
+        return out
+    # DRUP: keep only the changes an independent naive RUP check refutes.
+    clauses = _cnf(cert)
+    lines = list(proof["lines"])
+    assert _naive_rup_refutes(clauses, lines)
+    candidates: list[tuple[str, list[str]]] = []
+    for k in range(len(lines)):
+        candidates.append((f"line {k + 1} deleted", lines[:k] + lines[k + 1:]))
+        lits = lines[k].split()
+        if lits[0] != "d" and len(lits) > 1:
+            edited = " ".join([str(-int(lits[0]))] + lits[1:])
+            candidates.append((f"line {k + 1} edited", lines[:k] + [edited] + lines[k + 1:]))
+    candidates.append(("truncated to half", lines[: len(lines) // 2]))
+    candidates.append(("empty clause only", ["0"]))
+    for label, new in candidates:
+        if not _naive_rup_refutes(clauses, new):
+            out.append(Mutation(f"{name}: proof {label}", name, _lines(new), ("proof",)))
+    for p in range(len(cert["plans"])):
+        rest = [q["cdg"] for k, q in enumerate(cert["plans"]) if k != p]
+        if not _covered_by_brute_force(items, rest):
+            expect = ("proof",) if rest else ("'plans' must be a non-empty list",)
+            out.append(Mutation(f"{name}: plan {p} dropped", name, _drop_plan(p), expect))
+    return out
+
+
+def _foreign_proofs(certs: dict[str, dict]) -> list[Mutation]:
+    """Replace a DRUP proof by a genuine proof of another CNF (other CDGs, same items and encoding)."""
+    from anyorder.certify.proofgen import drup_proof_of_coverage
+
+    out = []
+    for name in ("syn-ndop-k0", "stack-ndop"):
+        cert = certs[name]
+        items = [i["id"] for i in cert["items"]]
+        clauses = _cnf(cert)
+        rng = np.random.default_rng(7)
+        tries = 0
+        while tries < 40 and sum(m.cert == name for m in out) < 4:
+            tries += 1
+            plans = list(itertools.permutations(items))
+            chosen = [plans[k] for k in rng.permutation(len(plans))[: len(plans) // 2 + 2]]
+            cdgs = [[[o[i], o[i + 1]] for i in range(len(o) - 1)] for o in chosen]
+            if not _covered_by_brute_force(items, cdgs):
+                continue
+            cnf_name, lines = drup_proof_of_coverage(items, cdgs)
+            if cnf_name == cert["coverage_proof"]["cnf"] and not _naive_rup_refutes(clauses, list(lines)):
+                out.append(Mutation(f"{name}: foreign proof {tries}", name, _lines(list(lines)), ("proof",)))
+    return out
+
+
+def _all_mutations(certs: dict[str, dict]) -> list[Mutation]:
+    out: list[Mutation] = []
+    for name, cert in certs.items():
+        out.extend(_structural_mutations(name, cert))
+        out.extend(_coverage_mutations(name, cert))
+        if name.startswith("stack"):
+            out.extend(_geometric_mutations(name, cert, [0, 3]))
+            out.extend(_edge_drops(name, cert))
+        elif name.startswith("floor"):
+            out.extend(_geometric_mutations(name, cert, list(range(len(cert["plans"])))))
+    out.extend(_foreign_proofs(certs))
+    return out
+
+
+def test_unmodified_certificates_pass(certs):
+    for name, cert in certs.items():
+        report = check_certificate(cert)
+        assert report.valid, (name, report.reasons)
+
+
+def test_every_mutation_is_rejected_with_a_specific_reason(certs):
+    mutations = _all_mutations(certs)
+    assert len(mutations) >= 200
+    print(f"{len(mutations)} mutations")
+    kinds = {m.cert for m in mutations}
+    assert kinds == set(certs)
+    failures = []
+    for m in mutations:
+        cert = copy.deepcopy(certs[m.cert])
+        m.change(cert)
+        report = check_certificate(cert)
+        if report.valid:
+            failures.append(f"{m.name}: accepted")
+        elif not any(all(e in r for e in m.expect) for r in report.reasons):
+            failures.append(f"{m.name}: no reason mentions {m.expect}: {report.reasons}")
+    assert not failures, "\n".join(failures[:20])
+
+
+def test_truncated_file_is_unreadable_via_the_cli(certs, tmp_path, capsys):
+    for name in ("syn-ndop-k0", "stack-qop"):
+        text = json.dumps(certs[name])
+        for cut in (len(text) // 3, len(text) - 2):
+            path = tmp_path / f"{name}-{cut}.json"
+            path.write_text(text[:cut])
+            assert main(["check", str(path)]) == 2
+            err = capsys.readouterr().err
+            assert "not valid JSON" in err and err.count("\n") == 1
+
+
+def test_refuted_attempt_is_reported_as_such(tmp_path, capsys):
+    items = [Item(v, "box:0.3,0.3,0.3") for v in "ab"]
+    out = certify_item_set(items, [Container("tiny", 0.2, 0.2, 0.2)], HeightmapPlanner(), mode="ndop")
+    assert not out.certified
+    report = check_certificate(out.document)
+    assert not report.valid and report.reasons[0].startswith("not a certificate: a refuted attempt (reason")
+    path = tmp_path / "attempt.json"
+    path.write_text(json.dumps(out.document))
+    assert main(["check", str(path)]) == 1
+    assert "refuted attempt" in capsys.readouterr().out
