@@ -228,7 +228,7 @@ def test_a_deletion_needed_later_breaks_the_proof():
         assert (r.valid, r.line) == reference_verdict(formula, proof) == (False, line), proof
 
 
-def test_empty_proof_other_instance_and_other_item_order_are_rejected():
+def test_an_empty_proof_and_the_proof_of_another_instance_are_rejected():
     items = tuple("abcde")
     cdgs = books(5)[1] + [CDG(items, [("a", "b"), ("c", "d")])]
     name, lines = drup_proof_of_coverage(items, cdgs)

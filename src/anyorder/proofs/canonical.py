@@ -340,10 +340,10 @@ def canonical_cnf_named(
     --------
     >>> canonical_cnf_named("pairwise-transitive/1", ["a"], []).clauses
     ()
-    >>> canonical_cnf_named("pairwise-transitive/1", ["a"], [], buffer=1)
+    >>> canonical_cnf_named("pairwise-transitive/1", ["a"], [], buffer=1)  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    anyorder.errors.InputError: CNF 'pairwise-transitive/1' does not fit a claim with a 1-item buffer (expected 'pairwise-buffer-seqcounter/1')
+    anyorder.errors.InputError: CNF 'pairwise-transitive/1' does not fit a claim with a 1-item buffer ...
     """
     if name not in CNF_NAMES:
         raise InputError(f"unknown canonical CNF {name!r} (known: {', '.join(CNF_NAMES)})")

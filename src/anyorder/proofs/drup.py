@@ -146,9 +146,6 @@ class _Database:
     def code(lit: int) -> int:
         return 2 * lit if lit > 0 else -2 * lit + 1
 
-    def is_false(self, x: int) -> bool:
-        return bool(self.value[x ^ 1])
-
     def assign(self, x: int) -> None:
         self.value[x] = 1
         self.trail.append(x)

@@ -271,7 +271,8 @@ class _Walk:
         for name in branch:
             s = m.symbol_index.get(name)
             if s is None or not counts[s]:
-                self.fail(where, f"branch on {name!r}, which cannot arrive after this prefix (not a permutation prefix)")
+                why = f"branch on {name!r}, which cannot arrive after this prefix (not a permutation prefix)"
+                self.fail(where, why)
                 return
         missing = [m.symbols[s] for s, c in enumerate(counts) if c and m.symbols[s] not in branch]
         if missing:
@@ -322,10 +323,13 @@ def check_search_tree(
 
     Examples
     --------
-    >>> from anyorder.certify.proofgen import search_tree_proof
     >>> items, cdgs = ["a", "b", "c"], [[("a", "b")], [("b", "a")]]
-    >>> check_search_tree(items, cdgs, search_tree_proof(items, cdgs))
+    >>> tree = {"format": "anyorder-search-tree/1", "arrivals": "items", "buffer": 0,
+    ...         "nodes": [{"skip": ["c"], "branch": {"a": 1, "b": 2}}, {"leaf": 0}, {"leaf": 1}]}
+    >>> check_search_tree(items, cdgs, tree)
     []
+    >>> check_search_tree(items, cdgs, tree, buffer=1)
+    ['the tree is for a buffer of 0, the claim for a buffer of 1']
     """
     items = tuple(items)
     graphs = normalise_cdgs(items, cdgs)
@@ -340,9 +344,9 @@ def check_search_tree(
         reasons.append(f"unknown search-tree format {tree.get('format')!r} (expected {TREE_FORMAT!r})")
     arrivals = "items" if classes is None else "classes"
     if tree.get("arrivals") != arrivals:
-        reasons.append(f"the tree's arrivals are {tree.get('arrivals')!r} but the claim's are {arrivals!r}")
+        reasons.append(f"the tree's arrivals are {tree.get('arrivals')!r}, the claim's are {arrivals!r}")
     if tree.get("buffer") != buffer:
-        reasons.append(f"the tree is for a buffer of {tree.get('buffer')!r} but the claim's is {buffer}")
+        reasons.append(f"the tree is for a buffer of {tree.get('buffer')!r}, the claim for a buffer of {buffer}")
     nodes = tree.get("nodes")
     if not isinstance(nodes, list) or not nodes:
         reasons.append("the search tree has no nodes")
