@@ -894,6 +894,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns (and exits with) the status code."""
+    import warnings
+
+    def one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+        sys.stderr.write(f"anyorder: warning: {message}\n")
+
+    warnings.showwarning = one_line_warning
     parser = build_parser()
     args = parser.parse_args(argv)
     if not args.command:

@@ -2,9 +2,10 @@
 
 1. Coverage verification of a built-in instance set with all three engines.
 2. A small random 3-SAT complexity table.
-3. A real certification: three YCB objects, NDOP over the default catalogue with
-   the geometric planner, the certificate rechecked by the independent checker,
-   and a picture of one plan.
+3. A real certification: four YCB objects (two identical gelatin boxes), NDOP
+   and QOP over the default catalogue with the geometric planner, each
+   certificate rechecked by the independent checker, a picture of each NDOP
+   plan, and the QOP policy driven through one arrival order.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from anyorder.encodings.instances import books_instance, books_reversed_instance
 from anyorder.encodings.threesat import ThreeSat, reduce_to_depset
 from anyorder.model import CDG, CoverageInstance, Item
 
-DEMO_ITEMS = ("ycb:010_potted_meat_can", "ycb:009_gelatin_box", "ycb:005_tomato_soup_can")
+DEMO_ITEMS = ("ycb:009_gelatin_box", "ycb:009_gelatin_box", "ycb:008_pudding_box", "ycb:007_tuna_fish_can")
 
 
 def builtin_instances() -> list[tuple[str, CoverageInstance]]:
@@ -75,28 +76,43 @@ def _complexity_table(out: TextIO) -> None:
 def _certification(out: TextIO, folder: Path) -> None:
     from anyorder.certify.pipeline import certify_item_set
     from anyorder.oracle.catalogue import default_catalogue
+    from anyorder.oracle.items import items_from_json
     from anyorder.oracle.planner import HeightmapPlanner
     from anyorder.oracle.render import render_plan
+    from anyorder.policy import Packer
     from anyorder.proofs.certificate import load_certificate, save_certificate
     from anyorder.proofs.check import check_certificate
 
-    items = [Item(source.split(":")[1].split("_", 1)[1], source) for source in DEMO_ITEMS]
-    out.write("3. Certify " + ", ".join(i.id for i in items) + " (NDOP, cheapest container first)\n\n")
+    items = list(items_from_json({"items": list(DEMO_ITEMS)}).items)
+    out.write("3. Certify " + ", ".join(i.id for i in items) + " (cheapest container first)\n\n")
     folder.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
-    outcome = certify_item_set(items, default_catalogue(), HeightmapPlanner(), mode="ndop", oracle_name="heightmap")
-    out.write(f"   {outcome.summary()}\n")
-    cert_path = folder / "demo-certificate.json"
-    save_certificate(outcome.document, cert_path)
-    out.write(f"   certificate: {cert_path} ({time.perf_counter() - start:.1f} s)\n")
-    if outcome.certified and outcome.result is not None and outcome.container is not None:
+    for mode in ("ndop", "qop"):
+        start = time.perf_counter()
+        outcome = certify_item_set(items, default_catalogue(), HeightmapPlanner(), mode=mode, oracle_name="heightmap")
+        out.write(f"   {outcome.summary()}\n")
+        cert_path = folder / f"demo-{mode}-certificate.json"
+        save_certificate(outcome.document, cert_path)
+        out.write(f"   certificate: {cert_path} ({time.perf_counter() - start:.1f} s)\n")
+        if not (outcome.certified and outcome.result is not None and outcome.container is not None):
+            continue
         report = check_certificate(load_certificate(cert_path), cert_path.parent)
         verdict = "VALID" if report.valid else "REJECTED: " + "; ".join(report.reasons[:3])
-        out.write(f"   independent check: {verdict}\n")
-        png = render_plan(outcome.result.plans[0], items, outcome.container, folder / "demo-plan.png",
-                          title=f"plan 1 of {len(outcome.result.plans)} in {outcome.container.name}")
-        out.write(f"   picture of plan 1: {png}\n")
-    out.write("\n")
+        out.write(f"   independent check: {verdict} ({report.stats.get('seconds', 0):.1f} s)\n")
+        result = outcome.result
+        if mode == "ndop":
+            for k, plan in enumerate(result.plans[:3], start=1):
+                png = render_plan(plan, items, outcome.container, folder / f"demo-ndop-plan-{k}.png",
+                                  title=f"NDOP plan {k} of {len(result.plans)} in {outcome.container.name}")
+                out.write(f"   picture of plan {k}: {png}\n")
+        else:
+            arrivals = [i.id for i in reversed(items)]
+            packer = Packer(result.root, result.plans, [i.id for i in items], buffer=result.buffer,
+                            classes=result.classes)
+            out.write("   QOP policy on arrivals " + ", ".join(arrivals) + ":\n")
+            for v in arrivals:
+                for action in packer.arrive(v):
+                    out.write(f"     {v} arrives: {action.describe()}\n")
+        out.write("\n")
 
 
 def run_demo(folder: Path = Path("out"), out: TextIO | None = None) -> int:
