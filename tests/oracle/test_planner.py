@@ -140,6 +140,20 @@ def test_prior_poses_are_matched_first():
     assert dict(again.poses) == dict(first.poses)
 
 
+def test_a_prior_pose_that_no_longer_holds_is_replaced():
+    # frictionless, and a little roomier than the boxes, so that no wall can wedge a box in mid-air
+    roomy, frictionless = Container("roomy", 0.21, 0.11, 0.2), PhysicsParams(mu=0.0)
+    first = _planner(params=frictionless).plan(BOXES, roomy)  # c on the floor, a and b on top of it
+    assert isinstance(first, Plan) and first.order[0] == "c"
+    planner = _planner(params=frictionless)
+    again = planner.plan(BOXES, roomy, prior=first, precedences=[("a", "c")])  # now a must go first
+    assert isinstance(again, Plan), again
+    assert again.order[0] == "a"
+    assert again.poses["a"] != first.poses["a"]  # the old pose would float
+    assert planner.stats["rejections"].get("equilibrium", 0) >= 1
+    assert _Checker(again, BOXES, roomy).order_feasible(again.order)
+
+
 def test_an_item_larger_than_the_container_fails_clearly():
     items = BOXES + [Item("plank", "box:0.5,0.05,0.05")]
     result = _planner().plan(items, Container("wide", 0.4, 0.2, 0.1))
@@ -181,15 +195,24 @@ def test_buffer_lets_a_later_larger_item_go_first():
     assert unbuffered.order == ("a", "b", "c")
 
 
-def test_buffer_rescues_an_arrival_order_that_cannot_be_packed_directly():
-    # in the snug box a and b only fit on top of c; arriving first, they must wait
-    arrival = [("a", "b"), ("b", "c")]
-    assert isinstance(_planner().plan(BOXES, SNUG, precedences=arrival), PlanFailure)
-    too_small = _planner().plan(BOXES, SNUG, precedences=arrival, buffer=1)
-    assert isinstance(too_small, PlanFailure) and "buffer of 1 full" in too_small.reason
-    plan = _planner().plan(BOXES, SNUG, precedences=arrival, buffer=2)
-    assert isinstance(plan, Plan) and plan.order[0] == "c"
-    assert buffer_load(["a", "b", "c"], plan.order) == 2
+def test_buffer_holds_an_item_that_does_not_fit_yet():
+    # f is already in the box; the plank a tips over f alone and fits only once c stands beside f.
+    # Without friction no wall can wedge the plank in place.
+    shelf = Container("shelf", 0.21, 0.11, 0.1)
+    frictionless = PhysicsParams(mu=0.0)
+    items = [Item("f", "box:0.09,0.1,0.05"), Item("a", "box:0.2,0.1,0.03"), Item("c", "box:0.1,0.1,0.05")]
+    fixed = {"f": Pose(Pose.identity().rotation, (0.045, 0.05, 0.025))}
+    arrival = [("f", "a"), ("a", "c")]
+    direct = _planner(params=frictionless).plan(items, shelf, fixed=fixed, precedences=arrival)
+    assert isinstance(direct, PlanFailure) and direct.item == "a"
+    planner = _planner(params=frictionless)
+    plan = planner.plan(items, shelf, fixed=fixed, precedences=arrival, buffer=1)
+    assert isinstance(plan, Plan), plan
+    assert plan.order == ("f", "c", "a")
+    assert planner.stats["arrival"] == ["f", "a", "c"]
+    assert buffer_load(["f", "a", "c"], plan.order) == 1
+    assert _Checker(plan, items, shelf).order_feasible(plan.order)
+    assert set(plan.grasps) == {"a", "c"}  # the fixed item is not loaded
 
 
 def test_buffer_load_brute_force():

@@ -313,3 +313,17 @@ def test_random_towers_agree_with_an_lp(offsets, masses):
     # The pile check splits into groups but answers the same.
     check = PileCheck({b.id: b for b in bodies}, contacts, PhysicsParams())
     assert check(frozenset(b.id for b in bodies)).stable is res.stable
+
+
+def test_a_box_wedged_between_walls_is_not_supported():
+    """Rigid statics would let wall friction hold it; an item lowered in unloaded never is."""
+    from anyorder.proofs.equilibrium_lp import solve_equilibrium
+
+    container = Container("snug", 0.2, 0.1, 0.2)
+    mesh = trimesh.creation.box(bounds=[[0.05, 0.0, 0.05], [0.15, 0.1, 0.10]])
+    body = PlacedBody("wedged", mesh, 0.5, mesh.center_mass)
+    contacts = find_contacts([body], container)
+    assert {c.b for c in contacts} == {"wall y-", "wall y+"}
+    res = pile_equilibrium([body], contacts, PhysicsParams(mu=0.5))
+    assert not res.stable and "rests on nothing" in res.message
+    assert not solve_equilibrium([body], contacts, 0.5).stable

@@ -11,14 +11,21 @@ on the heightmap (:mod:`anyorder.oracle.heightmap`):
   times ``dc_weight``;
 * a small pull towards the ``(0, 0)`` corner to break ties.
 
-The prior plan's pose of a free item is tried before anything else (Sec. VI-B
-matching).  Candidates are then verified best first, at most ``max_tries`` per
-item; a heightmap position is first lowered onto the real surfaces below it
-(the heightmap is conservative by up to one cell's slope), then checked for
+Scoring runs on heightmaps pooled over ``score_pool`` cells (a safe
+over-estimate of resting heights, much cheaper); the chosen positions are then
+evaluated exactly.  The prior plan's pose of a free item is tried before
+anything else (Sec. VI-B matching).  Candidates are then verified best first,
+at most ``max_tries`` per item (neighbours of a rejected position are skipped,
+and so is an orientation in which the gripper finds no grasp at all); a
+heightmap position is first lowered onto the real surfaces below it (the
+heightmap is conservative by up to one cell's slope), then checked for
 containment, non-interference (python-fcl, touching within the penetration
-tolerance), a collision-free top-down load of item plus gripper, and static
-equilibrium of the whole new pile (osqp).  Finally the plan's CDG is built from
-the placed bodies and repaired so that every down-set is a stable pile.
+tolerance), a collision-free top-down load of item plus gripper (the first
+grasp that loads; it is recorded in ``plan.grasps``), and static equilibrium
+(osqp) of the bodies the new one touches, directly or through others (the
+rest of the pile is unchanged).  Finally the plan's CDG is built from the
+placed bodies and repaired so that every down-set is a stable, loadable pile
+(:func:`anyorder.oracle.cdg.exact_cdg`).
 
 Order and buffer
 ----------------
@@ -43,7 +50,8 @@ precedences then.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping, Sequence
+from collections import OrderedDict
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -57,7 +65,7 @@ from anyorder.oracle.base import PhysicsParams, PlanFailure
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.cdg import exact_cdg
 from anyorder.oracle.collision import CollisionScene, contained
-from anyorder.oracle.contacts import environment_contacts, pair_contacts
+from anyorder.oracle.contacts import ENVIRONMENT, environment_contacts, pair_contacts
 from anyorder.oracle.geometry import ItemShape, make_pose, place, surface_heights
 from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
 from anyorder.oracle.heightmap import DEFAULT_RESOLUTION, Heightmap, OrientedMaps, oriented_maps
@@ -69,7 +77,31 @@ from anyorder.oracle.synthetic import check_request, linear_extension
 # A settled item is left this far above the surfaces it was lowered onto, well
 # inside the contact margin and far below the penetration tolerance.
 _SETTLE_CLEARANCE = 5e-5
+# Rasterised orientations by (source, mass, density, yaw steps, resolution), least recently used first.
+_MAPS_CACHE: OrderedDict[tuple, tuple[trimesh.Trimesh, list[OrientedMaps]]] = OrderedDict()
+_MAPS_CACHE_SIZE = 256
 _CORNER_WEIGHT = 1e-3
+# Added to the score of a position whose centre of mass is not over its support: more than
+# any HM difference, so such positions are tried only after every supported one.
+_UNSUPPORTED_PENALTY = 10.0
+_UNIT_SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+_DIRECTIONS = np.array([[np.cos(t), np.sin(t)] for t in np.arange(8) * np.pi / 8])
+
+
+def _touching_group(start: ItemId, contacts: Sequence[Any], environment: Sequence[str]) -> set[ItemId]:
+    """The bodies linked to ``start`` by chains of body-body contacts (the floor and walls do not link)."""
+    links: dict[ItemId, set[ItemId]] = {}
+    for c in contacts:
+        if c.b not in environment:
+            links.setdefault(c.a, set()).add(c.b)
+            links.setdefault(c.b, set()).add(c.a)
+    group, todo = {start}, [start]
+    while todo:
+        for w in links.get(todo.pop(), ()):
+            if w not in group:
+                group.add(w)
+                todo.append(w)
+    return group
 
 
 def buffer_load(arrival: Sequence[ItemId], order: Sequence[ItemId]) -> int:
@@ -111,7 +143,9 @@ class _Verdict:
 
     reason: str | None
     tool: Any = None
+    grasp: tuple[float, ...] = ()
     contacts: list = field(default_factory=list)
+    ungraspable: bool = False
 
 
 @dataclass
@@ -127,6 +161,7 @@ class _Pile:
     cells: dict[ItemId, tuple[int, int, int, int]] = field(default_factory=dict)
     ancestors: dict[ItemId, frozenset[ItemId]] = field(default_factory=dict)
     tools: dict[ItemId, Any] = field(default_factory=dict)
+    grasps: dict[ItemId, tuple[float, ...]] = field(default_factory=dict)
     order: list[ItemId] = field(default_factory=list)
 
 
@@ -199,30 +234,27 @@ class HeightmapPlanner:
         self.max_tries = int(max_tries)
         self.score_pool = int(score_pool)
         self.stats: dict[str, Any] = {}
-        self._maps: dict[tuple[str, float, float, int], list[OrientedMaps]] = {}
-        self._grasped: dict[tuple[str, float, float, int], list[OrientedMaps]] = {}
+        # orientations found to offer no grasp at all (grasps move with the item, so this holds anywhere)
+        self._ungraspable: set[tuple[str, float, float, int, int]] = set()
 
     # --- shapes -------------------------------------------------------------
 
-    def _orientations(self, shape: ItemShape) -> list[OrientedMaps]:
+    def _key(self, shape: ItemShape) -> tuple[str, float, float, int]:
         item = shape.item
-        key = (item.source, -1.0 if item.mass is None else item.mass, item.density, self.yaw_steps)
-        if key not in self._maps:
-            self._maps[key] = [
-                oriented_maps(shape.mesh, rotation, self.resolution) for rotation in shape.orientations(self.yaw_steps)
-            ]
-        return self._maps[key]
+        return (item.source, -1.0 if item.mass is None else item.mass, item.density, self.yaw_steps)
 
-    def _graspable(self, shape: ItemShape) -> list[OrientedMaps]:
-        """The orientations in which the gripper finds a grasp on the item (a grasp moves with the item)."""
-        item = shape.item
-        key = (item.source, -1.0 if item.mass is None else item.mass, item.density, self.yaw_steps)
-        if key not in self._grasped:
-            self._grasped[key] = [
-                m for m in self._orientations(shape)
-                if grasp_candidates(self.gripper, place(shape, make_pose(m.rotation, m.shift)))
-            ]
-        return self._grasped[key]
+    def _orientations(self, shape: ItemShape) -> list[OrientedMaps]:
+        """Every orientation of the item, rasterised (shared by all planners: a mesh's maps never change)."""
+        key = (*self._key(shape), self.resolution)
+        cached = _MAPS_CACHE.get(key)
+        if cached is None or cached[0] is not shape.mesh:  # a mesh file edited on disk is a new mesh
+            maps = [oriented_maps(shape.mesh, r, self.resolution) for r in shape.orientations(self.yaw_steps)]
+            cached = (shape.mesh, maps)
+            _MAPS_CACHE[key] = cached
+            while len(_MAPS_CACHE) > _MAPS_CACHE_SIZE:
+                _MAPS_CACHE.popitem(last=False)
+        _MAPS_CACHE.move_to_end(key)
+        return cached[1]
 
     # --- the public entry ---------------------------------------------------
 
@@ -282,7 +314,8 @@ class HeightmapPlanner:
                 return self._fail(f"the packed plan fails its own dependency check: {exc.reason}", None, start)
         finally:
             self.stats["seconds"] = time.perf_counter() - start
-        return Plan(tuple(pile.order), {v: pile.poses[v] for v in pile.order}, cdg)
+        poses = {v: pile.poses[v] for v in pile.order}
+        return Plan(tuple(pile.order), poses, cdg, {v: pile.grasps[v] for v in pile.order if v in pile.grasps})
 
     # --- request-level steps --------------------------------------------------
 
@@ -303,7 +336,8 @@ class HeightmapPlanner:
                 smallest = min(maps, key=lambda m: float(np.max(m.extents / inner)))
                 size = " x ".join(f"{e:.3f}" for e in smallest.extents)
                 box = " x ".join(f"{e:.3f}" for e in inner)
-                return v, f"item {v} does not fit: even its best orientation ({size} m) exceeds container {container.name} ({box} m)"
+                reason = f"even its best orientation ({size} m) exceeds container {container.name} ({box} m)"
+                return v, f"item {v} does not fit: {reason}"
         return None
 
     def _start_pile(
@@ -314,7 +348,16 @@ class HeightmapPlanner:
             self._accept(pile, v, place(shapes[v], pose), pose, None, None)
         return pile
 
-    def _pack_unbuffered(self, pile, required: CDG, fixed, shapes, priority, prior_poses) -> tuple[str, ItemId] | None:
+    def _pack_unbuffered(
+        self,
+        pile: _Pile,
+        required: CDG,
+        fixed: Mapping[ItemId, Pose],
+        shapes: Mapping[ItemId, ItemShape],
+        priority: Callable[[ItemId], tuple],
+        prior_poses: Mapping[ItemId, Pose],
+    ) -> tuple[str, ItemId] | None:
+        """Place items as the precedences allow, best priority first; None, or (reason, item) on failure."""
         waiting = {v: len(required.parents[v]) for v in required.items}
         for v in fixed:
             for w in required.children[v]:
@@ -338,7 +381,17 @@ class HeightmapPlanner:
                 return first_failure
         return None
 
-    def _pack_buffered(self, pile, arrival, fixed, shapes, priority, prior_poses, buffer: int) -> tuple[str, ItemId] | None:
+    def _pack_buffered(
+        self,
+        pile: _Pile,
+        arrival: Sequence[ItemId],
+        fixed: Mapping[ItemId, Pose],
+        shapes: Mapping[ItemId, ItemShape],
+        priority: Callable[[ItemId], tuple],
+        prior_poses: Mapping[ItemId, Pose],
+        buffer: int,
+    ) -> tuple[str, ItemId] | None:
+        """Place items while they arrive, holding up to ``buffer`` of them; None, or (reason, item) on failure."""
         held: list[ItemId] = []
         stuck: dict[ItemId, str] = {}
         incoming = [v for v in arrival if v not in fixed]
@@ -412,9 +465,8 @@ class HeightmapPlanner:
                 self._accept(pile, v, body, prior_pose, verdict, None)
                 return None
             reasons.append(f"prior pose rejected ({verdict.reason})")
-        maps = self._graspable(shape)
-        if not maps:
-            return "the gripper finds no grasp on it in any resting orientation"
+        maps = self._orientations(shape)
+        key = self._key(shape)
         candidates = self._candidates(pile, maps)
         if not candidates:
             return "no free position leaves it inside the container"
@@ -422,6 +474,8 @@ class HeightmapPlanner:
         for cand in candidates:
             if len(tried) >= self.max_tries:
                 break
+            if (*key, cand.orientation) in self._ungraspable:
+                continue
             if any(t.orientation == cand.orientation and abs(t.i - cand.i) + abs(t.j - cand.j) <= 1 for t in tried):
                 continue
             tried.append(cand)
@@ -431,6 +485,8 @@ class HeightmapPlanner:
             pose = make_pose(m.rotation, np.round(pile.heightmap.translation(m, cand.i, cand.j, z), 9))
             body = place(shape, pose)
             verdict = self._verify(pile, body)
+            if verdict.ungraspable:
+                self._ungraspable.add((*key, cand.orientation))
             if verdict.reason is None:
                 self._accept(pile, v, body, pose, verdict, (m, cand.i, cand.j, z))
                 return None
@@ -485,9 +541,29 @@ class HeightmapPlanner:
                 i, j = divmod(int(k), count_y)
                 exact = hm.resting_height_at(m, i, j)
                 if np.isfinite(exact):
-                    out.append(_Candidate(float(flat[k]), index, i, j, exact))
+                    penalty = 0.0 if self._supported(hm, m, i, j, exact) else _UNSUPPORTED_PENALTY
+                    out.append(_Candidate(float(flat[k]) + penalty, index, i, j, exact))
         out.sort(key=lambda c: (c.score, c.orientation, c.i, c.j))
         return out
+
+    def _supported(self, hm: Heightmap, m: OrientedMaps, i: int, j: int, z: float) -> bool:
+        """Does the centre of mass lie over the cells where the item touches what is below?
+
+        A cheap filter, not the equilibrium check: the touching cells (bottom within
+        the contact margin of the heightmap) are the support, and the centre of mass
+        must lie inside their outline as seen along 8 directions.  Positions that
+        fail go to the back of the queue (walls and friction may still hold them).
+        """
+        sx, sy = hm.window(m, i, j)
+        bottom = m.bottom[: sx.stop - sx.start, : sy.stop - sy.start]
+        touching = np.argwhere(z + bottom <= hm.heights[sx, sy] + self.params.contact_margin)
+        if len(touching) == 0:
+            return False
+        corners = (touching[:, None, :] + _UNIT_SQUARE[None, :, :]).reshape(-1, 2)
+        centre = m.shift[:2] / self.resolution
+        reach = corners @ _DIRECTIONS.T
+        offset = centre @ _DIRECTIONS.T
+        return bool(np.all(reach.max(axis=0) >= offset) and np.all(reach.min(axis=0) <= offset))
 
     def _settled(self, pile: _Pile, shape: ItemShape, m: OrientedMaps, cand: _Candidate) -> float:
         """Lower a heightmap position onto the real surfaces beneath (the map over-estimates by a slope x cell).
@@ -510,20 +586,16 @@ class HeightmapPlanner:
             b_lo, b_hi = body.mesh.bounds
             if np.any(b_lo[:2] > hi[:2]) or np.any(b_hi[:2] < lo[:2]) or b_hi[2] < lo[2] - band:
                 continue
-            own = verts[
-                (verts[:, 2] <= b_hi[2] + band)
-                & (verts[:, 0] >= b_lo[0]) & (verts[:, 0] <= b_hi[0]) & (verts[:, 1] >= b_lo[1]) & (verts[:, 1] <= b_hi[1])
-            ]
+            over_body = np.all((verts[:, :2] >= b_lo[:2]) & (verts[:, :2] <= b_hi[:2]), axis=1)
+            own = verts[over_body & (verts[:, 2] <= b_hi[2] + band)]
             if len(own):
                 below = surface_heights(body.mesh, own[:, :2], side="top")
                 ok = np.isfinite(below)
                 if ok.any():
                     drop = min(drop, float(np.min(own[ok, 2] - below[ok])))
             other = np.asarray(body.mesh.vertices)
-            other = other[
-                (other[:, 2] >= lo[2] - band)
-                & (other[:, 0] >= lo[0]) & (other[:, 0] <= hi[0]) & (other[:, 1] >= lo[1]) & (other[:, 1] <= hi[1])
-            ]
+            under_item = np.all((other[:, :2] >= lo[:2]) & (other[:, :2] <= hi[:2]), axis=1)
+            other = other[under_item & (other[:, 2] >= lo[2] - band)]
             if len(other):
                 if item_mesh is None:
                     item_mesh = trimesh.Trimesh(verts, shape.mesh.faces, process=False)
@@ -544,23 +616,31 @@ class HeightmapPlanner:
             depths = ", ".join(f"{name} by {1000 * depth:.1f} mm" for name, depth in hits)
             return self._rejected("collision", f"it interpenetrates {depths}")
         others = list(pile.bodies.values())
-        tool = None
-        for grasp in grasp_candidates(self.gripper, body):
+        tool, chosen = None, ()
+        grasps = grasp_candidates(self.gripper, body)
+        if not grasps:
+            return self._rejected("loading", "the gripper finds no grasp on it in this orientation", ungraspable=True)
+        for grasp in grasps:
             candidate = gripper_mesh(self.gripper, body, grasp)
             if not loading_obstructions(body, candidate, others, pile.container, tol):
-                tool = candidate
+                tool, chosen = candidate, tuple(float(g) for g in grasp)
                 break
         if tool is None:
             return self._rejected("loading", "no collision-free top-down load of item and gripper")
         contacts = self._new_contacts(pile, body)
-        result = pile_equilibrium(others + [body], pile.contacts + contacts, self.params)
+        # Only the bodies connected to the new one through body-body contacts can change
+        # their balance; the rest of the pile stood before and still does.
+        group = _touching_group(body.id, pile.contacts + contacts, ENVIRONMENT)
+        result = pile_equilibrium(
+            [b for b in others if b.id in group] + [body], pile.contacts + contacts, self.params
+        )
         if not result.stable:
             return self._rejected("equilibrium", f"the pile is not in equilibrium ({result.worst_body} moves)")
-        return _Verdict(None, tool, contacts)
+        return _Verdict(None, tool, chosen, contacts)
 
-    def _rejected(self, check: str, reason: str) -> _Verdict:
+    def _rejected(self, check: str, reason: str, ungraspable: bool = False) -> _Verdict:
         self.stats["rejections"][check] = self.stats["rejections"].get(check, 0) + 1
-        return _Verdict(reason)
+        return _Verdict(reason, ungraspable=ungraspable)
 
     def _new_contacts(self, pile: _Pile, body: PlacedBody) -> list:
         margin = self.params.contact_margin
@@ -569,13 +649,22 @@ class HeightmapPlanner:
             out.extend(pair_contacts(other, body, margin))
         return out
 
-    def _accept(self, pile: _Pile, v: ItemId, body: PlacedBody, pose: Pose, verdict: _Verdict | None, grid) -> None:
+    def _accept(
+        self,
+        pile: _Pile,
+        v: ItemId,
+        body: PlacedBody,
+        pose: Pose,
+        verdict: _Verdict | None,
+        grid: tuple[OrientedMaps, int, int, float] | None,
+    ) -> None:
         """Put the body in the pile (``verdict`` None for a fixed item: nothing is loaded)."""
         if verdict is None:
             pile.contacts.extend(self._new_contacts(pile, body))
         else:
             pile.contacts.extend(verdict.contacts)
             pile.tools[v] = verdict.tool
+            pile.grasps[v] = verdict.grasp
         if grid is None:
             pile.heightmap.add_mesh(body.mesh)
         else:
@@ -583,7 +672,10 @@ class HeightmapPlanner:
         r = self.resolution
         lo, hi = body.mesh.bounds
         cells = (int(np.floor(lo[0] / r)), int(np.ceil(hi[0] / r)), int(np.floor(lo[1] / r)), int(np.ceil(hi[1] / r)))
-        under = [u for u, (x0, x1, y0, y1) in pile.cells.items() if x0 < cells[1] and cells[0] < x1 and y0 < cells[3] and cells[2] < y1]
+        under = [
+            u for u, (x0, x1, y0, y1) in pile.cells.items()
+            if x0 < cells[1] and cells[0] < x1 and y0 < cells[3] and cells[2] < y1
+        ]
         ancestors: set[ItemId] = set(under)
         for u in under:
             ancestors |= pile.ancestors[u]
@@ -613,6 +705,15 @@ def first_fitting_container(
     ------
     InputError
         If ``containers`` is empty.
+
+    Examples
+    --------
+    >>> from anyorder.model import Container, Item
+    >>> boxes = [Container("small", 0.1, 0.1, 0.1), Container("large", 0.3, 0.2, 0.1)]
+    >>> found, plan, tried = first_fitting_container(
+    ...     HeightmapPlanner(resolution=0.01), [Item("brick", "box:0.2,0.1,0.05")], boxes)
+    >>> found.name, [name for name, _ in tried]
+    ('large', ['small', 'large'])
     """
     if not containers:
         raise InputError("the container catalogue is empty")

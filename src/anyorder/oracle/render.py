@@ -3,8 +3,8 @@
 Both views are orthographic projections of the item meshes drawn back to
 front (painter's algorithm over triangles), each item in its own colour and
 shaded by how squarely its faces look at the viewer, labelled with its id and
-its place in the packing order (the side view shows the place only),
-inside the container's outline.  Rendering
+its place in the packing order, inside the container's outline; a legend
+names the items in packing order.  Rendering
 uses matplotlib's Agg backend, so it needs no display.
 """
 
@@ -20,7 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
-from matplotlib.patches import Rectangle  # noqa: E402
+from matplotlib.patches import Patch, Rectangle  # noqa: E402
 
 from anyorder.model import Container, Item, ItemId, Plan  # noqa: E402
 from anyorder.oracle.bodies import PlacedBody  # noqa: E402
@@ -46,8 +46,10 @@ def plan_bodies(plan: Plan, items: Sequence[Item]) -> dict[ItemId, PlacedBody]:
     return {v: place(load_shape(by_id[v]), plan.poses[v]) for v in plan.order}
 
 
-def _view(ax, bodies: Sequence[PlacedBody], colours: Sequence, axes: tuple[int, int], depth: int, towards: float) -> None:
-    """Draw the bodies projected on ``axes``; ``depth`` is the viewing axis, ``towards`` +1 if the viewer is on its + side."""
+def _view(
+    ax, bodies: Sequence[PlacedBody], colours: Sequence, axes: tuple[int, int], depth: int, towards: float
+) -> None:
+    """Draw the bodies projected on ``axes``, seen along axis ``depth`` from its + side (``towards`` +1) or - side."""
     polys, face_colours, keys = [], [], []
     light = np.zeros(3)
     light[depth] = towards
@@ -71,14 +73,14 @@ def _view(ax, bodies: Sequence[PlacedBody], colours: Sequence, axes: tuple[int, 
     )
 
 
-def _labels(ax, bodies: Sequence[PlacedBody], axes: tuple[int, int], depth: int, towards: float, named: bool) -> None:
+def _labels(ax, bodies: Sequence[PlacedBody], axes: tuple[int, int], depth: int, towards: float) -> None:
     for rank, body in enumerate(bodies, start=1):
         verts = np.asarray(body.mesh.vertices)
         centre = (verts.min(axis=0) + verts.max(axis=0)) / 2
         ax.text(
-            centre[axes[0]], centre[axes[1]], f"{rank}. {body.id}" if named else str(rank), ha="center", va="center",
-            fontsize=8,
-            zorder=10 + towards * centre[depth], bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "0.4", "alpha": 0.85},
+            centre[axes[0]], centre[axes[1]], str(rank), ha="center", va="center", fontsize=8,
+            zorder=10 + towards * centre[depth],
+            bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "0.4", "alpha": 0.85},
         )
 
 
@@ -120,7 +122,7 @@ def render_bodies(
     L, W, H = container.length, container.width, container.height
     width_ratio = max(L, 1e-9)
     fig, (top, side) = plt.subplots(
-        1, 2, figsize=(11, 5.2), gridspec_kw={"width_ratios": [width_ratio, width_ratio]}, constrained_layout=True
+        1, 2, figsize=(12.5, 5.2), gridspec_kw={"width_ratios": [width_ratio, width_ratio]}, constrained_layout=True
     )
     top_extent = max(W, H)
     for ax, axes, depth, towards, upright, name in (
@@ -128,7 +130,7 @@ def render_bodies(
         (side, (0, 2), 1, -1.0, H, "from the side (x right, z up)"),
     ):
         _view(ax, bodies, colours, axes, depth, towards)
-        _labels(ax, bodies, axes, depth, towards, named=depth == 2)
+        _labels(ax, bodies, axes, depth, towards)
         ax.add_patch(Rectangle((0, 0), L, upright, fill=False, ec="black", lw=1.6, zorder=20))
         pad = 0.04 * max(L, top_extent)
         ax.set_xlim(-pad, L + pad)
@@ -137,6 +139,11 @@ def render_bodies(
         ax.set_title(name, fontsize=10)
         ax.set_xlabel("m")
         ax.grid(alpha=0.25)
+    if bodies:
+        handles = [
+            Patch(facecolor=c, edgecolor="0.3", label=f"{k}. {b.id}") for k, (b, c) in enumerate(zip(bodies, colours), 1)
+        ]
+        fig.legend(handles=handles, loc="outside right upper", fontsize=8, title="packing order", title_fontsize=9)
     fig.suptitle(title or f"container {container.name} ({L:.3f} x {W:.3f} x {H:.3f} m), {len(bodies)} items")
     out = Path(path)
     fig.savefig(out, dpi=110)

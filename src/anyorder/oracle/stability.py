@@ -46,6 +46,10 @@ from anyorder.oracle.bodies import GRAVITY, PlacedBody
 from anyorder.oracle.contacts import ENVIRONMENT, Contact, find_contacts, tangent_basis
 
 RESIDUAL_TOLERANCE = 1e-3
+# A body must rest on something: at least one contact pushing it up with a normal at most
+# about 84 degrees from vertical.  Without this rule a rigid model lets friction hold a body
+# wedged between two walls, which an item lowered in from above, unloaded, never is.
+SUPPORT_MIN_NZ = 0.1
 _CONE_EDGES = 8
 _REGULARISER = 1e-9
 
@@ -151,13 +155,19 @@ def pile_equilibrium(
     cols: list[np.ndarray] = []
     vals: list[np.ndarray] = []
     used: list[tuple[int, int, np.ndarray]] = []  # (contact index, first column, generators)
+    supported: set[str] = set()
     n_cols = 0
     for index, c in enumerate(contacts):
         if c.a not in present or not (c.b in present or c.b in fixed_names):
             continue
         if c.a not in row_of and c.b not in row_of:
             continue
-        gens = _cone_generators(np.asarray(c.normal, dtype=np.float64), params.mu) * force_unit
+        normal = np.asarray(c.normal, dtype=np.float64)
+        if c.a in row_of and normal[2] >= SUPPORT_MIN_NZ:
+            supported.add(c.a)
+        if c.b in row_of and -normal[2] >= SUPPORT_MIN_NZ:
+            supported.add(c.b)
+        gens = _cone_generators(normal, params.mu) * force_unit
         k = len(gens)
         col = np.arange(n_cols, n_cols + k)
         for body, sign in ((c.a, 1.0), (c.b, -1.0)):
@@ -189,10 +199,16 @@ def pile_equilibrium(
     for b in moving:
         r0 = row_of[b.id]
         residuals[b.id] = float(max(np.linalg.norm(scaled[r0 : r0 + 3]), np.linalg.norm(scaled[r0 + 3 : r0 + 6])))
+    for b in moving:
+        if b.id not in supported:
+            residuals[b.id] = max(residuals[b.id], 1.0)
     worst = max(residuals, key=residuals.__getitem__)
     residual = residuals[worst]
     forces = {index: lam[c0 : c0 + len(gens)] @ gens for index, c0, gens in used}
     stable = residual <= RESIDUAL_TOLERANCE
+    if worst not in supported:
+        message = f"unstable: body {worst!r} rests on nothing below it (side contacts only)"
+        return EquilibriumResult(False, residual, forces, worst, message, residuals)
     if stable:
         message = f"stable: largest residual {residual:.2e} (tolerance {RESIDUAL_TOLERANCE:.0e})"
         return EquilibriumResult(True, residual, forces, None, message, residuals)

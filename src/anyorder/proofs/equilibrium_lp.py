@@ -59,6 +59,11 @@ class LpEquilibrium:
     residuals: dict[str, float] = field(default_factory=dict)
 
 
+
+# Every body must have a contact pushing it up with a normal at most ~84 degrees from vertical;
+# a rigid model would otherwise let friction hold a body wedged between two walls.
+SUPPORT_MIN_NZ = 0.1
+
 def cone_generators(normal: np.ndarray, mu: float) -> np.ndarray:
     """(k, 3) float, the edges of the inner polyhedral friction cone around a unit ``normal``.
 
@@ -132,12 +137,17 @@ def solve_equilibrium(
     rows: list[np.ndarray] = []
     cols: list[np.ndarray] = []
     vals: list[np.ndarray] = []
+    supported: set[str] = set()
     n_cols = 0
     for c in contacts:
         if c.a not in present or not (c.b in present or c.b in fixed_names):
             continue
         if c.a not in row_of and c.b not in row_of:
             continue
+        if c.a in row_of and float(c.normal[2]) >= SUPPORT_MIN_NZ:
+            supported.add(c.a)
+        if c.b in row_of and -float(c.normal[2]) >= SUPPORT_MIN_NZ:
+            supported.add(c.b)
         gens = cone_generators(c.normal, mu) * force_unit
         k = len(gens)
         col = np.arange(n_cols, n_cols + k)
@@ -165,6 +175,9 @@ def solve_equilibrium(
         lam = _minimax_weights(g_mat, target)
     scaled = g_mat @ lam - target
     residuals = {b.id: float(np.max(np.abs(scaled[row_of[b.id]: row_of[b.id] + 6]))) for b in moving}
+    for b in moving:  # resting on something below is required, as in the planner's physics
+        if b.id not in supported:
+            residuals[b.id] = max(residuals[b.id], 1.0)
     worst = max(residuals, key=residuals.__getitem__)
     stable = residuals[worst] <= tolerance
     return LpEquilibrium(stable, residuals[worst], worst, residuals)
