@@ -13,9 +13,13 @@ Families:
 (b) random DAG sets: n items, m CDGs of 3 random edges each.
 
 Each engine gets a time cap per instance (``--recursive-cap``, default 60 s, for
-the recursive search; ``--cap``, default 300 s, for the others).  Once the
-recursive engine has timed out on every seed of a size, larger sizes of that
-family skip it (shown as ``skipped``).  Nothing is written to disk.
+the recursive search; ``--cap``, default 300 s, for the others; the caps are wall
+clock).  Times are CPU seconds of this process by default (``--clock cpu``), so
+that a machine shared with other jobs does not inflate them; ``--clock wall``
+reports elapsed time instead.  The recursive
+engine stops at a size after ``--give-up`` timeouts there (default 3; the
+remaining seeds are not run), and larger sizes of that family then skip it
+(shown as ``skipped``).  Nothing is written to disk.
 """
 
 from __future__ import annotations
@@ -46,21 +50,28 @@ QUICK_DAG = ((10, 20), (20, 150))
 class Cell:
     """The runs of one engine on one size: seconds of the finished ones, covered flags, timeouts."""
 
+    cap: float
     seconds: list[float] = field(default_factory=list)
     covered: list[bool] = field(default_factory=list)
     timeouts: int = 0
+    timeout_seconds: list[float] = field(default_factory=list)
     skipped: bool = False
+    abandoned: bool = False
+    last: str = "-"
 
-    def summary(self, seeds: int) -> dict[str, str]:
-        if self.skipped:
+    def median(self) -> float:
+        """Median over the runs, a timeout counting as infinitely slow."""
+        return statistics.median(self.seconds + [float("inf")] * self.timeouts)
+
+    def summary(self) -> dict[str, str]:
+        if self.skipped or not (self.seconds or self.timeouts):
             return {"median": "skipped", "max": "", "covered": "", "timeouts": ""}
-        done = self.seconds
+        median = self.median()
         return {
-            "median": _fmt(statistics.median(done)) if done and not self.timeouts else (
-                f">{_fmt(statistics.median(done))}" if done else "-"),
-            "max": _fmt(max(done)) if done and not self.timeouts else ("timeout" if self.timeouts else "-"),
+            "median": _fmt(median) if median < float("inf") else "timeout",
+            "max": "timeout" if self.timeouts else _fmt(max(self.seconds)),
             "covered": f"{sum(self.covered)}/{len(self.covered)}",
-            "timeouts": f"{self.timeouts}/{seeds}",
+            "timeouts": f"{self.timeouts}/{len(self.seconds) + self.timeouts}" + ("+" if self.abandoned else ""),
         }
 
 
@@ -77,14 +88,18 @@ def dag_instance(size: tuple[int, int], seed: int) -> CoverageInstance:
     return random_dag_set(n, m, edges_per_cdg=3, seed=seed)
 
 
+CLOCKS = {"cpu": time.process_time, "wall": time.perf_counter}
+clock = CLOCKS["cpu"]
+
+
 def run_engine(engine: str, inst: CoverageInstance, cap: float) -> tuple[float, bool | None]:
-    """Seconds and answer of one run; answer None on timeout."""
-    start = time.perf_counter()
+    """Seconds (on ``clock``) and answer of one run; answer None on timeout."""
+    start = clock()
     try:
         result = verify_instance(inst, engine, time_limit=cap)
     except TimeLimitReached:
-        return time.perf_counter() - start, None
-    return time.perf_counter() - start, result.covered
+        return clock() - start, None
+    return clock() - start, result.covered
 
 
 def bench_family(
@@ -95,11 +110,12 @@ def bench_family(
     seeds: int,
     caps: dict[str, float],
     log: Callable[[str], None],
+    give_up: int = 3,
 ) -> list[tuple[object, dict[str, Cell]]]:
     rows = []
     recursive_dead = False
     for size in sizes:
-        cells = {e: Cell() for e in engines}
+        cells = {e: Cell(caps[e]) for e in engines}
         if recursive_dead and "recursive" in cells:
             cells["recursive"].skipped = True
         for seed in range(seeds):
@@ -107,21 +123,24 @@ def bench_family(
             answers = set()
             for engine in engines:
                 cell = cells[engine]
-                if cell.skipped:
+                if cell.skipped or cell.abandoned:
                     continue
                 seconds, covered = run_engine(engine, inst, caps[engine])
+                cell.last = _fmt(seconds) if covered is not None else "timeout"
                 if covered is None:
                     cell.timeouts += 1
+                    cell.timeout_seconds.append(seconds)
+                    cell.abandoned = engine == "recursive" and cell.timeouts >= give_up and seed + 1 < seeds
                     continue
                 cell.seconds.append(seconds)
                 cell.covered.append(covered)
                 answers.add(covered)
             if len(answers) > 1:
                 raise SystemExit(f"engines disagree on {name} size {size} seed {seed}")
-            log(f"{name} {size} seed {seed}: " + ", ".join(
-                f"{e}={_fmt(cells[e].seconds[-1]) if cells[e].seconds and len(cells[e].seconds) + cells[e].timeouts == seed + 1 else '-'}"
-                for e in engines))
-        if "recursive" in cells and not cells["recursive"].skipped and cells["recursive"].timeouts == seeds:
+            log(f"{name} {_size_label(size)} seed {seed}: "
+                + ", ".join(f"{e} {c.last}" for e, c in cells.items()))
+        rec = cells.get("recursive")
+        if rec is not None and not rec.skipped and (rec.abandoned or rec.timeouts == seeds):
             recursive_dead = True
         rows.append((size, cells))
     return rows
@@ -133,30 +152,42 @@ def print_table(title: str, rows, engines: Sequence[str], seeds: int, markdown: 
         header += [f"{e} median s", f"{e} max s"]
     header += ["covered", "timeouts (" + "/".join(engines) + ")"]
     if "recursive" in engines and "sat" in engines:
-        header.append("recursive/sat (median)")
+        header += ["recursive/sat (medians)", "recursive/sat (totals)"]
     table = []
     for size, cells in rows:
         line = [_size_label(size)]
         for e in engines:
-            s = cells[e].summary(seeds)
+            s = cells[e].summary()
             line += [s["median"], s["max"]]
-        covered = next((cells[e].summary(seeds)["covered"] for e in engines if cells[e].covered), "-")
+        covered = next((cells[e].summary()["covered"] for e in engines if cells[e].covered), "-")
         line.append(covered)
-        line.append(" ".join(cells[e].summary(seeds)["timeouts"] or "-" for e in engines))
+        line.append(" ".join(cells[e].summary()["timeouts"] or "-" for e in engines))
         if "recursive" in engines and "sat" in engines:
             line.append(_speedup(cells["recursive"], cells["sat"]))
+            line.append(_total_speedup(cells["recursive"], cells["sat"]))
         table.append(line)
     _emit(title, header, table, markdown)
 
 
 def _speedup(recursive: Cell, sat: Cell) -> str:
-    if recursive.skipped or not sat.seconds:
+    """Ratio of medians; a lower bound (">") when the recursive median is a timeout."""
+    if recursive.skipped or not (recursive.seconds or recursive.timeouts) or not sat.seconds:
         return "-"
-    sat_median = statistics.median(sat.seconds)
-    if recursive.timeouts:
-        cap_side = statistics.median(recursive.seconds) if recursive.seconds else None
-        return f">{cap_side / sat_median:.0f}x" if cap_side else "-"
-    return f"{statistics.median(recursive.seconds) / sat_median:.0f}x"
+    sat_median = max(sat.median(), 1e-6)
+    rec_median = recursive.median()
+    if rec_median == float("inf"):
+        # A timed-out run used at least the time it had when stopped.
+        return f">{min(recursive.timeout_seconds) / sat_median:,.0f}x"
+    ratio = rec_median / sat_median
+    return f"{ratio:,.1f}x" if ratio < 10 else f"{ratio:,.0f}x"
+
+
+def _total_speedup(recursive: Cell, sat: Cell) -> str:
+    """Ratio of total times over the seeds, when both engines finished every seed."""
+    if recursive.skipped or recursive.timeouts or sat.timeouts or not recursive.seconds or not sat.seconds:
+        return "-"
+    ratio = sum(recursive.seconds) / max(sum(sat.seconds), 1e-6)
+    return f"{ratio:,.1f}x" if ratio < 10 else f"{ratio:,.0f}x"
 
 
 def _size_label(size: object) -> str:
@@ -213,9 +244,10 @@ def print_sizes(title: str, sizes: Sequence, make, seeds: int, markdown: bool) -
 
 
 def print_encodings(title: str, sizes: Sequence, make, seeds: int, cap: float, markdown: bool, log) -> None:
-    """Median sat-engine seconds per encoding (timeouts counted)."""
+    """Median sat-engine seconds per encoding over the finished runs (">" when some timed out)."""
     encodings = ("chordal", "full", "lazy")
-    header = ["size"] + [f"{e} median s" for e in encodings] + [f"{e} timeouts" for e in encodings] + ["lazy cuts (median)"]
+    header = ["size"] + [f"{e} median s" for e in encodings] + [f"{e} timeouts" for e in encodings]
+    header.append("lazy cuts (median)")
     table = []
     for size in sizes:
         times: dict[str, list[float]] = {e: [] for e in encodings}
@@ -224,10 +256,10 @@ def print_encodings(title: str, sizes: Sequence, make, seeds: int, cap: float, m
         for seed in range(seeds):
             inst = make(size, seed)
             for e in encodings:
-                start = time.perf_counter()
+                start = clock()
                 try:
                     r = verify_sat(inst.items, inst.cdgs, encoding=e, time_limit=cap)
-                    times[e].append(time.perf_counter() - start)
+                    times[e].append(clock() - start)
                     if e == "lazy":
                         cuts.append(r.stats.get("cuts", 0))
                 except TimeLimitReached:
@@ -249,12 +281,18 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--seeds", type=int, default=None, help="seeds per size (default 10, quick 3)")
     parser.add_argument("--cap", type=float, default=300.0, help="seconds per instance for sat/cpsat")
     parser.add_argument("--recursive-cap", type=float, default=60.0, help="seconds per instance for recursive")
+    parser.add_argument("--give-up", type=int, default=3,
+                        help="recursive: stop at a size after this many timeouts there")
     parser.add_argument("--engines", default="sat,cpsat,recursive", help="comma-separated engines")
     parser.add_argument("--family", choices=("all", "3sat", "dag"), default="all")
     parser.add_argument("--encodings", action="store_true",
                         help="also compare the chordal, full and lazy encodings (sat engine)")
+    parser.add_argument("--clock", choices=tuple(CLOCKS), default="cpu",
+                        help="cpu: CPU seconds of this process (default); wall: elapsed seconds")
     parser.add_argument("--verbose", action="store_true", help="log every instance on stderr")
     args = parser.parse_args(argv)
+    global clock
+    clock = CLOCKS[args.clock]
     seeds = args.seeds or (3 if args.quick else 10)
     engines = [e.strip() for e in args.engines.split(",") if e.strip()]
     if "recursive" in engines and importlib.util.find_spec("anyorder.certify.recursive") is None:
@@ -273,15 +311,20 @@ def main(argv: Sequence[str] | None = None) -> None:
         families.append(("random 3-SAT reductions, ratio 4.26", threesat_sizes, threesat_instance))
     if args.family in ("all", "dag"):
         families.append(("random DAG sets, 3 edges per CDG", dag_sizes, dag_instance))
-    print(f"seeds per size: {seeds}; caps: " + ", ".join(f"{e} {c:g} s" for e, c in caps.items()))
+    warm = random_dag_set(4, 3, seed=0)
+    for engine in engines:  # first-call imports and solver start-up are not benchmark time
+        run_engine(engine, warm, caps[engine])
+    print(f"{args.clock} seconds; seeds per size: {seeds}; wall-clock caps: " + ", ".join(f"{e} {c:g} s" for e, c in caps.items()))
     for title, sizes, make in families:
         print_sizes(f"Encoding sizes (median over seeds): {title}", sizes, make, seeds, args.markdown)
-        rows = bench_family(title, sizes, make, engines, seeds, caps, log)
+        rows = bench_family(title, sizes, make, engines, seeds, caps, log, args.give_up)
         print_table(f"Seconds per instance: {title}", rows, engines, seeds, args.markdown)
         if args.encodings:
-            small = [s for s in sizes if (s if isinstance(s, int) else s[0]) <= (100 if isinstance(s, int) else 30)]
-            print_encodings(f"Encodings compared (sat engine, cadical195): {title}", small, make, seeds,
-                            args.cap, args.markdown, log)
+            small = [s for s in sizes if (s <= 50 if isinstance(s, int) else s[0] <= 30)]
+            few = min(seeds, 3)
+            cap = min(args.cap, 60.0)
+            print_encodings(f"Encodings compared (sat engine, cadical195, {few} seeds, cap {cap:g} s): {title}",
+                            small, make, few, cap, args.markdown, log)
 
 
 if __name__ == "__main__":

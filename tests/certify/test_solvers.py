@@ -24,15 +24,18 @@ if importlib.util.find_spec("anyorder.certify.recursive") is not None:
 
 
 @st.composite
-def instances(draw, max_items: int = 7, max_cdgs: int = 6):
-    """Random DAG sets: each CDG takes up to 3 forward pairs of a random permutation."""
-    n = draw(st.integers(1, max_items))
+def instances(draw, max_items=7, max_cdgs=6, min_items=1, min_cdgs=0, min_edges=0):
+    """Random DAG sets: each CDG takes up to 3 forward pairs of a random permutation.
+
+    With ``min_edges=0`` a CDG may have no edge (it covers everything).
+    """
+    n = draw(st.integers(min_items, max_items))
     items = tuple(f"i{k}" for k in range(n))
     cdgs = []
-    for _ in range(draw(st.integers(0, max_cdgs))):
+    for _ in range(draw(st.integers(min_cdgs, max_cdgs))):
         perm = draw(st.permutations(items))
         forward = list(combinations(perm, 2))
-        edges = draw(st.lists(st.sampled_from(forward), max_size=3, unique=True)) if forward else []
+        edges = draw(st.lists(st.sampled_from(forward), min_size=min_edges, max_size=3, unique=True)) if forward else []
         cdgs.append(CDG(items, edges))
     if cdgs and draw(st.booleans()):
         cdgs.append(cdgs[draw(st.integers(0, len(cdgs) - 1))])
@@ -129,6 +132,16 @@ def test_engines_agree_with_brute_force(engine, inst):
         validate_counterexample(items, cdgs, cx)
         assert cx.order in set(bad)
         assert cx.prefix == shortest_dead_prefix(cdgs, cx.order)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@given(inst=instances(max_items=4, max_cdgs=12, min_items=3, min_cdgs=4, min_edges=1))
+@settings(max_examples=60, deadline=None)
+def test_engines_agree_on_dense_small_sets(engine, inst):
+    # Many CDGs on few items: about half of these are covered.
+    items, cdgs = inst
+    result = verify_coverage(items, cdgs, engine=engine)
+    assert result.covered == (not brute_uncovered(items, cdgs))
 
 
 @pytest.mark.parametrize("engine", ["sat", "cpsat"])
@@ -248,7 +261,7 @@ def test_drup_proof_refutes_the_cnf(tmp_path, case, solver):
     assert verify_instance(inst, "sat").covered
 
 
-@given(inst=instances(max_items=5, max_cdgs=6))
+@given(inst=instances(max_items=5, max_cdgs=12, min_items=3, min_cdgs=4, min_edges=1))
 @settings(max_examples=40, deadline=None)
 def test_drup_proof_checks_whenever_covered(tmp_path_factory, inst):
     items, cdgs = inst

@@ -354,13 +354,14 @@ def write_proof_file(
     """Write a refutation as one JSON object (format ``anyorder-drup/1``).
 
     The object holds ``format``, the ``meta`` keys, ``cnf`` (the DIMACS text)
-    and ``drup`` (the proof text, one lemma or ``d`` deletion a line, ending
-    with the empty clause ``0``, added when the solver left it implicit).
+    and ``drup`` (the proof text, one lemma or ``d`` deletion a line, with the
+    empty clause ``0``, added at the end when the solver left it implicit),
+    one key a line.
     Written to a temporary file beside ``path`` and renamed into place.
     """
     target = Path(path)
     lines = list(proof_lines)
-    if not lines or lines[-1].strip() != "0":
+    if not any(line.strip() == "0" for line in lines):
         lines.append("0")
     body = {"format": PROOF_FORMAT, **meta, "cnf": cnf_text, "drup": "\n".join(lines) + "\n"}
     tmp: Path | None = None
@@ -369,7 +370,8 @@ def write_proof_file(
             "w", encoding="utf-8", dir=target.parent, prefix=f".{target.name}.", suffix=".tmp", delete=False
         ) as out:
             tmp = Path(out.name)
-            out.write(json.dumps(body, indent=1) + "\n")
+            entries = (f" {json.dumps(k)}: {json.dumps(v)}" for k, v in body.items())
+            out.write("{\n" + ",\n".join(entries) + "\n}\n")
         tmp.replace(target)
     except OSError as exc:
         if tmp is not None:

@@ -441,7 +441,7 @@ def encode_depset(
         "variables": pool.top,
         "clauses": len(clauses),
     }
-    return CNF(from_clauses=clauses), decoder
+    return CNF(from_clauses=clauses, by_ref=True), decoder
 
 
 @dataclass
