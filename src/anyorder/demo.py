@@ -18,7 +18,7 @@ from typing import TextIO
 from anyorder.certify.coverage import ENGINES, verify_instance
 from anyorder.encodings.instances import books_instance, books_reversed_instance
 from anyorder.encodings.threesat import ThreeSat, reduce_to_depset
-from anyorder.model import CDG, CoverageInstance, Item
+from anyorder.model import CDG, CoverageInstance
 
 DEMO_ITEMS = ("ycb:009_gelatin_box", "ycb:009_gelatin_box", "ycb:008_pudding_box", "ycb:007_tuna_fish_can")
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import warnings
-from functools import lru_cache
 from itertools import permutations
 
 import numpy as np
@@ -12,13 +11,7 @@ import pytest
 from anyorder.errors import InputError
 from anyorder.model import Container, Item, Plan, Pose
 from anyorder.oracle.base import Oracle, PhysicsParams, PlanFailure
-from anyorder.oracle.collision import CollisionScene, contained
-from anyorder.oracle.contacts import find_contacts
-from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
-from anyorder.oracle.loading import loading_obstructions
 from anyorder.oracle.planner import HeightmapPlanner, buffer_load, first_fitting_container, plan_to_json
-from anyorder.oracle.render import plan_bodies
-from anyorder.oracle.stability import pile_equilibrium
 
 PARAMS = PhysicsParams()
 TOL = PARAMS.penetration_tolerance
@@ -38,57 +31,15 @@ def _planner(**kw) -> HeightmapPlanner:
     return HeightmapPlanner(resolution=kw.pop("resolution", 0.01), **kw)
 
 
-class _Checker:
-    """Re-runs every feasibility check of a plan on any set of placed items."""
-
-    def __init__(self, plan: Plan, items, container: Container) -> None:
-        self.bodies = plan_bodies(plan, items)
-        self.container = container
-        self.contacts = find_contacts(list(self.bodies.values()), container, PARAMS.contact_margin)
-        self.gripper = Gripper()
-
-    def pairwise_clear(self) -> bool:
-        scene = CollisionScene()
-        for body in self.bodies.values():
-            if not contained(body.mesh, self.container, TOL) or scene.penetrations(body.mesh, TOL):
-                return False
-            scene.add(body)
-        return True
-
-    @lru_cache(maxsize=None)
-    def stable(self, placed: frozenset) -> bool:
-        pile = [b for v, b in self.bodies.items() if v in placed]
-        return pile_equilibrium(pile, self.contacts, PARAMS).stable
-
-    @lru_cache(maxsize=None)
-    def loadable(self, item: str, present: frozenset) -> bool:
-        body = self.bodies[item]
-        others = [b for v, b in self.bodies.items() if v in present]
-        return any(
-            not loading_obstructions(body, gripper_mesh(self.gripper, body, g), others, self.container, TOL)
-            for g in grasp_candidates(self.gripper, body)
-        )
-
-    def order_feasible(self, order) -> bool:
-        placed: frozenset = frozenset()
-        for v in order:
-            if not self.loadable(v, placed):
-                return False
-            placed = placed | {v}
-            if not self.stable(placed):
-                return False
-        return True
-
-
 def test_it_is_an_oracle():
     assert isinstance(_planner(), Oracle)
 
 
-def test_three_boxes_every_placement_passes_every_check():
+def test_three_boxes_every_placement_passes_every_check(plan_checker):
     plan = _planner().plan(BOXES, SNUG)
     assert isinstance(plan, Plan), plan
     assert sorted(plan.order) == ["a", "b", "c"]
-    check = _Checker(plan, BOXES, SNUG)
+    check = plan_checker(plan, BOXES, SNUG)
     assert check.pairwise_clear()
     assert check.order_feasible(plan.order)
     # a and b rest on c, nothing else fits
@@ -98,12 +49,12 @@ def test_three_boxes_every_placement_passes_every_check():
         assert plan.cdg.is_compatible(order) == check.order_feasible(order)
 
 
-def test_ycb_set_every_compatible_order_is_feasible():
+def test_ycb_set_every_compatible_order_is_feasible(plan_checker):
     box = Container("small", 0.16, 0.12, 0.16)
     planner = _planner()
     plan = planner.plan(YCB, box)
     assert isinstance(plan, Plan), plan
-    check = _Checker(plan, YCB, box)
+    check = plan_checker(plan, YCB, box)
     assert check.pairwise_clear()
     for k in range(1, len(plan.order) + 1):
         assert check.stable(frozenset(plan.order[:k]))
@@ -121,12 +72,12 @@ def test_precedences_are_respected():
     assert plan.order == ("b", "a", "c")
 
 
-def test_fixed_items_keep_their_poses_and_come_first():
+def test_fixed_items_keep_their_poses_and_come_first(plan_checker):
     fixed = {"a": Pose(Pose.identity().rotation, (0.25, 0.05, 0.025))}
     plan = _planner().plan(BOXES, Container("wide", 0.4, 0.2, 0.1), fixed=fixed)
     assert isinstance(plan, Plan), plan
     assert plan.order[0] == "a" and plan.poses["a"] == fixed["a"]
-    assert _Checker(plan, BOXES, Container("wide", 0.4, 0.2, 0.1)).pairwise_clear()
+    assert plan_checker(plan, BOXES, Container("wide", 0.4, 0.2, 0.1)).pairwise_clear()
 
 
 def test_prior_poses_are_matched_first():
@@ -140,7 +91,7 @@ def test_prior_poses_are_matched_first():
     assert dict(again.poses) == dict(first.poses)
 
 
-def test_a_prior_pose_that_no_longer_holds_is_replaced():
+def test_a_prior_pose_that_no_longer_holds_is_replaced(plan_checker):
     # frictionless, and a little roomier than the boxes, so that no wall can wedge a box in mid-air
     roomy, frictionless = Container("roomy", 0.21, 0.11, 0.2), PhysicsParams(mu=0.0)
     first = _planner(params=frictionless).plan(BOXES, roomy)  # c on the floor, a and b on top of it
@@ -151,7 +102,7 @@ def test_a_prior_pose_that_no_longer_holds_is_replaced():
     assert again.order[0] == "a"
     assert again.poses["a"] != first.poses["a"]  # the old pose would float
     assert planner.stats["rejections"].get("equilibrium", 0) >= 1
-    assert _Checker(again, BOXES, roomy).order_feasible(again.order)
+    assert plan_checker(again, BOXES, roomy).order_feasible(again.order)
 
 
 def test_an_item_larger_than_the_container_fails_clearly():
@@ -180,7 +131,7 @@ def test_first_fitting_container_takes_the_cheapest_that_packs():
         first_fitting_container(_planner(), BOXES, [])
 
 
-def test_buffer_lets_a_later_larger_item_go_first():
+def test_buffer_lets_a_later_larger_item_go_first(plan_checker):
     # c (largest) arrives last; with a buffer of 2 the planner holds a and b for it
     wide = Container("wide", 0.4, 0.2, 0.1)
     arrival = [("a", "b"), ("b", "c")]
@@ -190,12 +141,12 @@ def test_buffer_lets_a_later_larger_item_go_first():
     assert planner.stats["arrival"] == ["a", "b", "c"]
     assert plan.order[0] == "c"
     assert buffer_load(["a", "b", "c"], plan.order) <= 2
-    assert _Checker(plan, BOXES, wide).order_feasible(plan.order)
+    assert plan_checker(plan, BOXES, wide).order_feasible(plan.order)
     unbuffered = planner.plan(BOXES, wide, precedences=arrival)
     assert unbuffered.order == ("a", "b", "c")
 
 
-def test_buffer_holds_an_item_that_does_not_fit_yet():
+def test_buffer_holds_an_item_that_does_not_fit_yet(plan_checker):
     # f is already in the box; the plank a tips over f alone and fits only once c stands beside f.
     # Without friction no wall can wedge the plank in place.
     shelf = Container("shelf", 0.21, 0.11, 0.1)
@@ -211,7 +162,7 @@ def test_buffer_holds_an_item_that_does_not_fit_yet():
     assert plan.order == ("f", "c", "a")
     assert planner.stats["arrival"] == ["f", "a", "c"]
     assert buffer_load(["f", "a", "c"], plan.order) == 1
-    assert _Checker(plan, items, shelf).order_feasible(plan.order)
+    assert plan_checker(plan, items, shelf).order_feasible(plan.order)
     assert set(plan.grasps) == {"a", "c"}  # the fixed item is not loaded
 
 

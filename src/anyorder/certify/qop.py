@@ -28,7 +28,6 @@ the paper's base case "the remaining CDG has no edges".
 from __future__ import annotations
 
 import time
-from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any

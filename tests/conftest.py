@@ -1,0 +1,68 @@
+"""Shared test helpers."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import pytest
+
+from anyorder.model import Container, Plan
+from anyorder.oracle.base import PhysicsParams
+from anyorder.oracle.collision import CollisionScene, contained
+from anyorder.oracle.contacts import find_contacts
+from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
+from anyorder.oracle.loading import loading_obstructions
+from anyorder.oracle.render import plan_bodies
+from anyorder.oracle.stability import pile_equilibrium
+
+PARAMS = PhysicsParams()
+TOL = PARAMS.penetration_tolerance
+
+
+class PlanChecker:
+    """Re-runs every feasibility check of a plan on any set of placed items."""
+
+    def __init__(self, plan: Plan, items, container: Container) -> None:
+        self.bodies = plan_bodies(plan, items)
+        self.container = container
+        self.contacts = find_contacts(list(self.bodies.values()), container, PARAMS.contact_margin)
+        self.gripper = Gripper()
+
+    def pairwise_clear(self) -> bool:
+        scene = CollisionScene()
+        for body in self.bodies.values():
+            if not contained(body.mesh, self.container, TOL) or scene.penetrations(body.mesh, TOL):
+                return False
+            scene.add(body)
+        return True
+
+    @lru_cache(maxsize=None)
+    def stable(self, placed: frozenset) -> bool:
+        pile = [b for v, b in self.bodies.items() if v in placed]
+        return pile_equilibrium(pile, self.contacts, PARAMS).stable
+
+    @lru_cache(maxsize=None)
+    def loadable(self, item: str, present: frozenset) -> bool:
+        body = self.bodies[item]
+        others = [b for v, b in self.bodies.items() if v in present]
+        return any(
+            not loading_obstructions(body, gripper_mesh(self.gripper, body, g), others, self.container, TOL)
+            for g in grasp_candidates(self.gripper, body)
+        )
+
+    def order_feasible(self, order) -> bool:
+        placed: frozenset = frozenset()
+        for v in order:
+            if not self.loadable(v, placed):
+                return False
+            placed = placed | {v}
+            if not self.stable(placed):
+                return False
+        return True
+
+
+
+@pytest.fixture
+def plan_checker():
+    """The :class:`PlanChecker` class: every feasibility check of a plan, on any set of placed items."""
+    return PlanChecker
