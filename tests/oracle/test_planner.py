@@ -205,3 +205,13 @@ def test_poses_are_rigid_and_inside():
     for pose in plan.poses.values():
         r = np.array(pose.rotation)
         assert np.allclose(r @ r.T, np.eye(3)) and np.isclose(np.linalg.det(r), 1.0)
+
+
+def test_an_item_the_gripper_cannot_hold_fails_with_a_reason():
+    # The dice is too small for the suction cup in every orientation: a failure, not a crash.
+    dice = [Item("dice", "ycb:062_dice"), Item("brick", "box:0.05,0.05,0.05")]
+    planner = _planner()
+    first = planner.plan(dice, Container("c", 0.3, 0.2, 0.1))
+    again = planner.plan(dice, Container("c", 0.3, 0.2, 0.1))  # orientations now known to be ungraspable
+    for answer in (first, again):
+        assert isinstance(answer, PlanFailure) and answer.item == "dice" and "grasp" in answer.reason

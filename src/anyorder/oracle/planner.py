@@ -491,6 +491,8 @@ class HeightmapPlanner:
                 self._accept(pile, v, body, pose, verdict, (m, cand.i, cand.j, z))
                 return None
             reasons.append(verdict.reason)
+        if not reasons:  # every candidate orientation is one the gripper cannot grasp
+            return "the gripper finds no grasp on it in any orientation that fits"
         common = max(set(reasons), key=reasons.count)
         return f"{len(tried)} best placements rejected, most often: {common}"
 

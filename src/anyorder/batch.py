@@ -1,0 +1,562 @@
+"""Certify many item sets at once: a local process pool by default, a Dask cluster on request.
+
+Every item set becomes a *task*, a JSON-able dict holding everything needed
+(items, catalogue, mode, oracle settings, time limit), and :func:`run_one`
+turns a task into a result row: a pure function, so any worker process on any
+machine can run any task, and a task whose worker dies can be rerun elsewhere.
+The synthetic oracle is seeded from the batch seed and the set's id, so a set
+gets the same answer wherever it runs.
+
+Results are appended to a JSON-lines file as each set finishes, flushed and
+fsynced line by line.  :func:`run_batch` skips the ids already in the file and
+drops a partial last line left by a crash, so an interrupted batch is resumed
+by running it again: nothing finished is lost or repeated.
+
+A result row::
+
+    {"id": "5-0007", "category": "5", "mode": "ndop", "buffer": 0, "classes": "auto",
+     "classes_used": false, "requested_container": null, "n_items": 5, "certified": true,
+     "container": "mailer", "offline_container": "mailer", "seconds": 3.2, "oracle_calls": 2,
+     "plans": 1, "nodes": null, "timed_out": false, "attempts": [...], "oracle": "heightmap",
+     "certificate": "certs/5-0007.json", "error": null}
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+import traceback
+import zlib
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from anyorder.datasets import DatasetRecord
+from anyorder.errors import InputError
+from anyorder.model import Container
+
+ORACLES = ("heightmap", "synthetic")
+_POOL_RESTARTS = 3
+_PLANNERS: dict[tuple[Any, ...], Any] = {}
+
+
+@dataclass(frozen=True)
+class BatchConfig:
+    """How every set of a batch is certified (see ``anyorder batch --help``).
+
+    Examples
+    --------
+    >>> BatchConfig(mode="qop", container="shipping-box").mode
+    'qop'
+    """
+
+    mode: str = "ndop"
+    buffer: int = 0
+    classes: str = "auto"
+    container: str | None = None
+    time_limit: float | None = None
+    engine: str = "sat"
+    max_plans: int | None = 50
+    max_nodes: int | None = 5000
+    oracle: str = "heightmap"
+    keep_probability: float = 0.5
+    seed: int = 0
+    resolution: float | None = None
+    catalogue: tuple[Container, ...] = field(default_factory=tuple)
+    certificates: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("ndop", "qop"):
+            raise InputError(f"unknown mode {self.mode!r} (choose ndop or qop)")
+        if self.classes not in ("auto", "none"):
+            raise InputError(f"unknown classes {self.classes!r} (choose auto or none)")
+        if self.oracle not in ORACLES:
+            raise InputError(f"unknown oracle {self.oracle!r} (choose {' or '.join(ORACLES)})")
+        if isinstance(self.buffer, bool) or not isinstance(self.buffer, int) or self.buffer < 0:
+            raise InputError(f"the buffer must be a non-negative integer, got {self.buffer!r}")
+        if self.time_limit is not None and not self.time_limit > 0:
+            raise InputError(f"the time limit must be positive, got {self.time_limit!r}")
+
+
+def make_task(record: DatasetRecord, config: BatchConfig, base_dir: str | None = None) -> dict[str, Any]:
+    """Everything :func:`run_one` needs for one set, as plain JSON data.
+
+    Examples
+    --------
+    >>> rec = DatasetRecord("s-0000", "s", {"items": ["box:0.1,0.1,0.1"]}, "c")
+    >>> task = make_task(rec, BatchConfig(oracle="synthetic", catalogue=(Container("c", 1, 1, 1),)))
+    >>> task["id"], task["config"]["catalogue"][0]["name"]
+    ('s-0000', 'c')
+    """
+    config_data = asdict(config)
+    config_data["catalogue"] = [{"name": c.name, "length": c.length, "width": c.width, "height": c.height}
+                                for c in config.catalogue]
+    config_data.pop("certificates")
+    return {"id": record.id, "category": record.category, "items": record.items,
+            "offline_container": record.offline_container, "base_dir": base_dir,
+            "want_document": config.certificates is not None, "config": config_data}
+
+
+def task_seed(seed: int, set_id: str) -> int:
+    """The synthetic oracle's seed for one set: the same on every worker.
+
+    Examples
+    --------
+    >>> task_seed(0, "5-0001") == task_seed(0, "5-0001") != task_seed(1, "5-0001")
+    True
+    """
+    return (int(seed) * 1_000_003 + zlib.crc32(set_id.encode())) % (2**32)
+
+
+def _oracle(config: Mapping[str, Any], set_id: str) -> Any:
+    if config["oracle"] == "synthetic":
+        from anyorder.oracle.synthetic import SyntheticOracle
+
+        return SyntheticOracle(config["keep_probability"], seed=task_seed(config["seed"], set_id))
+    key = ("heightmap", config["resolution"])
+    if key not in _PLANNERS:
+        from anyorder.oracle.planner import HeightmapPlanner
+
+        _PLANNERS[key] = HeightmapPlanner() if config["resolution"] is None else HeightmapPlanner(config["resolution"])
+    return _PLANNERS[key]
+
+
+def _catalogue(config: Mapping[str, Any]) -> list[Container]:
+    from anyorder.oracle.catalogue import catalogue_from_data, default_catalogue, find_container
+
+    boxes = catalogue_from_data(config["catalogue"]) if config["catalogue"] else default_catalogue()
+    return [find_container(boxes, config["container"])] if config["container"] else boxes
+
+
+def run_one(task: Mapping[str, Any]) -> dict[str, Any]:
+    """Certify one set; never raises: a failure is a row with ``error`` set.
+
+    Parameters
+    ----------
+    task : dict
+        From :func:`make_task`.
+
+    Returns
+    -------
+    dict
+        The result row (module docstring); with ``want_document`` also
+        ``"document"``, the certificate or refuted-attempt dict (the caller
+        saves it and drops the key).
+
+    Examples
+    --------
+    >>> rec = DatasetRecord("s-0000", "s", {"items": ["3 x box:0.1,0.1,0.1"]}, "c")
+    >>> row = run_one(make_task(rec, BatchConfig(oracle="synthetic", catalogue=(Container("c", 1, 1, 1),))))
+    >>> row["certified"], row["container"], row["n_items"], row["error"]
+    (True, 'c', 3, None)
+    """
+    config = task["config"]
+    row = _base_row(task)
+    start = time.perf_counter()
+    try:
+        from anyorder.certify.pipeline import certify_item_set, resolve_classes
+        from anyorder.oracle.items import items_from_json
+
+        items = items_from_json(task["items"], task.get("base_dir")).items
+        row["n_items"] = len(items)
+        row["classes_used"] = resolve_classes(items, config["classes"]) is not None
+        outcome = certify_item_set(
+            items, _catalogue(config), _oracle(config, task["id"]), mode=config["mode"], buffer=config["buffer"],
+            classes=config["classes"], engine=config["engine"], max_plans=config["max_plans"],
+            max_nodes=config["max_nodes"], time_limit=config["time_limit"], oracle_name=config["oracle"],
+        )
+    except Exception as exc:  # a batch must outlive one bad set; the row says what went wrong
+        row["seconds"] = round(time.perf_counter() - start, 6)
+        row["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        row["traceback"] = traceback.format_exc(limit=4)
+        return row
+    stats = outcome.stats
+    row.update({
+        "certified": outcome.certified,
+        "container": outcome.container.name if outcome.container is not None else None,
+        "seconds": stats.get("seconds", round(time.perf_counter() - start, 6)),
+        "oracle_calls": stats.get("oracle_calls", 0),
+        "plans": stats.get("plans"),
+        "nodes": stats.get("nodes"),
+        "timed_out": any(a.outcome == "timeout" for a in outcome.choice.attempts),
+        "attempts": [[a.container, a.outcome] for a in outcome.choice.attempts],
+    })
+    if task.get("want_document"):
+        row["document"] = outcome.document
+    return row
+
+
+# --- the results file ------------------------------------------------------------
+
+
+def read_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """The complete rows of a results file (a partial last line from a crash is ignored).
+
+    Raises
+    ------
+    InputError
+        A line other than the last that is not a JSON object.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), "r.jsonl")
+    >>> _ = open(path, "w").write('{"id": "a"}\\n{"id": "b", "cert')
+    >>> [r["id"] for r in read_results(path)]
+    ['a']
+    """
+    path = Path(path)
+    if not path.exists():
+        return []
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read results {path}: {exc}") from None
+    lines = text.split("\n")
+    # Everything after the last newline was never completed.
+    complete = lines[:-1]
+    rows = []
+    for number, line in enumerate(complete, start=1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            raise InputError(f"{path} line {number} is not valid JSON; the results file is damaged") from None
+        if not isinstance(row, dict) or "id" not in row:
+            raise InputError(f"{path} line {number} is not a result row (no 'id')")
+        rows.append(row)
+    return rows
+
+
+class ResultsWriter:
+    """Append rows to a results file, one durable line each (flush + fsync).
+
+    Opening drops a partial last line, so appending never glues onto a torn row.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), "r.jsonl")
+    >>> with ResultsWriter(path) as out:
+    ...     out.write({"id": "a", "certified": True})
+    >>> read_results(path)[0]["certified"]
+    True
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        if self.path.exists():
+            data = self.path.read_bytes()
+            end = data.rfind(b"\n") + 1
+            if end != len(data):
+                with open(self.path, "r+b") as fh:
+                    fh.truncate(end)
+        self.handle = open(self.path, "a", encoding="utf-8")
+
+    def write(self, row: Mapping[str, Any]) -> None:
+        """Append one row and make it durable before returning."""
+        self.handle.write(json.dumps(row, sort_keys=False) + "\n")
+        self.handle.flush()
+        os.fsync(self.handle.fileno())
+
+    def close(self) -> None:
+        """Close the file."""
+        self.handle.close()
+
+    def __enter__(self) -> "ResultsWriter":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def save_document(document: Mapping[str, Any], folder: str | os.PathLike[str], set_id: str, certified: bool) -> str:
+    """Write a set's certificate (``<id>.json``) or refuted attempt (``<id>.attempt.json``); returns the path.
+
+    An existing file is never replaced: the new one gets ``.1``, ``.2``, ... before ``.json``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> folder = tempfile.mkdtemp()
+    >>> os.path.basename(save_document({"format": "x"}, folder, "5-0001", True))
+    '5-0001.json'
+    >>> os.path.basename(save_document({"format": "x"}, folder, "5-0001", True))
+    '5-0001.1.json'
+    """
+    from anyorder.proofs.certificate import save_certificate
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    stem = set_id if certified else f"{set_id}.attempt"
+    path = folder / f"{stem}.json"
+    n = 0
+    while path.exists():
+        n += 1
+        path = folder / f"{stem}.{n}.json"
+    tmp = folder / f".{path.name}.part"
+    save_certificate(document, tmp)
+    with open(tmp, "rb") as fh:
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    return str(path)
+
+
+# --- running ------------------------------------------------------------------------
+
+
+@dataclass
+class BatchSummary:
+    """What a :func:`run_batch` call did.
+
+    Attributes
+    ----------
+    total : int
+        Sets in the dataset.
+    skipped : int
+        Already in the results file when the run started.
+    done : int
+        Finished in this run.
+    certified : int
+        Certified among all rows of the file (old and new).
+    errors : int
+        Rows of this run with an error.
+    seconds : float
+    """
+
+    total: int
+    skipped: int
+    done: int = 0
+    certified: int = 0
+    errors: int = 0
+    seconds: float = 0.0
+
+
+class _Tracker:
+    """Counts, rate and ETA for the progress line."""
+
+    def __init__(self, total: int, skipped: int, certified: int,
+                 progress: Callable[[dict[str, Any]], None] | None) -> None:
+        self.total, self.skipped, self.certified = total, skipped, certified
+        self.done = 0
+        self.errors = 0
+        self.progress = progress
+        self.start = time.monotonic()
+
+    def record(self, row: Mapping[str, Any]) -> None:
+        self.done += 1
+        self.certified += bool(row.get("certified"))
+        self.errors += row.get("error") is not None
+        self.show(row.get("id"))
+
+    def show(self, last: Any = None) -> None:
+        if self.progress is None:
+            return
+        elapsed = time.monotonic() - self.start
+        rate = self.done / elapsed * 60 if elapsed > 0 else 0.0
+        left = self.total - self.skipped - self.done
+        eta = f"{left / (rate / 60):.0f} s" if rate > 0 else "?"
+        event = {"done": f"{self.skipped + self.done}/{self.total}", "certified": self.certified,
+                 "rate": f"{rate:.1f}/min", "eta": eta}
+        if self.errors:
+            event["errors"] = self.errors
+        if last is not None:
+            event["last"] = last
+        self.progress(event)
+
+
+def _finish(row: dict[str, Any], config: BatchConfig, out: ResultsWriter, tracker: _Tracker) -> None:
+    document = row.pop("document", None)
+    if document is not None and config.certificates is not None:
+        row["certificate"] = save_document(document, config.certificates, row["id"], bool(row["certified"]))
+    out.write(row)
+    tracker.record(row)
+
+
+def _base_row(task: Mapping[str, Any]) -> dict[str, Any]:
+    """A row for the task with nothing found yet."""
+    config = task["config"]
+    return {
+        "id": task["id"], "category": task.get("category", ""), "mode": config["mode"], "buffer": config["buffer"],
+        "classes": config["classes"], "classes_used": False, "requested_container": config["container"],
+        "n_items": None, "certified": False, "container": None, "offline_container": task.get("offline_container"),
+        "seconds": 0.0, "oracle_calls": 0, "plans": None, "nodes": None, "timed_out": False, "attempts": [],
+        "oracle": config["oracle"], "certificate": None, "error": None,
+    }
+
+
+def _error_row(task: Mapping[str, Any], message: str) -> dict[str, Any]:
+    return {**_base_row(task), "error": message}
+
+
+def _ignore_interrupts() -> None:
+    # Ctrl-C is handled once, by the process that owns the results file.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started and end the worker processes without waiting for running sets."""
+    processes = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+
+
+def _run_pool(tasks: list[dict[str, Any]], workers: int | None, config: BatchConfig, out: ResultsWriter,
+              tracker: _Tracker) -> None:
+    pending = {t["id"]: t for t in tasks}
+    for _ in range(_POOL_RESTARTS + 1):
+        if not pending:
+            return
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_interrupts)
+        try:
+            futures = {pool.submit(run_one, task): set_id for set_id, task in pending.items()}
+            for future in as_completed(futures):
+                row = future.result()
+                _finish(row, config, out, tracker)
+                pending.pop(futures[future])
+        except BrokenProcessPool:
+            # A worker died (killed, out of memory); the unfinished sets are submitted again.
+            _stop_pool(pool)
+            continue
+        except BaseException:
+            _stop_pool(pool)
+            raise
+        pool.shutdown(wait=True)
+    for task in pending.values():
+        _finish(_error_row(task, "worker process died on every attempt"), config, out, tracker)
+
+
+def _run_dask(tasks: list[dict[str, Any]], workers: int | None, address: str, config: BatchConfig,
+              out: ResultsWriter, tracker: _Tracker) -> None:
+    from dask.distributed import Client, LocalCluster
+    from dask.distributed import as_completed as dask_completed
+
+    cluster = None
+    if address == "local":
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(address, timeout=30)
+        except OSError as exc:
+            raise InputError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+    try:
+        futures = {}
+        for task in tasks:
+            future = client.submit(run_one, task, key=f"anyorder-{task['id']}-{time.time_ns()}", pure=False,
+                                   retries=2)
+            futures[future] = task
+        for future in dask_completed(list(futures)):
+            task = futures[future]
+            try:
+                row = future.result()
+            except Exception as exc:  # the task failed on every retry (its workers died)
+                row = _error_row(task, f"{type(exc).__name__}: {exc}".splitlines()[0])
+            _finish(row, config, out, tracker)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+_SETTINGS = ("mode", "buffer", "classes", "requested_container", "oracle")
+
+
+def _check_same_settings(rows: Sequence[Mapping[str, Any]], config: BatchConfig, path: Any) -> None:
+    """Resuming into a file of other settings would silently skip sets: refuse."""
+    mine = (config.mode, config.buffer, config.classes, config.container, config.oracle)
+    for row in rows:
+        theirs = tuple(row.get(k) for k in _SETTINGS)
+        if theirs != mine:
+            diff = ", ".join(f"{k} {a!r} (asked {b!r})" for k, a, b in zip(_SETTINGS, theirs, mine) if a != b)
+            raise InputError(f"{path} holds results of other settings ({diff}); choose another results file")
+
+
+def run_batch(
+    records: Sequence[DatasetRecord],
+    results: str | os.PathLike[str],
+    config: BatchConfig,
+    *,
+    workers: int | None = None,
+    dask: str | None = None,
+    base_dir: str | None = None,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> BatchSummary:
+    """Certify every set not yet in ``results``, appending a row per set as it finishes.
+
+    Parameters
+    ----------
+    records : sequence of DatasetRecord
+    results : path
+        JSON-lines results file, created or resumed.
+    config : BatchConfig
+    workers : int, optional
+        Worker processes (default: one per CPU).  ``workers=0`` runs in this
+        process, one set after another.
+    dask : str, optional
+        ``"local"`` for a ``LocalCluster`` of ``workers`` processes, or a
+        scheduler address ``"tcp://HOST:PORT"``; None for the process pool.
+    base_dir : str, optional
+        Folder that relative mesh paths in the items are taken from.
+    progress : callable, optional
+        Called with ``{"done", "certified", "rate", "eta", ...}`` after every set.
+
+    Returns
+    -------
+    BatchSummary
+
+    Raises
+    ------
+    InputError
+        Bad ``workers`` or ``dask``, repeated ids, a damaged results file, or
+        a results file holding rows of other settings (mode, buffer, classes,
+        container, oracle).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> recs = [DatasetRecord(f"s-{k}", "s", {"items": ["2 x box:0.1,0.1,0.1"]}, "c") for k in range(2)]
+    >>> cfg = BatchConfig(oracle="synthetic", catalogue=(Container("c", 1, 1, 1),))
+    >>> path = os.path.join(tempfile.mkdtemp(), "r.jsonl")
+    >>> s = run_batch(recs, path, cfg, workers=0)
+    >>> s.done, s.certified, run_batch(recs, path, cfg, workers=0).skipped
+    (2, 2, 2)
+    """
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
+        raise InputError(f"workers must be a non-negative integer, got {workers!r}")
+    if dask is not None and dask != "local" and not dask.startswith(("tcp://", "tls://", "inproc://")):
+        raise InputError(f"--dask takes 'local' or a scheduler address like tcp://HOST:PORT, got {dask!r}")
+    ids = [r.id for r in records]
+    if len(set(ids)) != len(ids):
+        raise InputError("the dataset repeats an id")
+    start = time.monotonic()
+    old = read_results(results)
+    _check_same_settings(old, config, results)
+    done_ids = {row["id"] for row in old}
+    todo = [make_task(r, config, base_dir) for r in records if r.id not in done_ids]
+    skipped = len(records) - len(todo)
+    certified_before = sum(bool(row.get("certified")) for row in old if row["id"] in set(ids))
+    tracker = _Tracker(len(records), skipped, certified_before, progress)
+    tracker.show()
+    with ResultsWriter(results) as out:
+        if not todo:
+            pass
+        elif dask is not None:
+            _run_dask(todo, workers, dask, config, out, tracker)
+        elif workers == 0:
+            for task in todo:
+                _finish(run_one(task), config, out, tracker)
+        else:
+            _run_pool(todo, workers, config, out, tracker)
+    return BatchSummary(len(records), skipped, tracker.done, tracker.certified, tracker.errors,
+                        round(time.monotonic() - start, 3))
+
