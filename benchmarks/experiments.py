@@ -58,14 +58,15 @@ def _draw(job: tuple[str, int, int, list[str], str]) -> dict:
     return record.to_json()
 
 
-def make_datasets(folder: Path, sets: int, seed: int, oracle_name: str, workers: int) -> dict[str, list[DatasetRecord]]:
-    """Draw (or complete) the four datasets; sets already on disk are kept."""
+def make_datasets(folder: Path, sets: int, seed: int, oracle_name: str, workers: int,
+                  categories: tuple[str, ...] = CATEGORIES) -> dict[str, list[DatasetRecord]]:
+    """Draw (or complete) the datasets; sets already on disk are kept."""
     folder.mkdir(parents=True, exist_ok=True)
     out: dict[str, list[DatasetRecord]] = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         _, _, pool = prepare_draw("5", sets, None, _oracle("synthetic"), None, oracle_name != "synthetic")
-    for category in CATEGORIES:
+    for category in categories:
         path = folder / f"{category}.jsonl"
         have = {row["id"]: row for row in read_results(path)}
         missing = [i for i in range(sets) if f"{category}-{i:04d}" not in have]
@@ -123,11 +124,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--buffers", default="1,2,3", help="buffer sizes of the Fig. 16 runs (k = 0 is the NDOP run)")
     parser.add_argument("--steps", default="ndop,qop,classes,buffers",
                         help="which batches to run (comma list of ndop, qop, classes, buffers)")
+    parser.add_argument("--categories", default=",".join(CATEGORIES),
+                        help=f"datasets to draw (comma list of {', '.join(CATEGORIES)})")
     args = parser.parse_args(argv)
     steps = {s.strip() for s in args.steps.split(",") if s.strip()}
+    categories = tuple(c.strip() for c in args.categories.split(",") if c.strip())
+    unknown = sorted(set(categories) - set(CATEGORIES))
+    if unknown:
+        parser.error(f"unknown category {unknown[0]!r}")
+    needed = set(categories)
+    if "classes" in steps:
+        needed.add("10-two-class")
+    if "buffers" in steps:
+        needed.add("10")
     wall = time.monotonic()
-    data = make_datasets(args.outdir / "datasets", args.sets, args.seed, args.oracle, args.workers)
-    table_sets = [r for c in TABLE_CATEGORIES for r in data[c]]
+    data = make_datasets(args.outdir / "datasets", args.sets, args.seed, args.oracle, args.workers,
+                         tuple(c for c in CATEGORIES if c in needed))
+    table_sets = [r for c in TABLE_CATEGORIES if c in categories for r in data[c]]
     largest = max(default_catalogue(), key=lambda c: c.cost).name
     base = {"time_limit": args.time_limit, "oracle": args.oracle, "seed": args.seed}
     results: list[Path] = []

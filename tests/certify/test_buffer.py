@@ -17,22 +17,9 @@ from anyorder.cli import main
 from anyorder.encodings.buffered import buffered_cnf
 from anyorder.errors import InputError
 from anyorder.orders import InvalidCounterexample
+from strategies import NAMES, plan_sets
 
 ENGINES = ("recursive", "sat", "cpsat")
-NAMES = "abcdefg"
-
-
-@st.composite
-def plan_sets(draw, max_n: int = 6, max_m: int = 4):
-    n = draw(st.one_of(st.integers(1, max_n), st.just(max_n)))
-    items = tuple(NAMES[:n])
-    cdgs = []
-    for _ in range(draw(st.integers(0, max_m))):
-        perm = draw(st.permutations(items))
-        pairs = [(perm[i], perm[j]) for i in range(n) for j in range(i + 1, n)]
-        mask = draw(st.integers(0, 2 ** len(pairs) - 1))
-        cdgs.append(CDG(items, [p for b, p in enumerate(pairs) if mask >> b & 1]))
-    return items, cdgs
 
 
 def uncovered(order, cdgs, k):

@@ -17,22 +17,15 @@ from anyorder.cli import main
 from anyorder.compat import class_string_of
 from anyorder.errors import InputError
 from anyorder.orders import InvalidCounterexample
+from strategies import NAMES, plan_sets
 
 ENGINES = ("recursive", "sat", "cpsat")
-NAMES = "abcdefg"
 
 
 @st.composite
 def classed_plan_sets(draw, max_n: int = 6, max_m: int = 4):
-    n = draw(st.one_of(st.integers(1, max_n), st.just(max_n)))
-    items = tuple(NAMES[:n])
-    cdgs = []
-    for _ in range(draw(st.integers(0, max_m))):
-        perm = draw(st.permutations(items))
-        pairs = [(perm[i], perm[j]) for i in range(n) for j in range(i + 1, n)]
-        mask = draw(st.integers(0, 2 ** len(pairs) - 1))
-        cdgs.append(CDG(items, [p for b, p in enumerate(pairs) if mask >> b & 1]))
-    n_classes = draw(st.integers(1, n))
+    items, cdgs = draw(plan_sets(max_n, max_m))
+    n_classes = draw(st.integers(1, len(items)))
     classes = {v: "k" + str(draw(st.integers(0, n_classes - 1))) for v in items}
     return items, cdgs, classes
 
