@@ -24,9 +24,10 @@ import argparse
 import sys
 from dataclasses import dataclass
 
+from anyorder.certify.coverage import ENGINES, verify_instance
 from anyorder.certify.ndop import certify_ndop
 from anyorder.errors import TimeLimitReached
-from anyorder.model import Container, Item
+from anyorder.model import Container, CoverageInstance, Item
 from anyorder.oracle.synthetic import SyntheticOracle
 
 BOX = Container("abstract", 1.0, 1.0, 1.0)
@@ -67,7 +68,23 @@ def grow(n: int, keep: float, buffer: int, n_classes: int, engine: str, cap_seco
         return Cell(exc.stats.get("oracle_calls", 0), exc.stats.get("verify_calls", 0),
                     exc.stats.get("verify_seconds", cap_seconds), "time")
     stats = r.stats
+    if r.certified:
+        agree(r, buffer, classes, engine, cap_seconds)
     return Cell(len(r.plans), stats["verify_calls"], stats["verify_seconds"], "" if r.certified else "plans")
+
+
+def agree(result, buffer: int, classes, engine: str, cap_seconds: float) -> None:
+    """The other engines must find the final plan set covered too (skipped where they time out)."""
+    inst = CoverageInstance(tuple(result.plans[0].cdg.items), tuple(p.cdg for p in result.plans), classes, buffer)
+    for other in ENGINES:
+        if other == engine:
+            continue
+        try:
+            covered = verify_instance(inst, other, time_limit=cap_seconds).covered
+        except TimeLimitReached:
+            continue
+        if not covered:
+            raise SystemExit(f"{other} finds the plan set that {engine} certified not covered")
 
 
 def fmt_cell(cell: Cell) -> str:
