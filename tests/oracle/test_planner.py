@@ -215,3 +215,23 @@ def test_an_item_the_gripper_cannot_hold_fails_with_a_reason():
     again = planner.plan(dice, Container("c", 0.3, 0.2, 0.1))  # orientations now known to be ungraspable
     for answer in (first, again):
         assert isinstance(answer, PlanFailure) and answer.item == "dice" and "grasp" in answer.reason
+
+
+class _LidFirst(HeightmapPlanner):
+    """The lid fits only on an empty floor (a stand-in for a large flat item)."""
+
+    def _place_item(self, pile, shape, prior_pose):
+        if shape.item.id == "lid" and pile.order:
+            return "the lid fits only on the empty floor"
+        return super()._place_item(pile, shape, prior_pose)
+
+
+def test_an_item_that_fails_late_is_retried_first():
+    items = [Item("cube", "box:0.06,0.06,0.06"), Item("lid", "box:0.1,0.1,0.01")]  # the cube is larger: first
+    box = Container("c", 0.3, 0.2, 0.1)
+    assert isinstance(_LidFirst(resolution=0.01, retries=0).plan(items, box), PlanFailure)
+    planner = _LidFirst(resolution=0.01)
+    plan = planner.plan(items, box)
+    assert isinstance(plan, Plan) and plan.order[0] == "lid" and planner.stats["retries"] == 1
+    # a required order is never broken to do so
+    assert isinstance(_LidFirst(resolution=0.01).plan(items, box, precedences=[("cube", "lid")]), PlanFailure)

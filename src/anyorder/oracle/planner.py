@@ -33,7 +33,10 @@ With ``buffer = 0`` the plan's order puts the fixed items first and extends
 ``precedences``; among the items free to go next the planner prefers those
 named in ``precedences``, then the prior plan's order, then the largest volume.
 When the preferred item cannot be placed, the next free-to-go item is tried
-(deferral keeps the order an extension of the precedences).
+(deferral keeps the order an extension of the precedences); when no free item
+can be placed, packing starts again with the item that failed first among the
+items free to go (``retries`` times at most: a flat lid that fits only on the
+floor must go in before the items that would take the floor).
 
 With ``buffer = k > 0`` (Offline-Pack-Buf, Sec. VIII-A) the precedences describe
 an *arrival* order: the arrival order ``a`` is the fixed items, then a linear
@@ -184,6 +187,9 @@ class HeightmapPlanner:
         Weight of the mean empty gap beneath the item.
     max_tries : int
         Verified candidates per item before it is declared not to fit.
+    retries : int
+        Without a buffer: when an item does not fit, pack again from the start
+        with it first among the items free to go (at most this many times).
     score_pool : int
         Positions are scored on heightmaps pooled over this many cells a side
         (a safe over-estimate of the resting height, much faster); the chosen
@@ -215,6 +221,7 @@ class HeightmapPlanner:
         dc_weight: float = 0.1,
         gap_weight: float = 1.0,
         max_tries: int = 12,
+        retries: int = 2,
         score_pool: int = 3,
     ) -> None:
         if not resolution > 0:
@@ -225,6 +232,8 @@ class HeightmapPlanner:
             raise InputError(f"max_tries must be at least 1, got {max_tries!r}")
         if score_pool < 1:
             raise InputError(f"score_pool must be at least 1, got {score_pool!r}")
+        if retries < 0:
+            raise InputError(f"retries must be non-negative, got {retries!r}")
         self.resolution = float(resolution)
         self.yaw_steps = int(yaw_steps)
         self.gripper = gripper if gripper is not None else Gripper()
@@ -232,6 +241,7 @@ class HeightmapPlanner:
         self.dc_weight = float(dc_weight)
         self.gap_weight = float(gap_weight)
         self.max_tries = int(max_tries)
+        self.retries = int(retries)
         self.score_pool = int(score_pool)
         self.stats: dict[str, Any] = {}
         # orientations found to offer no grasp at all (grasps move with the item, so this holds anywhere)
@@ -291,23 +301,32 @@ class HeightmapPlanner:
             too_big = self._too_big(shapes, container, fixed)
             if too_big is not None:
                 return self._fail(too_big[1], too_big[0], start)
-            pile = self._start_pile(container, fixed, shapes)
             named = {v for e in required.edges for v in e}
             prior_rank = {v: i for i, v in enumerate(prior.order)} if prior is not None else {}
             volume = {v: float(shapes[v].mesh.volume) for v in ids}
+            urgent: list[ItemId] = []  # items that failed late in an earlier attempt go first when free to
 
-            def priority(v: ItemId) -> tuple[int, int, float]:
-                return (0 if v in named else 1, prior_rank.get(v, len(ids)), -volume[v])
+            def priority(v: ItemId) -> tuple[int, int, int, float]:
+                rank = urgent.index(v) if v in urgent else len(urgent)
+                return (rank, 0 if v in named else 1, prior_rank.get(v, len(ids)), -volume[v])
 
             prior_poses = {} if prior is None else dict(prior.poses)
-            if buffer == 0:
-                failure = self._pack_unbuffered(pile, required, fixed, shapes, priority, prior_poses)
-            else:
-                arrival = linear_extension(required, list(fixed), priority)
-                self.stats["arrival"] = list(arrival)
-                failure = self._pack_buffered(pile, arrival, fixed, shapes, priority, prior_poses, buffer)
-            if failure is not None:
-                return self._fail(*failure, start)
+            first_failure: tuple[str, ItemId | None] = ("", None)
+            for attempt in range(self.retries + 1):
+                pile = self._start_pile(container, fixed, shapes)
+                if buffer == 0:
+                    failure = self._pack_unbuffered(pile, required, fixed, shapes, priority, prior_poses)
+                else:
+                    arrival = linear_extension(required, list(fixed), priority)
+                    self.stats["arrival"] = list(arrival)
+                    failure = self._pack_buffered(pile, arrival, fixed, shapes, priority, prior_poses, buffer)
+                if failure is None:
+                    break
+                first_failure = failure if attempt == 0 else first_failure
+                if buffer or failure[1] is None or failure[1] in urgent or attempt == self.retries:
+                    return self._fail(*first_failure, start)  # the reason in the natural order
+                urgent.append(failure[1])
+                self.stats["retries"] = attempt + 1
             try:
                 cdg = self._cdg(pile)
             except Infeasible as exc:  # every prefix was verified, so this flags a disagreement between checks
