@@ -221,7 +221,7 @@ class HeightmapPlanner:
         dc_weight: float = 0.1,
         gap_weight: float = 1.0,
         max_tries: int = 12,
-        retries: int = 2,
+        retries: int = 1,
         score_pool: int = 3,
     ) -> None:
         if not resolution > 0:
