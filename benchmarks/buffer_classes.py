@@ -88,7 +88,9 @@ def agree(result, buffer: int, classes, engine: str, cap_seconds: float) -> None
 
 
 def fmt_cell(cell: Cell) -> str:
-    mark = {"": "", "time": " (time cap)", "plans": " (plan cap)"}[cell.capped]
+    if cell.capped == "time":
+        return f"time cap ({cell.plans} plans)"
+    mark = " (plan cap)" if cell.capped == "plans" else ""
     return f"{cell.plans} / {cell.seconds:.3f} / {cell.per_call_ms:.2f}{mark}"
 
 

@@ -118,3 +118,11 @@ def test_fig8_needs_the_buffer():
         buffered = certify_ndop(items, BOX, TableOracle(plans), engine=engine, buffer=1)
         assert buffered.certified and len(buffered.plans) <= 3
         assert brute_force_coverage(list(ids), [p.cdg for p in buffered.plans], buffer=1) is None
+
+
+def test_a_time_limit_reports_the_plans_found_so_far():
+    from anyorder.errors import TimeLimitReached
+
+    with pytest.raises(TimeLimitReached) as caught:
+        certify_ndop(_items(7), BOX, SyntheticOracle(1.0, seed=0), engine="recursive", time_limit=0.3)
+    assert caught.value.stats["plans"] > 0 and caught.value.stats["verify_calls"] > 0

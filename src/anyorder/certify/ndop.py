@@ -195,13 +195,19 @@ def certify_ndop(
             return None
         left = deadline - time.perf_counter()
         if left <= 0:
+            stats["plans"] = len(plans)
             raise TimeLimitReached(time_limit or 0.0, dict(stats))
         return left
 
     def verify(cdgs: Sequence[CDG]) -> Counterexample | None:
         t0 = time.perf_counter()
         inst = CoverageInstance(ids, tuple(cdgs), classes, buffer)
-        result = verify_instance(inst, engine, time_limit=remaining())
+        try:
+            result = verify_instance(inst, engine, time_limit=remaining())
+        except TimeLimitReached:  # report this run's progress, not the engine's last call
+            stats["verify_seconds"] += time.perf_counter() - t0
+            stats["plans"] = len(plans)
+            raise TimeLimitReached(time_limit or 0.0, dict(stats)) from None
         stats["verify_calls"] += 1
         stats["verify_seconds"] += time.perf_counter() - t0
         return result.counterexample
