@@ -159,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--markdown", action="store_true")
     parser.add_argument("--plot", default=None, metavar="PNG", help="write the Fig. 14 plot here")
+    parser.add_argument("--variants", default=None, help="only these variants, e.g. 'Std,Buf 1'")
     args = parser.parse_args(argv)
     if args.quick:
         args.max_n = min(args.max_n, 7)
@@ -168,6 +169,8 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[tuple[float, str, int, str], Cell] = {}
     for keep in (float(p) for p in args.keep.split(",")):
         for label, buffer, n_classes in variants(args.quick):
+            if args.variants and label not in args.variants.split(","):
+                continue
             rows = []
             stopped: set[str] = set()
             for n in sizes:
