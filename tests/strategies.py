@@ -1,4 +1,7 @@
-"""Hypothesis strategies shared by the test files (importable: pytest puts tests/ on the path via conftest)."""
+"""Hypothesis strategies and literal reference rules shared by the test files.
+
+Importable from any test: pytest puts ``tests/`` on the path for its ``conftest.py``.
+"""
 
 from __future__ import annotations
 
@@ -21,3 +24,26 @@ def plan_sets(draw, max_n: int = 6, max_m: int = 4):
         mask = draw(st.integers(0, 2 ** len(pairs) - 1))
         cdgs.append(CDG(items, [p for b, p in enumerate(pairs) if mask >> b & 1]))
     return items, cdgs
+
+
+def ancestors(cdg: CDG) -> dict[str, set[str]]:
+    """Every item's ancestors, by fixed-point iteration (deliberately naive)."""
+    anc: dict[str, set[str]] = {v: set() for v in cdg.items}
+    changed = True
+    while changed:
+        changed = False
+        for u, v in cdg.edges:
+            grown = anc[v] | {u} | anc[u]
+            if grown != anc[v]:
+                anc[v], changed = grown, True
+    return anc
+
+
+def accepts(order, cdg: CDG, k: int) -> bool:
+    """DESIGN.md's rule, literally: at every t at most k arrived items have an ancestor still to come."""
+    anc = ancestors(cdg)
+    for t in range(1, len(order) + 1):
+        arrived = set(order[:t])
+        if sum(1 for v in arrived if not anc[v] <= arrived) > k:
+            return False
+    return True

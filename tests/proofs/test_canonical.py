@@ -19,30 +19,13 @@ from anyorder.proofs.canonical import (
     canonical_cnf_named,
     pair_variable,
 )
+from strategies import accepts
 
 NAMES = "abcdefg"
 
 
-def ancestors(cdg: CDG) -> dict[str, set[str]]:
-    anc = {v: set() for v in cdg.items}
-    changed = True
-    while changed:
-        changed = False
-        for u, v in cdg.edges:
-            grown = anc[v] | {u} | anc[u]
-            if grown != anc[v]:
-                anc[v], changed = grown, True
-    return anc
 
 
-def accepts(order, cdg: CDG, k: int) -> bool:
-    """DESIGN.md's rule, literally: at every t at most k arrived items have an ancestor still to come."""
-    anc = ancestors(cdg)
-    for t in range(1, len(order) + 1):
-        arrived = set(order[:t])
-        if sum(1 for v in arrived if not anc[v] <= arrived) > k:
-            return False
-    return True
 
 
 def uncovered_orders(items, cdgs, k):

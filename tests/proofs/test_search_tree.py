@@ -14,6 +14,7 @@ from anyorder.errors import Infeasible, InputError
 from anyorder.model import CDG
 from anyorder.proofs.coverage_check import check_coverage_proof
 from anyorder.proofs.search_tree import TREE_FORMAT, ancestor_masks, check_search_tree
+from strategies import accepts
 
 NAMES = "abcdefg"
 
@@ -21,25 +22,8 @@ NAMES = "abcdefg"
 # --- brute force, from DESIGN.md's definitions ------------------------------------
 
 
-def ancestors(cdg):
-    anc = {v: set() for v in cdg.items}
-    changed = True
-    while changed:
-        changed = False
-        for u, v in cdg.edges:
-            grown = anc[v] | {u} | anc[u]
-            if grown != anc[v]:
-                anc[v], changed = grown, True
-    return anc
 
 
-def accepts(order, cdg, k):
-    anc = ancestors(cdg)
-    for t in range(1, len(order) + 1):
-        arrived = set(order[:t])
-        if sum(1 for v in arrived if not anc[v] <= arrived) > k:
-            return False
-    return True
 
 
 def brute_covered(items, cdgs, k=0, classes=None):
