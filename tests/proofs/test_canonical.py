@@ -24,10 +24,6 @@ from strategies import accepts
 NAMES = "abcdefg"
 
 
-
-
-
-
 def uncovered_orders(items, cdgs, k):
     return {o for o in permutations(items) if not any(accepts(o, g, k) for g in cdgs)}
 

@@ -22,10 +22,6 @@ NAMES = "abcdefg"
 # --- brute force, from DESIGN.md's definitions ------------------------------------
 
 
-
-
-
-
 def brute_covered(items, cdgs, k=0, classes=None):
     """Every arrival (item order, or class string) is accepted by some CDG."""
     good: dict[tuple, bool] = {}
