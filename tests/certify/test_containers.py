@@ -49,6 +49,7 @@ def test_offline_and_ndop_disagree_and_the_guarantee_is_real():
     assert ndop.container.name == "l"
     assert [(a.container, a.outcome) for a in ndop.attempts] == [
         ("s", "offline-failed"), ("m", "not-certified"), ("l", "certified")]
+    assert [a.detail for a in ndop.attempts[:2]] == ["too small", "only i0 can go first in m"]
     assert brute_force_coverage([i.id for i in _items(3)], [p.cdg for p in ndop.result.plans]) is None
     qop = optimise_container(_items(3), BOXES, PickyOracle(1.0, seed=0), mode="qop")
     assert qop.container.name == "l" and qop.result.certified

@@ -167,7 +167,7 @@ def optimise_container(
             ok = outcome.certified
         if not ok:
             refuted = outcome
-        detail = "" if ok else (outcome.failure.reason if outcome.failure else "")
+        detail = "" if ok or outcome.failure is None else outcome.failure.reason
         attempts.append(Attempt(box.name, "certified" if ok else "not-certified", time.perf_counter() - t0, detail))
         if ok:
             best = (box, outcome)

@@ -153,9 +153,9 @@ def _last_counterexample(choice: ContainerChoice) -> dict[str, Any] | None:
     """The arrival order that could not be packed in the last container that got as far as certifying."""
     last = choice.last_refuted
     if isinstance(last, NdopResult) and last.counterexample is not None:
-        return {"container": last.container.name, "reason": last.failure.reason if last.failure else "",
+        return {"container": last.container.name, "reason": last.failure.reason if last.failure is not None else "",
                 **last.counterexample.to_json()}
     if isinstance(last, QopResult):
-        return {"container": last.container.name, "reason": last.failure.reason if last.failure else "",
+        return {"container": last.container.name, "reason": last.failure.reason if last.failure is not None else "",
                 "prefix": list(last.failed_prefix)}
     return None
