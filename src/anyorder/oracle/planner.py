@@ -246,6 +246,7 @@ class HeightmapPlanner:
         self.stats: dict[str, Any] = {}
         # orientations found to offer no grasp at all (grasps move with the item, so this holds anywhere)
         self._ungraspable: set[tuple[str, float, float, int, int]] = set()
+        self._grasp_cache: dict[tuple, list[np.ndarray]] = {}
 
     # --- shapes -------------------------------------------------------------
 
@@ -479,7 +480,7 @@ class HeightmapPlanner:
         reasons: list[str] = []
         if prior_pose is not None:
             body = place(shape, prior_pose)
-            verdict = self._verify(pile, body)
+            verdict = self._verify(pile, body, self._grasps(shape, prior_pose, body))
             if verdict.reason is None:
                 self._accept(pile, v, body, prior_pose, verdict, None)
                 return None
@@ -503,7 +504,7 @@ class HeightmapPlanner:
             # rounding to a nanometre keeps poses readable (0.15, not 0.15000000000000002)
             pose = make_pose(m.rotation, np.round(pile.heightmap.translation(m, cand.i, cand.j, z), 9))
             body = place(shape, pose)
-            verdict = self._verify(pile, body)
+            verdict = self._verify(pile, body, self._grasps(shape, pose, body))
             if verdict.ungraspable:
                 self._ungraspable.add((*key, cand.orientation))
             if verdict.reason is None:
@@ -626,7 +627,22 @@ class HeightmapPlanner:
                     drop = min(drop, float(np.min(above[ok] - other[ok, 2])))
         return cand.z - max(drop - _SETTLE_CLEARANCE, 0.0)
 
-    def _verify(self, pile: _Pile, body: PlacedBody) -> _Verdict:
+    def _grasps(self, shape: ItemShape, pose: Pose, body: PlacedBody) -> list[np.ndarray]:
+        """Grasp candidates of a placed item, computed once per orientation (they move with the item)."""
+        t = np.asarray(pose.translation, dtype=float)
+        key = (*self._key(shape), np.round(np.asarray(pose.rotation, dtype=float), 9).tobytes())
+        if key not in self._grasp_cache:
+            self._grasp_cache[key] = [np.asarray(g, dtype=float).copy() for g in grasp_candidates(self.gripper, body)]
+            for g in self._grasp_cache[key]:
+                g[:3] -= t
+        out = []
+        for g in self._grasp_cache[key]:
+            moved = g.copy()
+            moved[:3] += t
+            out.append(moved)
+        return out
+
+    def _verify(self, pile: _Pile, body: PlacedBody, grasps: Sequence[np.ndarray]) -> _Verdict:
         """Check that the body can join the pile; the verdict names the first failed check."""
         self.stats["verifications"] += 1
         tol = self.params.penetration_tolerance
@@ -638,7 +654,6 @@ class HeightmapPlanner:
             return self._rejected("collision", f"it interpenetrates {depths}")
         others = list(pile.bodies.values())
         tool, chosen = None, ()
-        grasps = grasp_candidates(self.gripper, body)
         if not grasps:
             return self._rejected("loading", "the gripper finds no grasp on it in this orientation", ungraspable=True)
         for grasp in grasps:
