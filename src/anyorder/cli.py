@@ -49,6 +49,13 @@ def _non_negative_int(text: str) -> int:
     return value
 
 
+def _positive_int(text: str) -> int:
+    value = _non_negative_int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1: {text!r}")
+    return value
+
+
 def _refuse_overwrite(path: Path, inputs: Sequence[Path], force: bool = False) -> None:
     """Never write over an input file; refuse an existing output unless forced."""
     for p in inputs:
@@ -261,6 +268,10 @@ def _add_certify(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-nodes", type=_non_negative_int, default=5000, metavar="N",
                    help="QOP: give up on a container past N tree nodes (default 5000)")
     p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S", help="seconds overall")
+    p.add_argument("--counterexamples", type=_positive_int, default=1, metavar="N",
+                   help="NDOP: draw N distinct counterexamples per round and plan them in parallel (default 1)")
+    p.add_argument("--workers", type=_positive_int, default=1, metavar="N",
+                   help="NDOP: plan a round's counterexamples on a pool of N processes (default 1)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.add_argument("--force", action="store_true", help="replace an existing output file")
@@ -283,6 +294,7 @@ def _run_certify(args: argparse.Namespace) -> int:
             items, boxes, _make_oracle(args), mode=args.mode, buffer=args.buffer, classes=args.classes,
             engine=args.engine, strategy=args.strategy, max_plans=args.max_plans, max_nodes=args.max_nodes,
             time_limit=args.time_limit, progress=show, oracle_name=args.oracle,
+            counterexamples_per_round=args.counterexamples, workers=args.workers,
         )
     finally:
         if show:

@@ -80,6 +80,8 @@ def optimise_container(
     max_nodes: int | None = 5000,
     time_limit: float | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    counterexamples_per_round: int = 1,
+    workers: int = 1,
 ) -> ContainerChoice:
     """Find the cheapest container of the catalogue with an offline / NDOP / QOP guarantee.
 
@@ -102,6 +104,8 @@ def optimise_container(
         Seconds overall.
     progress : callable, optional
         Receives ``{"stage", "container", ...}`` dicts.
+    counterexamples_per_round, workers : int
+        NDOP: counterexamples drawn per round and planned on a pool of this size.
 
     Returns
     -------
@@ -156,7 +160,8 @@ def optimise_container(
                 if mode == "ndop":
                     outcome = certify_ndop(items, box, oracle, engine=engine, buffer=buffer, classes=classes,
                                            max_plans=max_plans, time_limit=left, initial_plans=[offline],
-                                           progress=progress)
+                                           progress=progress, counterexamples_per_round=counterexamples_per_round,
+                                           workers=workers)
                 else:
                     outcome = certify_qop(items, box, oracle, buffer=buffer, classes=classes, max_nodes=max_nodes,
                                           time_limit=left, progress=progress)

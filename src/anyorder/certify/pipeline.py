@@ -97,6 +97,8 @@ def certify_item_set(
     time_limit: float | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
     oracle_name: str = "",
+    counterexamples_per_round: int = 1,
+    workers: int = 1,
 ) -> CertifyOutcome:
     """Certify one item set over a catalogue (give a one-container list to force a box).
 
@@ -113,6 +115,8 @@ def certify_item_set(
         As in :func:`~anyorder.certify.containers.optimise_container`.
     oracle_name : str
         Recorded in the certificate's informational ``solver`` block.
+    counterexamples_per_round, workers : int
+        NDOP: several counterexamples a round, planned in parallel.
 
     Returns
     -------
@@ -135,7 +139,8 @@ def certify_item_set(
         class_map = dict(classes)
     choice = optimise_container(items, catalogue, oracle, mode=mode, strategy=strategy, engine=engine, buffer=buffer,
                                 classes=class_map, max_plans=max_plans, max_nodes=max_nodes, time_limit=time_limit,
-                                progress=progress)
+                                progress=progress, counterexamples_per_round=counterexamples_per_round,
+                                workers=workers)
     stats = dict(choice.stats)
     stats["seconds"] = round(time.perf_counter() - start, 6)
     attempts = [{"container": a.container, "outcome": a.outcome, "seconds": round(a.seconds, 6), "detail": a.detail}

@@ -1,0 +1,48 @@
+"""`anyorder certify` end to end with the synthetic oracle (fast): options, outputs, refusals."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from anyorder.cli import main
+from anyorder.proofs.certificate import load_certificate
+from anyorder.proofs.check import check_certificate
+
+
+@pytest.fixture
+def items_file(tmp_path):
+    p = tmp_path / "items.json"
+    p.write_text(json.dumps({"items": [{"id": f"i{k}", "source": "box:0.05,0.05,0.05"} for k in range(4)]}))
+    return p
+
+
+def _status(argv) -> int:
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return int(exc.code)
+
+
+def test_parallel_counterexamples_make_a_valid_certificate(items_file, tmp_path, capsys):
+    out = tmp_path / "cert.json"
+    code = main(["certify", str(items_file), "-o", str(out), "--oracle", "synthetic", "--keep-probability", "1",
+                 "--container", "shipping-box", "--counterexamples", "3", "--workers", "2", "--quiet", "--json",
+                 "--classes", "none"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["certified"] and summary["container"] == "shipping-box"
+    report = check_certificate(load_certificate(out), tmp_path)
+    assert report.valid, report.reasons
+    assert len(load_certificate(out)["plans"]) >= 24  # p = 1: one order per plan
+
+
+def test_refuses_to_overwrite_and_bad_counts(items_file, tmp_path, capsys):
+    out = tmp_path / "cert.json"
+    out.write_text("mine")
+    assert _status(["certify", str(items_file), "-o", str(out), "--oracle", "synthetic"]) == 2
+    assert out.read_text() == "mine" and "already exists" in capsys.readouterr().err
+    assert _status(["certify", str(items_file), "-o", str(tmp_path / "x.json"), "--workers", "0"]) == 2
+    assert _status(["certify", str(items_file), "-o", str(items_file), "--force", "--oracle", "synthetic"]) == 2
+    assert "also an input" in capsys.readouterr().err
