@@ -55,6 +55,22 @@ def _find_cycle(vertices: Sequence[ItemId], succ: Mapping[ItemId, Sequence[ItemI
     return None
 
 
+def find_cycle(vertices: Sequence[ItemId], edges: Iterable[Edge]) -> list[ItemId] | None:
+    """One directed cycle ``[a, b, ..., a]`` of ``edges`` over ``vertices``, or ``None`` if acyclic.
+
+    Examples
+    --------
+    >>> find_cycle(["a", "b", "c"], [("a", "b"), ("b", "a")])
+    ['a', 'b', 'a']
+    >>> find_cycle(["a", "b"], [("a", "b")]) is None
+    True
+    """
+    succ: dict[ItemId, list[ItemId]] = {}
+    for u, v in edges:
+        succ.setdefault(u, []).append(v)
+    return _find_cycle(list(vertices), succ)
+
+
 def topological_order(vertices: Sequence[ItemId], edges: Iterable[Edge]) -> list[ItemId]:
     """A linear extension of ``edges`` over ``vertices``, stable in the given vertex order.
 

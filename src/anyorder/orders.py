@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 
 from anyorder.errors import AnyorderError
-from anyorder.model import CDG, Counterexample, Edge, ItemId, _find_cycle
+from anyorder.model import CDG, Counterexample, Edge, ItemId, find_cycle
 
 
 class InvalidCounterexample(AnyorderError):
@@ -118,13 +118,6 @@ def counterexample_from_order(
     return Counterexample(tuple(order), short, precedences_for_prefix(cdgs, short))
 
 
-def _cyclic(vertices: Sequence[ItemId], edges: Iterable[Edge]) -> list[ItemId] | None:
-    succ: dict[ItemId, list[ItemId]] = {}
-    for u, v in edges:
-        succ.setdefault(u, []).append(v)
-    return _find_cycle(list(vertices), succ)
-
-
 def validate_counterexample(items: Sequence[ItemId], cdgs: Sequence[CDG], cx: Counterexample) -> None:
     """Check a plain (unbuffered, classless) counterexample exactly.
 
@@ -155,11 +148,11 @@ def validate_counterexample(items: Sequence[ItemId], cdgs: Sequence[CDG], cx: Co
     for a, b in cx.precedences:
         if a not in known or b not in known or a == b:
             raise InvalidCounterexample(f"bad precedence pair {(a, b)!r}")
-    if _cyclic(items, cx.precedences):
+    if find_cycle(items, cx.precedences):
         raise InvalidCounterexample("precedence set is cyclic")
     pos = {v: i for i, v in enumerate(cx.order)}
     if any(pos[a] > pos[b] for a, b in cx.precedences):
         raise InvalidCounterexample("order does not extend the precedence set")
     for i, g in enumerate(cdgs):
-        if not _cyclic(items, list(cx.precedences) + list(g.edges)):
+        if not find_cycle(items, list(cx.precedences) + list(g.edges)):
             raise InvalidCounterexample(f"some linear extension of R is compatible with CDG {i}")

@@ -22,7 +22,7 @@ from typing import Any
 
 from anyorder.certify.coverage import verify_instance
 from anyorder.errors import InputError, OracleError, TimeLimitReached
-from anyorder.model import CDG, Container, Counterexample, CoverageInstance, Edge, Item, ItemId, Plan
+from anyorder.model import CDG, Container, Counterexample, CoverageInstance, Edge, Item, ItemId, Plan, find_cycle
 from anyorder.oracle.base import Oracle, PlanFailure
 
 Progress = Callable[[dict[str, Any]], None]
@@ -113,12 +113,7 @@ def _plan_one(args: tuple[Oracle, tuple[Item, ...], Container, tuple[Edge, ...],
 
 def serves(plan: Plan, precedences: Sequence[Edge]) -> bool:
     """True iff some order compatible with the plan's CDG honours ``precedences``."""
-    from anyorder.model import _find_cycle
-
-    succ: dict[ItemId, list[ItemId]] = {}
-    for u, v in list(precedences) + list(plan.cdg.edges):
-        succ.setdefault(u, []).append(v)
-    return _find_cycle(list(plan.cdg.items), succ) is None
+    return find_cycle(plan.cdg.items, list(precedences) + list(plan.cdg.edges)) is None
 
 
 def certify_ndop(
