@@ -14,7 +14,7 @@ A rejected arrival (unknown item, repeated, after the last) raises
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 from anyorder.errors import AnyorderError, InputError
@@ -72,22 +72,43 @@ def greedy_placements(
     >>> [a.kind for a in greedy_placements(p, ["b", "a"], buffer=1)]
     ['hold', 'place', 'place']
     """
-    runner = _GreedyRunner(plan, classes, buffer, {}, [])
+    runner = GreedyRunner(plan, classes, buffer, (), [])
     out: list[Action] = []
     for v in arrivals:
         out.extend(runner.arrive(v))
     return out
 
 
-class _GreedyRunner:
-    """The greedy rule on one plan, from a given state (assignment of packed items, held items)."""
+class GreedyRunner:
+    """The greedy rule of Sec. VIII on one plan, from a given state.
+
+    Parameters
+    ----------
+    plan : Plan
+    classes : dict or None
+        Item id -> class; an arrival may take the place of any free root of its class.
+    k : int
+        Buffer size.
+    packed : iterable of str
+        The plan's items already in the box (a down-set of its CDG).
+    held : sequence of str
+        Arrived items waiting in the buffer.
+
+    Examples
+    --------
+    >>> from anyorder.model import CDG, Plan, Pose
+    >>> p = Plan(("a", "b"), {"a": Pose.identity(), "b": Pose.identity()}, CDG(("a", "b"), [("a", "b")]))
+    >>> runner = GreedyRunner(p, None, 1, ["a"], ["b"])
+    >>> [a.item for a in runner.clean()], sorted(runner.used)
+    (['b'], ['a', 'b'])
+    """
 
     def __init__(self, plan: Plan, classes: Mapping[ItemId, str] | None, k: int,
-                 assignment: Mapping[ItemId, ItemId], held: Sequence[ItemId]) -> None:
+                 packed: Iterable[ItemId], held: Sequence[ItemId]) -> None:
         self.plan = plan
         self.cls = classes
         self.k = k
-        self.used = set(assignment.values())  # plan ids packed
+        self.used = set(packed)  # plan ids packed
         self.held = list(held)  # real ids
 
     def _class(self, v: ItemId) -> str:
@@ -164,7 +185,7 @@ class Packer:
         self.node = root
         self.arrived: list[ItemId] = []
         self.tree_to_real: dict[ItemId, ItemId] = {}
-        self.greedy: _GreedyRunner | None = None
+        self.greedy: GreedyRunner | None = None
         self.placements: list[Action] = []
         if root.leaf_plan is not None:
             self._enter_leaf()
@@ -181,7 +202,7 @@ class Packer:
         node = self.node
         plan = self.plans[node.leaf_plan]
         held_real = [self.tree_to_real[t] for t in node.buffer]
-        self.greedy = _GreedyRunner(plan, self.classes, self.k, node.leaf_assignment, held_real)
+        self.greedy = GreedyRunner(plan, self.classes, self.k, node.leaf_assignment.values(), held_real)
         return self.greedy.clean()
 
     def arrive(self, item: ItemId) -> list[Action]:

@@ -36,6 +36,7 @@ from anyorder.certify.ndop import prefix_cover
 from anyorder.errors import InputError, OracleError, TimeLimitReached
 from anyorder.model import Container, Item, ItemId, Plan, Pose
 from anyorder.oracle.base import Oracle, PlanFailure
+from anyorder.policy import GreedyRunner
 
 POSE_DECIMALS = 6
 
@@ -184,21 +185,9 @@ class _QopSearch:
 
     def cleaned(self, state: _State, held: Sequence[ItemId]) -> frozenset[ItemId]:
         """The plan's packed set after packing every held item it can take, repeatedly."""
-        packed = set(state.packed)
-        cdg = self.plans[state.plan].cdg
-        waiting = list(held)
-        moved = True
-        while moved and waiting:
-            moved = False
-            for tree_id in list(waiting):
-                c = self.cls[tree_id]
-                for v in cdg.items:
-                    if v not in packed and self.cls[v] == c and cdg.ancestors[v] <= packed:
-                        packed.add(v)
-                        waiting.remove(tree_id)
-                        moved = True
-                        break
-        return frozenset(packed)
+        runner = GreedyRunner(self.plans[state.plan], self.cls, self.k, state.packed, held)
+        runner.clean()
+        return frozenset(runner.used)
 
     def is_leaf(self, state: _State, held: Sequence[ItemId]) -> bool:
         packed = self.cleaned(state, held)
