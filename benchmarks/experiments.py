@@ -9,11 +9,14 @@ sets are neither lost nor repeated):
 3. ``qop.jsonl``: QOP in the largest container on 2-5, 5 and 10 items (Table II);
 4. ``two-class-equiv.jsonl`` / ``two-class-std.jsonl``: NDOP on the two-class
    sets with and without equivalence classes (Fig. 15);
-5. ``buffer-1.jsonl`` .. ``buffer-3.jsonl``: NDOP with a k-buffer on the 10-item
-   sets (Fig. 16; k = 0 is ``ndop.jsonl``);
+5. ``buffer-1.jsonl`` .. ``buffer-3.jsonl``: NDOP with a k-buffer on the 5- and
+   10-item sets (Fig. 16 b and c; k = 0 is ``ndop.jsonl``);
 6. ``OUTDIR/report/``: ``report.md`` and the PNGs (``anyorder report``).
 
 It prints one line per step with its wall time and the wall time per set.
+
+Steps and categories can be run separately into the same OUTDIR, each with
+its own ``--time-limit`` (results files accumulate; the report covers them all).
 
 Usage::
 
@@ -122,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--oracle", choices=("heightmap", "synthetic"), default="heightmap")
     parser.add_argument("--buffers", default="1,2,3", help="buffer sizes of the Fig. 16 runs (k = 0 is the NDOP run)")
+    parser.add_argument("--buffer-categories", default="5,10",
+                        help="datasets of the Fig. 16 runs (comma list of 5, 10)")
     parser.add_argument("--steps", default="ndop,qop,classes,buffers",
                         help="which batches to run (comma list of ndop, qop, classes, buffers)")
     parser.add_argument("--categories", default=",".join(CATEGORIES),
@@ -129,14 +134,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     steps = {s.strip() for s in args.steps.split(",") if s.strip()}
     categories = tuple(c.strip() for c in args.categories.split(",") if c.strip())
-    unknown = sorted(set(categories) - set(CATEGORIES))
+    buffer_categories = tuple(c.strip() for c in args.buffer_categories.split(",") if c.strip())
+    unknown = sorted((set(categories) | set(buffer_categories)) - set(CATEGORIES))
     if unknown:
         parser.error(f"unknown category {unknown[0]!r}")
     needed = set(categories)
     if "classes" in steps:
         needed.add("10-two-class")
     if "buffers" in steps:
-        needed.add("10")
+        needed.update(buffer_categories)
     wall = time.monotonic()
     data = make_datasets(args.outdir / "datasets", args.sets, args.seed, args.oracle, args.workers,
                          tuple(c for c in CATEGORIES if c in needed))
@@ -159,7 +165,8 @@ def main(argv: list[str] | None = None) -> int:
         step("two-class-std", data["10-two-class"], BatchConfig(mode="ndop", classes="none", **base))
     if "buffers" in steps:
         for k in (int(x) for x in args.buffers.split(",") if x.strip()):
-            step(f"buffer-{k}", data["10"], BatchConfig(mode="ndop", buffer=k, **base))
+            step(f"buffer-{k}", [r for c in buffer_categories for r in data[c]],
+                 BatchConfig(mode="ndop", buffer=k, **base))
     report = build_report([p for p in results if p.exists()], args.outdir / "report", force=True)
     print(f"report: {args.outdir / 'report' / 'report.md'} ({', '.join(report.figures)}); "
           f"total wall time {time.monotonic() - wall:.1f} s", flush=True)
