@@ -5,7 +5,7 @@ groups the rows by category, mode, buffer, class setting and container scope
 (container optimisation, or one named container), and renders:
 
 * Table I -- NDOP container optimisation (no buffer): success %, time mean / max,
-  planner calls mean / max, per category;
+  planner calls mean / max, plans of the certificate mean / max, per category;
 * Table II -- QOP (no buffer) in a fixed container (the largest, in the experiments);
 * Fig. 11 -- the certified container, offline versus NDOP, per category;
 * Fig. 15 -- planner calls of standard versus equivalence-class NDOP on two-class sets;
@@ -13,7 +13,12 @@ groups the rows by category, mode, buffer, class setting and container scope
 * every group, in one table.
 
 Means and maxima are over all sets of a group, certified or not (the time of a
-failed set is the time spent before giving up).  A set whose run raised an
+failed set is the time spent before giving up), except the plans of the
+certificate, which only certified sets have: for NDOP the plans whose
+dependency graphs cover every order in the certified container, for QOP the
+plans the policy tree uses.  Planner calls count every Offline-Pack call,
+including the offline check of each container tried and the calls of
+containers that failed; the plans count is what the certificate itself needs.  A set whose run raised an
 error counts as not certified and is listed in the ``errors`` column.
 """
 
@@ -84,6 +89,8 @@ class GroupStats:
     time_max: float
     calls_mean: float
     calls_max: int
+    plans_mean: float | None = None
+    plans_max: int | None = None
     rows: tuple[Mapping[str, Any], ...] = field(repr=False, default=())
 
 
@@ -136,11 +143,13 @@ def summarise(key: GroupKey, rows: Sequence[Mapping[str, Any]]) -> GroupStats:
     times = [float(r.get("seconds") or 0.0) for r in rows]
     calls = [int(r.get("oracle_calls") or 0) for r in rows]
     certified = sum(bool(r.get("certified")) for r in rows)
+    plans = [int(r["plans"]) for r in rows if r.get("certified") and r.get("plans") is not None]
     n = len(rows)
     return GroupStats(
         key, n, certified, sum(r.get("error") is not None for r in rows), sum(bool(r.get("timed_out")) for r in rows),
         round(100.0 * certified / n, 6) if n else 0.0, sum(times) / n if n else 0.0, max(times, default=0.0),
-        sum(calls) / n if n else 0.0, max(calls, default=0), tuple(rows),
+        sum(calls) / n if n else 0.0, max(calls, default=0),
+        sum(plans) / len(plans) if plans else None, max(plans) if plans else None, tuple(rows),
     )
 
 
@@ -159,6 +168,10 @@ def group_rows(rows: Iterable[Mapping[str, Any]]) -> list[GroupStats]:
 
 def _num(x: float) -> str:
     return f"{x:,.2f}" if abs(x) < 1000 else f"{x:,.0f}"
+
+
+def _plans_cell(g: GroupStats) -> str:
+    return "-" if g.plans_mean is None else f"{_num(g.plans_mean)} / {g.plans_max}"
 
 
 def _paper_cells(values: tuple[float, ...] | None) -> list[str]:
@@ -181,14 +194,14 @@ def _category_cell(g: GroupStats, show_classes: bool) -> str:
 
 
 _TABLE_HEADER = ("Items", "Sets", "Success (%)", "Time mean / max (s)", "Planner calls mean / max",
-                 "Paper success (%)", "Paper time mean / max (s)", "Paper calls mean / max")
+                 "Plans of the certificate mean / max", "Paper success (%)", "Paper time mean / max (s)", "Paper calls mean / max")
 
 
 def _paper_table(groups: Sequence[GroupStats], paper: Mapping[str, tuple[float, ...]]) -> str:
     body = []
     for g in groups:
         body.append([_category_cell(g, False), str(g.sets), f"{g.success:.1f}", f"{_num(g.time_mean)} / {_num(g.time_max)}",
-                     f"{_num(g.calls_mean)} / {g.calls_max}", *_paper_cells(paper.get(g.key.category))])
+                     f"{_num(g.calls_mean)} / {g.calls_max}", _plans_cell(g), *_paper_cells(paper.get(g.key.category))])
     return _table(_TABLE_HEADER, body)
 
 
@@ -207,7 +220,7 @@ def table_two(groups: Sequence[GroupStats]) -> str:
     for g in chosen:
         body.append([_category_cell(g, False) + f" in {g.key.scope}", str(g.sets), f"{g.success:.1f}",
                      f"{_num(g.time_mean)} / {_num(g.time_max)}", f"{_num(g.calls_mean)} / {g.calls_max}",
-                     *_paper_cells(PAPER_TABLE_II.get(g.key.category))])
+                     _plans_cell(g), *_paper_cells(PAPER_TABLE_II.get(g.key.category))])
     return _table(_TABLE_HEADER, body)
 
 
@@ -228,9 +241,9 @@ def table_fig15(groups: Sequence[GroupStats]) -> str:
         if g is None:
             continue
         body.append([name, str(g.sets), f"{g.success:.1f}", f"{_num(g.calls_mean)} / {g.calls_max}",
-                     f"{_num(g.time_mean)} / {_num(g.time_max)}", f"{paper[0]:g} / {paper[1]:g}"])
-    return _table(("NDOP", "Sets", "Success (%)", "Planner calls mean / max", "Time mean / max (s)",
-                   "Paper calls mean / max"), body)
+                     _plans_cell(g), f"{_num(g.time_mean)} / {_num(g.time_max)}", f"{paper[0]:g} / {paper[1]:g}"])
+    return _table(("NDOP", "Sets", "Success (%)", "Planner calls mean / max", "Plans of the certificate mean / max",
+                   "Time mean / max (s)", "Paper calls mean / max"), body)
 
 
 def buffer_series(groups: Sequence[GroupStats]) -> dict[str, list[GroupStats]]:
@@ -248,9 +261,9 @@ def table_fig16(groups: Sequence[GroupStats]) -> str:
     if not series:
         return "(fewer than two buffer sizes in any category)"
     body = [[c, str(g.key.buffer), str(g.sets), f"{g.success:.1f}", f"{_num(g.calls_mean)} / {g.calls_max}",
-             f"{_num(g.time_mean)} / {_num(g.time_max)}"] for c, gs in series.items() for g in gs]
-    return _table(("Items", "Buffer k", "Sets", "Success (%)", "Planner calls mean / max", "Time mean / max (s)"),
-                  body)
+             _plans_cell(g), f"{_num(g.time_mean)} / {_num(g.time_max)}"] for c, gs in series.items() for g in gs]
+    return _table(("Items", "Buffer k", "Sets", "Success (%)", "Planner calls mean / max",
+                   "Plans of the certificate mean / max", "Time mean / max (s)"), body)
 
 
 def table_groups(groups: Sequence[GroupStats]) -> str:
@@ -335,6 +348,13 @@ def _bars_with_max(ax, labels: Sequence[str], means: Sequence[float], maxima: Se
     ax.set_xticks(xs, labels)
 
 
+def _plans_markers(ax: Any, xs: Sequence[float], groups: Sequence[GroupStats], label: str | None) -> None:
+    """Mean plans of the certificate as black ticks over the bars (groups with no certified set are skipped)."""
+    shown = [(x, g.plans_mean) for x, g in zip(xs, groups) if g.plans_mean is not None]
+    if shown:
+        ax.plot([x for x, _ in shown], [y for _, y in shown], "k_", markersize=18, markeredgewidth=2, label=label)
+
+
 def plot_fig15(groups: Sequence[GroupStats], path: str | os.PathLike[str]) -> bool:
     """Planner calls (bar = mean, error bar = max) of Std and Equiv NDOP, with the paper's; False if no data."""
     std, equiv = fig15_groups(groups)
@@ -345,7 +365,8 @@ def plot_fig15(groups: Sequence[GroupStats], path: str | os.PathLike[str]) -> bo
     fig, ax = plt.subplots(figsize=(5, 3.8))
     labels = [name for name, _ in present]
     _bars_with_max(ax, labels, [g.calls_mean for _, g in present], [g.calls_max for _, g in present],
-                   label="this run", color="tab:blue")
+                   label="this run: planner calls", color="tab:blue")
+    _plans_markers(ax, list(range(len(labels))), [g for _, g in present], "this run: plans of the certificate")
     paper = [PAPER_FIG15["std" if name == "Std" else "equiv"] for name in labels]
     ax.errorbar([x + 0.15 for x in range(len(labels))], [p[0] for p in paper],
                 yerr=[[0] * len(paper), [p[1] - p[0] for p in paper]], fmt="D", color="tab:red", capsize=4,
@@ -375,6 +396,7 @@ def plot_fig16(groups: Sequence[GroupStats], path: str | os.PathLike[str]) -> bo
         means = [g.calls_mean for g in gs]
         upper = [max(g.calls_max - g.calls_mean, 0.0) for g in gs]
         calls_ax.bar(xs, means, width, yerr=[[0.0] * len(gs), upper], capsize=4, label=f"{category} items")
+        _plans_markers(calls_ax, xs, gs, "plans of the certificate" if i == len(series) - 1 else None)
         success_ax.plot([g.key.buffer for g in gs], [g.success for g in gs], "o-", label=f"{category} items")
     buffers = sorted({g.key.buffer for gs in series.values() for g in gs})
     for ax in (calls_ax, success_ax):
@@ -385,7 +407,7 @@ def plot_fig16(groups: Sequence[GroupStats], path: str | os.PathLike[str]) -> bo
     calls_ax.set_ylabel("offline planner calls")
     success_ax.set_ylabel("success (%)")
     success_ax.set_ylim(0, 105)
-    fig.suptitle("Fig. 16: buffered NDOP (bar = mean, error bar = max)")
+    fig.suptitle("Fig. 16: buffered NDOP (bar = mean planner calls, error bar = max; tick = mean plans)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

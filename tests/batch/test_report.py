@@ -36,29 +36,29 @@ def markdown() -> str:
 
 def test_table_one(markdown: str) -> None:
     assert _section(markdown, "Table I")[2:] == [
-        "| 2-5 | 4 | 75.0 | 3.00 / 6.00 | 2.00 / 4 | 99.3 | 73 / 1,813 | 1.3 / 9 |",
-        "| 5 | 2 | 100.0 | 15.00 / 20.00 | 4.00 / 6 | 96.9 | 94.4 / 1,417 | 1.6 / 14 |",
-        "| 10 | 2 | 50.0 | 200.00 / 300.00 | 10.00 / 15 | 64.0 | 1,048 / 33,300 | 5.2 / 118 |",
-        "| 10-two-class | 2 | 100.0 | 2.00 / 3.00 | 2.00 / 3 | - | - | - |",
-        "| 10-two-class (classes none) | 2 | 50.0 | 6.00 / 8.00 | 20.00 / 30 | - | - | - |",
+        "| 2-5 | 4 | 75.0 | 3.00 / 6.00 | 2.00 / 4 | 1.33 / 2 | 99.3 | 73 / 1,813 | 1.3 / 9 |",
+        "| 5 | 2 | 100.0 | 15.00 / 20.00 | 4.00 / 6 | 4.00 / 6 | 96.9 | 94.4 / 1,417 | 1.6 / 14 |",
+        "| 10 | 2 | 50.0 | 200.00 / 300.00 | 10.00 / 15 | 5.00 / 5 | 64.0 | 1,048 / 33,300 | 5.2 / 118 |",
+        "| 10-two-class | 2 | 100.0 | 2.00 / 3.00 | 2.00 / 3 | 2.00 / 3 | - | - | - |",
+        "| 10-two-class (classes none) | 2 | 50.0 | 6.00 / 8.00 | 20.00 / 30 | 10.00 / 10 | - | - | - |",
     ]
 
 
 def test_table_two(markdown: str) -> None:
     assert _section(markdown, "Table II")[2:] == [
-        "| 5 in shipping-box | 2 | 50.0 | 10.00 / 15.00 | 6.00 / 9 | 97.0 | 65.1 / 5,800 | 2.1 / 46 |",
+        "| 5 in shipping-box | 2 | 50.0 | 10.00 / 15.00 | 6.00 / 9 | 3.00 / 3 | 97.0 | 65.1 / 5,800 | 2.1 / 46 |",
     ]
 
 
 def test_fig15_and_fig16_tables(markdown: str) -> None:
     assert _section(markdown, "Fig. 15")[2:] == [
-        "| Std | 2 | 50.0 | 20.00 / 30 | 6.00 / 8.00 | 14.45 / 239 |",
-        "| Equiv | 2 | 100.0 | 2.00 / 3 | 2.00 / 3.00 | 1.65 / 7 |",
+        "| Std | 2 | 50.0 | 20.00 / 30 | 10.00 / 10 | 6.00 / 8.00 | 14.45 / 239 |",
+        "| Equiv | 2 | 100.0 | 2.00 / 3 | 2.00 / 3 | 2.00 / 3.00 | 1.65 / 7 |",
     ]
     assert _section(markdown, "Fig. 16")[2:] == [
-        "| 10 | 0 | 2 | 50.0 | 10.00 / 15 | 200.00 / 300.00 |",
-        "| 10 | 1 | 2 | 100.0 | 3.00 / 4 | 60.00 / 70.00 |",
-        "| 10 | 2 | 3 | 66.7 | 0.67 / 1 | 20.00 / 40.00 |",
+        "| 10 | 0 | 2 | 50.0 | 10.00 / 15 | 5.00 / 5 | 200.00 / 300.00 |",
+        "| 10 | 1 | 2 | 100.0 | 3.00 / 4 | 3.00 / 4 | 60.00 / 70.00 |",
+        "| 10 | 2 | 3 | 66.7 | 0.67 / 1 | 1.00 / 1 | 20.00 / 40.00 |",
     ]
 
 
@@ -92,6 +92,9 @@ def test_rows_agree_with_a_direct_computation() -> None:
         assert group.certified == sum(r["certified"] for r in mine)
         assert group.calls_max == max(r["oracle_calls"] for r in mine)
         assert group.time_mean == pytest.approx(sum(r["seconds"] for r in mine) / len(mine))
+        plans = [r["plans"] for r in mine if r["certified"] and r["plans"] is not None]
+        assert group.plans_max == (max(plans) if plans else None)
+        assert group.plans_mean == (pytest.approx(sum(plans) / len(plans)) if plans else None)
 
 
 def test_duplicate_rows_count_once(tmp_path) -> None:
