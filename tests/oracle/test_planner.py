@@ -108,7 +108,7 @@ def test_a_prior_pose_that_no_longer_holds_is_replaced(plan_checker):
 def test_an_item_larger_than_the_container_fails_clearly():
     items = BOXES + [Item("plank", "box:0.5,0.05,0.05")]
     result = _planner().plan(items, Container("wide", 0.4, 0.2, 0.1))
-    assert isinstance(result, PlanFailure) and not result
+    assert isinstance(result, PlanFailure)
     assert result.item == "plank"
     assert "item plank does not fit" in result.reason and "exceeds container wide" in result.reason
     assert "seconds" in result.stats

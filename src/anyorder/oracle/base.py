@@ -38,6 +38,9 @@ class PhysicsParams:
 class PlanFailure:
     """Why an oracle could not produce a plan.
 
+    Tell it from a plan with ``isinstance(answer, PlanFailure)``; like any
+    object it is true in a boolean test.
+
     Attributes
     ----------
     reason : str
@@ -51,9 +54,6 @@ class PlanFailure:
     reason: str
     item: ItemId | None = None
     stats: dict[str, Any] = field(default_factory=dict)
-
-    def __bool__(self) -> bool:
-        return False
 
 
 @runtime_checkable
