@@ -484,8 +484,8 @@ def build_report(paths: Sequence[str | os.PathLike[str]], folder: str | os.PathL
     >>> import tempfile
     >>> path = os.path.join(tempfile.mkdtemp(), "r.jsonl")
     >>> _ = open(path, "w").write('{"id": "a", "category": "5", "mode": "ndop", "certified": true, '
-    ...                           '"seconds": 2.0, "oracle_calls": 3}\\n')
-    >>> "| 5 | 1 | 100.0 | 2.00 / 2.00 | 3.00 / 3 | 96.9 |" in build_report([path]).markdown
+    ...                           '"seconds": 2.0, "oracle_calls": 3, "plans": 2}\\n')
+    >>> "| 5 | 1 | 100.0 | 2.00 / 2.00 | 3.00 / 3 | 2.00 / 2 | 96.9 |" in build_report([path]).markdown
     True
     """
     rows = load_rows(paths)
