@@ -749,21 +749,17 @@ def _run_dataset(args: argparse.Namespace) -> int:
     if args.oracle != "synthetic":
         import warnings
 
-        from anyorder.datasets import ungraspable_ycb_names, usable_ycb_names
+        from anyorder.datasets import usable_ycb_names
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # mesh repairs are reported when the planner loads the items
             names, too_large = usable_ycb_names(boxes)
-            no_grasp = ungraspable_ycb_names(names, oracle.gripper)
-        names = [n for n in names if n not in set(no_grasp)]
         if too_large:
             sys.stderr.write(f"left out, too large for the largest container: {', '.join(too_large)}\n")
-        if no_grasp:
-            sys.stderr.write(f"left out, no grasp for the gripper in any resting pose: {', '.join(no_grasp)}\n")
     show = None if args.quiet else ProgressLine()
     try:
         n = write_dataset(draw_item_sets(args.category, args.count, args.seed, catalogue=boxes, oracle=oracle,
-                                         names=names, skip_unpackable=False, progress=show), args.output)
+                                         names=names, skip_too_large=False, progress=show), args.output)
     finally:
         if show:
             show.close()

@@ -18,9 +18,7 @@ from anyorder.datasets import (
     draw_candidate,
     draw_item_sets,
     offline_container,
-    prepare_draw,
     read_dataset,
-    ungraspable_ycb_names,
     usable_ycb_names,
     write_dataset,
 )
@@ -67,14 +65,14 @@ def test_candidate_streams_are_independent() -> None:
 
 def test_two_five_category_has_equal_numbers_of_each_size() -> None:
     sets = list(draw_item_sets("2-5", 12, 5, catalogue=BOXES, oracle=SyntheticOracle(seed=0), names=POOL,
-                               skip_unpackable=False))
+                               skip_too_large=False))
     assert Counter(len(_sources(s)) for s in sets) == {2: 3, 3: 3, 4: 3, 5: 3}
 
 
 def test_draws_are_reproducible_and_seed_dependent() -> None:
     def draw(seed: int) -> list[dict]:
         return [r.to_json() for r in draw_item_sets("10-two-class", 4, seed, catalogue=BOXES,
-                                                    oracle=SyntheticOracle(seed=0), names=POOL, skip_unpackable=False)]
+                                                    oracle=SyntheticOracle(seed=0), names=POOL, skip_too_large=False)]
 
     first = draw(11)
     assert first == draw(11)
@@ -99,12 +97,12 @@ class _NoMugs:
 
 
 def test_offline_filter_keeps_only_packable_sets_and_records_the_cheapest_box() -> None:
-    sets = list(draw_item_sets("5", 20, 2, catalogue=BOXES, oracle=_NoMugs(), names=POOL, skip_unpackable=False))
+    sets = list(draw_item_sets("5", 20, 2, catalogue=BOXES, oracle=_NoMugs(), names=POOL, skip_too_large=False))
     for record in sets:
         has_mug = any("mug" in s for s in _sources(record))
         assert record.offline_container == ("l" if has_mug else "s")
     assert any(r.offline_container == "l" for r in sets) and any(r.offline_container == "s" for r in sets)
-    none_ok = list(draw_item_sets("5", 20, 2, catalogue=BOXES, oracle=_NoMugs(()), names=POOL, skip_unpackable=False))
+    none_ok = list(draw_item_sets("5", 20, 2, catalogue=BOXES, oracle=_NoMugs(()), names=POOL, skip_too_large=False))
     assert not any(any("mug" in s for s in _sources(r)) for r in none_ok)
 
 
@@ -118,14 +116,14 @@ def test_offline_container_tries_cheapest_first_and_says_none() -> None:
 def test_unpackable_category_is_reported() -> None:
     with pytest.raises(Infeasible):
         list(draw_item_sets("10", 1, 0, catalogue=BOXES, oracle=_NoMugs(()), names=["025_mug"] + POOL[1:10],
-                            skip_unpackable=False))
+                            skip_too_large=False))
 
 
 def test_bad_requests_are_input_errors() -> None:
     with pytest.raises(InputError, match="unknown category"):
-        list(draw_item_sets("7", 1, 0, oracle=SyntheticOracle(seed=0), names=POOL, skip_unpackable=False))
+        list(draw_item_sets("7", 1, 0, oracle=SyntheticOracle(seed=0), names=POOL, skip_too_large=False))
     with pytest.raises(InputError, match="non-negative"):
-        list(draw_item_sets("5", -1, 0, oracle=SyntheticOracle(seed=0), names=POOL, skip_unpackable=False))
+        list(draw_item_sets("5", -1, 0, oracle=SyntheticOracle(seed=0), names=POOL, skip_too_large=False))
     with pytest.raises(InputError, match="distinct objects"):
         draw_candidate("10", 0, 0, 0, POOL[:3])
 
@@ -136,24 +134,6 @@ def test_too_large_objects_are_left_out() -> None:
         usable, too_large = usable_ycb_names([Container("tiny", 0.05, 0.05, 0.05)], ["062_dice", "025_mug"])
     assert usable == ["062_dice"] and too_large == ["025_mug"]
     assert len(ycb_names()) >= 78
-
-
-def test_objects_without_a_grasp_are_left_out_of_the_pool() -> None:
-    from anyorder.oracle.gripper import Gripper
-    from anyorder.oracle.planner import HeightmapPlanner
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        assert ungraspable_ycb_names(["059_chain", "025_mug", "062_dice"]) == ["059_chain", "062_dice"]
-        # a parallel jaw closes on the dice that the suction cup cannot seal on
-        assert ungraspable_ycb_names(["062_dice"], Gripper("parallel-jaw")) == []
-        _, _, pool = prepare_draw("5", 1, None, HeightmapPlanner(), ["059_chain", "025_mug", "062_dice"], True)
-    assert pool == ["025_mug"]
-    # without geometry nothing is left out for grasping
-    from anyorder.oracle.synthetic import SyntheticOracle
-
-    _, _, pool = prepare_draw("5", 1, None, SyntheticOracle(), ["059_chain", "025_mug"], True)
-    assert pool == ["059_chain", "025_mug"]
 
 
 def test_heightmap_planner_keeps_small_real_sets() -> None:
@@ -168,7 +148,7 @@ def test_heightmap_planner_keeps_small_real_sets() -> None:
 def test_files_round_trip_and_are_never_overwritten(tmp_path) -> None:
     path = tmp_path / "d.jsonl"
     records = list(draw_item_sets("5", 3, 0, catalogue=BOXES, oracle=SyntheticOracle(seed=0), names=POOL,
-                                  skip_unpackable=False))
+                                  skip_too_large=False))
     assert write_dataset(iter(records), path) == 3
     assert read_dataset(path) == records
     with pytest.raises(InputError, match="already exists"):
@@ -215,5 +195,5 @@ class _CrashesOnMugs(_NoMugs):
 def test_a_planner_fault_skips_the_candidate_with_a_warning() -> None:
     with pytest.warns(RuntimeWarning, match="offline planner failed"):
         sets = list(draw_item_sets("5", 12, 2, catalogue=BOXES, oracle=_CrashesOnMugs(), names=POOL,
-                                   skip_unpackable=False))
+                                   skip_too_large=False))
     assert len(sets) == 12 and not any(any("mug" in s for s in _sources(r)) for r in sets)
