@@ -52,6 +52,9 @@ class TimeLimitReached(AnyorderError):
         self.seconds = seconds
         self.stats = dict(stats or {})
 
+    def __reduce__(self) -> tuple:  # crosses process pools with its fields, not its message
+        return (type(self), (self.seconds, self.stats))
+
 
 class OracleError(AnyorderError):
     """An oracle broke its contract (a plan that ignores the requested precedences or fixed poses)."""

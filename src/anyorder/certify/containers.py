@@ -26,6 +26,7 @@ from anyorder.certify.qop import QopResult, certify_qop
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import Container, Item, ItemId, Plan
 from anyorder.oracle.base import Oracle, PlanFailure
+from anyorder.oracle.deadline import planning_deadline
 
 MODES = ("offline", "ndop", "qop")
 STRATEGIES = ("cheapest-first", "large-to-small")
@@ -147,8 +148,14 @@ def optimise_container(
         if progress:
             progress({"stage": "container", "container": box.name})
         t0 = time.perf_counter()
-        offline = oracle.plan(items, box)
-        oracle_calls += 1
+        try:
+            with planning_deadline(left):
+                offline = oracle.plan(items, box)
+        except TimeLimitReached:
+            attempts.append(Attempt(box.name, "timeout", time.perf_counter() - t0))
+            break
+        finally:
+            oracle_calls += 1
         if isinstance(offline, PlanFailure):
             attempts.append(Attempt(box.name, "offline-failed", time.perf_counter() - t0, offline.reason))
             continue
@@ -156,6 +163,10 @@ def optimise_container(
             outcome: Any = offline
             ok = True
         else:
+            left = None if deadline is None else deadline - time.perf_counter()  # the offline check took its share
+            if left is not None and left <= 0:
+                attempts.append(Attempt(box.name, "timeout", time.perf_counter() - t0))
+                break
             try:
                 if mode == "ndop":
                     outcome = certify_ndop(items, box, oracle, engine=engine, buffer=buffer, classes=classes,
@@ -165,8 +176,9 @@ def optimise_container(
                 else:
                     outcome = certify_qop(items, box, oracle, buffer=buffer, classes=classes, max_nodes=max_nodes,
                                           time_limit=left, progress=progress)
-            except TimeLimitReached:
+            except TimeLimitReached as exc:
                 attempts.append(Attempt(box.name, "timeout", time.perf_counter() - t0))
+                oracle_calls += exc.stats.get("oracle_calls", 0)  # the calls spent before time ran out
                 break
             oracle_calls += outcome.stats.get("oracle_calls", 0)
             ok = outcome.certified

@@ -24,6 +24,7 @@ from anyorder.certify.coverage import verify_instance
 from anyorder.errors import InputError, OracleError, TimeLimitReached
 from anyorder.model import CDG, Container, Counterexample, CoverageInstance, Edge, Item, ItemId, Plan, find_cycle
 from anyorder.oracle.base import Oracle, PlanFailure
+from anyorder.oracle.deadline import planning_deadline
 
 Progress = Callable[[dict[str, Any]], None]
 
@@ -104,10 +105,13 @@ def prefix_cover(items: Sequence[ItemId], prefix: Sequence[ItemId]) -> CDG:
     return CDG(items, edges)
 
 
-def _plan_one(args: tuple[Oracle, tuple[Item, ...], Container, tuple[Edge, ...], int]) -> tuple[Plan | PlanFailure, float]:
-    oracle, items, container, precedences, buffer = args
+def _plan_one(
+    args: tuple[Oracle, tuple[Item, ...], Container, tuple[Edge, ...], int, float | None],
+) -> tuple[Plan | PlanFailure, float]:
+    oracle, items, container, precedences, buffer, seconds_left = args
     start = time.perf_counter()
-    answer = oracle.plan(items, container, precedences=precedences, buffer=buffer)
+    with planning_deadline(seconds_left):  # set here, too: a pool worker has its own context
+        answer = oracle.plan(items, container, precedences=precedences, buffer=buffer)
     return answer, time.perf_counter() - start
 
 
@@ -233,9 +237,15 @@ def certify_ndop(
                 progress({"stage": "planning", "plans": len(plans), "open": len(batch), "container": container.name})
             if max_plans is not None and len(plans) + 1 > max_plans:
                 return finish(False, PlanFailure(f"plan cap of {max_plans} reached"), cx)
-            remaining()
-            jobs = [(oracle, tuple(items), container, request_for(ids, c, buffer, classes), buffer) for c in batch]
-            answers = list(pool.map(_plan_one, jobs)) if pool and len(jobs) > 1 else [_plan_one(j) for j in jobs]
+            left = remaining()
+            jobs = [(oracle, tuple(items), container, request_for(ids, c, buffer, classes), buffer, left)
+                    for c in batch]
+            try:
+                answers = list(pool.map(_plan_one, jobs)) if pool and len(jobs) > 1 else [_plan_one(j) for j in jobs]
+            except TimeLimitReached:  # a planner call stopped at the deadline
+                stats["oracle_calls"] += len(jobs)
+                stats["plans"] = len(plans)
+                raise TimeLimitReached(time_limit or 0.0, dict(stats)) from None
             stats["oracle_calls"] += len(jobs)
             for (answer, seconds), c, job in zip(answers, batch, jobs):
                 stats["oracle_seconds"] += seconds

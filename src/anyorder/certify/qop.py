@@ -36,6 +36,7 @@ from anyorder.certify.ndop import prefix_cover
 from anyorder.errors import InputError, OracleError, TimeLimitReached
 from anyorder.model import Container, Item, ItemId, Plan, Pose
 from anyorder.oracle.base import Oracle, PlanFailure
+from anyorder.oracle.deadline import planning_deadline
 from anyorder.policy import GreedyRunner
 
 POSE_DECIMALS = 6
@@ -206,10 +207,17 @@ class _QopSearch:
     def call_oracle(self, fixed: list[tuple[ItemId, Pose]], prior: Plan | None, nxt: ItemId,
                     arrivals: tuple[ItemId, ...]) -> Plan:
         t0 = time.perf_counter()
-        answer = self.oracle.plan(
-            self.items, self.container, fixed=dict(fixed), prior=prior,
-            precedences=prefix_cover(self.ids, [v for v, _ in fixed] + [nxt]).edges, buffer=0,
-        )
+        left = None if self.deadline is None else self.deadline - t0
+        try:
+            with planning_deadline(left):
+                answer = self.oracle.plan(
+                    self.items, self.container, fixed=dict(fixed), prior=prior,
+                    precedences=prefix_cover(self.ids, [v for v, _ in fixed] + [nxt]).edges, buffer=0,
+                )
+        except TimeLimitReached:  # the planner stopped at the deadline: report the search's counts
+            self.stats["oracle_calls"] += 1
+            self.stats["oracle_seconds"] += time.perf_counter() - t0
+            raise TimeLimitReached(self.time_limit or 0.0, dict(self.stats)) from None
         self.stats["oracle_calls"] += 1
         self.stats["oracle_seconds"] += time.perf_counter() - t0
         if isinstance(answer, PlanFailure):

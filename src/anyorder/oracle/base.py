@@ -64,6 +64,9 @@ class Oracle(Protocol):
     ``(before, after)`` of ``precedences`` must hold in the plan's order (an
     arrival prefix is the chain case); ``prior`` is a plan whose poses should be
     tried first; with ``buffer = k`` the planner may delay up to k arrived items.
+    A planner that works long should poll
+    :func:`~anyorder.oracle.deadline.check_planning_deadline`, which raises
+    :class:`~anyorder.errors.TimeLimitReached` once the caller's deadline passes.
     """
 
     def plan(

@@ -32,6 +32,7 @@ from anyorder.model import CDG, Container, Edge, ItemId, topological_order
 from anyorder.oracle.base import PhysicsParams
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.contacts import Contact, find_contacts
+from anyorder.oracle.deadline import check_planning_deadline
 from anyorder.oracle.stability import PileCheck
 
 PileTest = Callable[[frozenset[ItemId]], "str | None"]
@@ -141,6 +142,7 @@ def build_cdg(
         for u in reversed(order[:i]):
             if u in ancestors[item]:
                 continue
+            check_planning_deadline()
             needed = blocks_loading(item, u)
             if not needed:
                 needed = test(frozenset(prefix - {u} - descendants[u])) is not None
@@ -271,7 +273,8 @@ def exact_down_set_repair(
     Infeasible
         If a prefix of the plan's own order fails (no edge can save the plan).
     TimeLimitReached
-        If ``time_limit`` runs out.
+        If ``time_limit`` runs out, or the caller's
+        :func:`~anyorder.oracle.deadline.planning_deadline` passes.
 
     Examples
     --------
@@ -320,6 +323,7 @@ def exact_down_set_repair(
     for position, mask in enumerate(family):
         if time_limit is not None and time.perf_counter() - start > time_limit:
             raise TimeLimitReached(time_limit, {**stats, "seconds": time.perf_counter() - start})
+        check_planning_deadline(stats)
         ids = frozenset(order[k] for k in range(n) if mask >> k & 1)
         reason = test(ids)
         if reason is not None:

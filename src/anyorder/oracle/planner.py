@@ -69,6 +69,7 @@ from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.cdg import exact_cdg
 from anyorder.oracle.collision import CollisionScene, contained
 from anyorder.oracle.contacts import ENVIRONMENT, environment_contacts, pair_contacts
+from anyorder.oracle.deadline import check_planning_deadline
 from anyorder.oracle.geometry import ItemShape, make_pose, place, surface_heights
 from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
 from anyorder.oracle.heightmap import DEFAULT_RESOLUTION, Heightmap, OrientedMaps, oriented_maps
@@ -291,6 +292,9 @@ class HeightmapPlanner:
         InputError
             On a malformed request (unknown or duplicate items, cyclic precedences,
             a free item required before a fixed one) or a bad item source.
+        TimeLimitReached
+            When the caller's :func:`~anyorder.oracle.deadline.planning_deadline`
+            passes before the plan is done (checked before every placement tried).
         """
         start = time.perf_counter()
         fixed = dict(fixed or {})
@@ -478,6 +482,7 @@ class HeightmapPlanner:
         """Place one item (prior pose first, then the best candidates); None on success, else why not."""
         v = shape.item.id
         reasons: list[str] = []
+        check_planning_deadline(self.stats)
         if prior_pose is not None:
             body = place(shape, prior_pose)
             verdict = self._verify(pile, body, self._grasps(shape, prior_pose, body))
@@ -498,6 +503,7 @@ class HeightmapPlanner:
                 continue
             if any(t.orientation == cand.orientation and abs(t.i - cand.i) + abs(t.j - cand.j) <= 1 for t in tried):
                 continue
+            check_planning_deadline(self.stats)
             tried.append(cand)
             m = maps[cand.orientation]
             z = self._settled(pile, shape, m, cand)

@@ -1,0 +1,155 @@
+"""The certifiers' time limit reaches inside planner calls, so a long call stops at the deadline."""
+
+from __future__ import annotations
+
+import pickle
+import time
+import warnings
+
+import pytest
+
+from anyorder.certify.containers import optimise_container
+from anyorder.certify.ndop import certify_ndop
+from anyorder.certify.qop import certify_qop
+from anyorder.errors import TimeLimitReached
+from anyorder.model import Container, Item, Plan
+from anyorder.oracle.base import PlanFailure
+from anyorder.oracle.deadline import check_planning_deadline, planning_deadline, seconds_left
+from anyorder.oracle.planner import HeightmapPlanner
+from anyorder.oracle.synthetic import SyntheticOracle
+
+BOX = Container("box", 1.0, 1.0, 1.0)
+ITEMS = [Item(f"i{k}", "box:0.1,0.1,0.1") for k in range(3)]
+
+
+class StallingOracle(SyntheticOracle):
+    """A planner that works far longer than any limit here, polling the deadline as a real one does."""
+
+    def __init__(self, stall_in: str | None = None) -> None:
+        super().__init__(0.5, seed=0)
+        self.stall_in = stall_in
+
+    def plan(self, items, container, *, fixed=None, prior=None, precedences=(), buffer=0):
+        if self.stall_in is None or container.name == self.stall_in:
+            for _ in range(3000):  # 30 s at most
+                check_planning_deadline({"stalled": True})
+                time.sleep(0.01)
+            return PlanFailure("the deadline never reached the planner")
+        return super().plan(items, container, fixed=fixed, prior=prior, precedences=precedences, buffer=buffer)
+
+
+class TimeLeftOracle(SyntheticOracle):
+    """Fails every request, naming the seconds its caller left it (readable across processes)."""
+
+    def plan(self, items, container, *, fixed=None, prior=None, precedences=(), buffer=0):
+        return PlanFailure(f"{seconds_left()!r}")
+
+
+def test_nested_deadlines_keep_the_earlier_one():
+    assert seconds_left() is None
+    with planning_deadline(100.0):
+        with planning_deadline(1000.0):
+            assert seconds_left() <= 100.0
+        with planning_deadline(None):
+            assert seconds_left() <= 100.0
+        with planning_deadline(1.0):
+            assert seconds_left() <= 1.0
+        assert 1.0 < seconds_left() <= 100.0
+    assert seconds_left() is None
+
+
+def test_a_passed_deadline_raises_with_the_stats_and_survives_pickling():
+    with planning_deadline(0.0), pytest.raises(TimeLimitReached) as caught:
+        check_planning_deadline({"candidates": 4})
+    copy = pickle.loads(pickle.dumps(caught.value))
+    assert copy.seconds == 0.0 and copy.stats == {"candidates": 4}
+    assert str(copy) == str(caught.value)
+
+
+def test_the_heightmap_planner_stops_at_the_deadline_and_packs_without_one():
+    planner = HeightmapPlanner(resolution=0.01)
+    items = [Item("a", "box:0.1,0.1,0.05"), Item("b", "box:0.1,0.1,0.05")]
+    box = Container("c", 0.2, 0.1, 0.1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        with planning_deadline(0.0), pytest.raises(TimeLimitReached):
+            planner.plan(items, box)
+        assert isinstance(planner.plan(items, box), Plan)
+
+
+def test_ndop_stops_inside_a_long_planner_call():
+    with pytest.raises(TimeLimitReached) as caught:
+        certify_ndop(ITEMS, BOX, StallingOracle(), time_limit=0.3)
+    assert caught.value.seconds == 0.3
+    assert caught.value.stats["oracle_calls"] == 1 and "stalled" not in caught.value.stats
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_ndop_hands_its_remaining_time_to_every_planner_call(workers):
+    result = certify_ndop(ITEMS, BOX, TimeLeftOracle(), time_limit=50.0, workers=workers,
+                          counterexamples_per_round=2)
+    assert not result.certified
+    left = float(result.failure.reason)
+    assert 0.0 < left <= 50.0
+
+
+def test_without_a_limit_planner_calls_get_no_deadline():
+    result = certify_ndop(ITEMS, BOX, TimeLeftOracle())
+    assert result.failure.reason == "None"
+
+
+def test_qop_stops_inside_a_long_planner_call():
+    with pytest.raises(TimeLimitReached) as caught:
+        certify_qop(ITEMS, BOX, StallingOracle(), time_limit=0.3)
+    assert caught.value.seconds == 0.3
+    assert caught.value.stats["oracle_calls"] == 1 and "stalled" not in caught.value.stats
+
+
+def test_container_optimisation_stops_inside_an_offline_check():
+    boxes = [Container("s", 0.5, 0.5, 0.5), BOX]
+    choice = optimise_container(ITEMS, boxes, StallingOracle(stall_in="s"), time_limit=0.3)
+    assert choice.container is None
+    assert [(a.container, a.outcome) for a in choice.attempts] == [("s", "timeout")]
+
+
+class SlowOfflineOracle(SyntheticOracle):
+    """The offline check takes 0.4 s; every later request fails, naming the seconds left to it."""
+
+    def __init__(self) -> None:
+        super().__init__(1.0, seed=0)  # chain CDGs: the offline plan alone never covers every order
+
+    def plan(self, items, container, *, fixed=None, prior=None, precedences=(), buffer=0):
+        if not precedences and not fixed:
+            time.sleep(0.4)
+            return super().plan(items, container, fixed=fixed, prior=prior, precedences=precedences, buffer=buffer)
+        return PlanFailure(f"{seconds_left()!r}")
+
+
+@pytest.mark.parametrize("mode", ["ndop", "qop"])
+def test_the_offline_check_counts_against_the_limit(mode):
+    choice = optimise_container(ITEMS, [BOX], SlowOfflineOracle(), mode=mode, time_limit=1.0)
+    assert choice.container is None
+    left = float(choice.last_refuted.failure.reason)
+    assert 0.0 < left <= 0.6  # 1 s less the 0.4 s of the offline check, not a fresh second
+
+
+def test_a_timed_out_box_counts_its_planner_calls():
+    choice = optimise_container(ITEMS, [BOX], StallingOracle(stall_in=None), time_limit=0.3)
+    assert [a.outcome for a in choice.attempts] == ["timeout"]
+    assert choice.stats["oracle_calls"] == 1  # the offline check that ran out of time
+
+
+class StallAfterOffline(StallingOracle):
+    """Packs the offline check at once, then stalls in every request with precedences."""
+
+    def plan(self, items, container, *, fixed=None, prior=None, precedences=(), buffer=0):
+        if not precedences and not fixed:
+            return SyntheticOracle.plan(self, items, container, prior=prior, buffer=buffer)
+        return super().plan(items, container, fixed=fixed, prior=prior, precedences=precedences, buffer=buffer)
+
+
+@pytest.mark.parametrize("mode", ["ndop", "qop"])
+def test_a_timed_out_certification_counts_the_calls_it_made(mode):
+    choice = optimise_container(ITEMS, [BOX], StallAfterOffline(), mode=mode, time_limit=0.5)
+    assert [a.outcome for a in choice.attempts] == ["timeout"]
+    assert choice.stats["oracle_calls"] == 2  # the offline check and the stalled call
