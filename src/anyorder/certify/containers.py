@@ -139,10 +139,13 @@ def optimise_container(
     refuted: NdopResult | QopResult | None = None
     oracle_calls = 0
 
+    def time_left() -> float | None:
+        return None if deadline is None else deadline - time.perf_counter()
+
     for box in boxes:
         if best is not None and strategy == "large-to-small" and box.cost >= best[0].cost:
             continue
-        left = None if deadline is None else deadline - time.perf_counter()
+        left = time_left()
         if left is not None and left <= 0:
             break
         if progress:
@@ -163,7 +166,7 @@ def optimise_container(
             outcome: Any = offline
             ok = True
         else:
-            left = None if deadline is None else deadline - time.perf_counter()  # the offline check took its share
+            left = time_left()  # the offline check took its share
             if left is not None and left <= 0:
                 attempts.append(Attempt(box.name, "timeout", time.perf_counter() - t0))
                 break

@@ -189,13 +189,16 @@ def certify_ndop(
                              "verify_seconds": 0.0, "oracle_seconds": 0.0}
     pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
 
+    def out_of_time() -> TimeLimitReached:  # carries this run's progress, not the last engine's or planner's
+        stats["plans"] = len(plans)
+        return TimeLimitReached(time_limit or 0.0, dict(stats))
+
     def remaining() -> float | None:
         if deadline is None:
             return None
         left = deadline - time.perf_counter()
         if left <= 0:
-            stats["plans"] = len(plans)
-            raise TimeLimitReached(time_limit or 0.0, dict(stats))
+            raise out_of_time()
         return left
 
     def verify(cdgs: Sequence[CDG]) -> Counterexample | None:
@@ -203,10 +206,9 @@ def certify_ndop(
         inst = CoverageInstance(ids, tuple(cdgs), classes, buffer)
         try:
             result = verify_instance(inst, engine, time_limit=remaining())
-        except TimeLimitReached:  # report this run's progress, not the engine's last call
+        except TimeLimitReached:
             stats["verify_seconds"] += time.perf_counter() - t0
-            stats["plans"] = len(plans)
-            raise TimeLimitReached(time_limit or 0.0, dict(stats)) from None
+            raise out_of_time() from None
         stats["verify_calls"] += 1
         stats["verify_seconds"] += time.perf_counter() - t0
         return result.counterexample
@@ -240,13 +242,11 @@ def certify_ndop(
             left = remaining()
             jobs = [(oracle, tuple(items), container, request_for(ids, c, buffer, classes), buffer, left)
                     for c in batch]
+            stats["oracle_calls"] += len(jobs)
             try:
                 answers = list(pool.map(_plan_one, jobs)) if pool and len(jobs) > 1 else [_plan_one(j) for j in jobs]
             except TimeLimitReached:  # a planner call stopped at the deadline
-                stats["oracle_calls"] += len(jobs)
-                stats["plans"] = len(plans)
-                raise TimeLimitReached(time_limit or 0.0, dict(stats)) from None
-            stats["oracle_calls"] += len(jobs)
+                raise out_of_time() from None
             for (answer, seconds), c, job in zip(answers, batch, jobs):
                 stats["oracle_seconds"] += seconds
                 if isinstance(answer, PlanFailure):

@@ -214,12 +214,9 @@ class _QopSearch:
                     self.items, self.container, fixed=dict(fixed), prior=prior,
                     precedences=prefix_cover(self.ids, [v for v, _ in fixed] + [nxt]).edges, buffer=0,
                 )
-        except TimeLimitReached:  # the planner stopped at the deadline: report the search's counts
+        finally:  # a call stopped at the deadline counts too
             self.stats["oracle_calls"] += 1
             self.stats["oracle_seconds"] += time.perf_counter() - t0
-            raise TimeLimitReached(self.time_limit or 0.0, dict(self.stats)) from None
-        self.stats["oracle_calls"] += 1
-        self.stats["oracle_seconds"] += time.perf_counter() - t0
         if isinstance(answer, PlanFailure):
             raise _Failed(answer, arrivals)
         placed = {v for v, _ in fixed} | {nxt}
@@ -381,6 +378,8 @@ def certify_qop(
         search.recurse(root, [_Frame([], 0)], [], (), ())
     except _Failed as exc:
         return _result(search, start, False, None, exc.failure, exc.prefix)
+    except TimeLimitReached:  # from the search or a planner call: carry the search's counts
+        raise TimeLimitReached(time_limit or 0.0, dict(search.stats)) from None
     return _result(search, start, True, root, None, ())
 
 
