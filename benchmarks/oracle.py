@@ -33,38 +33,42 @@ import warnings
 
 import numpy as np
 
+from anyorder.datasets import usable_ycb_names
 from anyorder.model import Container, Item, Plan
 from anyorder.oracle.catalogue import default_catalogue
 from anyorder.oracle.geometry import make_pose, place
 from anyorder.oracle.gripper import Gripper, grasp_candidates
-from anyorder.oracle.items import load_shape, ycb_names
+from anyorder.oracle.items import load_shape
 from anyorder.oracle.planner import HeightmapPlanner
+
+
+def _graspable_at_rest(name: str, gripper: Gripper) -> bool:
+    """True if the gripper finds a grasp on the object in some resting pose."""
+    shape = load_shape(Item(name, f"ycb:{name}"))
+    vertices = np.asarray(shape.mesh.vertices)
+    for rotation in shape.resting:
+        lowest = (vertices @ np.asarray(rotation).T).min(axis=0)
+        if grasp_candidates(gripper, place(shape, make_pose(rotation, -lowest))):
+            return True
+    return False
 
 
 def usable_objects(box: Container) -> tuple[list[str], list[str], float]:
     """(usable names, skipped names with reasons, seconds spent preparing meshes)."""
     inner = np.array([box.length, box.width, box.height])
-    usable, skipped = [], []
     start = time.perf_counter()
-    for name in ycb_names():
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            shape = load_shape(Item(name, f"ycb:{name}"))
-        fits = graspable = False
-        for rotation in shape.resting:
-            turned = np.asarray(shape.mesh.vertices) @ np.asarray(rotation).T
-            ext = np.ptp(turned, axis=0)
-            fits |= bool(np.all(np.sort(ext[:2]) <= np.sort(inner[:2])) and ext[2] <= inner[2])
-            body = place(shape, make_pose(rotation, -turned.min(axis=0)))
-            graspable |= bool(grasp_candidates(Gripper(), body))
-        if not fits:
-            skipped.append(f"{name} (does not fit)")
-        elif not graspable:
-            skipped.append(f"{name} (no suction grasp)")
-        elif np.prod(shape.extents) > 0.25 * np.prod(inner):
-            skipped.append(f"{name} (huge)")
-        else:
-            usable.append(name)
+    usable, skipped = [], []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fitting, too_large = usable_ycb_names([box])
+        skipped += [f"{name} (does not fit)" for name in too_large]
+        for name in fitting:
+            if not _graspable_at_rest(name, Gripper()):
+                skipped.append(f"{name} (no suction grasp)")
+            elif np.prod(load_shape(Item(name, f"ycb:{name}")).extents) > 0.25 * np.prod(inner):
+                skipped.append(f"{name} (huge)")
+            else:
+                usable.append(name)
     return usable, skipped, time.perf_counter() - start
 
 
