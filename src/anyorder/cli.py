@@ -86,8 +86,10 @@ def _add_verify(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--engine", choices=("recursive", "sat", "cpsat"), default="sat", help="default: sat")
     p.add_argument("--buffer", type=_non_negative_int, default=None, metavar="K",
                    help="k-item buffer (overrides the instance's 'buffer')")
-    p.add_argument("--minimize", choices=("none", "pairs", "prefix"), default="none",
-                   help="smallest counterexample: fewest pairs or shortest prefix (sat, cpsat)")
+    p.add_argument("--minimize", choices=("none", "pairs", "reversed-edges", "prefix"), default="none",
+                   help="provably smallest counterexample: fewest must-precede pairs (plain coverage), fewest "
+                        "pairs among one-reversed-edge-per-CDG sets (faster; sat, cpsat), or shortest dead "
+                        "prefix (every variant)")
     p.add_argument("--proof", type=Path, default=None, metavar="FILE",
                    help="sat engine: write the CNF and its DRUP refutation here when covered")
     p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S", help="seconds")

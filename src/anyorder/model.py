@@ -5,8 +5,9 @@ calls a solver.  The semantics follow DESIGN.md:
 
 * a **CDG** is a DAG on item ids, edge ``(u, v)`` meaning *u is packed before v*;
 * an order is **compatible** with a CDG iff every edge has its tail first;
-* a **counterexample** to coverage is a set of must-precede pairs, one violated
-  edge per CDG, that is acyclic; every linear extension of it is uncovered.
+* a **counterexample** to coverage is an acyclic set of must-precede pairs that
+  closes a cycle with every CDG (often one violated edge per CDG); every linear
+  extension of it is uncovered.
 """
 
 from __future__ import annotations

@@ -147,9 +147,9 @@ def test_engines_agree_on_dense_small_sets(engine, inst):
 @pytest.mark.parametrize("engine", ["sat", "cpsat"])
 @given(inst=instances(max_items=6, max_cdgs=5))
 @settings(max_examples=50, deadline=None)
-def test_minimize_pairs_is_minimal(engine, inst):
+def test_minimize_reversed_edges_is_minimal_among_reversed_edge_sets(engine, inst):
     items, cdgs = inst
-    result = verify_coverage(items, cdgs, engine=engine, minimize="pairs")
+    result = verify_coverage(items, cdgs, engine=engine, minimize="reversed-edges")
     best = brute_min_pairs(items, cdgs) if cdgs else 0
     if best is None:
         assert result.covered
@@ -216,13 +216,16 @@ def test_edge_cases(engine):
 
 
 def test_minimal_witnesses_on_a_known_case():
-    # A chain a->b->c->d and a star a->{b,c,d}: only the pair (b, a) kills both at once,
-    # while any one of b, c, d arriving first kills both.
+    # A chain a->b->c->d and a star a->{b,c,d}: among reversed edges only (b, a) hits both
+    # at once; through transitivity any (x, a) closes a cycle with both; any one of b, c, d
+    # arriving first kills both.
     items = ("a", "b", "c", "d")
     cdgs = [[("a", "b"), ("b", "c"), ("c", "d")], [("a", "b"), ("a", "c"), ("a", "d")]]
     for engine in ("sat", "cpsat"):
-        r = verify_coverage(items, cdgs, engine=engine, minimize="pairs")
+        r = verify_coverage(items, cdgs, engine=engine, minimize="reversed-edges")
         assert r.counterexample.precedences == (("b", "a"),)
+        r = verify_coverage(items, cdgs, engine=engine, minimize="pairs")
+        assert r.counterexample.precedences in ((("b", "a"),), (("c", "a"),), (("d", "a"),))
         r = verify_coverage(items, cdgs, engine=engine, minimize="prefix")
         assert r.counterexample.prefix in (("b",), ("c",), ("d",))
 
@@ -320,6 +323,6 @@ def test_stats_report_sizes_and_search():
     assert r.covered
     for key in ("variables", "clauses", "triangles", "conflicts", "decisions", "solve_seconds", "encoding"):
         assert key in r.stats
-    r = verify_coverage(items, [[("a", "b"), ("a", "c")], [("a", "b")]], engine="cpsat", minimize="pairs")
+    r = verify_coverage(items, [[("a", "b"), ("a", "c")], [("a", "b")]], engine="cpsat", minimize="reversed-edges")
     assert {"branches", "conflicts", "objective_value", "objective_bound"} <= set(r.stats)
     assert r.stats["objective_value"] == r.stats["objective_bound"] == r.stats["cost"] == 1

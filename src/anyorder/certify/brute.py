@@ -171,31 +171,86 @@ def brute_force_coverage(
     return next((first[s] for s in first if not covered[s]), None)
 
 
-def _kill_length(order: Sequence[ItemId], cdg: CDG) -> int | None:
-    """The shortest t such that order[:t] leaves no compatible completion, or None."""
-    for t in range(len(order) + 1):
-        placed = set(order[:t])
-        pos = {v: i for i, v in enumerate(order[:t])}
-        if any(v in placed and (u not in placed or pos[u] > pos[v]) for u, v in cdg.edges):
-            return t
-    return None
+def brute_min_prefix(
+    items: Sequence[ItemId],
+    cdgs: Sequence[CDG],
+    *,
+    buffer: int = 0,
+    classes: Mapping[ItemId, str] | None = None,
+) -> int | None:
+    """Length of the shortest arrival prefix all of whose completions are uncovered; None if covered.
 
-
-def brute_min_prefix(items: Sequence[ItemId], cdgs: Sequence[CDG]) -> int | None:
-    """Length of the shortest prefix all of whose completions are uncovered; None if covered.
+    Every permutation is tried: an arrival (with classes, a class string) is
+    covered when some plan packs it (:func:`is_compatible`, or with a buffer
+    :func:`brute_buffer_feasible`; with classes, some item order with that class
+    sequence).  The answer is the shortest prefix of an uncovered arrival that
+    no covered arrival shares.
 
     Examples
     --------
     >>> items = ("a", "b", "c")
     >>> brute_min_prefix(items, [CDG(items, [("a", "b"), ("a", "c")]), CDG(items, [("b", "c")])])
     1
+    >>> brute_min_prefix(items, [CDG(items, [("a", "b"), ("a", "c")])], buffer=1)
+    2
     """
-    best: int | None = None
-    for order in uncovered_orders(items, cdgs):
-        length = max((_kill_length(order, g) or 0 for g in cdgs), default=0)
-        if best is None or length < best:
-            best = length
-    return best
+    names = dict(classes) if classes is not None else {v: v for v in items}
+
+    def packs(order: tuple[ItemId, ...]) -> bool:
+        if buffer:
+            return any(brute_buffer_feasible(order, g, buffer) for g in cdgs)
+        return any(is_compatible(order, g) for g in cdgs)
+
+    covered: dict[tuple[str, ...], bool] = {}
+    for order in permutations(items):
+        s = tuple(names[v] for v in order)
+        covered[s] = covered.get(s, False) or packs(order)
+    alive = {s[:t] for s, ok in covered.items() if ok for t in range(len(s) + 1)}
+    lengths = [next(t for t in range(len(s) + 1) if s[:t] not in alive) for s, ok in covered.items() if not ok]
+    return min(lengths, default=None)
+
+
+def brute_min_precedences(items: Sequence[ItemId], cdgs: Sequence[CDG]) -> int | None:
+    """Fewest pairs in an acyclic must-precede set R all of whose linear extensions are uncovered.
+
+    Every set of ordered pairs is tried, smallest first; a set's linear
+    extensions are the permutations that put each pair's first item first (a
+    bitmask over all permutations), it is acyclic iff it has one, and it is a
+    counterexample iff none of them is compatible with a CDG.  None when
+    covered; 0 when there are no CDGs.
+
+    Examples
+    --------
+    >>> items = ("i1", "i2", "i3")
+    >>> edges = [[("i3", "i2")], [("i1", "i3")], [("i1", "i2"), ("i3", "i1")], [("i1", "i2"), ("i3", "i2")]]
+    >>> cdgs = [CDG(items, e) for e in edges]
+    >>> brute_min_precedences(items, cdgs), brute_min_pairs(items, cdgs)
+    (2, 3)
+    """
+    orders = list(permutations(items))
+    covered = 0
+    for k, order in enumerate(orders):
+        if any(is_compatible(order, g) for g in cdgs):
+            covered |= 1 << k
+    everything = (1 << len(orders)) - 1
+    if covered == everything:
+        return None
+    pairs = [(a, b) for a in items for b in items if a != b]
+    extensions = {}
+    for a, b in pairs:
+        mask = 0
+        for k, order in enumerate(orders):
+            if order.index(a) < order.index(b):
+                mask |= 1 << k
+        extensions[a, b] = mask
+    for size in range(len(items)):
+        for chosen in combinations(pairs, size):
+            mask = everything
+            for p in chosen:
+                mask &= extensions[p]
+            if mask and not mask & covered:
+                return size
+    raise AssertionError("an uncovered order's chain of n - 1 pairs is always a counterexample")
 
 
 def _acyclic(pairs: Sequence[Edge]) -> bool:
@@ -221,6 +276,9 @@ def _acyclic(pairs: Sequence[Edge]) -> bool:
 
 def brute_min_pairs(items: Sequence[ItemId], cdgs: Sequence[CDG]) -> int | None:
     """Fewest distinct pairs in an acyclic must-precede set R that reverses one edge of every CDG.
+
+    The reference for ``--minimize reversed-edges``; :func:`brute_min_precedences`
+    is the true minimum over all counterexample sets (never larger).
 
     R's pairs are reversed CDG edges (as listed in each CDG, not its closure).
     Every linear extension of such an R is uncovered, and one exists iff the

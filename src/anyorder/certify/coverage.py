@@ -20,11 +20,12 @@ import time
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
-from anyorder.errors import InputError
+from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import CDG, CoverageInstance, CoverageResult, ItemId
 
 ENGINES = ("recursive", "sat", "cpsat")
-MINIMIZE = ("none", "pairs", "prefix")
+MINIMIZE = ("none", "pairs", "reversed-edges", "prefix")
+_OBJECTIVE = {"none": "none", "reversed-edges": "pairs", "prefix": "prefix"}  # the depset formula's objectives
 
 
 def verify_coverage(
@@ -52,9 +53,14 @@ def verify_coverage(
         Size k of the item buffer (0: none).
     classes : dict, optional
         Item id -> class name, for identical items.
-    minimize : {"none", "pairs", "prefix"}
-        Return a counterexample with the fewest must-precede pairs, or the
-        shortest killing prefix (plain coverage; ``sat`` and ``cpsat`` engines).
+    minimize : {"none", "pairs", "reversed-edges", "prefix"}
+        Return a provably smallest counterexample: ``"pairs"``, the fewest
+        must-precede pairs R such that every linear extension of R is uncovered
+        (plain coverage); ``"reversed-edges"``, the fewest pairs among sets R
+        made of one reversed edge per CDG (faster, can be larger; ``sat`` and
+        ``cpsat``); ``"prefix"``, the shortest arrival prefix all of whose
+        completions are uncovered (every variant; with classes a class string).
+        See :mod:`anyorder.certify.minimal`.
     proof : path, optional
         ``sat`` engine: where to write the CNF and its DRUP refutation when covered.
     time_limit : float, optional
@@ -91,21 +97,50 @@ def verify_instance(
     if time_limit is not None and not time_limit > 0:
         raise InputError(f"the time limit must be positive, got {time_limit!r}")
     plain = inst.buffer == 0 and inst.classes is None
-    if minimize != "none" and (engine == "recursive" or not plain):
-        raise InputError("--minimize needs the sat or cpsat engine and plain coverage (no buffer, no classes)")
+    if minimize in ("pairs", "reversed-edges") and not plain:
+        raise InputError(f"--minimize {minimize} needs plain coverage (with a buffer or classes use --minimize prefix)")
+    if minimize == "reversed-edges" and engine == "recursive":
+        raise InputError("--minimize reversed-edges needs the sat or cpsat engine")
     if proof is not None and engine != "sat":
         raise InputError("--proof needs the sat engine")
     start = time.perf_counter()
+    # The formula engines minimise prefixes and reversed edges inside their own formula;
+    # everything else is decided first and minimised by anyorder.certify.minimal.
+    inline = plain and engine != "recursive" and minimize in ("reversed-edges", "prefix")
     if plain:
-        result = _verify_plain(inst, engine, minimize, proof, time_limit)
+        result = _verify_plain(inst, engine, minimize if inline else "none", proof, time_limit)
     else:
         from anyorder.certify.variants import verify_variant
 
         result = verify_variant(inst, engine, proof=proof, time_limit=time_limit)
+    if minimize != "none" and not inline and result.counterexample is not None:
+        result = _minimise(inst, result, minimize, engine, start, time_limit)
+    if minimize != "none":
+        result.stats["minimize"] = minimize
     result.stats.setdefault("seconds", round(time.perf_counter() - start, 6))
     result.stats.setdefault("items", len(inst.items))
     result.stats.setdefault("cdgs", len(inst.cdgs))
     return result
+
+
+def _minimise(
+    inst: CoverageInstance, result: CoverageResult, minimize: str, engine: str, start: float, time_limit: float | None
+) -> CoverageResult:
+    from anyorder.certify.minimal import minimal_counterexample
+
+    deadline = None if time_limit is None else start + time_limit
+    t0 = time.perf_counter()
+    try:
+        cx, stats = minimal_counterexample(inst, minimize, "cpsat" if engine == "cpsat" else "sat", deadline,
+                                           time_limit or 0.0)
+    except TimeLimitReached as exc:
+        raise TimeLimitReached(exc.seconds, {**result.stats, "minimizer": exc.stats}) from None
+    if cx is None:
+        raise AssertionError("the minimiser found no counterexample where the engine found one")
+    stats["seconds"] = round(time.perf_counter() - t0, 6)
+    merged = {**result.stats, "cost": stats["cost"], "minimizer": stats}
+    merged.pop("seconds", None)  # the caller times decision and minimisation together
+    return CoverageResult(False, cx, result.engine, merged)
 
 
 def _verify_plain(
@@ -120,11 +155,11 @@ def _verify_plain(
     elif engine == "sat":
         from anyorder.certify.solvers import verify_sat
 
-        result = verify_sat(inst.items, inst.cdgs, minimize=minimize, proof=proof, time_limit=time_limit)
+        result = verify_sat(inst.items, inst.cdgs, minimize=_OBJECTIVE[minimize], proof=proof, time_limit=time_limit)
     else:
         from anyorder.certify.solvers import verify_cpsat
 
-        result = verify_cpsat(inst.items, inst.cdgs, minimize=minimize, time_limit=time_limit)
+        result = verify_cpsat(inst.items, inst.cdgs, minimize=_OBJECTIVE[minimize], time_limit=time_limit)
     if result.counterexample is not None:
         validate_counterexample(inst.items, inst.cdgs, result.counterexample)
     return result
