@@ -17,10 +17,23 @@ class InvalidCounterexample(AnyorderError):
     """An engine produced a witness that does not hold (a bug, never bad input)."""
 
 
-def dead_position(cdg: CDG, order: Sequence[ItemId]) -> int | None:
+def positions(order: Sequence[ItemId]) -> dict[ItemId, int]:
+    """Item -> index in ``order`` (computed once per order, shared by every CDG it is checked against).
+
+    Examples
+    --------
+    >>> positions(["b", "a"])
+    {'b': 0, 'a': 1}
+    """
+    return {v: i for i, v in enumerate(order)}
+
+
+def dead_position(cdg: CDG, order: Sequence[ItemId], pos: dict[ItemId, int] | None = None) -> int | None:
     """Length of the shortest prefix of ``order`` that kills ``cdg``; None if compatible.
 
     ``order`` may itself be a prefix: items missing from it count as "later".
+    ``pos`` is ``positions(order)`` when the caller already has it: the cost is
+    then proportional to the CDG's edges only.
 
     Examples
     --------
@@ -28,7 +41,8 @@ def dead_position(cdg: CDG, order: Sequence[ItemId]) -> int | None:
     >>> dead_position(g, ["b", "c", "a"]), dead_position(g, ["a", "c", "b"])
     (2, None)
     """
-    pos = {v: i for i, v in enumerate(order)}
+    if pos is None:
+        pos = positions(order)
     best: int | None = None
     for u, v in cdg.edges:
         pv = pos.get(v)
@@ -55,8 +69,9 @@ def shortest_dead_prefix(cdgs: Sequence[CDG], order: Sequence[ItemId]) -> tuple[
         If some CDG is compatible with ``order``.
     """
     length = 0
+    pos = positions(order)
     for i, g in enumerate(cdgs):
-        t = dead_position(g, order)
+        t = dead_position(g, order, pos)
         if t is None:
             raise InvalidCounterexample(f"order is compatible with CDG {i}")
         length = max(length, t)
@@ -135,10 +150,12 @@ def validate_counterexample(items: Sequence[ItemId], cdgs: Sequence[CDG], cx: Co
         raise InvalidCounterexample("order is not a permutation of the items")
     if tuple(cx.order[: len(cx.prefix)]) != tuple(cx.prefix):
         raise InvalidCounterexample("prefix is not a prefix of the order")
+    pos = positions(cx.order)
+    prefix_pos = {v: i for v, i in pos.items() if i < len(cx.prefix)}
     for i, g in enumerate(cdgs):
-        if g.is_compatible(cx.order):
+        if all(pos[u] < pos[v] for u, v in g.edges):
             raise InvalidCounterexample(f"order is compatible with CDG {i}")
-        if dead_position(g, cx.prefix) is None:
+        if dead_position(g, cx.prefix, prefix_pos) is None:
             raise InvalidCounterexample(f"prefix has a completion compatible with CDG {i}")
     if not cx.precedences:
         if cdgs:
@@ -150,9 +167,9 @@ def validate_counterexample(items: Sequence[ItemId], cdgs: Sequence[CDG], cx: Co
             raise InvalidCounterexample(f"bad precedence pair {(a, b)!r}")
     if find_cycle(items, cx.precedences):
         raise InvalidCounterexample("precedence set is cyclic")
-    pos = {v: i for i, v in enumerate(cx.order)}
     if any(pos[a] > pos[b] for a, b in cx.precedences):
         raise InvalidCounterexample("order does not extend the precedence set")
     for i, g in enumerate(cdgs):
-        if not find_cycle(items, list(cx.precedences) + list(g.edges)):
+        edges = list(cx.precedences) + list(g.edges)
+        if not find_cycle(list(dict.fromkeys(v for e in edges for v in e)), edges):  # only the touched items
             raise InvalidCounterexample(f"some linear extension of R is compatible with CDG {i}")

@@ -1,6 +1,7 @@
 """NDOP-Solve (Alg. 2): grow a set of offline plans until their CDGs cover every order.
 
-Each round asks a coverage engine for a counterexample, hands its must-precede
+Each round asks a coverage session (:mod:`anyorder.certify.sessions`: one
+engine kept alive across rounds, each new plan's CDG added to it) for a counterexample, hands its must-precede
 set (plain coverage) or its arrival prefix (with a buffer or classes) to the
 oracle, and adds the plan that comes back.  The loop ends when the engine
 answers "covered" (the plans are a certificate) or when the oracle cannot pack
@@ -20,9 +21,9 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
-from anyorder.certify.coverage import verify_instance
+from anyorder.certify.sessions import open_session
 from anyorder.errors import InputError, OracleError, TimeLimitReached
-from anyorder.model import CDG, Container, Counterexample, CoverageInstance, Edge, Item, ItemId, Plan, find_cycle
+from anyorder.model import CDG, Container, Counterexample, Edge, Item, ItemId, Plan, find_cycle
 from anyorder.oracle.base import Oracle, PlanFailure
 from anyorder.oracle.deadline import planning_deadline
 
@@ -201,17 +202,20 @@ def certify_ndop(
             raise out_of_time()
         return left
 
-    def verify(cdgs: Sequence[CDG]) -> Counterexample | None:
+    session = open_session(ids, engine, buffer=buffer, classes=classes)
+    for p in plans:
+        session.add(p.cdg)
+
+    def verify() -> Counterexample | None:
         t0 = time.perf_counter()
-        inst = CoverageInstance(ids, tuple(cdgs), classes, buffer)
         try:
-            result = verify_instance(inst, engine, time_limit=remaining())
+            cx = session.counterexample(time_limit=remaining())
         except TimeLimitReached:
             stats["verify_seconds"] += time.perf_counter() - t0
             raise out_of_time() from None
         stats["verify_calls"] += 1
         stats["verify_seconds"] += time.perf_counter() - t0
-        return result.counterexample
+        return cx
 
     def finish(certified: bool, failure: PlanFailure | None = None, cx: Counterexample | None = None) -> NdopResult:
         stats["plans"] = len(plans)
@@ -222,18 +226,17 @@ def certify_ndop(
 
     try:
         while True:
-            cdgs = [p.cdg for p in plans]
-            cx = verify(cdgs)
+            cx = verify()
             if cx is None:
                 return finish(True)
             batch = [cx]
-            virtual = list(cdgs)
             while len(batch) < counterexamples_per_round:
-                virtual.append(prefix_cover(ids, batch[-1].prefix))
-                more = verify(virtual)
+                session.add(prefix_cover(ids, batch[-1].prefix), temporary=True)
+                more = verify()
                 if more is None:
                     break
                 batch.append(more)
+            session.clear_temporary()
             stats["rounds"] += 1
             if progress:
                 progress({"stage": "planning", "plans": len(plans), "open": len(batch), "container": container.name})
@@ -254,6 +257,8 @@ def certify_ndop(
                 if buffer == 0 and classes is None and not serves(answer, job[3]):
                     raise OracleError("the oracle returned a plan that does not honour the requested precedences")
                 plans.append(answer)
+                session.add(answer.cdg)
     finally:
+        session.close()
         if pool:
             pool.shutdown(cancel_futures=True)

@@ -55,6 +55,9 @@ class SatRun:
         A PySAT solver name, see ``SAT_SOLVERS``.
     proof : bool
         Log a DRUP proof (solvers in ``PROOF_SOLVERS``).
+    record : bool
+        Keep a copy of every clause in ``clauses`` (False: the solver's copy
+        only, for long incremental runs).
 
     Attributes
     ----------
@@ -72,15 +75,20 @@ class SatRun:
     (True, False, [-2, -1])
     """
 
-    def __init__(self, clauses: Iterable[Sequence[int]], *, solver: str = "cadical195", proof: bool = False) -> None:
+    def __init__(
+        self, clauses: Iterable[Sequence[int]], *, solver: str = "cadical195", proof: bool = False, record: bool = True
+    ) -> None:
         if solver not in SAT_SOLVERS:
             raise InputError(f"unknown SAT solver {solver!r} (choose from {', '.join(SAT_SOLVERS)})")
         if proof and solver not in PROOF_SOLVERS:
             raise InputError(f"SAT solver {solver!r} cannot log proofs (choose from {', '.join(PROOF_SOLVERS)})")
         self.name = solver
         self._solver = Solver(name=solver, with_proof=proof)
+        self.record = record
         self.clauses: list[list[int]] = [list(c) for c in clauses]
         self._solver.append_formula(self.clauses)
+        if not record:
+            self.clauses = []
         self.model: list[int] | None = None
         self.calls = 0
         self.cuts = 0
@@ -89,7 +97,8 @@ class SatRun:
     def add_clauses(self, clauses: Iterable[Sequence[int]]) -> None:
         """Add clauses for the next calls (kept in ``clauses``, the formula as solved)."""
         new = [list(c) for c in clauses]
-        self.clauses.extend(new)
+        if self.record:
+            self.clauses.extend(new)
         self._solver.append_formula(new)
 
     def solve_refined(

@@ -45,6 +45,88 @@ def _overflow_candidates(cdg: CDG, items: Sequence[ItemId]) -> list[tuple[ItemId
     return [(v, sorted(cdg.ancestors[v], key=items.index)) for v in items if cdg.ancestors[v]]
 
 
+class BufferedCnf:
+    """The formula of :func:`buffered_cnf` built a plan at a time (for a live solver).
+
+    Parameters
+    ----------
+    items : sequence of str
+        The item ids.
+    k : int
+        Buffer capacity.
+
+    Attributes
+    ----------
+    pool : IDPool
+        Variable names (module docstring).
+    base : list of list of int
+        The permutation and arrival clauses.
+
+    Examples
+    --------
+    >>> items = ("a", "b", "c")
+    >>> cnf = BufferedCnf(items, 1)
+    >>> clauses, selectors = cnf.plan_block(0, CDG(items, [("a", "b"), ("a", "c")]))
+    >>> len(selectors)  # b and c can wait after 2 arrivals
+    1
+    """
+
+    def __init__(self, items: Sequence[ItemId], k: int) -> None:
+        self.items = tuple(items)
+        self.k = k
+        n = len(self.items)
+        self.pool = pool = IDPool()
+        base: list[list[int]] = []
+        self.pos = pos = {(v, j): pool.id(("pos", v, j)) for v in self.items for j in range(n)}
+        for v in self.items:
+            base.extend(CardEnc.equals([pos[v, j] for j in range(n)], 1, vpool=pool, encoding=EncType.seqcounter).clauses)
+        for j in range(n):
+            base.extend(CardEnc.equals([pos[v, j] for v in self.items], 1, vpool=pool,
+                                       encoding=EncType.seqcounter).clauses)
+        self.arr = arr = {}
+        for v in self.items:
+            for t in range(1, n):
+                arr[v, t] = pool.id(("arr", v, t))
+            if n > 1:
+                base.append([-arr[v, 1], pos[v, 0]])
+                base.append([arr[v, 1], -pos[v, 0]])
+            for t in range(1, n - 1):
+                base.append([-arr[v, t + 1], arr[v, t], pos[v, t]])
+                base.append([-arr[v, t], arr[v, t + 1]])
+                base.append([-pos[v, t], arr[v, t + 1]])
+        self.base = base
+
+    def plan_block(self, i: int, g: CDG) -> tuple[list[list[int]], list[int]]:
+        """Plan ``i``'s clauses and its selectors (the clause ``OR selectors``, empty if it never overflows)."""
+        pool, arr, k = self.pool, self.arr, self.k
+        candidates = _overflow_candidates(g, self.items)
+        clauses: list[list[int]] = []
+        selectors = []
+        if len(candidates) > k:
+            for t in range(k + 1, len(self.items)):
+                sel = pool.id(("sel", i, t))
+                selectors.append(sel)
+                waiting = []
+                for v, before in candidates:
+                    b = pool.id(("blk", i, v, t))
+                    waiting.append(b)
+                    clauses.append([-b, arr[v, t]])
+                    clauses.append([-b] + [-arr[u, t] for u in before])
+                counter = CardEnc.atleast(waiting, k + 1, vpool=pool, encoding=EncType.seqcounter)
+                for clause in counter.clauses:
+                    clauses.append([-sel, *clause])
+        return clauses, selectors
+
+    def decode(self, model: Sequence[int]) -> tuple[ItemId, ...]:
+        """The arrival order of a model."""
+        true = {lit for lit in model if lit > 0}
+        slots: list[ItemId | None] = [None] * len(self.items)
+        for (v, j), var in self.pos.items():
+            if var in true:
+                slots[j] = v
+        return tuple(v for v in slots if v is not None)
+
+
 def buffered_cnf(
     items: Sequence[ItemId], cdgs: Sequence[CDG], k: int
 ) -> tuple[CNF, Callable[[Sequence[int]], tuple[ItemId, ...]]]:
@@ -74,53 +156,14 @@ def buffered_cnf(
     ...     s.solve(), decode(s.get_model())[0] != "a"
     (True, True)
     """
-    items = tuple(items)
-    n = len(items)
-    pool = IDPool()
+    builder = BufferedCnf(items, k)
     cnf = CNF()
-    pos = {(v, j): pool.id(("pos", v, j)) for v in items for j in range(n)}
-    for v in items:
-        cnf.extend(CardEnc.equals([pos[v, j] for j in range(n)], 1, vpool=pool, encoding=EncType.seqcounter).clauses)
-    for j in range(n):
-        cnf.extend(CardEnc.equals([pos[v, j] for v in items], 1, vpool=pool, encoding=EncType.seqcounter).clauses)
-    arr: dict[tuple[ItemId, int], int] = {}
-    for v in items:
-        for t in range(1, n):
-            arr[v, t] = pool.id(("arr", v, t))
-        if n > 1:
-            cnf.append([-arr[v, 1], pos[v, 0]])
-            cnf.append([arr[v, 1], -pos[v, 0]])
-        for t in range(1, n - 1):
-            cnf.append([-arr[v, t + 1], arr[v, t], pos[v, t]])
-            cnf.append([-arr[v, t], arr[v, t + 1]])
-            cnf.append([-pos[v, t], arr[v, t + 1]])
+    cnf.extend(builder.base)
     for i, g in enumerate(cdgs):
-        candidates = _overflow_candidates(g, items)
-        selectors = []
-        if len(candidates) > k:
-            for t in range(k + 1, n):
-                sel = pool.id(("sel", i, t))
-                selectors.append(sel)
-                waiting = []
-                for v, before in candidates:
-                    b = pool.id(("blk", i, v, t))
-                    waiting.append(b)
-                    cnf.append([-b, arr[v, t]])
-                    cnf.append([-b] + [-arr[u, t] for u in before])
-                counter = CardEnc.atleast(waiting, k + 1, vpool=pool, encoding=EncType.seqcounter)
-                for clause in counter.clauses:
-                    cnf.append([-sel, *clause])
+        clauses, selectors = builder.plan_block(i, g)
+        cnf.extend(clauses)
         cnf.append(selectors)  # empty when plan i can never overflow: then unsatisfiable
-
-    def decode(model: Sequence[int]) -> tuple[ItemId, ...]:
-        true = {lit for lit in model if lit > 0}
-        slots: list[ItemId | None] = [None] * n
-        for (v, j), var in pos.items():
-            if var in true:
-                slots[j] = v
-        return tuple(v for v in slots if v is not None)
-
-    return cnf, decode
+    return cnf, builder.decode
 
 
 def buffered_cpsat(items: Sequence[ItemId], cdgs: Sequence[CDG], k: int):  # type: ignore[no-untyped-def]

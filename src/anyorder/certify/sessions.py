@@ -1,0 +1,480 @@
+"""Coverage sessions: one engine kept alive across the rounds of NDOP-Solve.
+
+NDOP-Solve asks the same question each round with one more CDG.  A fresh
+:func:`~anyorder.certify.coverage.verify_instance` per round re-encodes every
+plan, so a round costs as much as the plan set and the run its square.  A
+session keeps what stays valid when a CDG is added:
+
+``sat``, plain coverage (:class:`SatPlainSession`)
+    One live CaDiCaL solver holding the canonical formula of
+    :mod:`anyorder.proofs.canonical`: the transitivity clauses of every triple
+    once, then one clause per added CDG (above 64 items: the pairs the CDGs
+    use, with cycles cut lazily).  Learnt clauses survive between rounds.
+``sat``, buffer (:class:`SatBufferSession`)
+    The buffered formula of :mod:`anyorder.encodings.buffered` (positions and
+    arrivals once, one block per plan) in a live solver.
+``sat`` / ``cpsat``, classes (:class:`ClassStringSession`)
+    The outer class-string solver and its blocked prefixes: a prefix covered by
+    some plan stays covered when plans are added.
+``cpsat``, plain (:class:`CpsatPlainSession`)
+    One CP-SAT model (canonical variables, transitivity once, one clause per
+    CDG), solved each round with the last counterexample as a hint.
+everything else (:class:`CoverageSession`)
+    Each call answers with a fresh :func:`verify_instance` (the recursive
+    engines rebuild their integer graphs; measured in ``docs/results.md``).
+
+*Temporary* CDGs (the virtual ones NDOP adds to draw several counterexamples
+per round) hold until :meth:`CoverageSession.clear_temporary`.
+
+Every answer is the one a fresh ``verify_instance`` on the same CDGs gives:
+"covered" exactly when it says covered, and otherwise a counterexample that
+passes the same validation.  The witness of a plain ``sat`` session is read off
+the solver's order: its shortest killing prefix and the must-precede set R of
+that prefix while the CDGs hold at most ``scan_edges`` edges (reading them is
+linear in the plan set), else the order itself (prefix: the whole order, R:
+its chain), which every CDG fails and costs only the item count.
+
+Examples
+--------
+>>> from anyorder.model import CDG
+>>> items = ("a", "b")
+>>> with open_session(items, "sat") as s:
+...     first = s.counterexample()
+...     s.add(CDG(items, [("a", "b")]))
+...     second = s.counterexample()
+...     s.add(CDG(items, [("b", "a")]))
+...     first is not None, second.order, s.counterexample()
+(True, ('b', 'a'), None)
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from itertools import combinations
+from typing import Any
+
+from anyorder.certify.coverage import ENGINES, verify_instance
+from anyorder.encodings.backends import SatRun, deadline_after
+from anyorder.errors import InputError, TimeLimitReached
+from anyorder.model import CDG, Counterexample, CoverageInstance, ItemId, find_cycle, topological_order
+from anyorder.orders import InvalidCounterexample, precedences_for_prefix, shortest_dead_prefix
+
+FULL_TRANSITIVITY_ITEMS = 64
+SCAN_EDGES = 5_000
+
+
+class CoverageSession:
+    """Coverage of a growing CDG list; this base class answers with a fresh engine run each call.
+
+    Parameters
+    ----------
+    items : sequence of str
+        The item ids (distinct, at least one).
+    engine : {"recursive", "sat", "cpsat"}
+        Which engine answers.
+    buffer : int
+        The k of a k-item buffer.
+    classes : dict, optional
+        Item id -> class name.
+
+    Attributes
+    ----------
+    cdgs : list of CDG
+        The CDGs added for good, in order.
+    temporary : list of CDG
+        The CDGs added until :meth:`clear_temporary`.
+    stats : dict
+        ``calls`` and ``seconds`` so far (engine-specific counters too).
+    """
+
+    def __init__(
+        self,
+        items: Sequence[ItemId],
+        engine: str = "sat",
+        *,
+        buffer: int = 0,
+        classes: Mapping[ItemId, str] | None = None,
+    ) -> None:
+        if engine not in ENGINES:
+            raise InputError(f"unknown engine {engine!r} (choose from {', '.join(ENGINES)})")
+        self.items = tuple(items)
+        if not self.items or len(set(self.items)) != len(self.items):
+            raise InputError("a session needs distinct item ids, at least one")
+        self.engine = engine
+        self.buffer = buffer
+        self.classes = dict(classes) if classes is not None else None
+        self.cdgs: list[CDG] = []
+        self.temporary: list[CDG] = []
+        self.stats: dict[str, Any] = {"calls": 0, "seconds": 0.0}
+
+    def add(self, cdg: CDG, *, temporary: bool = False) -> None:
+        """Add one CDG (over the session's items) for the next calls.
+
+        ``temporary=True`` keeps it only until :meth:`clear_temporary`.
+        """
+        if cdg.items != self.items and tuple(cdg.items) != self.items:
+            cdg = CDG(self.items, cdg.edges)
+        (self.temporary if temporary else self.cdgs).append(cdg)
+        self._added(cdg, temporary)
+
+    def clear_temporary(self) -> None:
+        """Drop every temporary CDG."""
+        if self.temporary:
+            self.temporary.clear()
+            self._cleared()
+
+    def counterexample(self, time_limit: float | None = None) -> Counterexample | None:
+        """An arrival order (with its witness) that no CDG covers, or None when they cover every order.
+
+        Raises
+        ------
+        TimeLimitReached
+            When ``time_limit`` seconds pass first.
+        """
+        if time_limit is not None and not time_limit > 0:
+            raise TimeLimitReached(0.0, dict(self.stats))
+        start = time.perf_counter()
+        try:
+            return self._solve(time_limit)
+        finally:
+            self.stats["calls"] += 1
+            self.stats["seconds"] += time.perf_counter() - start
+
+    def instance(self) -> CoverageInstance:
+        """The question the next call answers, as a one-shot instance."""
+        return CoverageInstance(self.items, tuple(self.cdgs + self.temporary), self.classes, self.buffer)
+
+    # --- what subclasses override -------------------------------------------------
+
+    def _added(self, cdg: CDG, temporary: bool) -> None:
+        """Hook: a CDG was appended to ``cdgs`` or ``temporary``."""
+
+    def _cleared(self) -> None:
+        """Hook: the temporary CDGs were dropped."""
+
+    def _solve(self, time_limit: float | None) -> Counterexample | None:
+        return verify_instance(self.instance(), self.engine, time_limit=time_limit).counterexample
+
+    def close(self) -> None:
+        """Free the solver (the session cannot answer afterwards)."""
+
+    def __enter__(self) -> CoverageSession:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _pair(n: int, i: int, j: int) -> int:
+    """``b(i, j)`` of the canonical numbering, ``i < j``; see :func:`anyorder.proofs.canonical.pair_variable`."""
+    return i * n - i * (i + 1) // 2 + (j - i)
+
+
+class SatPlainSession(CoverageSession):
+    """Plain coverage on one live PySAT solver (module docstring).
+
+    Parameters
+    ----------
+    items : sequence of str
+    solver : str
+        A PySAT solver name (default CaDiCaL 1.9.5).
+    scan_edges : int
+        Read the shortest prefix and R off the CDGs while they hold at most this many edges.
+    """
+
+    def __init__(self, items: Sequence[ItemId], *, solver: str = "cadical195", scan_edges: int | None = None) -> None:
+        super().__init__(items, "sat")
+        n = len(self.items)
+        self._index = {v: i for i, v in enumerate(self.items)}
+        self.full = n <= FULL_TRANSITIVITY_ITEMS
+        self.scan_edges = SCAN_EDGES if scan_edges is None else scan_edges
+        self._edges = 0
+        self._fresh: list[tuple[CDG, bool]] = []  # added since the last answer: always checked against it
+        self._guards: list[int] = []
+        self._lazy: dict[tuple[int, int], int] = {}  # pair -> variable, lazy mode
+        clauses: list[list[int]] = []
+        if self.full:
+            self._top = n * (n - 1) // 2
+            for i, j, k in combinations(range(n), 3):
+                ij, jk, ik = _pair(n, i, j), _pair(n, j, k), _pair(n, i, k)
+                clauses.append([-ij, -jk, ik])
+                clauses.append([ij, jk, -ik])
+        else:
+            self._top = 0
+        self._run = SatRun(clauses, solver=solver, record=False)
+        self.stats["cuts"] = 0
+
+    def _var(self, i: int, j: int) -> int:
+        if self.full:
+            return _pair(len(self.items), i, j)
+        var = self._lazy.get((i, j))
+        if var is None:
+            self._top += 1
+            var = self._lazy[i, j] = self._top
+        return var
+
+    def _before(self, u: ItemId, v: ItemId) -> int:
+        i, j = self._index[u], self._index[v]
+        return self._var(i, j) if i < j else -self._var(j, i)
+
+    def _added(self, cdg: CDG, temporary: bool) -> None:
+        clause = [self._before(v, u) for u, v in cdg.edges]
+        if temporary:
+            self._top += 1
+            self._guards.append(self._top)
+            clause.append(-self._top)
+        else:
+            self._edges += len(cdg.edges)
+        self._fresh.append((cdg, temporary))
+        self._run.add_clauses([clause])
+
+    def _cleared(self) -> None:
+        self._run.add_clauses([[-g] for g in self._guards])
+        self._guards.clear()
+        self._fresh = [(g, temporary) for g, temporary in self._fresh if not temporary]
+
+    def _order(self, model: Sequence[int]) -> tuple[ItemId, ...]:
+        n = len(self.items)
+        wins = [0] * n
+        value = {abs(x): x > 0 for x in model}
+        if self.full:
+            for i, j in combinations(range(n), 2):
+                wins[i if value.get(_pair(n, i, j), False) else j] += 1
+            order = sorted(range(n), key=lambda x: -wins[x])
+            if sorted(wins) != list(range(n)):
+                raise InvalidCounterexample("the solver's pair variables do not form a total order")
+            return tuple(self.items[x] for x in order)
+        edges = [(self.items[i], self.items[j]) if value.get(var, False) else (self.items[j], self.items[i])
+                 for (i, j), var in self._lazy.items()]
+        return tuple(topological_order(self.items, edges))
+
+    def _cycle_cuts(self, model: list[int]) -> list[list[int]]:
+        """Lazy mode: forbid directed cycles of the model's orientation of the used pairs."""
+        value = {abs(x): x > 0 for x in model}
+        edges = [(i, j) if value.get(var, False) else (j, i) for (i, j), var in self._lazy.items()]
+        cuts: list[list[int]] = []
+        vertices = list(range(len(self.items)))
+        while len(cuts) < 64:
+            cycle = find_cycle(vertices, edges)  # type: ignore[arg-type]
+            if cycle is None:
+                break
+            pairs = list(zip(cycle, cycle[1:]))
+            cuts.append([-self._before(self.items[a], self.items[b]) for a, b in pairs])
+            edges.remove(pairs[0])
+        self.stats["cuts"] += len(cuts)
+        return cuts
+
+    def _solve(self, time_limit: float | None) -> Counterexample | None:
+        refine = None if self.full else self._cycle_cuts
+        answer = self._run.solve_refined(refine, assumptions=self._guards, deadline=deadline_after(time_limit))
+        if answer is None:
+            raise TimeLimitReached(float(time_limit or 0.0), dict(self.stats))
+        if not answer:
+            return None
+        order = self._order(self._run.model)  # type: ignore[arg-type]
+        fresh, self._fresh = self._fresh, []
+        for g, _ in fresh:  # the clauses just added must hold: a cheap guard against encoding slips
+            if g.is_compatible(order):
+                raise InvalidCounterexample("the solver's order is compatible with a CDG just added")
+        cdgs = self.cdgs + self.temporary
+        if self._edges <= self.scan_edges:
+            prefix = shortest_dead_prefix(cdgs, order)
+            return Counterexample(order, prefix, precedences_for_prefix(cdgs, prefix))
+        return Counterexample(order, order, tuple(zip(order, order[1:])))
+
+    def close(self) -> None:
+        self._run.close()
+
+
+class CpsatPlainSession(CoverageSession):
+    """Plain coverage on one CP-SAT model kept across rounds, hinted with the last counterexample.
+
+    Only the model is incremental: CP-SAT presolves and searches afresh at
+    each call, the hint (the last order) steering it towards nearby orders.
+    """
+
+    def __init__(self, items: Sequence[ItemId]) -> None:
+        super().__init__(items, "cpsat")
+        from ortools.sat.python import cp_model
+
+        self._cp = cp_model
+        n = len(self.items)
+        self._index = {v: i for i, v in enumerate(self.items)}
+        self.model = cp_model.CpModel()
+        self._b = {(i, j): self.model.NewBoolVar(f"b{i}_{j}") for i, j in combinations(range(n), 2)}
+        for i, j, k in combinations(range(n), 3):
+            ij, jk, ik = self._b[i, j], self._b[j, k], self._b[i, k]
+            self.model.AddBoolOr([ij.Not(), jk.Not(), ik])
+            self.model.AddBoolOr([ij, jk, ik.Not()])
+        self._guards: list[Any] = []
+        self._fresh: list[CDG] = []
+
+    def _before(self, u: ItemId, v: ItemId) -> Any:
+        i, j = self._index[u], self._index[v]
+        return self._b[i, j] if i < j else self._b[j, i].Not()
+
+    def _added(self, cdg: CDG, temporary: bool) -> None:
+        lits = [self._before(v, u) for u, v in cdg.edges]
+        constraint = self.model.AddBoolOr(lits)
+        if temporary:
+            guard = self.model.NewBoolVar(f"tmp{len(self._guards)}")
+            constraint.OnlyEnforceIf(guard)
+            self._guards.append(guard)
+        self._fresh.append(cdg)
+
+    def _cleared(self) -> None:
+        for guard in self._guards:
+            self.model.Add(guard == 0)
+        self._guards.clear()
+
+    def _solve(self, time_limit: float | None) -> Counterexample | None:
+        cp = self._cp
+        solver = cp.CpSolver()
+        solver.parameters.num_workers = 1
+        if time_limit is not None:
+            solver.parameters.max_time_in_seconds = time_limit
+        self.model.ClearAssumptions()
+        self.model.AddAssumptions(self._guards)
+        status = solver.Solve(self.model)
+        if status == cp.INFEASIBLE:
+            return None
+        if status not in (cp.OPTIMAL, cp.FEASIBLE):
+            raise TimeLimitReached(float(time_limit or 0.0), dict(self.stats))
+        n = len(self.items)
+        wins = [0] * n
+        for (i, j), var in self._b.items():
+            wins[i if solver.BooleanValue(var) else j] += 1
+        order = tuple(self.items[x] for x in sorted(range(n), key=lambda x: -wins[x]))
+        self.model.ClearHints()
+        for (i, j), var in self._b.items():
+            self.model.AddHint(var, solver.BooleanValue(var))
+        self._fresh.clear()
+        cdgs = self.cdgs + self.temporary
+        prefix = shortest_dead_prefix(cdgs, order)
+        return Counterexample(order, prefix, precedences_for_prefix(cdgs, prefix))
+
+
+class SatBufferSession(CoverageSession):
+    """k-buffered coverage (no classes) on one live PySAT solver: one formula block per plan."""
+
+    def __init__(self, items: Sequence[ItemId], buffer: int) -> None:
+        super().__init__(items, "sat", buffer=buffer)
+        from anyorder.encodings.buffered import BufferedCnf
+
+        self._cnf = BufferedCnf(self.items, buffer)
+        self._run = SatRun(self._cnf.base, solver="glucose4", record=False)
+        self._guards: list[int] = []
+        self._plans = 0
+
+    def _added(self, cdg: CDG, temporary: bool) -> None:
+        clauses, selectors = self._cnf.plan_block(self._plans, cdg)
+        self._plans += 1
+        if temporary:
+            guard = self._cnf.pool.id(("tmp", self._plans))
+            self._guards.append(guard)
+            selectors = [*selectors, -guard]
+        self._run.add_clauses([*clauses, selectors])
+
+    def _cleared(self) -> None:
+        self._run.add_clauses([[-g] for g in self._guards])
+        self._guards.clear()
+
+    def _solve(self, time_limit: float | None) -> Counterexample | None:
+        from anyorder.certify.variants import buffered_counterexample, validate_buffered_counterexample
+
+        answer = self._run.solve(self._guards, deadline_after(time_limit))
+        if answer is None:
+            raise TimeLimitReached(float(time_limit or 0.0), dict(self.stats))
+        if not answer:
+            return None
+        cdgs = self.cdgs + self.temporary
+        cx = buffered_counterexample(self.items, cdgs, self.buffer, self._cnf.decode(self._run.model))  # type: ignore[arg-type]
+        validate_buffered_counterexample(self.items, cdgs, self.buffer, cx)
+        return cx
+
+    def close(self) -> None:
+        self._run.close()
+
+
+class ClassStringSession(CoverageSession):
+    """Classes (with or without a buffer), ``sat`` or ``cpsat``: the outer string solver kept, blocks kept.
+
+    A prefix is blocked only when a permanent plan covers every string that
+    starts with it, which stays true as plans are added.  With temporary CDGs
+    present a call answers through a fresh engine run (their blocks would not
+    outlive them).
+    """
+
+    def __init__(self, items: Sequence[ItemId], engine: str, buffer: int, classes: Mapping[ItemId, str]) -> None:
+        super().__init__(items, engine, buffer=buffer, classes=classes)
+        from anyorder.certify.recursive_classes import ClassMachine
+        from anyorder.encodings.classes import CpsatClassStrings, PysatClassStrings
+
+        self._machine_type = ClassMachine
+        counts = ClassMachine(self.items, [], self.classes, buffer).start_counts()  # type: ignore[arg-type]
+        self._outer = PysatClassStrings(counts) if engine == "sat" else CpsatClassStrings(counts)
+        self.stats["proposals"] = 0
+
+    def _solve(self, time_limit: float | None) -> Counterexample | None:
+        from anyorder.certify.variants import class_counterexample, validate_class_counterexample
+
+        if self.temporary:
+            return super()._solve(time_limit)
+        assert self.classes is not None
+        machine = self._machine_type(self.items, self.cdgs, self.classes, self.buffer)
+        if any(machine.succeeds(machine.clean(s)) for s in machine.start_states()):
+            return None
+        deadline = deadline_after(time_limit)
+        while True:
+            left = None if deadline is None else deadline - time.perf_counter()
+            if left is not None and left <= 0:
+                raise TimeLimitReached(float(time_limit or 0.0), dict(self.stats))
+            string = self._outer.propose(left)
+            if string is None:
+                return None
+            self.stats["proposals"] += 1
+            lengths = [t for t in (machine.covering_prefix(string, i) for i in range(len(self.cdgs))) if t is not None]
+            if not lengths:
+                names = tuple(machine.class_names[c] for c in string)
+                cx = class_counterexample(self.items, self.cdgs, self.classes, self.buffer, names)
+                validate_class_counterexample(self.items, self.cdgs, self.classes, self.buffer, cx)
+                return cx
+            self._outer.block(string[: min(lengths)])
+
+    def close(self) -> None:
+        self._outer.close()
+
+
+def open_session(
+    items: Sequence[ItemId],
+    engine: str = "sat",
+    *,
+    buffer: int = 0,
+    classes: Mapping[ItemId, str] | None = None,
+) -> CoverageSession:
+    """The best session for an engine and a variant (module docstring).
+
+    Examples
+    --------
+    >>> open_session(("a", "b"), "sat").__class__.__name__
+    'SatPlainSession'
+    >>> open_session(("a", "b"), "recursive", buffer=1).__class__.__name__
+    'CoverageSession'
+    """
+    if engine not in ENGINES:
+        raise InputError(f"unknown engine {engine!r} (choose from {', '.join(ENGINES)})")
+    if classes is not None:
+        if engine in ("sat", "cpsat"):
+            return ClassStringSession(items, engine, buffer, classes)
+        return CoverageSession(items, engine, buffer=buffer, classes=classes)
+    if buffer:
+        if engine == "sat":
+            return SatBufferSession(items, buffer)
+        return CoverageSession(items, engine, buffer=buffer)
+    if engine == "sat":
+        return SatPlainSession(items)
+    if engine == "cpsat" and len(items) <= FULL_TRANSITIVITY_ITEMS:
+        return CpsatPlainSession(items)
+    return CoverageSession(items, engine)
+

@@ -1,0 +1,138 @@
+"""Coverage sessions answer every round exactly as a fresh verify_instance on the same CDGs."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from strategies import NAMES
+
+from anyorder.certify.coverage import ENGINES, verify_instance
+from anyorder.certify.ndop import certify_ndop, prefix_cover
+from anyorder.certify.sessions import (
+    ClassStringSession,
+    CpsatPlainSession,
+    SatBufferSession,
+    SatPlainSession,
+    open_session,
+)
+from anyorder.certify.variants import validate_buffered_counterexample, validate_class_counterexample
+from anyorder.errors import InputError
+from anyorder.model import CDG, Container, CoverageInstance, Item
+from anyorder.oracle.synthetic import SyntheticOracle
+from anyorder.orders import validate_counterexample
+
+VARIANTS = ("plain", "buffer", "classes")
+
+
+@st.composite
+def rounds(draw, max_n: int = 5, max_rounds: int = 7):
+    """Items, a variant, and a random sequence of (CDG, temporary?) steps and 'clear' steps."""
+    n = draw(st.integers(1, max_n))
+    items = tuple(NAMES[:n])
+    steps = []
+    for _ in range(draw(st.integers(1, max_rounds))):
+        if draw(st.integers(0, 5)) == 0:
+            steps.append("clear")
+            continue
+        perm = draw(st.permutations(items))
+        pairs = [(perm[i], perm[j]) for i in range(n) for j in range(i + 1, n)]
+        mask = draw(st.integers(0, 2 ** len(pairs) - 1))
+        steps.append((CDG(items, [p for b, p in enumerate(pairs) if mask >> b & 1]), draw(st.booleans())))
+    variant = draw(st.sampled_from(VARIANTS))
+    buffer = draw(st.integers(1, 2)) if variant == "buffer" else draw(st.integers(0, 1)) * (variant == "classes")
+    classes = None
+    if variant == "classes":
+        labels = draw(st.lists(st.sampled_from("xy"), min_size=n, max_size=n))
+        classes = dict(zip(items, labels))
+    return items, steps, buffer, classes
+
+
+def check(inst: CoverageInstance, cx, engine: str) -> None:
+    fresh = verify_instance(inst, engine)
+    assert fresh.covered == (cx is None)
+    if cx is None:
+        return
+    if inst.classes is not None:
+        validate_class_counterexample(inst.items, inst.cdgs, inst.classes, inst.buffer, cx)
+    elif inst.buffer:
+        validate_buffered_counterexample(inst.items, inst.cdgs, inst.buffer, cx)
+    else:
+        validate_counterexample(inst.items, inst.cdgs, cx)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=rounds())
+def test_session_answers_every_round_like_a_fresh_engine(engine, case):
+    items, steps, buffer, classes = case
+    with open_session(items, engine, buffer=buffer, classes=classes) as session:
+        check(session.instance(), session.counterexample(), engine)
+        for step in steps:
+            if step == "clear":
+                session.clear_temporary()
+            else:
+                session.add(step[0], temporary=step[1])
+            check(session.instance(), session.counterexample(), engine)
+
+
+@settings(max_examples=30, deadline=None)
+@given(case=rounds(max_n=6, max_rounds=10))
+def test_order_witness_past_the_scan_limit_is_valid(case):
+    items, steps, _, _ = case
+    session = SatPlainSession(items, scan_edges=0)
+    try:
+        for step in steps:
+            if step != "clear":
+                session.add(step[0])
+                cx = session.counterexample()
+                inst = session.instance()
+                assert verify_instance(inst, "recursive").covered == (cx is None)
+                if cx is not None:
+                    validate_counterexample(inst.items, inst.cdgs, cx)
+                    assert cx.prefix == cx.order
+    finally:
+        session.close()
+
+
+def test_lazy_mode_above_the_transitivity_limit_agrees():
+    items = tuple(f"x{i}" for i in range(70))
+    session = SatPlainSession(items)
+    assert not session.full
+    orders = [items, items[::-1]]
+    for order in orders:
+        session.add(CDG(items, list(zip(order, order[1:]))))
+        cx = session.counterexample()
+        assert cx is not None
+        validate_counterexample(items, session.cdgs, cx)
+    session.close()
+
+
+def test_open_session_picks_the_incremental_engine():
+    items = ("a", "b", "c")
+    assert isinstance(open_session(items, "sat"), SatPlainSession)
+    assert isinstance(open_session(items, "cpsat"), CpsatPlainSession)
+    assert isinstance(open_session(items, "sat", buffer=1), SatBufferSession)
+    assert isinstance(open_session(items, "cpsat", classes=dict.fromkeys(items, "x")), ClassStringSession)
+    with pytest.raises(InputError):
+        open_session(items, "nope")
+
+
+def test_virtual_cdgs_are_forgotten_after_clear():
+    items = ("a", "b")
+    with open_session(items, "sat") as s:
+        s.add(CDG(items, [("a", "b")]))
+        s.add(prefix_cover(items, ("b",)), temporary=True)
+        assert s.counterexample() is None
+        s.clear_temporary()
+        assert s.counterexample().order == ("b", "a")
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("per_round", [1, 3])
+def test_ndop_with_sessions_matches_the_combinatorial_count(engine, per_round):
+    items = [Item(f"i{k}", "box:0.1,0.1,0.1") for k in range(4)]
+    r = certify_ndop(items, Container("box", 1, 1, 1), SyntheticOracle(keep_probability=1.0, seed=3), engine=engine,
+                     counterexamples_per_round=per_round)
+    assert r.certified and len({p.order for p in r.plans}) == 24  # p = 1: one plan per order (a batch may repeat one)
+    assert r.stats["verify_calls"] >= r.stats["rounds"] + 1
