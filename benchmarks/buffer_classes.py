@@ -28,6 +28,7 @@ from anyorder.certify.coverage import ENGINES, verify_instance
 from anyorder.certify.ndop import certify_ndop
 from anyorder.errors import TimeLimitReached
 from anyorder.model import Container, CoverageInstance, Item
+from anyorder.options import CertifyOptions
 from anyorder.oracle.synthetic import SyntheticOracle
 
 BOX = Container("abstract", 1.0, 1.0, 1.0)
@@ -62,8 +63,8 @@ def grow(n: int, keep: float, buffer: int, n_classes: int, engine: str, cap_seco
     classes = {f"i{j}": f"c{j % n_classes}" for j in range(n)} if n_classes else None
     oracle = SyntheticOracle(keep_probability=keep, seed=seed)
     try:
-        r = certify_ndop(items, BOX, oracle, engine=engine, buffer=buffer, classes=classes,
-                         max_plans=cap_plans, time_limit=cap_seconds)
+        options = CertifyOptions(engine=engine, buffer=buffer, max_plans=cap_plans, time_limit=cap_seconds)
+        r = certify_ndop(items, BOX, oracle, options, classes=classes)
     except TimeLimitReached as exc:
         return Cell(exc.stats.get("oracle_calls", 0), exc.stats.get("verify_calls", 0),
                     exc.stats.get("verify_seconds", cap_seconds), "time")

@@ -26,6 +26,7 @@ import warnings
 
 from anyorder.certify.pipeline import certify_item_set
 from anyorder.model import Item
+from anyorder.options import CertifyOptions
 from anyorder.oracle.catalogue import default_catalogue
 from anyorder.oracle.planner import HeightmapPlanner
 from anyorder.proofs import check_certificate
@@ -48,8 +49,8 @@ def item_sets(count: int, size: int, seed: int) -> list[list[Item]]:
 def run(items: list[Item], mode: str, time_limit: float) -> dict:
     """Certify then check one set; the row of the table."""
     start = time.perf_counter()
-    outcome = certify_item_set(items, default_catalogue(), HeightmapPlanner(), mode=mode, classes="none",
-                               time_limit=time_limit)
+    outcome = certify_item_set(items, default_catalogue(), HeightmapPlanner(),
+                               CertifyOptions(mode=mode, classes="none", time_limit=time_limit))
     certify_seconds = time.perf_counter() - start
     row = {"set": ",".join(i.id for i in items), "mode": mode.upper(), "certified": outcome.certified,
            "certify": certify_seconds}

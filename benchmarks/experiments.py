@@ -37,6 +37,7 @@ from pathlib import Path
 
 from anyorder.batch import BatchConfig, ResultsWriter, read_results, run_batch
 from anyorder.datasets import CATEGORIES, DatasetRecord, draw_one, prepare_draw
+from anyorder.options import CertifyOptions, OracleOptions
 from anyorder.oracle.catalogue import default_catalogue
 from anyorder.progress import ProgressLine
 from anyorder.report import build_report
@@ -148,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
                          tuple(c for c in CATEGORIES if c in needed))
     table_sets = [r for c in TABLE_CATEGORIES if c in categories for r in data[c]]
     largest = max(default_catalogue(), key=lambda c: c.cost).name
-    base = {"time_limit": args.time_limit, "oracle": args.oracle, "seed": args.seed}
+    base = CertifyOptions(time_limit=args.time_limit, oracle=OracleOptions(args.oracle, seed=args.seed))
     results: list[Path] = []
 
     def step(name: str, records: list[DatasetRecord], config: BatchConfig) -> None:
@@ -157,16 +158,16 @@ def main(argv: list[str] | None = None) -> int:
         results.append(path)
 
     if "ndop" in steps:
-        step("ndop", table_sets, BatchConfig(mode="ndop", **base))
+        step("ndop", table_sets, BatchConfig(base))
     if "qop" in steps:
-        step("qop", table_sets, BatchConfig(mode="qop", container=largest, **base))
+        step("qop", table_sets, BatchConfig(base.replace(mode="qop"), container=largest))
     if "classes" in steps:
-        step("two-class-equiv", data["10-two-class"], BatchConfig(mode="ndop", classes="auto", **base))
-        step("two-class-std", data["10-two-class"], BatchConfig(mode="ndop", classes="none", **base))
+        step("two-class-equiv", data["10-two-class"], BatchConfig(base.replace(classes="auto")))
+        step("two-class-std", data["10-two-class"], BatchConfig(base.replace(classes="none")))
     if "buffers" in steps:
         for k in (int(x) for x in args.buffers.split(",") if x.strip()):
             step(f"buffer-{k}", [r for c in buffer_categories for r in data[c]],
-                 BatchConfig(mode="ndop", buffer=k, **base))
+                 BatchConfig(base.replace(buffer=k)))
     report = build_report([p for p in results if p.exists()], args.outdir / "report", force=True)
     print(f"report: {args.outdir / 'report' / 'report.md'} ({', '.join(report.figures)}); "
           f"total wall time {time.monotonic() - wall:.1f} s", flush=True)

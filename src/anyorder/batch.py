@@ -32,55 +32,44 @@ import zlib
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from anyorder.datasets import DatasetRecord
 from anyorder.errors import InputError
 from anyorder.model import Container
+from anyorder.options import CertifyOptions, OracleOptions
 
-ORACLES = ("heightmap", "synthetic")
 _POOL_RESTARTS = 3
-_PLANNERS: dict[tuple[Any, ...], Any] = {}
+_PLANNERS: dict[OracleOptions, Any] = {}
 
 
 @dataclass(frozen=True)
 class BatchConfig:
     """How every set of a batch is certified (see ``anyorder batch --help``).
 
+    Attributes
+    ----------
+    options : CertifyOptions
+        Mode, engine, buffer, classes, caps, time limit per set, oracle settings.
+    container : str or None
+        Certify in this container only (default: container optimisation).
+    catalogue : tuple of Container
+        The container catalogue (empty: the built-in one).
+    certificates : str or None
+        Folder where each set's certificate or refuted attempt is written.
+
     Examples
     --------
-    >>> BatchConfig(mode="qop", container="shipping-box").mode
+    >>> BatchConfig(CertifyOptions(mode="qop"), container="shipping-box").options.mode
     'qop'
     """
 
-    mode: str = "ndop"
-    buffer: int = 0
-    classes: str = "auto"
+    options: CertifyOptions = field(default_factory=CertifyOptions)
     container: str | None = None
-    time_limit: float | None = None
-    engine: str = "sat"
-    max_plans: int | None = 50
-    max_nodes: int | None = 5000
-    oracle: str = "heightmap"
-    keep_probability: float = 0.5
-    seed: int = 0
-    resolution: float | None = None
     catalogue: tuple[Container, ...] = field(default_factory=tuple)
     certificates: str | None = None
-
-    def __post_init__(self) -> None:
-        if self.mode not in ("ndop", "qop"):
-            raise InputError(f"unknown mode {self.mode!r} (choose ndop or qop)")
-        if self.classes not in ("auto", "none"):
-            raise InputError(f"unknown classes {self.classes!r} (choose auto or none)")
-        if self.oracle not in ORACLES:
-            raise InputError(f"unknown oracle {self.oracle!r} (choose {' or '.join(ORACLES)})")
-        if isinstance(self.buffer, bool) or not isinstance(self.buffer, int) or self.buffer < 0:
-            raise InputError(f"the buffer must be a non-negative integer, got {self.buffer!r}")
-        if self.time_limit is not None and not self.time_limit > 0:
-            raise InputError(f"the time limit must be positive, got {self.time_limit!r}")
 
 
 def make_task(record: DatasetRecord, config: BatchConfig, base_dir: str | None = None) -> dict[str, Any]:
@@ -89,14 +78,17 @@ def make_task(record: DatasetRecord, config: BatchConfig, base_dir: str | None =
     Examples
     --------
     >>> rec = DatasetRecord("s-0000", "s", {"items": ["box:0.1,0.1,0.1"]}, "c")
-    >>> task = make_task(rec, BatchConfig(oracle="synthetic", catalogue=(Container("c", 1, 1, 1),)))
+    >>> synthetic = CertifyOptions(oracle=OracleOptions("synthetic"))
+    >>> task = make_task(rec, BatchConfig(synthetic, catalogue=(Container("c", 1, 1, 1),)))
     >>> task["id"], task["config"]["catalogue"][0]["name"]
     ('s-0000', 'c')
     """
-    config_data = asdict(config)
-    config_data["catalogue"] = [{"name": c.name, "length": c.length, "width": c.width, "height": c.height}
-                                for c in config.catalogue]
-    config_data.pop("certificates")
+    config_data = {
+        "options": config.options.to_json(),
+        "container": config.container,
+        "catalogue": [{"name": c.name, "length": c.length, "width": c.width, "height": c.height}
+                      for c in config.catalogue],
+    }
     return {"id": record.id, "category": record.category, "items": record.items,
             "offline_container": record.offline_container, "base_dir": base_dir,
             "want_document": config.certificates is not None, "config": config_data}
@@ -113,17 +105,12 @@ def task_seed(seed: int, set_id: str) -> int:
     return (int(seed) * 1_000_003 + zlib.crc32(set_id.encode())) % (2**32)
 
 
-def _oracle(config: Mapping[str, Any], set_id: str) -> Any:
-    if config["oracle"] == "synthetic":
-        from anyorder.oracle.synthetic import SyntheticOracle
-
-        return SyntheticOracle(config["keep_probability"], seed=task_seed(config["seed"], set_id))
-    key = ("heightmap", config["resolution"])
-    if key not in _PLANNERS:
-        from anyorder.oracle.planner import HeightmapPlanner
-
-        _PLANNERS[key] = HeightmapPlanner() if config["resolution"] is None else HeightmapPlanner(config["resolution"])
-    return _PLANNERS[key]
+def _oracle(settings: OracleOptions, set_id: str) -> Any:
+    if settings.kind == "synthetic":
+        return settings.build(seed=task_seed(settings.seed, set_id))
+    if settings not in _PLANNERS:  # a heightmap planner is reused by every set a worker runs
+        _PLANNERS[settings] = settings.build()
+    return _PLANNERS[settings]
 
 
 def _catalogue(config: Mapping[str, Any]) -> list[Container]:
@@ -151,7 +138,8 @@ def run_one(task: Mapping[str, Any]) -> dict[str, Any]:
     Examples
     --------
     >>> rec = DatasetRecord("s-0000", "s", {"items": ["3 x box:0.1,0.1,0.1"]}, "c")
-    >>> row = run_one(make_task(rec, BatchConfig(oracle="synthetic", catalogue=(Container("c", 1, 1, 1),))))
+    >>> synthetic = CertifyOptions(oracle=OracleOptions("synthetic"))
+    >>> row = run_one(make_task(rec, BatchConfig(synthetic, catalogue=(Container("c", 1, 1, 1),))))
     >>> row["certified"], row["container"], row["n_items"], row["error"]
     (True, 'c', 3, None)
     """
@@ -164,12 +152,9 @@ def run_one(task: Mapping[str, Any]) -> dict[str, Any]:
 
         items = items_from_json(task["items"], task.get("base_dir")).items
         row["n_items"] = len(items)
-        row["classes_used"] = resolve_classes(items, config["classes"]) is not None
-        outcome = certify_item_set(
-            items, _catalogue(config), _oracle(config, task["id"]), mode=config["mode"], buffer=config["buffer"],
-            classes=config["classes"], engine=config["engine"], max_plans=config["max_plans"],
-            max_nodes=config["max_nodes"], time_limit=config["time_limit"], oracle_name=config["oracle"],
-        )
+        options = CertifyOptions.from_json(config["options"])
+        row["classes_used"] = resolve_classes(items, options.classes) is not None
+        outcome = certify_item_set(items, _catalogue(config), _oracle(options.oracle, task["id"]), options)
     except Exception as exc:  # a batch must outlive one bad set; the row says what went wrong
         row["seconds"] = round(time.perf_counter() - start, 6)
         row["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0]
@@ -381,13 +366,13 @@ def _finish(row: dict[str, Any], config: BatchConfig, out: ResultsWriter, tracke
 
 def _base_row(task: Mapping[str, Any]) -> dict[str, Any]:
     """A row for the task with nothing found yet."""
-    config = task["config"]
+    config, options = task["config"], task["config"]["options"]
     return {
-        "id": task["id"], "category": task.get("category", ""), "mode": config["mode"], "buffer": config["buffer"],
-        "classes": config["classes"], "classes_used": False, "requested_container": config["container"],
+        "id": task["id"], "category": task.get("category", ""), "mode": options["mode"], "buffer": options["buffer"],
+        "classes": options["classes"], "classes_used": False, "requested_container": config["container"],
         "n_items": None, "certified": False, "container": None, "offline_container": task.get("offline_container"),
         "seconds": 0.0, "oracle_calls": 0, "plans": None, "nodes": None, "timed_out": False, "attempts": [],
-        "oracle": config["oracle"], "certificate": None, "error": None,
+        "oracle": options["oracle"]["kind"], "certificate": None, "error": None,
     }
 
 
@@ -473,7 +458,8 @@ _SETTINGS = ("mode", "buffer", "classes", "requested_container", "oracle")
 
 def _check_same_settings(rows: Sequence[Mapping[str, Any]], config: BatchConfig, path: Any) -> None:
     """Resuming into a file of other settings would silently skip sets: refuse."""
-    mine = (config.mode, config.buffer, config.classes, config.container, config.oracle)
+    opts = config.options
+    mine = (opts.mode, opts.buffer, opts.classes, config.container, opts.oracle.kind)
     for row in rows:
         theirs = tuple(row.get(k) for k in _SETTINGS)
         if theirs != mine:
@@ -525,7 +511,7 @@ def run_batch(
     --------
     >>> import tempfile
     >>> recs = [DatasetRecord(f"s-{k}", "s", {"items": ["2 x box:0.1,0.1,0.1"]}, "c") for k in range(2)]
-    >>> cfg = BatchConfig(oracle="synthetic", catalogue=(Container("c", 1, 1, 1),))
+    >>> cfg = BatchConfig(CertifyOptions(oracle=OracleOptions("synthetic")), catalogue=(Container("c", 1, 1, 1),))
     >>> path = os.path.join(tempfile.mkdtemp(), "r.jsonl")
     >>> s = run_batch(recs, path, cfg, workers=0)
     >>> s.done, s.certified, run_batch(recs, path, cfg, workers=0).skipped

@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from anyorder.errors import AnyorderError, InputError, TimeLimitReached
+from anyorder.options import CLASSES, ENGINES, MODES, ORACLES, STRATEGIES, CertifyOptions, OracleOptions
 
 EXIT_OK, EXIT_REJECTED, EXIT_INPUT, EXIT_TIMEOUT = 0, 1, 2, 3
 
@@ -69,6 +70,75 @@ def _print_json(obj: object) -> None:
     sys.stdout.write(json.dumps(obj, indent=None, sort_keys=False) + "\n")
 
 
+# --- options shared by several subcommands (argparse parents) -------------------
+
+
+def _catalogue_parent() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(add_help=False)
+    p.add_argument("--containers", type=Path, default=None, metavar="CATALOGUE",
+                   help="container catalogue (JSON or TOML); default: the built-in five boxes")
+    return p
+
+
+def _boxes(args: argparse.Namespace):
+    """The catalogue of ``--containers``, or the built-in one."""
+    from anyorder.oracle.catalogue import default_catalogue, load_catalogue
+
+    return load_catalogue(args.containers) if args.containers is not None else default_catalogue()
+
+
+def _catalogue(args: argparse.Namespace):
+    """The containers to try: ``--container`` alone, or the whole catalogue."""
+    from anyorder.oracle.catalogue import find_container
+
+    boxes = _boxes(args)
+    return [find_container(boxes, args.container)] if args.container is not None else list(boxes)
+
+
+def _oracle_parent() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(add_help=False)
+    p.add_argument("--oracle", choices=ORACLES, default="heightmap",
+                   help="offline planner: the geometric heightmap planner (default) or the artificial one "
+                        "of the scaling experiments (no geometry)")
+    p.add_argument("--keep-probability", type=float, default=0.5, metavar="P",
+                   help="synthetic oracle: each edge of the full CDG kept with probability P (default 0.5)")
+    p.add_argument("--seed", type=int, default=0, help="synthetic oracle seed (default 0)")
+    p.add_argument("--resolution", type=_positive_float, default=None, metavar="M",
+                   help="heightmap planner: cell size in metres")
+    return p
+
+
+def _certify_parent() -> argparse.ArgumentParser:
+    """What ``certify`` and ``batch`` share: the fields of :class:`~anyorder.options.CertifyOptions`."""
+    p = argparse.ArgumentParser(add_help=False, parents=[_catalogue_parent(), _oracle_parent()])
+    p.add_argument("--mode", choices=MODES, default="ndop", help="default: ndop")
+    p.add_argument("--buffer", type=_non_negative_int, default=0, metavar="K", help="k-item buffer (default 0)")
+    p.add_argument("--classes", choices=CLASSES, default="auto",
+                   help="auto: treat items of one class (same source by default) as identical (default)")
+    p.add_argument("--engine", choices=ENGINES, default="sat", help="coverage engine")
+    p.add_argument("--strategy", choices=STRATEGIES, default="cheapest-first",
+                   help="large-to-small needs --time-limit and returns the best guarantee found in time")
+    p.add_argument("--max-plans", type=_non_negative_int, default=50, metavar="N",
+                   help="NDOP: give up on a container after N plans (default 50)")
+    p.add_argument("--max-nodes", type=_non_negative_int, default=5000, metavar="N",
+                   help="QOP: give up on a container past N tree nodes (default 5000)")
+    p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S", help="seconds per item set")
+    p.add_argument("--counterexamples", type=_positive_int, default=1, metavar="N",
+                   help="NDOP: draw N distinct counterexamples per round (default 1)")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    return p
+
+
+def _certify_options(args: argparse.Namespace, workers: int = 1) -> CertifyOptions:
+    """The options object of a ``certify`` or ``batch`` command line (validated here, once)."""
+    return CertifyOptions(
+        mode=args.mode, engine=args.engine, strategy=args.strategy, buffer=args.buffer, classes=args.classes,
+        max_plans=args.max_plans, max_nodes=args.max_nodes, time_limit=args.time_limit,
+        counterexamples=args.counterexamples, workers=workers,
+        oracle=OracleOptions(args.oracle, args.keep_probability, args.seed, args.resolution),
+    )
+
+
 # --- verify -------------------------------------------------------------------
 
 
@@ -83,7 +153,7 @@ def _add_verify(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("instance", type=Path, help="instance JSON: {items, cdgs, [classes], [buffer]}")
-    p.add_argument("--engine", choices=("recursive", "sat", "cpsat"), default="sat", help="default: sat")
+    p.add_argument("--engine", choices=ENGINES, default="sat", help="default: sat")
     p.add_argument("--buffer", type=_non_negative_int, default=None, metavar="K",
                    help="k-item buffer (overrides the instance's 'buffer')")
     p.add_argument("--minimize", choices=("none", "pairs", "reversed-edges", "prefix"), default="none",
@@ -117,7 +187,7 @@ def _run_verify(args: argparse.Namespace) -> int:
 
 def _add_plan(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "plan",
+        "plan", parents=[_catalogue_parent()],
         help="pack items offline and show the packing",
         description=(
             "Pack the items offline with the heightmap planner (every placement verified: containment, "
@@ -128,8 +198,6 @@ def _add_plan(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("items", type=Path, help="items JSON file")
     p.add_argument("--container", default=None, metavar="NAME", help="container name in the catalogue")
-    p.add_argument("--containers", type=Path, default=None, metavar="CATALOGUE",
-                   help="container catalogue (JSON or TOML); default: the built-in five boxes")
     p.add_argument("-o", "--output", type=Path, default=None, metavar="PLAN.json", help="write the plan here")
     p.add_argument("--png", type=Path, default=None, metavar="FILE", help="write a picture of the packing here")
     p.add_argument("--resolution", type=_positive_float, default=0.005, metavar="M",
@@ -141,7 +209,6 @@ def _add_plan(sub: argparse._SubParsersAction) -> None:
 
 def _run_plan(args: argparse.Namespace) -> int:
     from anyorder.model import Plan
-    from anyorder.oracle.catalogue import default_catalogue, find_container, load_catalogue
     from anyorder.oracle.items import load_items
     from anyorder.oracle.planner import HeightmapPlanner, first_fitting_container, plan_to_json
 
@@ -154,8 +221,7 @@ def _run_plan(args: argparse.Namespace) -> int:
     if args.yaw_steps < 1:
         raise InputError(f"--yaw-steps must be at least 1, got {args.yaw_steps}")
     item_set = load_items(args.items)
-    catalogue = load_catalogue(args.containers) if args.containers is not None else default_catalogue()
-    containers = [find_container(catalogue, args.container)] if args.container is not None else list(catalogue)
+    containers = _catalogue(args)
     planner = HeightmapPlanner(resolution=args.resolution, yaw_steps=args.yaw_steps)
     container, result, tried = first_fitting_container(planner, item_set.items, containers)
     if container is None or not isinstance(result, Plan):
@@ -211,39 +277,9 @@ def _plan_text(doc: dict, tried: list[tuple[str, str]]) -> str:
 # --- certify ------------------------------------------------------------------
 
 
-def _add_oracle_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--oracle", choices=("heightmap", "synthetic"), default="heightmap",
-                   help="offline planner: the geometric heightmap planner (default) or the artificial one "
-                        "of the scaling experiments (no geometry)")
-    p.add_argument("--keep-probability", type=float, default=0.5, metavar="P",
-                   help="synthetic oracle: each edge of the full CDG kept with probability P (default 0.5)")
-    p.add_argument("--seed", type=int, default=0, help="synthetic oracle seed (default 0)")
-    p.add_argument("--resolution", type=_positive_float, default=None, metavar="M",
-                   help="heightmap planner: cell size in metres")
-
-
-def _make_oracle(args: argparse.Namespace):
-    if args.oracle == "synthetic":
-        from anyorder.oracle.synthetic import SyntheticOracle
-
-        return SyntheticOracle(keep_probability=args.keep_probability, seed=args.seed)
-    from anyorder.oracle.planner import HeightmapPlanner
-
-    return HeightmapPlanner() if args.resolution is None else HeightmapPlanner(resolution=args.resolution)
-
-
-def _catalogue(args: argparse.Namespace):
-    from anyorder.oracle.catalogue import default_catalogue, find_container, load_catalogue
-
-    boxes = load_catalogue(args.containers) if args.containers else default_catalogue()
-    if args.container:
-        return [find_container(boxes, args.container)]
-    return boxes
-
-
 def _add_certify(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "certify",
+        "certify", parents=[_certify_parent()],
         help="find the cheapest container with an NDOP or QOP guarantee and write its certificate",
         description=(
             "Certify that the items pack whatever order they arrive in. NDOP: the whole order is known before "
@@ -255,29 +291,11 @@ def _add_certify(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("items", type=Path, help="items file (see docs/formats.md)")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="CERT.json", help="where to write the certificate")
-    p.add_argument("--containers", type=Path, default=None, metavar="CATALOGUE",
-                   help="container catalogue (JSON or TOML); default: the built-in five boxes")
     p.add_argument("--container", default=None, metavar="NAME", help="certify this container only")
-    p.add_argument("--mode", choices=("ndop", "qop"), default="ndop", help="default: ndop")
-    p.add_argument("--buffer", type=_non_negative_int, default=0, metavar="K", help="k-item buffer (default 0)")
-    p.add_argument("--classes", choices=("auto", "none"), default="auto",
-                   help="auto: treat items of one class (same source by default) as identical (default)")
-    p.add_argument("--engine", choices=("recursive", "sat", "cpsat"), default="sat", help="coverage engine")
-    p.add_argument("--strategy", choices=("cheapest-first", "large-to-small"), default="cheapest-first",
-                   help="large-to-small needs --time-limit and returns the best guarantee found in time")
-    p.add_argument("--max-plans", type=_non_negative_int, default=50, metavar="N",
-                   help="NDOP: give up on a container after N plans (default 50)")
-    p.add_argument("--max-nodes", type=_non_negative_int, default=5000, metavar="N",
-                   help="QOP: give up on a container past N tree nodes (default 5000)")
-    p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S", help="seconds overall")
-    p.add_argument("--counterexamples", type=_positive_int, default=1, metavar="N",
-                   help="NDOP: draw N distinct counterexamples per round and plan them in parallel (default 1)")
     p.add_argument("--workers", type=_positive_int, default=1, metavar="N",
                    help="NDOP: plan a round's counterexamples on a pool of N processes (default 1)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
-    p.add_argument("--quiet", action="store_true", help="no progress display")
     p.add_argument("--force", action="store_true", help="replace an existing output file")
-    _add_oracle_options(p)
 
 
 def _run_certify(args: argparse.Namespace) -> int:
@@ -288,16 +306,12 @@ def _run_certify(args: argparse.Namespace) -> int:
 
     inputs = [args.items] + ([args.containers] if args.containers else [])
     _refuse_overwrite(args.output, inputs, args.force)
+    options = _certify_options(args, workers=args.workers)
     items = load_items(args.items).items
     boxes = _catalogue(args)
     show = None if args.quiet else ProgressLine()
     try:
-        outcome = certify_item_set(
-            items, boxes, _make_oracle(args), mode=args.mode, buffer=args.buffer, classes=args.classes,
-            engine=args.engine, strategy=args.strategy, max_plans=args.max_plans, max_nodes=args.max_nodes,
-            time_limit=args.time_limit, progress=show, oracle_name=args.oracle,
-            counterexamples_per_round=args.counterexamples, workers=args.workers,
-        )
+        outcome = certify_item_set(items, boxes, options.oracle.build(), options, progress=show)
     finally:
         if show:
             show.close()
@@ -708,7 +722,7 @@ def _add_dataset(sub: argparse._SubParsersAction) -> None:
     from anyorder.datasets import CATEGORIES
 
     p = sub.add_parser(
-        "dataset",
+        "dataset", parents=[_catalogue_parent()],
         help="draw seeded random YCB item sets that pack offline",
         description=(
             "Draw random item sets of YCB objects (paper Sec. IX): 2-5 items (equally many of each size), 5 items, "
@@ -721,9 +735,7 @@ def _add_dataset(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--count", type=_non_negative_int, required=True, metavar="N", help="item sets to keep")
     p.add_argument("--seed", type=int, default=0, help="random seed of the draws (default 0)")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="DATASET.jsonl", help="file to write")
-    p.add_argument("--containers", type=Path, default=None, metavar="CATALOGUE",
-                   help="container catalogue (JSON or TOML); default: the built-in five boxes")
-    p.add_argument("--oracle", choices=("heightmap", "synthetic"), default="heightmap",
+    p.add_argument("--oracle", choices=ORACLES, default="heightmap",
                    help="planner deciding which sets are kept; synthetic keeps every set (for combinatorial tests)")
     p.add_argument("--oracle-seed", type=int, default=0, help="synthetic oracle seed (default 0)")
     p.add_argument("--resolution", type=_positive_float, default=None, metavar="M",
@@ -733,20 +745,12 @@ def _add_dataset(sub: argparse._SubParsersAction) -> None:
 
 def _run_dataset(args: argparse.Namespace) -> int:
     from anyorder.datasets import draw_item_sets, write_dataset
-    from anyorder.oracle.catalogue import default_catalogue, load_catalogue
     from anyorder.progress import ProgressLine
 
     inputs = [args.containers] if args.containers else []
     _refuse_overwrite(args.output, inputs)
-    boxes = load_catalogue(args.containers) if args.containers else default_catalogue()
-    if args.oracle == "synthetic":
-        from anyorder.oracle.synthetic import SyntheticOracle
-
-        oracle = SyntheticOracle(seed=args.oracle_seed)
-    else:
-        from anyorder.oracle.planner import HeightmapPlanner
-
-        oracle = HeightmapPlanner() if args.resolution is None else HeightmapPlanner(resolution=args.resolution)
+    boxes = _boxes(args)
+    oracle = OracleOptions(args.oracle, seed=args.oracle_seed, resolution=args.resolution).build()
     names = None
     if args.oracle != "synthetic":
         import warnings
@@ -771,7 +775,7 @@ def _run_dataset(args: argparse.Namespace) -> int:
 
 def _add_batch(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "batch",
+        "batch", parents=[_certify_parent()],
         help="certify every item set of a dataset (resumable; process pool or Dask)",
         description=(
             "Certify each item set of DATASET.jsonl and append its result to RESULTS.jsonl as soon as it finishes "
@@ -783,50 +787,29 @@ def _add_batch(sub: argparse._SubParsersAction) -> None:
     p.add_argument("dataset", type=Path, help="dataset file from 'anyorder dataset'")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="RESULTS.jsonl",
                    help="results file (created, or resumed if it exists)")
-    p.add_argument("--mode", choices=("ndop", "qop"), default="ndop", help="default: ndop")
-    p.add_argument("--buffer", type=_non_negative_int, default=0, metavar="K", help="k-item buffer (default 0)")
-    p.add_argument("--classes", choices=("auto", "none"), default="auto",
-                   help="auto: items of one object are interchangeable (default)")
-    p.add_argument("--containers", type=Path, default=None, metavar="CATALOGUE",
-                   help="container catalogue (JSON or TOML); default: the built-in five boxes")
     p.add_argument("--container", default=None, metavar="NAME",
                    help="certify in this container only (default: container optimisation)")
-    p.add_argument("--engine", choices=("recursive", "sat", "cpsat"), default="sat", help="coverage engine")
-    p.add_argument("--max-plans", type=_non_negative_int, default=50, metavar="N",
-                   help="NDOP: give up on a container after N plans (default 50)")
-    p.add_argument("--max-nodes", type=_non_negative_int, default=5000, metavar="N",
-                   help="QOP: give up on a container past N tree nodes (default 5000)")
-    p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S", help="seconds per item set")
     p.add_argument("--workers", type=_non_negative_int, default=None, metavar="N",
                    help="worker processes (default: one per CPU; 0: run here, one set at a time)")
     p.add_argument("--dask", default=None, metavar="local|tcp://HOST:PORT", help="run the tasks on a Dask cluster")
     p.add_argument("--certificates", type=Path, default=None, metavar="DIR",
                    help="write DIR/<id>.json (certificate) or DIR/<id>.attempt.json (refuted attempt)")
-    p.add_argument("--quiet", action="store_true", help="no progress display")
-    _add_oracle_options(p)
 
 
 def _run_batch(args: argparse.Namespace) -> int:
     from anyorder.batch import BatchConfig, run_batch
     from anyorder.datasets import read_dataset
-    from anyorder.oracle.catalogue import default_catalogue, find_container, load_catalogue
     from anyorder.progress import ProgressLine
 
     inputs = [args.dataset] + ([args.containers] if args.containers else [])
     for p in inputs:
         if p.exists() and args.output.exists() and p.resolve() == args.output.resolve():
             raise InputError(f"output {str(args.output)!r} is also an input; choose another name")
+    options = _certify_options(args)
     records = read_dataset(args.dataset)
-    boxes = load_catalogue(args.containers) if args.containers else default_catalogue()
-    if args.container:
-        find_container(boxes, args.container)
-    if not 0.0 <= args.keep_probability <= 1.0:
-        raise InputError(f"--keep-probability must lie in [0, 1], got {args.keep_probability}")
+    _catalogue(args)  # a bad catalogue or --container fails here, not in every task
     config = BatchConfig(
-        mode=args.mode, buffer=args.buffer, classes=args.classes, container=args.container,
-        time_limit=args.time_limit, engine=args.engine, max_plans=args.max_plans, max_nodes=args.max_nodes,
-        oracle=args.oracle, keep_probability=args.keep_probability, seed=args.seed, resolution=args.resolution,
-        catalogue=tuple(boxes) if args.containers else (),
+        options, container=args.container, catalogue=tuple(_boxes(args)) if args.containers else (),
         certificates=str(args.certificates) if args.certificates else None,
     )
     show = None if args.quiet else ProgressLine()

@@ -29,10 +29,11 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from anyorder.certify.coverage import ENGINES, verify_instance
+from anyorder.certify.coverage import verify_instance
 from anyorder.encodings.instances import random_3sat
 from anyorder.encodings.threesat import reduce_to_depset
 from anyorder.errors import InputError, TimeLimitReached
+from anyorder.options import ENGINES, check_choice
 
 DEFAULT_SIZES = (6, 8, 10, 12, 14)
 DEFAULT_RATIO = 4.26
@@ -121,8 +122,7 @@ def run_complexity(
     """
     sizes, ratios, engines = tuple(sizes), tuple(ratios), tuple(engines)
     for e in engines:
-        if e not in ENGINES:
-            raise InputError(f"unknown engine {e!r} (choose from {', '.join(ENGINES)})")
+        check_choice("engine", e, ENGINES)
     if not engines:
         raise InputError("no engine to run")
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:

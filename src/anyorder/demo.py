@@ -19,6 +19,7 @@ from anyorder.certify.coverage import ENGINES, verify_instance
 from anyorder.encodings.instances import books_instance, books_reversed_instance
 from anyorder.encodings.threesat import ThreeSat, reduce_to_depset
 from anyorder.model import CDG, CoverageInstance
+from anyorder.options import CertifyOptions
 
 DEMO_ITEMS = ("ycb:009_gelatin_box", "ycb:009_gelatin_box", "ycb:008_pudding_box", "ycb:007_tuna_fish_can")
 
@@ -88,7 +89,7 @@ def _certification(out: TextIO, folder: Path) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     for mode in ("ndop", "qop"):
         start = time.perf_counter()
-        outcome = certify_item_set(items, default_catalogue(), HeightmapPlanner(), mode=mode, oracle_name="heightmap")
+        outcome = certify_item_set(items, default_catalogue(), HeightmapPlanner(), CertifyOptions(mode=mode))
         out.write(f"   {outcome.summary()}\n")
         cert_path = folder / f"demo-{mode}-certificate.json"
         save_certificate(outcome.document, cert_path)

@@ -19,6 +19,7 @@ from anyorder.cli import main
 from anyorder.datasets import DatasetRecord, write_dataset
 from anyorder.errors import InputError
 from anyorder.model import Container
+from anyorder.options import CertifyOptions, OracleOptions
 
 BOXES = (Container("s", 0.3, 0.3, 0.3), Container("l", 0.6, 0.5, 0.4))
 COMPARED = ("certified", "container", "plans", "oracle_calls", "classes_used", "n_items", "error")
@@ -34,8 +35,12 @@ def _records(n: int, size: int = 5, prefix: str = "t") -> list[DatasetRecord]:
     return out
 
 
-def _config(**kw) -> BatchConfig:
-    return BatchConfig(oracle="synthetic", keep_probability=0.5, seed=7, catalogue=BOXES, **kw)
+SYNTHETIC = OracleOptions("synthetic", keep_probability=0.5, seed=7)
+
+
+def _config(container: str | None = None, certificates: str | None = None, **options) -> BatchConfig:
+    return BatchConfig(CertifyOptions(oracle=SYNTHETIC, **options), container=container, catalogue=BOXES,
+                       certificates=certificates)
 
 
 def _by_id(rows: list[dict]) -> dict[str, tuple]:
@@ -50,7 +55,8 @@ def test_run_one_is_a_pure_function_of_its_task() -> None:
     assert _by_id([first]) == _by_id([second])
     assert first["certified"] and first["container"] == "s" and first["plans"] >= 1
     assert first["oracle_calls"] >= first["plans"]
-    other_seed = run_one(make_task(_records(1)[0], BatchConfig(oracle="synthetic", seed=8, catalogue=BOXES)))
+    other = BatchConfig(CertifyOptions(oracle=OracleOptions("synthetic", seed=8)), catalogue=BOXES)
+    other_seed = run_one(make_task(_records(1)[0], other))
     assert other_seed["n_items"] == first["n_items"]
 
 
@@ -202,7 +208,7 @@ def test_resume_after_killing_the_batch(tmp_path) -> None:
     assert Counter(r["id"] for r in rows) == Counter(r.id for r in records)  # each id exactly once
     assert rows[: len(finished)] == finished  # nothing finished was lost or changed
     clean = tmp_path / "clean.jsonl"
-    run_batch(records, clean, BatchConfig(oracle="synthetic", keep_probability=0.5, seed=7), workers=0)
+    run_batch(records, clean, BatchConfig(CertifyOptions(oracle=SYNTHETIC)), workers=0)
     assert _by_id(rows) == _by_id(read_results(clean))
 
 
@@ -216,7 +222,7 @@ def test_ctrl_c_stops_promptly_and_keeps_what_finished(tmp_path) -> None:
     assert "interrupted" in proc.stderr.read().decode()
     finished = read_results(results)
     assert len(finished) >= 2 and path_ends_with_newline(results)
-    run_batch(records, results, BatchConfig(oracle="synthetic", keep_probability=0.5, seed=7), workers=0)
+    run_batch(records, results, BatchConfig(CertifyOptions(oracle=SYNTHETIC)), workers=0)
     assert Counter(r["id"] for r in read_results(results)) == Counter(r.id for r in records)
 
 

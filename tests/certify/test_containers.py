@@ -8,6 +8,7 @@ from anyorder.certify.brute import brute_force_coverage
 from anyorder.certify.containers import optimise_container
 from anyorder.errors import InputError
 from anyorder.model import Container, Item
+from anyorder.options import CertifyOptions
 from anyorder.oracle.base import PlanFailure
 from anyorder.oracle.synthetic import SyntheticOracle
 
@@ -37,27 +38,31 @@ class PickyOracle(SyntheticOracle):
 
 @pytest.mark.parametrize("mode", ["offline", "ndop", "qop"])
 def test_cheapest_first_when_everything_packs(mode):
-    choice = optimise_container(_items(3), BOXES, SyntheticOracle(0.5, seed=0), mode=mode)
+    oracle = SyntheticOracle(0.5, seed=0)
+    if mode == "offline":
+        choice = optimise_container(_items(3), BOXES, oracle, offline_only=True)
+    else:
+        choice = optimise_container(_items(3), BOXES, oracle, CertifyOptions(mode=mode))
     assert choice.container.name == "s"
     assert [a.container for a in choice.attempts] == ["s"]
 
 
 def test_offline_and_ndop_disagree_and_the_guarantee_is_real():
-    offline = optimise_container(_items(3), BOXES, PickyOracle(1.0, seed=0), mode="offline")
+    offline = optimise_container(_items(3), BOXES, PickyOracle(1.0, seed=0), offline_only=True)
     assert offline.container.name == "m"
-    ndop = optimise_container(_items(3), BOXES, PickyOracle(1.0, seed=0), mode="ndop")
+    ndop = optimise_container(_items(3), BOXES, PickyOracle(1.0, seed=0), CertifyOptions(mode="ndop"))
     assert ndop.container.name == "l"
     assert [(a.container, a.outcome) for a in ndop.attempts] == [
         ("s", "offline-failed"), ("m", "not-certified"), ("l", "certified")]
     assert [a.detail for a in ndop.attempts[:2]] == ["too small", "only i0 can go first in m"]
     assert brute_force_coverage([i.id for i in _items(3)], [p.cdg for p in ndop.result.plans]) is None
-    qop = optimise_container(_items(3), BOXES, PickyOracle(1.0, seed=0), mode="qop")
+    qop = optimise_container(_items(3), BOXES, PickyOracle(1.0, seed=0), CertifyOptions(mode="qop"))
     assert qop.container.name == "l" and qop.result.certified
 
 
 def test_large_to_small_returns_the_best_found_in_time():
-    choice = optimise_container(_items(3), BOXES, PickyOracle(1.0, seed=0), mode="ndop",
-                                strategy="large-to-small", time_limit=30)
+    choice = optimise_container(_items(3), BOXES, PickyOracle(1.0, seed=0),
+                                CertifyOptions(mode="ndop", strategy="large-to-small", time_limit=30))
     assert choice.container.name == "l"
     assert [a.container for a in choice.attempts][:2] == ["xl", "l"]
 
@@ -73,14 +78,14 @@ def test_no_container_means_no_answer():
 
 
 def test_caps_count_as_no_guarantee():
-    choice = optimise_container(_items(4), BOXES[:1], SyntheticOracle(1.0, seed=0), max_plans=3)
+    choice = optimise_container(_items(4), BOXES[:1], SyntheticOracle(1.0, seed=0), CertifyOptions(max_plans=3))
     assert choice.container is None and choice.attempts[0].outcome == "not-certified"
 
 
 def test_bad_arguments():
     with pytest.raises(InputError, match="mode"):
-        optimise_container(_items(2), BOXES, SyntheticOracle(), mode="best")
+        optimise_container(_items(2), BOXES, SyntheticOracle(), CertifyOptions(mode="best"))
     with pytest.raises(InputError, match="time limit"):
-        optimise_container(_items(2), BOXES, SyntheticOracle(), strategy="large-to-small")
+        optimise_container(_items(2), BOXES, SyntheticOracle(), CertifyOptions(strategy="large-to-small"))
     with pytest.raises(InputError, match="empty"):
         optimise_container(_items(2), [], SyntheticOracle())

@@ -7,8 +7,11 @@ import pytest
 from anyorder.certify.brute import brute_force_coverage
 from anyorder.certify.ndop import certify_ndop, prefix_cover
 from anyorder.model import Container, Item
+from anyorder.options import CertifyOptions
 from anyorder.oracle.base import PlanFailure
 from anyorder.oracle.synthetic import SyntheticOracle
+
+UNCAPPED = CertifyOptions(max_plans=None, max_nodes=None)  # the solvers' own tests run without caps
 
 BOX = Container("box", 1.0, 1.0, 1.0)
 
@@ -26,7 +29,7 @@ def _classes(n: int, k: int) -> dict[str, str]:
 @pytest.mark.parametrize("n", [3, 4, 5])
 def test_every_order_has_a_compatible_plan(engine, p, n):
     items = _items(n)
-    r = certify_ndop(items, BOX, SyntheticOracle(p, seed=n), engine=engine)
+    r = certify_ndop(items, BOX, SyntheticOracle(p, seed=n), UNCAPPED.replace(engine=engine))
     assert r.certified
     ids = [i.id for i in items]
     assert brute_force_coverage(ids, [pl.cdg for pl in r.plans]) is None
@@ -40,11 +43,11 @@ def test_every_order_has_a_compatible_plan(engine, p, n):
 @pytest.mark.parametrize("n", [4, 5])
 def test_buffered_ndop_covers_every_order_under_the_buffer(engine, k, n):
     items = _items(n)
-    r = certify_ndop(items, BOX, SyntheticOracle(1.0, seed=7), engine=engine, buffer=k)
+    r = certify_ndop(items, BOX, SyntheticOracle(1.0, seed=7), UNCAPPED.replace(engine=engine, buffer=k))
     assert r.certified
     ids = [i.id for i in items]
     assert brute_force_coverage(ids, [pl.cdg for pl in r.plans], buffer=k) is None
-    plain = certify_ndop(items, BOX, SyntheticOracle(1.0, seed=7), engine=engine)
+    plain = certify_ndop(items, BOX, SyntheticOracle(1.0, seed=7), UNCAPPED.replace(engine=engine))
     assert len(r.plans) < len(plain.plans)
 
 
@@ -53,7 +56,7 @@ def test_buffered_ndop_covers_every_order_under_the_buffer(engine, k, n):
 def test_class_ndop_covers_every_class_string(engine, n, k):
     items = _items(n)
     classes = _classes(n, k)
-    r = certify_ndop(items, BOX, SyntheticOracle(1.0, seed=3), engine=engine, classes=classes)
+    r = certify_ndop(items, BOX, SyntheticOracle(1.0, seed=3), UNCAPPED.replace(engine=engine), classes=classes)
     assert r.certified
     ids = [i.id for i in items]
     assert brute_force_coverage(ids, [pl.cdg for pl in r.plans], classes=classes) is None
@@ -62,14 +65,16 @@ def test_class_ndop_covers_every_class_string(engine, n, k):
 def test_classes_with_buffer():
     items = _items(5)
     classes = _classes(5, 2)
-    r = certify_ndop(items, BOX, SyntheticOracle(0.7, seed=1), engine="recursive", classes=classes, buffer=1)
+    r = certify_ndop(items, BOX, SyntheticOracle(0.7, seed=1), UNCAPPED.replace(engine="recursive", buffer=1),
+                     classes=classes)
     assert r.certified
     assert brute_force_coverage([i.id for i in items], [pl.cdg for pl in r.plans], classes=classes, buffer=1) is None
 
 
 def test_several_counterexamples_per_round_on_a_pool():
     items = _items(4)
-    r = certify_ndop(items, BOX, SyntheticOracle(1.0, seed=0), engine="sat", counterexamples_per_round=3, workers=2)
+    r = certify_ndop(items, BOX, SyntheticOracle(1.0, seed=0),
+                     UNCAPPED.replace(engine="sat", counterexamples=3, workers=2))
     # Parallel rounds trade a few extra plans (two counterexamples may be planned alike) for fewer rounds.
     assert r.certified and len(r.plans) >= 24
     assert r.stats["rounds"] < 24 and r.stats["oracle_calls"] == len(r.plans)
@@ -90,14 +95,14 @@ class _Refusing:
 
 
 def test_failure_reports_the_counterexample():
-    r = certify_ndop(_items(3), BOX, _Refusing(), engine="sat")
+    r = certify_ndop(_items(3), BOX, _Refusing(), UNCAPPED.replace(engine="sat"))
     assert not r.certified
     assert r.failure.reason == "nothing fits"
     assert r.counterexample is not None and len(r.counterexample.order) == 3
 
 
 def test_plan_cap():
-    r = certify_ndop(_items(4), BOX, SyntheticOracle(1.0, seed=0), max_plans=5)
+    r = certify_ndop(_items(4), BOX, SyntheticOracle(1.0, seed=0), CertifyOptions(max_plans=5))
     assert not r.certified and len(r.plans) == 5 and "cap" in r.failure.reason
 
 
@@ -113,9 +118,9 @@ def test_fig8_needs_the_buffer():
                   CDG(ids, e)) for j, e in enumerate(edges)]
     items = [Item(v, "box:0.1,0.1,0.1") for v in ids]
     for engine in ("recursive", "sat", "cpsat"):
-        plain = certify_ndop(items, BOX, TableOracle(plans), engine=engine)
+        plain = certify_ndop(items, BOX, TableOracle(plans), UNCAPPED.replace(engine=engine))
         assert not plain.certified and plain.failure.reason == "no listed plan serves the request"
-        buffered = certify_ndop(items, BOX, TableOracle(plans), engine=engine, buffer=1)
+        buffered = certify_ndop(items, BOX, TableOracle(plans), UNCAPPED.replace(engine=engine, buffer=1))
         assert buffered.certified and len(buffered.plans) <= 3
         assert brute_force_coverage(list(ids), [p.cdg for p in buffered.plans], buffer=1) is None
 
@@ -124,5 +129,5 @@ def test_a_time_limit_reports_the_plans_found_so_far():
     from anyorder.errors import TimeLimitReached
 
     with pytest.raises(TimeLimitReached) as caught:
-        certify_ndop(_items(7), BOX, SyntheticOracle(1.0, seed=0), engine="recursive", time_limit=0.3)
+        certify_ndop(_items(7), BOX, SyntheticOracle(1.0, seed=0), UNCAPPED.replace(engine="recursive", time_limit=0.3))
     assert caught.value.stats["plans"] > 0 and caught.value.stats["verify_calls"] > 0

@@ -10,8 +10,11 @@ import pytest
 from anyorder.certify.brute import brute_force_coverage
 from anyorder.certify.ndop import certify_ndop
 from anyorder.model import Container
+from anyorder.options import CertifyOptions
 from anyorder.oracle.items import items_from_json
 from anyorder.oracle.planner import HeightmapPlanner
+
+UNCAPPED = CertifyOptions(max_plans=None, max_nodes=None)  # the solvers' own tests run without caps
 
 SMALL = Container("small-mailer", 0.20, 0.15, 0.08)
 SETS = {
@@ -25,7 +28,7 @@ def test_real_mesh_certificate_holds_on_every_compatible_order(name, plan_checke
     items = list(items_from_json({"items": SETS[name]}).items)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # open scans are closed by their hulls
-        result = certify_ndop(items, SMALL, HeightmapPlanner(), engine="sat")
+        result = certify_ndop(items, SMALL, HeightmapPlanner(), UNCAPPED.replace(engine="sat"))
     assert result.certified, result.failure
     ids = [i.id for i in items]
     assert brute_force_coverage(ids, [p.cdg for p in result.plans]) is None

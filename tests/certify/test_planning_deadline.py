@@ -13,10 +13,13 @@ from anyorder.certify.ndop import certify_ndop
 from anyorder.certify.qop import certify_qop
 from anyorder.errors import TimeLimitReached
 from anyorder.model import Container, Item, Plan
+from anyorder.options import CertifyOptions
 from anyorder.oracle.base import PlanFailure
 from anyorder.oracle.deadline import check_planning_deadline, planning_deadline, seconds_left
 from anyorder.oracle.planner import HeightmapPlanner
 from anyorder.oracle.synthetic import SyntheticOracle
+
+UNCAPPED = CertifyOptions(max_plans=None, max_nodes=None)  # the solvers' own tests run without caps
 
 BOX = Container("box", 1.0, 1.0, 1.0)
 ITEMS = [Item(f"i{k}", "box:0.1,0.1,0.1") for k in range(3)]
@@ -79,35 +82,35 @@ def test_the_heightmap_planner_stops_at_the_deadline_and_packs_without_one():
 
 def test_ndop_stops_inside_a_long_planner_call():
     with pytest.raises(TimeLimitReached) as caught:
-        certify_ndop(ITEMS, BOX, StallingOracle(), time_limit=0.3)
+        certify_ndop(ITEMS, BOX, StallingOracle(), UNCAPPED.replace(time_limit=0.3))
     assert caught.value.seconds == 0.3
     assert caught.value.stats["oracle_calls"] == 1 and "stalled" not in caught.value.stats
 
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_ndop_hands_its_remaining_time_to_every_planner_call(workers):
-    result = certify_ndop(ITEMS, BOX, TimeLeftOracle(), time_limit=50.0, workers=workers,
-                          counterexamples_per_round=2)
+    result = certify_ndop(ITEMS, BOX, TimeLeftOracle(),
+                          UNCAPPED.replace(time_limit=50.0, workers=workers, counterexamples=2))
     assert not result.certified
     left = float(result.failure.reason)
     assert 0.0 < left <= 50.0
 
 
 def test_without_a_limit_planner_calls_get_no_deadline():
-    result = certify_ndop(ITEMS, BOX, TimeLeftOracle())
+    result = certify_ndop(ITEMS, BOX, TimeLeftOracle(), UNCAPPED)
     assert result.failure.reason == "None"
 
 
 def test_qop_stops_inside_a_long_planner_call():
     with pytest.raises(TimeLimitReached) as caught:
-        certify_qop(ITEMS, BOX, StallingOracle(), time_limit=0.3)
+        certify_qop(ITEMS, BOX, StallingOracle(), UNCAPPED.replace(time_limit=0.3))
     assert caught.value.seconds == 0.3
     assert caught.value.stats["oracle_calls"] == 1 and "stalled" not in caught.value.stats
 
 
 def test_container_optimisation_stops_inside_an_offline_check():
     boxes = [Container("s", 0.5, 0.5, 0.5), BOX]
-    choice = optimise_container(ITEMS, boxes, StallingOracle(stall_in="s"), time_limit=0.3)
+    choice = optimise_container(ITEMS, boxes, StallingOracle(stall_in="s"), CertifyOptions(time_limit=0.3))
     assert choice.container is None
     assert [(a.container, a.outcome) for a in choice.attempts] == [("s", "timeout")]
 
@@ -127,14 +130,14 @@ class SlowOfflineOracle(SyntheticOracle):
 
 @pytest.mark.parametrize("mode", ["ndop", "qop"])
 def test_the_offline_check_counts_against_the_limit(mode):
-    choice = optimise_container(ITEMS, [BOX], SlowOfflineOracle(), mode=mode, time_limit=1.0)
+    choice = optimise_container(ITEMS, [BOX], SlowOfflineOracle(), CertifyOptions(mode=mode, time_limit=1.0))
     assert choice.container is None
     left = float(choice.last_refuted.failure.reason)
     assert 0.0 < left <= 0.6  # 1 s less the 0.4 s of the offline check, not a fresh second
 
 
 def test_a_timed_out_box_counts_its_planner_calls():
-    choice = optimise_container(ITEMS, [BOX], StallingOracle(stall_in=None), time_limit=0.3)
+    choice = optimise_container(ITEMS, [BOX], StallingOracle(stall_in=None), CertifyOptions(time_limit=0.3))
     assert [a.outcome for a in choice.attempts] == ["timeout"]
     assert choice.stats["oracle_calls"] == 1  # the offline check that ran out of time
 
@@ -150,6 +153,6 @@ class StallAfterOffline(StallingOracle):
 
 @pytest.mark.parametrize("mode", ["ndop", "qop"])
 def test_a_timed_out_certification_counts_the_calls_it_made(mode):
-    choice = optimise_container(ITEMS, [BOX], StallAfterOffline(), mode=mode, time_limit=0.5)
+    choice = optimise_container(ITEMS, [BOX], StallAfterOffline(), CertifyOptions(mode=mode, time_limit=0.5))
     assert [a.outcome for a in choice.attempts] == ["timeout"]
     assert choice.stats["oracle_calls"] == 2  # the offline check and the stalled call

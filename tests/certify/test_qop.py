@@ -8,9 +8,12 @@ import pytest
 
 from anyorder.certify.qop import certify_qop
 from anyorder.model import CDG, Container, Item, Plan, Pose
+from anyorder.options import CertifyOptions
 from anyorder.oracle.synthetic import SyntheticOracle
 from anyorder.oracle.table import TableOracle
 from anyorder.policy import Packer
+
+UNCAPPED = CertifyOptions(max_plans=None, max_nodes=None)  # the solvers' own tests run without caps
 
 BOX = Container("box", 1.0, 1.0, 1.0)
 
@@ -61,7 +64,7 @@ def _run(result, ids, classes, k):
 @pytest.mark.parametrize("n", [3, 4, 5])
 def test_every_path_is_a_feasible_execution(p, n):
     items = _items(n)
-    r = certify_qop(items, BOX, SyntheticOracle(p, seed=n))
+    r = certify_qop(items, BOX, SyntheticOracle(p, seed=n), UNCAPPED)
     assert r.certified
     _run(r, [i.id for i in items], None, 0)
 
@@ -70,10 +73,10 @@ def test_every_path_is_a_feasible_execution(p, n):
 @pytest.mark.parametrize("n", [3, 4, 5])
 def test_buffered_tree(k, n):
     items = _items(n)
-    r = certify_qop(items, BOX, SyntheticOracle(1.0, seed=n), buffer=k)
+    r = certify_qop(items, BOX, SyntheticOracle(1.0, seed=n), UNCAPPED.replace(buffer=k))
     assert r.certified
     _run(r, [i.id for i in items], None, k)
-    plain = certify_qop(items, BOX, SyntheticOracle(1.0, seed=n))
+    plain = certify_qop(items, BOX, SyntheticOracle(1.0, seed=n), UNCAPPED)
     assert r.stats["oracle_calls"] <= plain.stats["oracle_calls"]
 
 
@@ -81,7 +84,7 @@ def test_buffered_tree(k, n):
 def test_class_tree(n, kinds, k):
     items = _items(n)
     classes = {f"i{j}": f"c{j % kinds}" for j in range(n)}
-    r = certify_qop(items, BOX, SyntheticOracle(1.0, seed=2), classes=classes, buffer=k)
+    r = certify_qop(items, BOX, SyntheticOracle(1.0, seed=2), UNCAPPED.replace(buffer=k), classes=classes)
     assert r.certified
     _run(r, [i.id for i in items], classes, k)
     # branching on classes: the root has one child per class
@@ -94,14 +97,14 @@ def test_fig5_incompleteness():
     first = Plan(ids, {"A": _pose(0.0), "B": _pose(0.3), "C": _pose(0.6)}, CDG(ids, [("B", "C")]))
     spread = Plan(ids, {"A": _pose(0.9), "B": _pose(0.3), "C": _pose(0.6)}, CDG(ids, []))
     items = [Item(v, "box:0.1,0.1,0.1") for v in ids]
-    failed = certify_qop(items, BOX, TableOracle([first, spread]))
+    failed = certify_qop(items, BOX, TableOracle([first, spread]), UNCAPPED)
     assert not failed.certified
     assert failed.failed_prefix == ("A", "C")
     # The other placement of A is a policy on its own: every order is compatible with it.
-    ok = certify_qop(items, BOX, TableOracle([spread, first]))
+    ok = certify_qop(items, BOX, TableOracle([spread, first]), UNCAPPED)
     assert ok.certified and ok.stats["plans"] == 1
 
 
 def test_tree_cap():
-    r = certify_qop(_items(5), BOX, SyntheticOracle(1.0, seed=0), max_nodes=10)
+    r = certify_qop(_items(5), BOX, SyntheticOracle(1.0, seed=0), CertifyOptions(max_nodes=10))
     assert not r.certified and "cap" in r.failure.reason

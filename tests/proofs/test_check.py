@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 
 from anyorder.certify.pipeline import certify_item_set
 from anyorder.model import CDG, Container, Item
+from anyorder.options import CertifyOptions
 from anyorder.oracle.base import PhysicsParams
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.contacts import find_contacts
@@ -183,11 +184,12 @@ def small() -> dict[str, dict]:
     items = [Item(f"i{k}", "box:0.1,0.1,0.1") for k in range(4)]
     out = {}
     for mode in ("ndop", "qop"):
-        doc = certify_item_set(items, [Container("c", 1, 1, 1)], SyntheticOracle(0.5, seed=3), mode=mode,
-                               classes="none").document
+        doc = certify_item_set(items, [Container("c", 1, 1, 1)], SyntheticOracle(0.5, seed=3),
+                               CertifyOptions(mode=mode, classes="none")).document
         out[mode] = doc
     real = [Item("a", "box:0.1,0.08,0.06"), Item("b", "box:0.09,0.07,0.05")]
-    out["real"] = certify_item_set(real, [Container("c", 0.2, 0.15, 0.08)], _planner(), mode="ndop").document
+    out["real"] = certify_item_set(real, [Container("c", 0.2, 0.15, 0.08)], _planner(),
+                                   CertifyOptions(mode="ndop")).document
     return out
 
 

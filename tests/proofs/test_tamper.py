@@ -22,6 +22,7 @@ import pytest
 from anyorder.certify.pipeline import certify_item_set
 from anyorder.cli import main
 from anyorder.model import Container, Item
+from anyorder.options import CertifyOptions
 from anyorder.oracle.catalogue import default_catalogue
 from anyorder.oracle.planner import HeightmapPlanner
 from anyorder.oracle.synthetic import SyntheticOracle
@@ -32,15 +33,16 @@ from anyorder.proofs.certificate import decode_mesh
 
 def _synthetic(mode: str, buffer: int, classes: bool, seed: int = 1) -> dict:
     items = [Item(f"m{k}", "box:0.1,0.1,0.1") for k in range(3)] + [Item(f"b{k}", "box:0.2,0.1,0.1") for k in range(2)]
-    out = certify_item_set(items, [Container("c", 1, 1, 1)], SyntheticOracle(0.5, seed=seed), mode=mode,
-                           buffer=buffer, classes="auto" if classes else "none")
+    out = certify_item_set(items, [Container("c", 1, 1, 1)], SyntheticOracle(0.5, seed=seed),
+                           CertifyOptions(mode=mode, buffer=buffer, classes="auto" if classes else "none"))
     assert out.certified
     return out.document
 
 
 def _real(mode: str, sources: list[str]) -> dict:
     items = [Item(v, s) for v, s in zip("abc", sources)]
-    out = certify_item_set(items, default_catalogue()[:1], HeightmapPlanner(), mode=mode, classes="none")
+    out = certify_item_set(items, default_catalogue()[:1], HeightmapPlanner(),
+                           CertifyOptions(mode=mode, classes="none"))
     assert out.certified
     return out.document
 
@@ -462,7 +464,7 @@ def test_truncated_file_is_unreadable_via_the_cli(certs, tmp_path, capsys):
 
 def test_refuted_attempt_is_reported_as_such(tmp_path, capsys):
     items = [Item(v, "box:0.3,0.3,0.3") for v in "ab"]
-    out = certify_item_set(items, [Container("tiny", 0.2, 0.2, 0.2)], HeightmapPlanner(), mode="ndop")
+    out = certify_item_set(items, [Container("tiny", 0.2, 0.2, 0.2)], HeightmapPlanner(), CertifyOptions(mode="ndop"))
     assert not out.certified
     report = check_certificate(out.document)
     assert not report.valid and report.reasons[0].startswith("not a certificate: a refuted attempt (reason")

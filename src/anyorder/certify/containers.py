@@ -27,9 +27,7 @@ from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import Container, Item, ItemId, Plan
 from anyorder.oracle.base import Oracle, PlanFailure
 from anyorder.oracle.deadline import planning_deadline
-
-MODES = ("offline", "ndop", "qop")
-STRATEGIES = ("cheapest-first", "large-to-small")
+from anyorder.options import CertifyOptions
 
 
 @dataclass(frozen=True)
@@ -51,7 +49,7 @@ class ContainerChoice:
     container : Container or None
         The cheapest container with a guarantee, or None if none was found.
     result : Plan, NdopResult or QopResult or None
-        The guarantee for it (an offline plan in ``offline`` mode).
+        The guarantee for it (an offline plan with ``offline_only``).
     attempts : tuple of Attempt
         Every container tried, in the order tried.
     stats : dict
@@ -71,18 +69,11 @@ def optimise_container(
     items: Sequence[Item],
     catalogue: Sequence[Container],
     oracle: Oracle,
+    options: CertifyOptions = CertifyOptions(),
     *,
-    mode: str = "ndop",
-    strategy: str = "cheapest-first",
-    engine: str = "sat",
-    buffer: int = 0,
     classes: Mapping[ItemId, str] | None = None,
-    max_plans: int | None = 50,
-    max_nodes: int | None = 5000,
-    time_limit: float | None = None,
+    offline_only: bool = False,
     progress: Callable[[dict[str, Any]], None] | None = None,
-    counterexamples_per_round: int = 1,
-    workers: int = 1,
 ) -> ContainerChoice:
     """Find the cheapest container of the catalogue with an offline / NDOP / QOP guarantee.
 
@@ -92,21 +83,16 @@ def optimise_container(
     catalogue : sequence of Container
         Any order; sorted by cost here.
     oracle : Oracle
-    mode : {"offline", "ndop", "qop"}
-    strategy : {"cheapest-first", "large-to-small"}
-        ``large-to-small`` needs ``time_limit`` and returns the best found in time.
-    engine : str
-        Coverage engine for NDOP.
-    buffer, classes
-        As in :func:`~anyorder.certify.ndop.certify_ndop`.
-    max_plans, max_nodes : int or None
-        Caps per container (NDOP plans, QOP tree nodes).
-    time_limit : float, optional
-        Seconds overall.
+    options : CertifyOptions
+        ``mode``, ``strategy`` (``large-to-small`` returns the best found within
+        ``time_limit``), the caps per container (``max_plans``, ``max_nodes``), the
+        time limit overall, and what the NDOP / QOP solvers use.
+    classes : dict, optional
+        Item id -> class name, as in :func:`~anyorder.certify.ndop.certify_ndop`.
+    offline_only : bool
+        Only the offline plan is asked for (``options.mode`` is not used).
     progress : callable, optional
         Receives ``{"stage", "container", ...}`` dicts.
-    counterexamples_per_round, workers : int
-        NDOP: counterexamples drawn per round and planned on a pool of this size.
 
     Returns
     -------
@@ -121,14 +107,9 @@ def optimise_container(
     >>> optimise_container(items, boxes, SyntheticOracle(keep_probability=0.5, seed=1)).container.name
     'small'
     """
-    if mode not in MODES:
-        raise InputError(f"unknown mode {mode!r} (choose from {', '.join(MODES)})")
-    if strategy not in STRATEGIES:
-        raise InputError(f"unknown strategy {strategy!r} (choose from {', '.join(STRATEGIES)})")
-    if strategy == "large-to-small" and time_limit is None:
-        raise InputError("the large-to-small strategy needs a time limit")
     if not catalogue:
         raise InputError("the container catalogue is empty")
+    strategy, time_limit = options.strategy, options.time_limit
     start = time.perf_counter()
     deadline = None if time_limit is None else start + time_limit
     boxes = sorted(catalogue, key=lambda c: (c.cost, c.name))
@@ -162,7 +143,7 @@ def optimise_container(
         if isinstance(offline, PlanFailure):
             attempts.append(Attempt(box.name, "offline-failed", time.perf_counter() - t0, offline.reason))
             continue
-        if mode == "offline":
+        if offline_only:
             outcome: Any = offline
             ok = True
         else:
@@ -170,15 +151,13 @@ def optimise_container(
             if left is not None and left <= 0:
                 attempts.append(Attempt(box.name, "timeout", time.perf_counter() - t0))
                 break
+            in_box = options.replace(time_limit=left)
             try:
-                if mode == "ndop":
-                    outcome = certify_ndop(items, box, oracle, engine=engine, buffer=buffer, classes=classes,
-                                           max_plans=max_plans, time_limit=left, initial_plans=[offline],
-                                           progress=progress, counterexamples_per_round=counterexamples_per_round,
-                                           workers=workers)
+                if options.mode == "ndop":
+                    outcome = certify_ndop(items, box, oracle, in_box, classes=classes, initial_plans=[offline],
+                                           progress=progress)
                 else:
-                    outcome = certify_qop(items, box, oracle, buffer=buffer, classes=classes, max_nodes=max_nodes,
-                                          time_limit=left, progress=progress)
+                    outcome = certify_qop(items, box, oracle, in_box, classes=classes, progress=progress)
             except TimeLimitReached as exc:
                 attempts.append(Attempt(box.name, "timeout", time.perf_counter() - t0))
                 oracle_calls += exc.stats.get("oracle_calls", 0)  # the calls spent before time ran out

@@ -22,8 +22,10 @@ from pathlib import Path
 
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import CDG, CoverageInstance, CoverageResult, ItemId
+from anyorder.options import ENGINES, check_choice
 
-ENGINES = ("recursive", "sat", "cpsat")
+__all__ = ["ENGINES", "MINIMIZE", "verify_coverage", "verify_instance"]
+
 MINIMIZE = ("none", "pairs", "reversed-edges", "prefix")
 _OBJECTIVE = {"none": "none", "reversed-edges": "pairs", "prefix": "prefix"}  # the depset formula's objectives
 
@@ -90,10 +92,8 @@ def verify_instance(
     time_limit: float | None = None,
 ) -> CoverageResult:
     """:func:`verify_coverage` on an already validated instance."""
-    if engine not in ENGINES:
-        raise InputError(f"unknown engine {engine!r} (choose from {', '.join(ENGINES)})")
-    if minimize not in MINIMIZE:
-        raise InputError(f"unknown --minimize {minimize!r} (choose from {', '.join(MINIMIZE)})")
+    check_choice("engine", engine, ENGINES)
+    check_choice("--minimize", minimize, MINIMIZE)
     if time_limit is not None and not time_limit > 0:
         raise InputError(f"the time limit must be positive, got {time_limit!r}")
     plain = inst.buffer == 0 and inst.classes is None

@@ -26,6 +26,7 @@ from anyorder.errors import InputError, OracleError, TimeLimitReached
 from anyorder.model import CDG, Container, Counterexample, Edge, Item, ItemId, Plan, find_cycle
 from anyorder.oracle.base import Oracle, PlanFailure
 from anyorder.oracle.deadline import planning_deadline
+from anyorder.options import CertifyOptions
 
 Progress = Callable[[dict[str, Any]], None]
 
@@ -125,14 +126,9 @@ def certify_ndop(
     items: Sequence[Item],
     container: Container,
     oracle: Oracle,
+    options: CertifyOptions = CertifyOptions(),
     *,
-    engine: str = "sat",
-    buffer: int = 0,
     classes: Mapping[ItemId, str] | None = None,
-    max_plans: int | None = None,
-    time_limit: float | None = None,
-    counterexamples_per_round: int = 1,
-    workers: int = 1,
     initial_plans: Sequence[Plan] = (),
     progress: Progress | None = None,
 ) -> NdopResult:
@@ -146,20 +142,14 @@ def certify_ndop(
         The box to pack.
     oracle : Oracle
         The offline planner (heightmap planner, synthetic oracle, ...).
-    engine : {"sat", "cpsat", "recursive"}
-        The coverage engine.
-    buffer : int
-        Certify for a k-item buffer (the oracle is asked buffer-aware).
+    options : CertifyOptions
+        Uses ``engine``, ``buffer`` (the oracle is asked buffer-aware),
+        ``max_plans`` (stop uncertified past it), ``time_limit`` (seconds overall;
+        raises :class:`~anyorder.errors.TimeLimitReached`), ``counterexamples``
+        (distinct counterexamples drawn per verification round) and ``workers``
+        (plan a round's counterexamples on a process pool of this size).
     classes : dict, optional
         Item id -> class name for identical items.
-    max_plans : int, optional
-        Stop (uncertified) after this many plans (container optimisation caps).
-    time_limit : float, optional
-        Seconds overall; raises :class:`~anyorder.errors.TimeLimitReached`.
-    counterexamples_per_round : int
-        Draw this many distinct counterexamples per verification round.
-    workers : int
-        Plan a round's counterexamples on a process pool of this size (1: in-process).
     initial_plans : sequence of Plan
         Plans to start from (for example the offline plan of container optimisation).
     progress : callable, optional
@@ -181,14 +171,13 @@ def certify_ndop(
     ids = tuple(i.id for i in items)
     if len(set(ids)) != len(ids):
         raise InputError("item ids must be distinct")
-    if counterexamples_per_round < 1 or workers < 1:
-        raise InputError("counterexamples_per_round and workers must be at least 1")
+    engine, buffer, max_plans, time_limit = options.engine, options.buffer, options.max_plans, options.time_limit
     start = time.perf_counter()
     deadline = None if time_limit is None else start + time_limit
     plans: list[Plan] = list(initial_plans)
     stats: dict[str, Any] = {"plans": 0, "rounds": 0, "oracle_calls": 0, "verify_calls": 0,
                              "verify_seconds": 0.0, "oracle_seconds": 0.0}
-    pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
+    pool = ProcessPoolExecutor(max_workers=options.workers) if options.workers > 1 else None
 
     def out_of_time() -> TimeLimitReached:  # carries this run's progress, not the last engine's or planner's
         stats["plans"] = len(plans)
@@ -230,7 +219,7 @@ def certify_ndop(
             if cx is None:
                 return finish(True)
             batch = [cx]
-            while len(batch) < counterexamples_per_round:
+            while len(batch) < options.counterexamples:
                 session.add(prefix_cover(ids, batch[-1].prefix), temporary=True)
                 more = verify()
                 if more is None:

@@ -8,7 +8,7 @@ and returns the certificate (or the attempt record of a refutation) ready to sav
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -16,8 +16,8 @@ from anyorder.certify.containers import ContainerChoice, optimise_container
 from anyorder.certify.export import build_attempt, build_certificate
 from anyorder.certify.ndop import NdopResult
 from anyorder.certify.qop import QopResult
-from anyorder.errors import InputError
 from anyorder.model import Container, Item, ItemId
+from anyorder.options import CertifyOptions, ClassesMode
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,7 @@ class CertifyOutcome:
                 f"[{tried}]")
 
 
-def resolve_classes(items: Sequence[Item], mode: str) -> dict[ItemId, str] | None:
+def resolve_classes(items: Sequence[Item], mode: ClassesMode) -> dict[ItemId, str] | None:
     """``auto``: the items' classes when some class has two or more items; ``none``: no classes.
 
     Examples
@@ -73,8 +73,6 @@ def resolve_classes(items: Sequence[Item], mode: str) -> dict[ItemId, str] | Non
     """
     if mode == "none":
         return None
-    if mode != "auto":
-        raise InputError(f"unknown --classes {mode!r} (choose auto or none)")
     classes = {i.id: (i.class_name or i.source) for i in items}
     counts: dict[str, int] = {}
     for c in classes.values():
@@ -86,19 +84,9 @@ def certify_item_set(
     items: Sequence[Item],
     catalogue: Sequence[Container],
     oracle: Any,
+    options: CertifyOptions = CertifyOptions(),
     *,
-    mode: str = "ndop",
-    buffer: int = 0,
-    classes: str | Mapping[ItemId, str] | None = "auto",
-    engine: str = "sat",
-    strategy: str = "cheapest-first",
-    max_plans: int | None = 50,
-    max_nodes: int | None = 5000,
-    time_limit: float | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
-    oracle_name: str = "",
-    counterexamples_per_round: int = 1,
-    workers: int = 1,
 ) -> CertifyOutcome:
     """Certify one item set over a catalogue (give a one-container list to force a box).
 
@@ -107,16 +95,12 @@ def certify_item_set(
     items : sequence of Item
     catalogue : sequence of Container
     oracle : Oracle
-        The offline planner.
-    mode : {"ndop", "qop"}
-    buffer : int
-    classes : "auto", "none", a class map, or None
-    engine, strategy, max_plans, max_nodes, time_limit, progress
+        The offline planner; its ``name`` attribute (else its type name) is
+        recorded in the certificate's informational ``solver`` block.
+    options : CertifyOptions
+        Mode, engine, strategy, buffer, classes, caps, time limit, workers.
+    progress : callable, optional
         As in :func:`~anyorder.certify.containers.optimise_container`.
-    oracle_name : str
-        Recorded in the certificate's informational ``solver`` block.
-    counterexamples_per_round, workers : int
-        NDOP: several counterexamples a round, planned in parallel.
 
     Returns
     -------
@@ -130,17 +114,9 @@ def certify_item_set(
     >>> out.certified, out.document["format"]
     (True, 'anyorder-certificate/1')
     """
-    if mode not in ("ndop", "qop"):
-        raise InputError(f"unknown mode {mode!r} (choose ndop or qop)")
     start = time.perf_counter()
-    if isinstance(classes, str) or classes is None:
-        class_map = resolve_classes(items, classes or "none")
-    else:
-        class_map = dict(classes)
-    choice = optimise_container(items, catalogue, oracle, mode=mode, strategy=strategy, engine=engine, buffer=buffer,
-                                classes=class_map, max_plans=max_plans, max_nodes=max_nodes, time_limit=time_limit,
-                                progress=progress, counterexamples_per_round=counterexamples_per_round,
-                                workers=workers)
+    choice = optimise_container(items, catalogue, oracle, options, classes=resolve_classes(items, options.classes),
+                                progress=progress)
     stats = dict(choice.stats)
     stats["seconds"] = round(time.perf_counter() - start, 6)
     attempts = [{"container": a.container, "outcome": a.outcome, "seconds": round(a.seconds, 6), "detail": a.detail}
@@ -149,7 +125,8 @@ def certify_item_set(
         reason = "no container of the catalogue has a guarantee"
         cx = _last_counterexample(choice)
         return CertifyOutcome(False, None, None, build_attempt(items, attempts, reason, cx), choice, stats)
-    solver = {"mode": mode, "engine": engine, "oracle": oracle_name or type(oracle).__name__, "attempts": attempts}
+    oracle_name = getattr(oracle, "name", None) or type(oracle).__name__
+    solver = {"mode": options.mode, "engine": options.engine, "oracle": oracle_name, "attempts": attempts}
     document = build_certificate(choice.result, items, oracle, solver)
     return CertifyOutcome(True, choice.container, choice.result, document, choice, stats)
 

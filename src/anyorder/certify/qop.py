@@ -37,6 +37,7 @@ from anyorder.errors import InputError, OracleError, TimeLimitReached
 from anyorder.model import Container, Item, ItemId, Plan, Pose
 from anyorder.oracle.base import Oracle, PlanFailure
 from anyorder.oracle.deadline import planning_deadline
+from anyorder.options import CertifyOptions
 from anyorder.policy import GreedyRunner
 
 POSE_DECIMALS = 6
@@ -327,11 +328,9 @@ def certify_qop(
     items: Sequence[Item],
     container: Container,
     oracle: Oracle,
+    options: CertifyOptions = CertifyOptions(),
     *,
-    buffer: int = 0,
     classes: Mapping[ItemId, str] | None = None,
-    max_nodes: int | None = None,
-    time_limit: float | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
 ) -> QopResult:
     """QOP-Solve: a policy tree whose placements never change once made.
@@ -342,14 +341,12 @@ def certify_qop(
     container : Container
     oracle : Oracle
         The offline planner; called with the packed items fixed and the arrival next.
-    buffer : int
-        k-item buffer (Alg. 8).
+    options : CertifyOptions
+        Uses ``buffer`` (k-item buffer, Alg. 8), ``max_nodes`` (give up uncertified
+        past this many tree nodes) and ``time_limit`` (seconds; raises
+        :class:`~anyorder.errors.TimeLimitReached`).
     classes : dict, optional
         Item id -> class name (Alg. 6): the tree branches on classes.
-    max_nodes : int, optional
-        Give up (uncertified) past this many tree nodes.
-    time_limit : float, optional
-        Seconds; raises :class:`~anyorder.errors.TimeLimitReached`.
     progress : callable, optional
         Called now and then with ``nodes``, ``plans``, ``container``.
 
@@ -369,10 +366,9 @@ def certify_qop(
     ids = tuple(i.id for i in items)
     if len(set(ids)) != len(ids):
         raise InputError("item ids must be distinct")
-    if buffer < 0:
-        raise InputError("the buffer must be non-negative")
+    time_limit = options.time_limit
     start = time.perf_counter()
-    search = _QopSearch(items, container, oracle, buffer, classes, max_nodes, time_limit, progress)
+    search = _QopSearch(items, container, oracle, options.buffer, classes, options.max_nodes, time_limit, progress)
     root = PolicyNode()
     try:
         search.recurse(root, [_Frame([], 0)], [], (), ())

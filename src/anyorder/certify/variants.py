@@ -267,12 +267,8 @@ def verify_variant(
     >>> verify_variant(inst, "sat").covered
     True
     """
-    if engine not in ("recursive", "sat", "cpsat"):
-        raise InputError(f"unknown engine {engine!r} (choose from recursive, sat, cpsat)")
     if proof is not None:
         raise InputError("--proof is available for plain coverage only (no buffer, no classes)")
-    if time_limit is not None and not time_limit > 0:
-        raise InputError(f"the time limit must be positive, got {time_limit!r}")
     start = time.perf_counter()
     cx: Counterexample | None
     if inst.classes is None:

@@ -213,6 +213,8 @@ class HeightmapPlanner:
     (['a', 'b'], ())
     """
 
+    name = "heightmap"  # recorded in a certificate's informational solver block
+
     def __init__(
         self,
         resolution: float = DEFAULT_RESOLUTION,

@@ -147,6 +147,8 @@ class SyntheticOracle:
     (('c', 'b', 'a'), (('c', 'b'), ('b', 'a')))
     """
 
+    name = "synthetic"  # recorded in a certificate's informational solver block
+
     def __init__(self, keep_probability: float = 0.5, seed: int | None = None) -> None:
         if not 0.0 <= keep_probability <= 1.0:
             raise InputError(f"keep_probability must lie in [0, 1], got {keep_probability!r}")
