@@ -19,6 +19,7 @@ from anyorder.certify.sessions import (
 from anyorder.certify.variants import validate_buffered_counterexample, validate_class_counterexample
 from anyorder.errors import InputError
 from anyorder.model import CDG, Container, CoverageInstance, Item
+from anyorder.options import CertifyOptions
 from anyorder.oracle.synthetic import SyntheticOracle
 from anyorder.orders import validate_counterexample
 
@@ -132,7 +133,7 @@ def test_virtual_cdgs_are_forgotten_after_clear():
 @pytest.mark.parametrize("per_round", [1, 3])
 def test_ndop_with_sessions_matches_the_combinatorial_count(engine, per_round):
     items = [Item(f"i{k}", "box:0.1,0.1,0.1") for k in range(4)]
-    r = certify_ndop(items, Container("box", 1, 1, 1), SyntheticOracle(keep_probability=1.0, seed=3), engine=engine,
-                     counterexamples_per_round=per_round)
+    r = certify_ndop(items, Container("box", 1, 1, 1), SyntheticOracle(keep_probability=1.0, seed=3),
+                     CertifyOptions(engine=engine, counterexamples=per_round, max_plans=None))
     assert r.certified and len({p.order for p in r.plans}) == 24  # p = 1: one plan per order (a batch may repeat one)
     assert r.stats["verify_calls"] >= r.stats["rounds"] + 1
