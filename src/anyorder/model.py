@@ -109,6 +109,43 @@ def topological_order(vertices: Sequence[ItemId], edges: Iterable[Edge]) -> list
     return out
 
 
+_INDEX_CACHE: dict[int, tuple[tuple[ItemId, ...], dict[ItemId, int]]] = {}
+_INDEX_CACHE_SIZE = 16
+
+
+def item_index(items: Sequence[ItemId]) -> dict[ItemId, int]:
+    """Item -> position in ``items``, shared by every caller that passes the same tuple.
+
+    The CDGs of one instance share their item tuple; building, validating and
+    checking each of them then costs its edges only, not the item count.  A
+    list is indexed afresh at each call (it may change); duplicates raise.
+
+    Raises
+    ------
+    InputError
+        On a duplicate item.
+
+    Examples
+    --------
+    >>> items = ("a", "b")
+    >>> item_index(items) is item_index(items)
+    True
+    """
+    if isinstance(items, tuple):
+        hit = _INDEX_CACHE.get(id(items))
+        if hit is not None and hit[0] is items:
+            return hit[1]
+    index = {v: i for i, v in enumerate(items)}
+    if len(index) != len(items):
+        dup = next(v for i, v in enumerate(items) if index[v] != i)
+        raise InputError(f"duplicate item {dup!r}")
+    if isinstance(items, tuple):
+        if len(_INDEX_CACHE) >= _INDEX_CACHE_SIZE:
+            _INDEX_CACHE.pop(next(iter(_INDEX_CACHE)))
+        _INDEX_CACHE[id(items)] = (items, index)  # the tuple is held, so its id is not reused
+    return index
+
+
 @dataclass(frozen=True)
 class CDG:
     """A constraint dependency graph: a DAG on item ids.
@@ -141,29 +178,26 @@ class CDG:
 
     def __init__(self, items: Iterable[ItemId], edges: Iterable[Sequence[ItemId]] = ()) -> None:
         items = tuple(items)
-        known = set(items)
-        if len(known) != len(items):
-            dup = next(v for v in items if items.count(v) > 1)
-            raise InputError(f"duplicate item {dup!r}")
+        order = item_index(items)
         clean: set[Edge] = set()
         for e in edges:
             if len(e) != 2:
                 raise InputError(f"an edge must be a pair [before, after], got {list(e)!r}")
             u, v = e
             for w in (u, v):
-                if w not in known:
+                if w not in order:
                     raise InputError(f"unknown item {w!r}")
             if u == v:
                 raise InputError(f"self-loop on item {u!r}")
             clean.add((u, v))
-        order = {v: i for i, v in enumerate(items)}
         sorted_edges = tuple(sorted(clean, key=lambda e: (order[e[0]], order[e[1]])))
         object.__setattr__(self, "items", items)
         object.__setattr__(self, "edges", sorted_edges)
         succ: dict[ItemId, list[ItemId]] = {}
         for u, v in sorted_edges:
             succ.setdefault(u, []).append(v)
-        cycle = _find_cycle(items, succ)
+        touched = sorted({w for e in sorted_edges for w in e}, key=order.__getitem__)
+        cycle = _find_cycle(touched, succ)  # only items with an edge can lie on a cycle
         if cycle:
             raise InputError("cycle " + " -> ".join(cycle))
 
@@ -188,9 +222,9 @@ class CDG:
         """Items with no predecessor."""
         return tuple(v for v in self.items if not self.parents[v])
 
-    @cached_property
+    @property
     def _index(self) -> dict[ItemId, int]:
-        return {v: i for i, v in enumerate(self.items)}
+        return item_index(self.items)
 
     @cached_property
     def ancestor_masks(self) -> dict[ItemId, int]:
@@ -219,13 +253,17 @@ class CDG:
         return out
 
     def is_compatible(self, order: Sequence[ItemId]) -> bool:
-        """True iff every edge of this CDG has its tail before its head in ``order``."""
-        pos = {v: i for i, v in enumerate(order)}
+        """True iff every edge of this CDG has its tail before its head in ``order``.
+
+        The position map of a tuple ``order`` is shared (:func:`item_index`), so
+        checking one order against many CDGs costs their edges, not the items.
+        """
+        pos = item_index(order)
         return all(pos[u] < pos[v] for u, v in self.edges)
 
     def violated_edges(self, order: Sequence[ItemId]) -> list[Edge]:
         """The edges ``(u, v)`` with ``v`` before ``u`` in ``order``."""
-        pos = {v: i for i, v in enumerate(order)}
+        pos = item_index(order)
         return [(u, v) for u, v in self.edges if pos[v] < pos[u]]
 
     def transitive_reduction(self) -> CDG:

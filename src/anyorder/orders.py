@@ -169,7 +169,34 @@ def validate_counterexample(items: Sequence[ItemId], cdgs: Sequence[CDG], cx: Co
         raise InvalidCounterexample("precedence set is cyclic")
     if any(pos[a] > pos[b] for a, b in cx.precedences):
         raise InvalidCounterexample("order does not extend the precedence set")
+    reach = _reach_masks(cx.order, cx.precedences)
+    index = positions(cx.order)
     for i, g in enumerate(cdgs):
-        edges = list(cx.precedences) + list(g.edges)
-        if not find_cycle(list(dict.fromkeys(v for e in edges for v in e)), edges):  # only the touched items
+        touched = {v for e in g.edges for v in e}
+        if len(touched) ** 2 <= len(cx.precedences) + len(g.edges):
+            # R's paths between G's items, as closure edges: R + G is cyclic iff G + these is.
+            edges = list(g.edges) + [(a, b) for a in touched for b in touched if reach[a] >> index[b] & 1]
+            cyclic = find_cycle(list(touched), edges) is not None
+        else:
+            edges = list(cx.precedences) + list(g.edges)
+            cyclic = find_cycle(list({v: None for e in edges for v in e}), edges) is not None
+        if not cyclic:
             raise InvalidCounterexample(f"some linear extension of R is compatible with CDG {i}")
+
+
+def _reach_masks(order: Sequence[ItemId], precedences: Sequence[Edge]) -> dict[ItemId, int]:
+    """Item -> bitmask (bit = position in ``order``) of the items it reaches along ``precedences``.
+
+    ``order`` must extend the precedences, so its reverse is a topological order.
+    """
+    index = positions(order)
+    succ: dict[ItemId, list[ItemId]] = {}
+    for a, b in precedences:
+        succ.setdefault(a, []).append(b)
+    reach: dict[ItemId, int] = {}
+    for v in reversed(order):
+        mask = 0
+        for w in succ.get(v, ()):
+            mask |= reach[w] | 1 << index[w]
+        reach[v] = mask
+    return reach
