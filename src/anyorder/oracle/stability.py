@@ -1,4 +1,4 @@
-"""Static equilibrium of a pile under gravity with Coulomb friction (osqp).
+"""Static equilibrium of a pile under gravity with Coulomb friction (active-set NNLS).
 
 Every body of the pile is balanced at once.  Each contact force lies in a
 polyhedral friction cone: ``f = sum_k lambda_k (n + mu (cos t_k u + sin t_k v))``
@@ -9,18 +9,29 @@ cone, an inner approximation (never more friction than Coulomb allows; with
 a wall or a body named in ``fixed`` acts on ``a`` only.
 
 The balance is solved as a least-squares problem with nonnegative generator
-weights, a convex QP for osqp::
+weights::
 
-    minimise   |r|^2 + eps |lambda|^2
-    subject to S (G lambda - w) = r,   lambda >= 0
+    minimise   |S (G lambda - w)|^2   subject to   lambda >= 0
 
 where ``G lambda`` are the contact forces and torques on each body (torques
 about its centre of mass), ``w`` cancels the weights and ``S`` scales body j's
 force rows by ``1 / W_j`` (its weight, N) and its torque rows by
 ``1 / (W_j l_j)`` with ``l_j`` the largest side of its bounding box (m).  The
 residual of body j is the larger of the norms of its scaled force and torque
-imbalance, recomputed from the solver's weights clipped to be nonnegative, so
-a "stable" answer is backed by forces that really balance.
+imbalance, recomputed from the solver's weights, so a "stable" answer is
+backed by forces that really balance.
+
+**Solver.**  The residual vector of that least-squares problem is unique (the
+projection of ``S w`` onto a convex cone), so the verdict is a property of the
+pile, not of a solver.  The Lawson-Hanson active-set method
+(``scipy.optimize.nnls``) finds it exactly, up to rounding, in a few
+milliseconds at these sizes (6 rows per body, 8 generators per contact; up to
+about 60 x 1,000).  osqp, an iterative first-order QP solver, needed 0.2-0.3 s
+per problem at the tolerance the verdict needs and reached the same verdicts
+(``benchmarks/equilibrium_solvers.py`` measures both, and HiGHS, on a corpus
+recorded from real runs).  osqp remains the tool for a different question: the
+*minimum-norm* force distribution (``forces="minimum-norm"``), a strictly
+convex QP whose answer is unique, where NNLS returns one balancing vertex.
 
 **Tolerance.**  The pile is stable iff every body's residual is at most
 ``RESIDUAL_TOLERANCE = 1e-3``: an unbalanced force below 0.1 % of the body's own
@@ -38,6 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import osqp
 import scipy.sparse as sp
+from scipy.optimize import nnls
 
 from anyorder.errors import InputError
 from anyorder.model import Container
@@ -52,6 +64,7 @@ RESIDUAL_TOLERANCE = 1e-3
 SUPPORT_MIN_NZ = 0.1
 _CONE_EDGES = 8
 _REGULARISER = 1e-9
+FORCE_MODES = ("balance", "minimum-norm")
 
 
 @dataclass(frozen=True)
@@ -100,6 +113,7 @@ def pile_equilibrium(
     contacts: Iterable[Contact],
     params: PhysicsParams = PhysicsParams(),
     fixed: Iterable[str] = ENVIRONMENT,
+    forces: str = "balance",
 ) -> EquilibriumResult:
     """Can every body of the pile stand still under gravity and friction?
 
@@ -115,6 +129,10 @@ def pile_equilibrium(
         ``mu`` is used.
     fixed : iterable of str
         Names that never move: by default the floor and the four walls.
+    forces : {"balance", "minimum-norm"}
+        The forces reported: those of the verdict's NNLS solution (one
+        balancing vertex, few contacts carry load), or, for a stable pile, the
+        minimum-norm distribution (osqp; slower, the same verdict).
 
     Returns
     -------
@@ -123,7 +141,7 @@ def pile_equilibrium(
     Raises
     ------
     InputError
-        On a repeated body id or a mass that is not positive.
+        On a repeated body id or a mass that is not positive, or an unknown ``forces``.
 
     Examples
     --------
@@ -140,6 +158,8 @@ def pile_equilibrium(
     (False, 1.0, 'b')
     """
     _check_bodies(bodies)
+    if forces not in FORCE_MODES:
+        raise InputError(f"unknown force mode {forces!r} (choose {' or '.join(FORCE_MODES)})")
     fixed_names = set(fixed)
     moving = [b for b in bodies if b.id not in fixed_names]
     if not moving:
@@ -194,26 +214,37 @@ def pile_equilibrium(
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_rows, n_cols)
         )
         lam = _solve_nonnegative_least_squares(g_mat, target)
-    scaled = g_mat @ lam - target
-    residuals = {}
-    for b in moving:
-        r0 = row_of[b.id]
-        residuals[b.id] = float(max(np.linalg.norm(scaled[r0 : r0 + 3]), np.linalg.norm(scaled[r0 + 3 : r0 + 6])))
+    blocks = body_residuals(g_mat @ lam - target)
+    residuals = {b.id: float(blocks[k]) for k, b in enumerate(moving)}
     for b in moving:
         if b.id not in supported:
             residuals[b.id] = max(residuals[b.id], 1.0)
     worst = max(residuals, key=residuals.__getitem__)
     residual = residuals[worst]
-    forces = {index: lam[c0 : c0 + len(gens)] @ gens for index, c0, gens in used}
     stable = residual <= RESIDUAL_TOLERANCE
+    if stable and forces == "minimum-norm" and n_cols:
+        lam = _minimum_norm_weights(g_mat, target)
+    contact_forces = {index: lam[c0 : c0 + len(gens)] @ gens for index, c0, gens in used}
     if worst not in supported:
         message = f"unstable: body {worst!r} rests on nothing below it (side contacts only)"
-        return EquilibriumResult(False, residual, forces, worst, message, residuals)
+        return EquilibriumResult(False, residual, contact_forces, worst, message, residuals)
     if stable:
         message = f"stable: largest residual {residual:.2e} (tolerance {RESIDUAL_TOLERANCE:.0e})"
-        return EquilibriumResult(True, residual, forces, None, message, residuals)
+        return EquilibriumResult(True, residual, contact_forces, None, message, residuals)
     message = f"unstable: body {worst!r} unbalanced, residual {residual:.3g} (tolerance {RESIDUAL_TOLERANCE:.0e})"
-    return EquilibriumResult(False, residual, forces, worst, message, residuals)
+    return EquilibriumResult(False, residual, contact_forces, worst, message, residuals)
+
+
+def body_residuals(scaled: np.ndarray) -> np.ndarray:
+    """Each body's residual from the scaled imbalance ``S (G lambda - w)`` (6 rows per body).
+
+    Examples
+    --------
+    >>> body_residuals(np.array([0.0, 0.0, 0.3, 0.0, 0.4, 0.0, 0, 0, 0, 0, 0, 0])).tolist()
+    [0.4, 0.0]
+    """
+    blocks = np.asarray(scaled, dtype=np.float64).reshape(-1, 2, 3)
+    return np.linalg.norm(blocks, axis=2).max(axis=1, initial=0.0)
 
 
 def _check_bodies(bodies: Sequence[PlacedBody]) -> None:
@@ -227,8 +258,18 @@ def _check_bodies(bodies: Sequence[PlacedBody]) -> None:
             raise InputError(f"body {b.id!r} has mass {b.mass}, not a positive number")
 
 
-def _solve_nonnegative_least_squares(g_mat: sp.csc_matrix, target: np.ndarray) -> np.ndarray:
-    """argmin |G x - t|^2 + eps |x|^2 over x >= 0, by osqp with residual variables."""
+def _solve_nonnegative_least_squares(g_mat: sp.spmatrix, target: np.ndarray) -> np.ndarray:
+    """argmin |G x - t|^2 over x >= 0: Lawson-Hanson active set on the dense matrix (exact at these sizes)."""
+    dense = g_mat.toarray() if sp.issparse(g_mat) else np.asarray(g_mat, dtype=np.float64)
+    try:
+        x, _ = nnls(dense, target, maxiter=max(50 * dense.shape[1], 100))
+    except RuntimeError:  # the iteration cap: never met on recorded problems; fall back on the QP
+        x = _minimum_norm_weights(sp.csc_matrix(dense), target)
+    return x
+
+
+def _minimum_norm_weights(g_mat: sp.csc_matrix, target: np.ndarray) -> np.ndarray:
+    """argmin |G x - t|^2 + eps |x|^2 over x >= 0, by osqp with residual variables (unique x)."""
     n_rows, n_cols = g_mat.shape
     p_mat = sp.diags(np.concatenate([np.full(n_cols, 2.0 * _REGULARISER), np.full(n_rows, 2.0)])).tocsc()
     a_mat = sp.vstack(
