@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pysat.solvers import Solver
 
-from anyorder.encodings.backends import SatRun, solve_cpsat
+from anyorder.certify.runner import SatRun, solve_cpsat
 from anyorder.encodings.depset import (
     chordal_completion,
     encode_depset,

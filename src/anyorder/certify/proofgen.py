@@ -20,7 +20,7 @@ import time
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-from anyorder.encodings.backends import PROOF_SOLVERS, SatRun, deadline_after
+from anyorder.certify.runner import PROOF_SOLVERS, SatRun, deadline_after
 from anyorder.errors import Infeasible, InputError, TimeLimitReached
 from anyorder.model import CDG, ItemId, validate_classes
 from anyorder.proofs.canonical import canonical_cnf, normalise_cdgs

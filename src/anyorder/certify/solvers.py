@@ -1,7 +1,7 @@
 """The ``sat`` and ``cpsat`` coverage engines: encode, solve, decode, minimise, prove.
 
 Both build the formula of :mod:`anyorder.encodings.depset` (chordal sparse
-transitivity by default) and run it with :mod:`anyorder.encodings.backends`.
+transitivity by default) and run it with :mod:`anyorder.certify.runner`.
 Unsatisfiable means covered; a model decodes to a counterexample.  With
 ``minimize`` the formula carries selectors and the engines look for the fewest
 must-precede pairs or the fewest heads (the shortest killing prefix), proven
@@ -18,16 +18,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from anyorder.encodings.backends import (
-    PROOF_SOLVERS,
-    SatRun,
-    deadline_after,
-    dimacs_text,
-    minimise_count,
-    solve_cpsat,
-    write_proof_file,
-)
+from anyorder.certify.runner import PROOF_SOLVERS, SatRun, deadline_after, minimise_count, solve_cpsat, write_proof_file
 from anyorder.encodings.depset import DepsetDecoder, encode_depset, encode_depset_cpsat
+from anyorder.encodings.threesat import dimacs_text
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import CDG, CoverageResult, ItemId
 
@@ -59,7 +52,7 @@ def verify_sat(
     time_limit : float, optional
         Seconds for encoding, solving and minimising together.
     solver : str
-        A PySAT solver name (``anyorder.encodings.backends.SAT_SOLVERS``).
+        A PySAT solver name (``anyorder.certify.runner.SAT_SOLVERS``).
     encoding : {"chordal", "full", "lazy"}
         See :mod:`anyorder.encodings.depset`.
 

@@ -18,11 +18,11 @@ Every counterexample is checked exactly before it is returned
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from anyorder.certify.runner import SatRun, deadline_after, run_cpsat
 from anyorder.compat import buffer_compatible, class_compatible, class_string_of, realise_class_string
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import CDG, Counterexample, CoverageInstance, CoverageResult, ItemId
@@ -148,45 +148,29 @@ def _buffer_recursive(inst: CoverageInstance, time_limit: float | None) -> tuple
 
 
 def _buffer_sat(inst: CoverageInstance, time_limit: float | None) -> tuple[tuple[ItemId, ...] | None, dict]:
-    from pysat.solvers import Solver
-
     from anyorder.encodings.buffered import buffered_cnf
 
     cnf, decode = buffered_cnf(inst.items, inst.cdgs, inst.buffer)
     stats: dict = {"variables": cnf.nv, "clauses": len(cnf.clauses)}
-    with Solver(name="g4", bootstrap_with=cnf.clauses) as solver:
-        if time_limit is None:
-            sat = solver.solve()
-        else:
-            timer = threading.Timer(time_limit, solver.interrupt)
-            timer.start()
-            try:
-                sat = solver.solve_limited(expect_interrupt=True)
-            finally:
-                timer.cancel()
-            if sat is None:
-                raise TimeLimitReached(time_limit, stats)
-        stats.update({key: val for key, val in solver.accum_stats().items() if key in ("conflicts", "decisions")})
-        return (decode(solver.get_model()) if sat else None), stats
+    with SatRun(cnf.clauses, solver="glucose4") as run:
+        sat = run.solve(deadline=deadline_after(time_limit))
+        if sat is None:
+            raise TimeLimitReached(time_limit or 0.0, stats)
+        stats.update({key: val for key, val in run.stats().items() if key in ("conflicts", "decisions")})
+        return (decode(run.model) if sat else None), stats
 
 
 def _buffer_cpsat(inst: CoverageInstance, time_limit: float | None) -> tuple[tuple[ItemId, ...] | None, dict]:
-    from ortools.sat.python import cp_model
-
     from anyorder.encodings.buffered import buffered_cpsat
 
     model, decode = buffered_cpsat(inst.items, inst.cdgs, inst.buffer)
     proto = model.Proto()
     stats: dict = {"variables": len(proto.variables), "constraints": len(proto.constraints)}
-    solver = cp_model.CpSolver()
-    solver.parameters.num_workers = 1
-    if time_limit is not None:
-        solver.parameters.max_time_in_seconds = time_limit
-    status = solver.Solve(model)
-    stats["conflicts"] = solver.NumConflicts()
-    if status == cp_model.INFEASIBLE:
+    status, solver = run_cpsat(model, deadline=deadline_after(time_limit))
+    stats["conflicts"] = solver.NumConflicts() if solver is not None else 0
+    if status == "infeasible":
         return None, stats
-    if status in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+    if status in ("optimal", "feasible"):
         return decode(solver), stats
     raise TimeLimitReached(time_limit or 0.0, stats)
 
@@ -203,7 +187,7 @@ def _classes_outer(
 ) -> tuple[tuple[str, ...] | None, dict]:
     """Outer solver proposes class strings; plans check them; covered prefixes are blocked."""
     from anyorder.certify.recursive_classes import ClassMachine
-    from anyorder.encodings.classes import CpsatClassStrings, PysatClassStrings
+    from anyorder.certify.class_strings import CpsatClassStrings, PysatClassStrings
 
     assert inst.classes is not None
     machine = ClassMachine(inst.items, inst.cdgs, inst.classes, inst.buffer)

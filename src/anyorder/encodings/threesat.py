@@ -13,7 +13,7 @@ satisfiable.
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -155,6 +155,23 @@ def _parse_dimacs(text: str, width: int | None) -> ThreeSat:
     return ThreeSat(num_vars, tuple(clauses))
 
 
+def dimacs_text(clauses: Sequence[Sequence[int]], num_vars: int, comments: Sequence[str] = ()) -> str:
+    """A DIMACS CNF, with ``c`` comment lines first.
+
+    Examples
+    --------
+    >>> print(dimacs_text([[1, -2]], 2, ["var 1 x"]), end="")
+    c var 1 x
+    p cnf 2 1
+    1 -2 0
+    """
+    lines = [f"c {c}" for c in comments]
+    lines.append(f"p cnf {num_vars} {len(clauses)}")
+    lines.extend(" ".join(map(str, c)) + (" 0" if c else "0") for c in clauses)
+    return "\n".join(lines) + "\n"
+
+
+
 def to_dimacs(formula: ThreeSat) -> str:
     """DIMACS CNF text of a formula (inverse of :func:`read_dimacs`).
 
@@ -164,9 +181,7 @@ def to_dimacs(formula: ThreeSat) -> str:
     p cnf 3 1
     1 -2 3 0
     """
-    lines = [f"p cnf {formula.num_vars} {len(formula.clauses)}"]
-    lines += [" ".join(str(lit) for lit in clause) + " 0" for clause in formula.clauses]
-    return "\n".join(lines) + "\n"
+    return dimacs_text(formula.clauses, formula.num_vars)
 
 
 def literal_items(num_vars: int) -> tuple[str, ...]:

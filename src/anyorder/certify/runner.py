@@ -1,7 +1,10 @@
-"""Run formulas: PySAT solvers with time limits, proofs and count minimisation; CP-SAT.
+"""The one solver runner: PySAT with deadline, interruption, proof logging and count minimisation; CP-SAT.
 
-Nothing here knows what the variables mean; :mod:`anyorder.encodings.depset`
-builds the formulas and decodes the models.
+Every engine that solves a formula runs it here (the coverage engines of
+:mod:`anyorder.certify.solvers`, the buffered and class variants, the proof
+generator), so a time limit, an interrupted call and a DRUP log behave the
+same everywhere.  Nothing here knows what the variables mean: the pure
+translations of :mod:`anyorder.encodings` build the formulas and decode models.
 
 Examples
 --------
@@ -293,6 +296,39 @@ class CpsatOutcome:
     stats: dict[str, Any] = field(default_factory=dict)
 
 
+def run_cpsat(model: Any, *, deadline: float | None = None, workers: int = 1) -> tuple[str, Any]:
+    """Solve a CP-SAT model with the one set-up every engine uses.
+
+    ``workers`` search workers, and the time left before ``deadline`` as the
+    solver's own limit.  Returns the status (``"optimal"`` also for a model
+    without objective, ``"feasible"`` when time cut an optimisation short,
+    ``"infeasible"``, ``"unknown"`` when time ran out first) and the solver to
+    read values from (None when the deadline had passed before the call).
+
+    Examples
+    --------
+    >>> from ortools.sat.python import cp_model
+    >>> m = cp_model.CpModel(); x = m.NewBoolVar("x"); _ = m.Add(x == 1)
+    >>> status, solver = run_cpsat(m)
+    >>> status, solver.BooleanValue(x)
+    ('optimal', True)
+    """
+    from ortools.sat.python import cp_model
+
+    left = remaining(deadline)
+    if left is not None and left <= 0:
+        return "unknown", None
+    solver = cp_model.CpSolver()
+    solver.parameters.num_workers = workers
+    if left is not None:
+        solver.parameters.max_time_in_seconds = left
+    code = solver.Solve(model)
+    if code == cp_model.MODEL_INVALID:
+        raise RuntimeError(f"CP-SAT rejected the model: {model.Validate()}")
+    names = {cp_model.OPTIMAL: "optimal", cp_model.FEASIBLE: "feasible", cp_model.INFEASIBLE: "infeasible"}
+    return names.get(code, "unknown"), solver
+
+
 def solve_cpsat(formula: Any, *, deadline: float | None = None, workers: int = 1) -> CpsatOutcome:
     """Solve a :class:`~anyorder.encodings.depset.CpsatFormula` with OR-Tools CP-SAT.
 
@@ -304,24 +340,9 @@ def solve_cpsat(formula: Any, *, deadline: float | None = None, workers: int = 1
     >>> solve_cpsat(formula).status
     'optimal'
     """
-    from ortools.sat.python import cp_model
-
-    solver = cp_model.CpSolver()
-    solver.parameters.num_workers = workers
-    left = remaining(deadline)
-    if left is not None:
-        if left <= 0:
-            return CpsatOutcome("unknown", None, {"branches": 0, "conflicts": 0, "solve_seconds": 0.0})
-        solver.parameters.max_time_in_seconds = left
-    code = solver.Solve(formula.model)
-    names = {
-        cp_model.OPTIMAL: "optimal",
-        cp_model.FEASIBLE: "feasible",
-        cp_model.INFEASIBLE: "infeasible",
-    }
-    status = names.get(code, "unknown")
-    if code == cp_model.MODEL_INVALID:
-        raise RuntimeError(f"CP-SAT rejected the model: {formula.model.Validate()}")
+    status, solver = run_cpsat(formula.model, deadline=deadline, workers=workers)
+    if solver is None:
+        return CpsatOutcome("unknown", None, {"branches": 0, "conflicts": 0, "solve_seconds": 0.0})
     stats: dict[str, Any] = {
         "solver": "cp-sat",
         "workers": workers,
@@ -336,22 +357,6 @@ def solve_cpsat(formula: Any, *, deadline: float | None = None, workers: int = 1
             stats["objective_value"] = int(round(solver.ObjectiveValue()))
             stats["objective_bound"] = int(round(solver.BestObjectiveBound()))
     return CpsatOutcome(status, model, stats)
-
-
-def dimacs_text(clauses: Sequence[Sequence[int]], num_vars: int, comments: Sequence[str] = ()) -> str:
-    """A DIMACS CNF, with ``c`` comment lines first.
-
-    Examples
-    --------
-    >>> print(dimacs_text([[1, -2]], 2, ["var 1 x"]), end="")
-    c var 1 x
-    p cnf 2 1
-    1 -2 0
-    """
-    lines = [f"c {c}" for c in comments]
-    lines.append(f"p cnf {num_vars} {len(clauses)}")
-    lines.extend(" ".join(map(str, c)) + (" 0" if c else "0") for c in clauses)
-    return "\n".join(lines) + "\n"
 
 
 def write_proof_file(
