@@ -19,94 +19,10 @@ from itertools import combinations
 from typing import Any
 
 from anyorder.errors import InputError
+from anyorder.graphs import find_cycle_in, topological_order, transitive_reduction
 
 ItemId = str
 Edge = tuple[ItemId, ItemId]
-
-
-def _find_cycle(vertices: Sequence[ItemId], succ: Mapping[ItemId, Sequence[ItemId]]) -> list[ItemId] | None:
-    """Return one directed cycle ``[a, b, ..., a]`` or ``None`` (iterative DFS)."""
-    colour = {v: 0 for v in vertices}  # 0 new, 1 on stack, 2 done
-    parent: dict[ItemId, ItemId] = {}
-    for start in vertices:
-        if colour[start]:
-            continue
-        stack = [(start, iter(succ.get(start, ())))]
-        colour[start] = 1
-        while stack:
-            node, it = stack[-1]
-            for nxt in it:
-                if colour[nxt] == 0:
-                    colour[nxt] = 1
-                    parent[nxt] = node
-                    stack.append((nxt, iter(succ.get(nxt, ()))))
-                    break
-                if colour[nxt] == 1:
-                    cycle = [nxt]
-                    cur = node
-                    while cur != nxt:
-                        cycle.append(cur)
-                        cur = parent[cur]
-                    cycle.append(nxt)
-                    cycle.reverse()
-                    return cycle
-            else:
-                colour[node] = 2
-                stack.pop()
-    return None
-
-
-def find_cycle(vertices: Sequence[ItemId], edges: Iterable[Edge]) -> list[ItemId] | None:
-    """One directed cycle ``[a, b, ..., a]`` of ``edges`` over ``vertices``, or ``None`` if acyclic.
-
-    Examples
-    --------
-    >>> find_cycle(["a", "b", "c"], [("a", "b"), ("b", "a")])
-    ['a', 'b', 'a']
-    >>> find_cycle(["a", "b"], [("a", "b")]) is None
-    True
-    """
-    succ: dict[ItemId, list[ItemId]] = {}
-    for u, v in edges:
-        succ.setdefault(u, []).append(v)
-    return _find_cycle(list(vertices), succ)
-
-
-def topological_order(vertices: Sequence[ItemId], edges: Iterable[Edge]) -> list[ItemId]:
-    """A linear extension of ``edges`` over ``vertices``, stable in the given vertex order.
-
-    Raises
-    ------
-    InputError
-        If the edges contain a cycle (the message shows it).
-
-    Examples
-    --------
-    >>> topological_order(["c", "b", "a"], [("a", "b")])
-    ['c', 'a', 'b']
-    """
-    index = {v: i for i, v in enumerate(vertices)}
-    indeg = dict.fromkeys(vertices, 0)
-    succ: dict[ItemId, list[ItemId]] = {v: [] for v in vertices}
-    for u, v in edges:
-        succ[u].append(v)
-        indeg[v] += 1
-    import heapq
-
-    ready = [index[v] for v in vertices if indeg[v] == 0]
-    heapq.heapify(ready)
-    out: list[ItemId] = []
-    while ready:
-        v = vertices[heapq.heappop(ready)]
-        out.append(v)
-        for w in succ[v]:
-            indeg[w] -= 1
-            if indeg[w] == 0:
-                heapq.heappush(ready, index[w])
-    if len(out) != len(vertices):
-        cycle = _find_cycle(list(vertices), succ)
-        raise InputError("cycle " + " -> ".join(cycle or []))
-    return out
 
 
 _INDEX_CACHE: dict[int, tuple[tuple[ItemId, ...], dict[ItemId, int]]] = {}
@@ -197,7 +113,7 @@ class CDG:
         for u, v in sorted_edges:
             succ.setdefault(u, []).append(v)
         touched = sorted({w for e in sorted_edges for w in e}, key=order.__getitem__)
-        cycle = _find_cycle(touched, succ)  # only items with an edge can lie on a cycle
+        cycle = find_cycle_in(touched, succ)  # only items with an edge can lie on a cycle
         if cycle:
             raise InputError("cycle " + " -> ".join(cycle))
 
@@ -268,14 +184,9 @@ class CDG:
 
     def transitive_reduction(self) -> CDG:
         """The CDG with every edge implied by others removed (same compatible orders)."""
-        masks, index = self.ancestor_masks, self._index
-        # (u, v) is redundant iff u is an ancestor of some parent of v (never of u itself).
-        implied = {v: 0 for v in self.items}
-        for v in self.items:
-            for p in self.parents[v]:
-                implied[v] |= masks[p]
-        keep = [(u, v) for u, v in self.edges if not implied[v] >> index[u] & 1]
-        return CDG(self.items, keep)
+        index = self._index
+        kept = transitive_reduction(len(self.items), [(index[u], index[v]) for u, v in self.edges])
+        return CDG(self.items, [(self.items[u], self.items[v]) for u, v in kept])
 
     def transitive_closure_edges(self) -> frozenset[Edge]:
         """Every pair ``(u, v)`` with u an ancestor of v."""

@@ -10,7 +10,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 
 from anyorder.errors import AnyorderError
-from anyorder.model import CDG, Counterexample, Edge, ItemId, find_cycle
+from anyorder.graphs import find_cycle
+from anyorder.model import CDG, Counterexample, Edge, ItemId
 
 
 class InvalidCounterexample(AnyorderError):

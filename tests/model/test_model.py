@@ -10,7 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from anyorder.errors import InputError
-from anyorder.model import CDG, Container, CoverageInstance, Pose, full_cdg, topological_order, validate_classes
+from anyorder.graphs import CycleError, topological_order
+from anyorder.model import CDG, Container, CoverageInstance, Pose, full_cdg, validate_classes
 
 
 @st.composite
@@ -69,8 +70,9 @@ def test_reduction_keeps_compatible_orders_and_down_sets(g: CDG):
 
 def test_topological_order_is_stable_and_detects_cycles():
     assert topological_order(["c", "b", "a"], [("a", "b")]) == ["c", "a", "b"]
-    with pytest.raises(InputError, match="cycle"):
+    with pytest.raises(CycleError, match="cycle") as info:
         topological_order(["a", "b"], [("a", "b"), ("b", "a")])
+    assert not isinstance(info.value, InputError) and info.value.cycle == ["a", "b", "a"]
 
 
 def test_full_cdg_admits_only_its_order():

@@ -72,8 +72,13 @@ def test_bad_catalogues(entries, message):
 
 
 def test_bad_catalogue_files(tmp_path):
-    with pytest.raises(InputError, match="not found"):
+    with pytest.raises(InputError, match="does not exist"):
         load_catalogue(tmp_path / "none.json")
+    with pytest.raises(InputError, match="does not exist"):
+        load_catalogue(tmp_path / "none.toml")
+    (tmp_path / "bad.json").write_text("{boxes: ")
+    with pytest.raises(InputError, match="not valid JSON"):
+        load_catalogue(tmp_path / "bad.json")
     with pytest.raises(InputError, match=".json or .toml"):
         load_catalogue(tmp_path / "boxes.yaml")
     (tmp_path / "bad.toml").write_text("[[containers]\nname=")

@@ -202,7 +202,7 @@ def test_bad_top_level(data):
 
 
 def test_unreadable_items_files(tmp_path):
-    with pytest.raises(InputError, match="not found"):
+    with pytest.raises(InputError, match="does not exist"):
         load_items(tmp_path / "none.json")
     bad = tmp_path / "bad.json"
     bad.write_text("{items: ")

@@ -23,7 +23,8 @@ from typing import Any
 
 from anyorder.certify.sessions import open_session
 from anyorder.errors import InputError, OracleError, TimeLimitReached
-from anyorder.model import CDG, Container, Counterexample, Edge, Item, ItemId, Plan, find_cycle
+from anyorder.graphs import find_cycle
+from anyorder.model import CDG, Container, Counterexample, Edge, Item, ItemId, Plan
 from anyorder.oracle.base import Oracle, PlanFailure
 from anyorder.oracle.deadline import planning_deadline
 from anyorder.options import CertifyOptions

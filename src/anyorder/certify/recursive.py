@@ -29,45 +29,12 @@ import time
 from collections.abc import Sequence
 
 from anyorder.errors import InputError, TimeLimitReached
+from anyorder.graphs import transitive_reduction
 from anyorder.model import CDG, CoverageResult, ItemId
 from anyorder.orders import counterexample_from_prefix
 
 VERTEX_ORDERS = ("fewest-roots", "most-roots", "listed")
 _CHECK_EVERY = 256
-
-
-def _transitive_reduction(n: int, edges: list[tuple[int, int]]) -> list[tuple[int, int]]:
-    """The edges of a DAG not implied by others, with ancestor sets as integer bitmasks.
-
-    Removing a root never makes a reduced edge redundant (a path through a root
-    would need an edge into it), so searching on the reduction visits the same
-    tree as on the full CDG, with fewer updates per step.
-    """
-    parents: list[list[int]] = [[] for _ in range(n)]
-    children: list[list[int]] = [[] for _ in range(n)]
-    for u, v in edges:
-        parents[v].append(u)
-        children[u].append(v)
-    waiting = [len(p) for p in parents]
-    ready = [x for x in range(n) if not waiting[x]]
-    ancestors = [0] * n
-    kept: list[tuple[int, int]] = []
-    while ready:
-        v = ready.pop()
-        # (u, v) is implied iff u is an ancestor of some parent of v.
-        implied = 0
-        for p in parents[v]:
-            implied |= ancestors[p]
-        ancestors[v] = implied
-        for u in parents[v]:
-            ancestors[v] |= 1 << u
-            if not (implied >> u) & 1:
-                kept.append((u, v))
-        for w in children[v]:
-            waiting[w] -= 1
-            if not waiting[w]:
-                ready.append(w)
-    return kept
 
 
 class _Search:
@@ -87,7 +54,7 @@ class _Search:
             for w in cdg.items:
                 if w not in index:
                     raise InputError(f"unknown item {w!r} in CDG {g}")
-            edges = _transitive_reduction(n, [(index[u], index[v]) for u, v in cdg.edges])
+            edges = transitive_reduction(n, [(index[u], index[v]) for u, v in cdg.edges])
             succ: list = [()] * n  # one shared empty tuple for the many vertices without successors
             indeg = [0] * n
             deg = [0] * n

@@ -57,7 +57,8 @@ from typing import TYPE_CHECKING, Any
 from pysat.formula import CNF, IDPool
 
 from anyorder.errors import InputError
-from anyorder.model import CDG, Counterexample, Edge, ItemId, topological_order
+from anyorder.graphs import shortest_cycle, topological_order
+from anyorder.model import CDG, Counterexample, Edge, ItemId
 from anyorder.orders import shortest_dead_prefix
 
 if TYPE_CHECKING:
@@ -222,7 +223,7 @@ class DepsetDecoder:
         return out
 
     def order(self, model: Sequence[int]) -> tuple[ItemId, ...]:
-        """A full order extending the model's orientation (raises InputError if cyclic)."""
+        """A full order extending the model's orientation (raises CycleError if cyclic)."""
         return tuple(topological_order(self.items, self.orientation(model)))
 
     def cycle_cuts(self, model: Sequence[int], limit: int = 64) -> list[list[int]]:
@@ -237,7 +238,7 @@ class DepsetDecoder:
             succ[a].add(b)
         cuts: list[list[int]] = []
         while len(cuts) < limit:
-            cycle = _shortest_cycle(self.items, succ)
+            cycle = shortest_cycle(self.items, succ)
             if cycle is None:
                 break
             cuts.append([-self.before(a, b) for a, b in zip(cycle, cycle[1:] + cycle[:1])])
@@ -301,48 +302,6 @@ class DepsetDecoder:
             heads = {a for a, _ in precedences}
             order = tuple(v for v in order if v in heads) + tuple(v for v in order if v not in heads)
         return Counterexample(order, shortest_dead_prefix(self.cdgs, order), precedences)
-
-
-def _shortest_cycle(items: Sequence[ItemId], succ: dict[ItemId, set[ItemId]]) -> list[ItemId] | None:
-    """A short directed cycle, or None when there is none.
-
-    Breadth-first search from each vertex in turn finds the shortest cycle
-    through it; the search stops at the first triangle (or 2-cycle).
-    """
-    try:
-        topological_order(list(items), [(a, b) for a in items for b in succ[a]])
-        return None
-    except InputError:
-        pass
-    best: list[ItemId] | None = None
-    for start in items:
-        parent: dict[ItemId, ItemId] = {}
-        frontier = [start]
-        seen = {start}
-        found = False
-        while frontier and not found:
-            nxt = []
-            for a in frontier:
-                for b in succ[a]:
-                    if b == start:
-                        cycle = [a]
-                        while cycle[-1] != start:
-                            cycle.append(parent[cycle[-1]])
-                        cycle.reverse()
-                        if best is None or len(cycle) < len(best):
-                            best = cycle
-                        found = True
-                        break
-                    if b not in seen:
-                        seen.add(b)
-                        parent[b] = a
-                        nxt.append(b)
-                if found:
-                    break
-            frontier = nxt
-        if best is not None and len(best) <= 3:
-            break
-    return best
 
 
 def encode_depset(

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from anyorder.errors import InputError
+from anyorder.instance import read_json_file
 from anyorder.model import Container
 
 _KEYS = {"name", "length", "width", "height"}
@@ -111,18 +112,17 @@ def load_catalogue(path: str | os.PathLike[str]) -> list[Container]:
     suffix = path.suffix.lower()
     if suffix not in (".json", ".toml"):
         raise InputError(f"catalogue {path}: expected a .json or .toml file")
+    if suffix == ".json":
+        return catalogue_from_data(read_json_file(path, "catalogue file"), f"catalogue {path}")
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
-        raise InputError(f"catalogue file not found: {path}") from None
+        raise InputError(f"catalogue file {str(path)!r} does not exist") from None
     except OSError as exc:
-        raise InputError(f"cannot read catalogue {path}: {exc}") from None
+        raise InputError(f"cannot read catalogue file {str(path)!r}: {exc.__class__.__name__}") from None
     try:
-        if suffix == ".toml":
-            data = tomllib.loads(raw.decode("utf-8"))
-        else:
-            data = json.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputError(f"catalogue {path} cannot be parsed: {exc}") from None
     return catalogue_from_data(data, f"catalogue {path}")
 

@@ -28,7 +28,8 @@ from typing import Any
 import numpy as np
 
 from anyorder.errors import Infeasible, InputError, TimeLimitReached
-from anyorder.model import CDG, Container, Edge, ItemId, topological_order
+from anyorder.graphs import topological_order
+from anyorder.model import CDG, Container, Edge, ItemId
 from anyorder.oracle.base import PhysicsParams
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.contacts import Contact, find_contacts

@@ -16,7 +16,6 @@ A source string names a shape:
 from __future__ import annotations
 
 import difflib
-import json
 import math
 import os
 import re
@@ -29,6 +28,7 @@ from typing import Any
 import trimesh
 
 from anyorder.errors import InputError
+from anyorder.instance import read_json_file
 from anyorder.model import Item, ItemSet
 from anyorder.oracle.geometry import ItemShape, shape_from_mesh
 
@@ -361,15 +361,5 @@ def load_items(path: str | os.PathLike[str]) -> ItemSet:
     ('cylinder#1', 'cylinder#2', 'cylinder#3')
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"items file not found: {path}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read items file {path}: {exc}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(f"items file {path} is not valid JSON: {exc.msg} at line {exc.lineno}") from None
-    return items_from_json(data, path.parent)
+    return items_from_json(read_json_file(path, "items file"), path.parent)
 

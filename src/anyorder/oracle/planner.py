@@ -63,6 +63,7 @@ import trimesh
 from scipy import signal
 
 from anyorder.errors import Infeasible, InputError
+from anyorder.graphs import connected_components
 from anyorder.model import CDG, Container, Edge, Item, ItemId, Plan, Pose
 from anyorder.oracle.base import PhysicsParams, PlanFailure
 from anyorder.oracle.bodies import PlacedBody
@@ -99,13 +100,7 @@ def _touching_group(start: ItemId, contacts: Sequence[Any], environment: Sequenc
         if c.b not in environment:
             links.setdefault(c.a, set()).add(c.b)
             links.setdefault(c.b, set()).add(c.a)
-    group, todo = {start}, [start]
-    while todo:
-        for w in links.get(todo.pop(), ()):
-            if w not in group:
-                group.add(w)
-                todo.append(w)
-    return group
+    return set(next(g for g in connected_components({start, *links}, links) if start in g))
 
 
 def buffer_load(arrival: Sequence[ItemId], order: Sequence[ItemId]) -> int:

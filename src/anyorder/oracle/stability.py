@@ -52,6 +52,7 @@ import scipy.sparse as sp
 from scipy.optimize import nnls
 
 from anyorder.errors import InputError
+from anyorder.graphs import connected_components
 from anyorder.model import Container
 from anyorder.oracle.base import PhysicsParams
 from anyorder.oracle.bodies import GRAVITY, PlacedBody
@@ -360,19 +361,7 @@ class PileCheck:
 
     def _split(self, ids: frozenset[str]) -> list[frozenset[str]]:
         """The connected groups of the pile ``ids``."""
-        left = set(ids)
-        groups = []
-        while left:
-            stack = [left.pop()]
-            group = set(stack)
-            while stack:
-                for w in self._touching.get(stack.pop(), ()):
-                    if w in left:
-                        left.discard(w)
-                        group.add(w)
-                        stack.append(w)
-            groups.append(frozenset(group))
-        return groups
+        return connected_components(ids, self._touching)
 
     def _group(self, group: frozenset[str]) -> EquilibriumResult:
         if group not in self._groups:

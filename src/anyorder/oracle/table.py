@@ -15,7 +15,8 @@ from collections.abc import Mapping, Sequence
 
 from anyorder.compat import buffer_compatible
 from anyorder.errors import InputError
-from anyorder.model import Container, Edge, Item, ItemId, Plan, Pose, topological_order
+from anyorder.graphs import CycleError, topological_order
+from anyorder.model import Container, Edge, Item, ItemId, Plan, Pose
 from anyorder.oracle.base import PlanFailure
 
 
@@ -69,13 +70,16 @@ class TableOracle:
             if any(not self._same(plan.poses[v], pose) for v, pose in fixed.items()):
                 continue
             if buffer:
-                arrival = topological_order(list(plan.order), precedences)
+                try:
+                    arrival = topological_order(list(plan.order), precedences)
+                except CycleError as exc:
+                    raise InputError(f"the requested precedences contain a {exc}") from None
                 if buffer_compatible(arrival, plan.cdg, buffer).compatible:
                     return plan
                 continue
             try:
                 order = topological_order(list(plan.order), list(plan.cdg.edges) + list(precedences))
-            except InputError:
+            except CycleError:
                 continue
             return Plan(tuple(order), dict(plan.poses), plan.cdg, dict(plan.grasps))
         return PlanFailure("no listed plan serves the request")
