@@ -136,8 +136,8 @@ def shortest_cycle(vertices: Sequence[V], succ: Mapping[V, Iterable[V]]) -> list
 
     Examples
     --------
-    >>> shortest_cycle("abcd", {"a": ["b"], "b": ["c"], "c": ["a", "d"], "d": ["c"]})
-    ['c', 'd']
+    >>> shortest_cycle("abc", {"a": ["b"], "b": ["c", "a"], "c": ["a"]})
+    ['a', 'b']
     >>> shortest_cycle("ab", {"a": ["b"], "b": []}) is None
     True
     """
