@@ -1,6 +1,7 @@
 """Run a guarantee as items arrive: where does the next item go?
 
-:class:`Packer` drives a QOP policy tree arrival by arrival.  Inside the tree
+:class:`PolicyNode` is a QOP policy tree (built by :mod:`anyorder.certify.qop`, written
+into and read back from certificates here); :class:`Packer` drives it arrival by arrival.  Inside the tree
 it does what the node says (place one item at a fixed pose, or hold the
 arrival in the buffer); once it reaches a leaf it follows the leaf's plan with
 the greedy rule of Sec. VIII: an arrival goes to the plan's pose of a free root
@@ -14,8 +15,10 @@ A rejected arrival (unknown item, repeated, after the last) raises
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+import math
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
 
 from anyorder.errors import AnyorderError, InputError
 from anyorder.model import ItemId, Plan, Pose
@@ -23,6 +26,96 @@ from anyorder.model import ItemId, Plan, Pose
 
 class PolicyBroken(AnyorderError):
     """The policy cannot handle an arrival it claims to handle (a wrong tree or plan)."""
+
+
+@dataclass
+class PolicyNode:
+    """One arrival in a QOP policy tree.
+
+    Attributes
+    ----------
+    arrival : str or None
+        The class (or item, without classes) that arrived; None at the root.
+    item : str or None
+        The id the tree gives that arrival (an item of its class).
+    packed : list of (str, Pose)
+        What is packed on this arrival: nothing (held in the buffer) or one item.
+    buffer : tuple of str
+        Items held after this arrival.
+    children : dict
+        Next arrival (class or item) -> node.
+    leaf_plan : int or None
+        At a leaf: the index of the plan to follow greedily from here.
+    leaf_assignment : dict
+        At a leaf: tree item id -> that plan's item id, for the items packed so far.
+    """
+
+    arrival: str | None = None
+    item: ItemId | None = None
+    packed: list[tuple[ItemId, Pose]] = field(default_factory=list)
+    buffer: tuple[ItemId, ...] = ()
+    children: dict[str, PolicyNode] = field(default_factory=dict)
+    leaf_plan: int | None = None
+    leaf_assignment: dict[ItemId, ItemId] = field(default_factory=dict)
+
+    def walk(self) -> Iterator[PolicyNode]:
+        """Every node of the subtree, depth first, this one first."""
+        stack = [self]
+        while stack:
+            node = stack.pop()
+            yield node
+            stack.extend(reversed(list(node.children.values())))
+
+    def to_json(self) -> dict[str, Any]:
+        """The node as a certificate's ``policy`` entry (``docs/formats.md``), recursively.
+
+        Examples
+        --------
+        >>> leaf = PolicyNode(arrival="a", item="a", packed=[("a", Pose.identity())], leaf_plan=0)
+        >>> doc = PolicyNode(children={"a": leaf}).to_json()
+        >>> doc["children"][0]["leaf"], PolicyNode.from_json(doc).children["a"] == leaf
+        ({'plan': 0, 'assignment': {}}, True)
+        """
+        out: dict[str, Any] = {
+            "arrival": self.arrival,
+            "item": self.item,
+            "packed": [[v, p.matrix()] for v, p in self.packed],
+            "buffer": list(self.buffer),
+            "children": [c.to_json() for c in self.children.values()],
+        }
+        if self.leaf_plan is not None:
+            out["leaf"] = {"plan": self.leaf_plan, "assignment": dict(self.leaf_assignment)}
+        return out
+
+    @classmethod
+    def from_json(cls, raw: Mapping[str, Any]) -> PolicyNode:
+        """The inverse of :meth:`to_json`.
+
+        Raises
+        ------
+        InputError
+            When the entry is not a policy tree node (a pose not a finite 4 x 4 matrix, a bad leaf).
+        """
+        try:
+            leaf = raw.get("leaf")
+            return cls(
+                arrival=raw.get("arrival"), item=raw.get("item"),
+                packed=[(str(v), _pose_from_json(m)) for v, m in raw.get("packed") or []],
+                buffer=tuple(raw.get("buffer") or ()),
+                children={str(c["arrival"]): cls.from_json(c) for c in raw.get("children") or []},
+                leaf_plan=None if leaf is None else int(leaf["plan"]),
+                leaf_assignment={} if leaf is None else dict(leaf.get("assignment") or {}),
+            )
+        except (AttributeError, KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"the policy tree cannot be read ({exc.__class__.__name__})") from None
+
+
+def _pose_from_json(data: Any) -> Pose:
+    rows = [[float(x) for x in row] for row in data]
+    if len(rows) != 4 or any(len(r) != 4 for r in rows) or not all(math.isfinite(x) for r in rows for x in r):
+        raise ValueError("a pose must be a finite 4 x 4 matrix")
+    return Pose.from_matrix(rows)
+
 
 
 @dataclass(frozen=True)
@@ -153,7 +246,7 @@ class Packer:
     Parameters
     ----------
     root : PolicyNode
-        The tree (``anyorder.certify.qop.PolicyNode``).
+        The tree.
     plans : sequence of Plan
         The plans its leaves name.
     items : sequence of str
@@ -175,7 +268,7 @@ class Packer:
     ['place', 'place']
     """
 
-    def __init__(self, root, plans: Sequence[Plan], items: Sequence[ItemId], *, buffer: int = 0,
+    def __init__(self, root: PolicyNode, plans: Sequence[Plan], items: Sequence[ItemId], *, buffer: int = 0,
                  classes: Mapping[ItemId, str] | None = None) -> None:
         self.root = root
         self.plans = tuple(plans)

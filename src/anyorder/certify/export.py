@@ -16,7 +16,7 @@ from typing import Any
 from anyorder.certify.ndop import NdopResult
 from anyorder.certify.qop import QopResult
 from anyorder.model import Container, Item, ItemId, Plan
-from anyorder.proofs.certificate import ATTEMPT_FORMAT, FORMAT, encode_mesh, policy_node_to_json, pose_to_json
+from anyorder.proofs.certificate import ATTEMPT_FORMAT, FORMAT, encode_mesh
 
 TREE_PROOF_MAX_ITEMS = 7
 
@@ -30,7 +30,7 @@ def plan_to_json(plan: Plan) -> dict[str, Any]:
     """One plan: order, 4 x 4 poses, CDG edges, grasp points."""
     return {
         "order": list(plan.order),
-        "poses": {v: pose_to_json(p) for v, p in plan.poses.items()},
+        "poses": {v: p.matrix() for v, p in plan.poses.items()},
         "cdg": plan.cdg.to_json(),
         "grasps": {v: list(map(float, g)) for v, g in plan.grasps.items()},
     }
@@ -102,7 +102,7 @@ def build_certificate(result: NdopResult | QopResult, items: Sequence[Item], ora
         "solver": dict(solver or {}) | {"stats": dict(result.stats)},
     }
     if isinstance(result, QopResult):
-        cert["policy"] = {"root": policy_node_to_json(result.root)}
+        cert["policy"] = {"root": result.root.to_json()}
     else:
         cert["coverage_proof"] = coverage_proof(ids, result.plans, result.buffer, result.classes)
     return cert

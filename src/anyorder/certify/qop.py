@@ -32,13 +32,13 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from anyorder.certify.ndop import prefix_cover
+from anyorder.deadline import planning_deadline
 from anyorder.errors import InputError, OracleError, TimeLimitReached
 from anyorder.model import Container, Item, ItemId, Plan, Pose
-from anyorder.oracle.base import Oracle, PlanFailure
-from anyorder.oracle.deadline import planning_deadline
 from anyorder.options import CertifyOptions
-from anyorder.policy import GreedyRunner
+from anyorder.orders import prefix_cover
+from anyorder.oracle.base import Oracle, PlanFailure
+from anyorder.policy import GreedyRunner, PolicyNode
 
 POSE_DECIMALS = 6
 
@@ -53,45 +53,6 @@ def pose_key(pose: Pose) -> tuple[float, ...]:
     """
     flat = [x for row in pose.rotation for x in row] + list(pose.translation)
     return tuple(round(float(x), POSE_DECIMALS) + 0.0 for x in flat)
-
-
-@dataclass
-class PolicyNode:
-    """One arrival in a QOP policy tree.
-
-    Attributes
-    ----------
-    arrival : str or None
-        The class (or item, without classes) that arrived; None at the root.
-    item : str or None
-        The id the tree gives that arrival (an item of its class).
-    packed : list of (str, Pose)
-        What is packed on this arrival: nothing (held in the buffer) or one item.
-    buffer : tuple of str
-        Items held after this arrival.
-    children : dict
-        Next arrival (class or item) -> node.
-    leaf_plan : int or None
-        At a leaf: the index of the plan to follow greedily from here.
-    leaf_assignment : dict
-        At a leaf: tree item id -> that plan's item id, for the items packed so far.
-    """
-
-    arrival: str | None = None
-    item: ItemId | None = None
-    packed: list[tuple[ItemId, Pose]] = field(default_factory=list)
-    buffer: tuple[ItemId, ...] = ()
-    children: dict[str, PolicyNode] = field(default_factory=dict)
-    leaf_plan: int | None = None
-    leaf_assignment: dict[ItemId, ItemId] = field(default_factory=dict)
-
-    def walk(self):
-        """Every node of the subtree, depth first, this one first."""
-        stack = [self]
-        while stack:
-            node = stack.pop()
-            yield node
-            stack.extend(reversed(list(node.children.values())))
 
 
 @dataclass(frozen=True)

@@ -104,31 +104,12 @@ def _mesh_file(entry: Mapping[str, Any], base_dir: Path | None) -> tuple[np.ndar
     return np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces, dtype=np.int64)
 
 
-def pose_to_json(pose: Pose) -> list[list[float]]:
-    """A pose as its (4, 4) matrix in nested lists."""
-    return pose.matrix()
-
-
 def pose_from_json(data: Any) -> Pose:
     """A pose from a (4, 4) nested list; the checker tests rigidity separately."""
     arr = np.asarray(data, dtype=float)
     if arr.shape != (4, 4) or not np.all(np.isfinite(arr)):
         raise CertificateUnreadable("a pose must be a finite 4 x 4 matrix")
     return Pose.from_matrix(arr)
-
-
-def policy_node_to_json(node: Any) -> dict[str, Any]:
-    """A policy tree node (``anyorder.certify.qop.PolicyNode``) as JSON, recursively."""
-    out: dict[str, Any] = {
-        "arrival": node.arrival,
-        "item": node.item,
-        "packed": [[v, pose_to_json(p)] for v, p in node.packed],
-        "buffer": list(node.buffer),
-        "children": [policy_node_to_json(c) for c in node.children.values()],
-    }
-    if node.leaf_plan is not None:
-        out["leaf"] = {"plan": node.leaf_plan, "assignment": dict(node.leaf_assignment)}
-    return out
 
 
 def save_certificate(data: Mapping[str, Any], path: str | Path) -> None:
