@@ -24,6 +24,7 @@ A result row::
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import signal
 import time
@@ -385,9 +386,13 @@ def _ignore_interrupts() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _stop_pool(pool: ProcessPoolExecutor) -> None:
-    """Cancel what has not started and end the worker processes without waiting for running sets."""
-    processes = list(getattr(pool, "_processes", {}).values())
+def _stop_pool(pool: ProcessPoolExecutor, others: set[multiprocessing.process.BaseProcess]) -> None:
+    """Cancel what has not started and end the worker processes without waiting for running sets.
+
+    The workers are the child processes that appeared with the pool (``others``
+    were there before it): the executor keeps its own list private.
+    """
+    processes = [p for p in multiprocessing.active_children() if p not in others]
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         if process.is_alive():
@@ -400,6 +405,7 @@ def _run_pool(tasks: list[dict[str, Any]], workers: int | None, config: BatchCon
     for _ in range(_POOL_RESTARTS + 1):
         if not pending:
             return
+        others = set(multiprocessing.active_children())
         pool = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_interrupts)
         try:
             futures = {pool.submit(run_one, task): set_id for set_id, task in pending.items()}
@@ -409,10 +415,10 @@ def _run_pool(tasks: list[dict[str, Any]], workers: int | None, config: BatchCon
                 pending.pop(futures[future])
         except BrokenProcessPool:
             # A worker died (killed, out of memory); the unfinished sets are submitted again.
-            _stop_pool(pool)
+            _stop_pool(pool, others)
             continue
         except BaseException:
-            _stop_pool(pool)
+            _stop_pool(pool, others)
             raise
         pool.shutdown(wait=True)
     for task in pending.values():

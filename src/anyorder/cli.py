@@ -516,20 +516,17 @@ def _add_pack(sub: argparse._SubParsersAction) -> None:
 
 
 def _axis_angle(rotation) -> tuple[list[float], float]:
-    """Unit axis and angle (radians) of a rotation matrix."""
+    """Unit axis and angle (radians) of a rotation matrix (no rotation: the z axis, angle 0)."""
     import numpy as np
+    from scipy.spatial.transform import Rotation
 
-    r = np.asarray(rotation, dtype=float)
-    angle = float(np.arccos(np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)))
+    rotvec = Rotation.from_matrix(np.asarray(rotation, dtype=float)).as_rotvec()
+    angle = float(np.linalg.norm(rotvec))
     if angle < 1e-9:
         return [0.0, 0.0, 1.0], 0.0
-    if np.pi - angle < 1e-6:  # half turn: the axis is the dominant column of (R + I) / 2
-        b = (r + np.eye(3)) / 2.0
-        k = int(np.argmax(np.diag(b)))
-        axis = b[:, k] / np.sqrt(b[k, k])
-    else:
-        axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / (2.0 * np.sin(angle))
-    axis = axis / np.linalg.norm(axis)
+    axis = rotvec / angle
+    if np.pi - angle < 1e-6 and axis[np.argmax(np.abs(axis))] < 0:
+        axis = -axis  # a half turn about -a is one about a: report the axis whose largest component is positive
     return [round(float(a), 9) for a in axis], angle
 
 
@@ -573,26 +570,14 @@ class _PackRunner:
         return None
 
     def policy(self):
-        from anyorder.certify.qop import PolicyNode
-        from anyorder.policy import Packer
-        from anyorder.proofs.certificate import pose_from_json
-
-        def node(raw: dict) -> PolicyNode:
-            leaf = raw.get("leaf")
-            return PolicyNode(
-                arrival=raw.get("arrival"), item=raw.get("item"),
-                packed=[(str(v), pose_from_json(m)) for v, m in raw.get("packed") or []],
-                buffer=tuple(raw.get("buffer") or ()),
-                children={str(c["arrival"]): node(c) for c in raw.get("children") or []},
-                leaf_plan=None if leaf is None else int(leaf["plan"]),
-                leaf_assignment={} if leaf is None else dict(leaf.get("assignment") or {}),
-            )
+        from anyorder.policy import Packer, PolicyNode
 
         try:
-            root = node(self.data["policy"]["root"])
-        except (KeyError, TypeError, ValueError) as exc:
+            raw = self.data["policy"]["root"]
+        except (KeyError, TypeError) as exc:
             raise InputError(f"the certificate's policy tree cannot be read ({exc.__class__.__name__})") from None
-        return Packer(root, self.plans, self.items, buffer=self.buffer, classes=self.classes or None)
+        return Packer(PolicyNode.from_json(raw), self.plans, self.items, buffer=self.buffer,
+                      classes=self.classes or None)
 
 
 def _action_json(runner: _PackRunner, action, prefer: int | None = None) -> dict:
