@@ -35,7 +35,7 @@ def planning_deadline(seconds: float | None) -> Iterator[None]:
 
     Examples
     --------
-    >>> from anyorder.oracle.deadline import planning_deadline, check_planning_deadline
+    >>> from anyorder.deadline import planning_deadline, check_planning_deadline
     >>> with planning_deadline(60.0):
     ...     check_planning_deadline()  # well within the minute: returns quietly
     >>> with planning_deadline(0.0):
@@ -62,7 +62,7 @@ def seconds_left() -> float | None:
 
     Examples
     --------
-    >>> from anyorder.oracle.deadline import planning_deadline, seconds_left
+    >>> from anyorder.deadline import planning_deadline, seconds_left
     >>> seconds_left() is None
     True
     >>> with planning_deadline(10.0):
@@ -83,7 +83,7 @@ def check_planning_deadline(stats: dict | None = None) -> None:
 
     Examples
     --------
-    >>> from anyorder.oracle.deadline import check_planning_deadline
+    >>> from anyorder.deadline import check_planning_deadline
     >>> check_planning_deadline()  # no deadline set: never raises
     """
     current = _DEADLINE.get()

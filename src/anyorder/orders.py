@@ -201,3 +201,30 @@ def _reach_masks(order: Sequence[ItemId], precedences: Sequence[Edge]) -> dict[I
             mask |= reach[w] | 1 << index[w]
         reach[v] = mask
     return reach
+
+
+def chain(order: Sequence[ItemId]) -> tuple[Edge, ...]:
+    """Must-precede pairs of a sequence: each item before the next.
+
+    Examples
+    --------
+    >>> chain(["a", "b", "c"])
+    (('a', 'b'), ('b', 'c'))
+    """
+    return tuple(zip(order, order[1:]))
+
+
+def prefix_cover(items: Sequence[ItemId], prefix: Sequence[ItemId]) -> CDG:
+    """A virtual CDG compatible with exactly the orders that start with ``prefix``.
+
+    Examples
+    --------
+    >>> g = prefix_cover(["a", "b", "c"], ["b"])
+    >>> g.is_compatible(["b", "c", "a"]), g.is_compatible(["a", "b", "c"])
+    (True, False)
+    """
+    rest = [v for v in items if v not in set(prefix)]
+    edges = list(chain(prefix))
+    if prefix:
+        edges += [(prefix[-1], v) for v in rest]
+    return CDG(items, edges)

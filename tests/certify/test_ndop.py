@@ -5,9 +5,10 @@ from __future__ import annotations
 import pytest
 
 from anyorder.certify.brute import brute_force_coverage
-from anyorder.certify.ndop import certify_ndop, prefix_cover
+from anyorder.certify.ndop import certify_ndop
 from anyorder.model import Container, Item
 from anyorder.options import CertifyOptions
+from anyorder.orders import prefix_cover
 from anyorder.oracle.base import PlanFailure
 from anyorder.oracle.synthetic import SyntheticOracle
 

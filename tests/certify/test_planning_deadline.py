@@ -11,11 +11,11 @@ import pytest
 from anyorder.certify.containers import optimise_container
 from anyorder.certify.ndop import certify_ndop
 from anyorder.certify.qop import certify_qop
+from anyorder.deadline import check_planning_deadline, planning_deadline, seconds_left
 from anyorder.errors import TimeLimitReached
 from anyorder.model import Container, Item, Plan
 from anyorder.options import CertifyOptions
 from anyorder.oracle.base import PlanFailure
-from anyorder.oracle.deadline import check_planning_deadline, planning_deadline, seconds_left
 from anyorder.oracle.planner import HeightmapPlanner
 from anyorder.oracle.synthetic import SyntheticOracle
 

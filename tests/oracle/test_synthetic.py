@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 from anyorder.errors import InputError
 from anyorder.model import CDG, Container, Item, Pose, full_cdg
 from anyorder.oracle.base import Oracle
-from anyorder.oracle.synthetic import SyntheticOracle, check_request, grid_slots, linear_extension
+from anyorder.oracle.request import check_request, linear_extension
+from anyorder.oracle.synthetic import SyntheticOracle, grid_slots
 
 BOX = Container("box", 0.4, 0.3, 0.2)
 

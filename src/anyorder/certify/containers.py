@@ -23,11 +23,11 @@ from typing import Any
 
 from anyorder.certify.ndop import NdopResult, certify_ndop
 from anyorder.certify.qop import QopResult, certify_qop
+from anyorder.deadline import planning_deadline
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import Container, Item, ItemId, Plan
-from anyorder.oracle.base import Oracle, PlanFailure
-from anyorder.oracle.deadline import planning_deadline
 from anyorder.options import CertifyOptions
+from anyorder.oracle.base import Oracle, PlanFailure
 
 
 @dataclass(frozen=True)

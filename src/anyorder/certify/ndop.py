@@ -22,12 +22,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from anyorder.certify.sessions import open_session
+from anyorder.deadline import planning_deadline
 from anyorder.errors import InputError, OracleError, TimeLimitReached
 from anyorder.graphs import find_cycle
 from anyorder.model import CDG, Container, Counterexample, Edge, Item, ItemId, Plan
-from anyorder.oracle.base import Oracle, PlanFailure
-from anyorder.oracle.deadline import planning_deadline
 from anyorder.options import CertifyOptions
+from anyorder.oracle.base import Oracle, PlanFailure
+from anyorder.orders import prefix_cover
 
 Progress = Callable[[dict[str, Any]], None]
 
@@ -67,17 +68,6 @@ class NdopResult:
     stats: dict[str, Any] = field(default_factory=dict)
 
 
-def chain(order: Sequence[ItemId]) -> tuple[Edge, ...]:
-    """Must-precede pairs of a sequence: each item before the next.
-
-    Examples
-    --------
-    >>> chain(["a", "b", "c"])
-    (('a', 'b'), ('b', 'c'))
-    """
-    return tuple(zip(order, order[1:]))
-
-
 def request_for(
     items: Sequence[ItemId], cx: Counterexample, buffer: int, classes: Mapping[ItemId, str] | None
 ) -> tuple[Edge, ...]:
@@ -90,22 +80,6 @@ def request_for(
     if buffer == 0 and classes is None and cx.precedences:
         return cx.precedences
     return prefix_cover(items, cx.prefix).edges
-
-
-def prefix_cover(items: Sequence[ItemId], prefix: Sequence[ItemId]) -> CDG:
-    """A virtual CDG compatible with exactly the orders that start with ``prefix``.
-
-    Examples
-    --------
-    >>> g = prefix_cover(["a", "b", "c"], ["b"])
-    >>> g.is_compatible(["b", "c", "a"]), g.is_compatible(["a", "b", "c"])
-    (True, False)
-    """
-    rest = [v for v in items if v not in set(prefix)]
-    edges = list(chain(prefix))
-    if prefix:
-        edges += [(prefix[-1], v) for v in rest]
-    return CDG(items, edges)
 
 
 def _plan_one(

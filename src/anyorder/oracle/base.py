@@ -65,7 +65,7 @@ class Oracle(Protocol):
     arrival prefix is the chain case); ``prior`` is a plan whose poses should be
     tried first; with ``buffer = k`` the planner may delay up to k arrived items.
     A planner that works long should poll
-    :func:`~anyorder.oracle.deadline.check_planning_deadline`, which raises
+    :func:`~anyorder.deadline.check_planning_deadline`, which raises
     :class:`~anyorder.errors.TimeLimitReached` once the caller's deadline passes.
     """
 

@@ -27,13 +27,13 @@ from typing import Any
 
 import numpy as np
 
+from anyorder.deadline import check_planning_deadline
 from anyorder.errors import Infeasible, InputError, TimeLimitReached
 from anyorder.graphs import topological_order
 from anyorder.model import CDG, Container, Edge, ItemId
 from anyorder.oracle.base import PhysicsParams
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.contacts import Contact, find_contacts
-from anyorder.oracle.deadline import check_planning_deadline
 from anyorder.oracle.stability import PileCheck
 
 PileTest = Callable[[frozenset[ItemId]], "str | None"]
@@ -275,7 +275,7 @@ def exact_down_set_repair(
         If a prefix of the plan's own order fails (no edge can save the plan).
     TimeLimitReached
         If ``time_limit`` runs out, or the caller's
-        :func:`~anyorder.oracle.deadline.planning_deadline` passes.
+        :func:`~anyorder.deadline.planning_deadline` passes.
 
     Examples
     --------

@@ -62,6 +62,7 @@ import numpy as np
 import trimesh
 from scipy import signal
 
+from anyorder.deadline import check_planning_deadline
 from anyorder.errors import Infeasible, InputError
 from anyorder.graphs import connected_components
 from anyorder.model import CDG, Container, Edge, Item, ItemId, Plan, Pose
@@ -70,14 +71,13 @@ from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.cdg import exact_cdg
 from anyorder.oracle.collision import CollisionScene, contained
 from anyorder.oracle.contacts import ENVIRONMENT, environment_contacts, pair_contacts
-from anyorder.oracle.deadline import check_planning_deadline
 from anyorder.oracle.geometry import ItemShape, make_pose, place, surface_heights
 from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
 from anyorder.oracle.heightmap import DEFAULT_RESOLUTION, Heightmap, OrientedMaps, oriented_maps
 from anyorder.oracle.items import load_shape
 from anyorder.oracle.loading import loading_obstructions
+from anyorder.oracle.request import check_request, linear_extension
 from anyorder.oracle.stability import pile_equilibrium
-from anyorder.oracle.synthetic import check_request, linear_extension
 
 # A settled item is left this far above the surfaces it was lowered onto, well
 # inside the contact margin and far below the penetration tolerance.
@@ -290,7 +290,7 @@ class HeightmapPlanner:
             On a malformed request (unknown or duplicate items, cyclic precedences,
             a free item required before a fixed one) or a bad item source.
         TimeLimitReached
-            When the caller's :func:`~anyorder.oracle.deadline.planning_deadline`
+            When the caller's :func:`~anyorder.deadline.planning_deadline`
             passes before the plan is done (checked before every placement tried).
         """
         start = time.perf_counter()
