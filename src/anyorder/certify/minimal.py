@@ -38,9 +38,10 @@ from typing import Any
 
 from pysat.formula import IDPool
 
-from anyorder.encodings.backends import SatRun, minimise_count, solve_cpsat
+from anyorder.certify.runner import SatRun, minimise_count, solve_cpsat
 from anyorder.errors import InputError, TimeLimitReached
-from anyorder.model import CDG, Counterexample, CoverageInstance, Edge, ItemId, find_cycle, topological_order
+from anyorder.graphs import find_cycle, topological_order
+from anyorder.model import CDG, Counterexample, CoverageInstance, Edge, ItemId
 from anyorder.orders import shortest_dead_prefix
 
 BACKENDS = ("sat", "cpsat")

@@ -55,9 +55,10 @@ from itertools import combinations
 from typing import Any
 
 from anyorder.certify.coverage import ENGINES, verify_instance
-from anyorder.encodings.backends import SatRun, deadline_after
+from anyorder.certify.runner import SatRun, deadline_after, run_cpsat
 from anyorder.errors import InputError, TimeLimitReached
-from anyorder.model import CDG, Counterexample, CoverageInstance, ItemId, find_cycle, topological_order
+from anyorder.graphs import find_cycle, topological_order
+from anyorder.model import CDG, Counterexample, CoverageInstance, ItemId
 from anyorder.orders import InvalidCounterexample, precedences_for_prefix, shortest_dead_prefix
 
 FULL_TRANSITIVITY_ITEMS = 64
@@ -298,7 +299,6 @@ class CpsatPlainSession(CoverageSession):
         super().__init__(items, "cpsat")
         from ortools.sat.python import cp_model
 
-        self._cp = cp_model
         n = len(self.items)
         self._index = {v: i for i, v in enumerate(self.items)}
         self.model = cp_model.CpModel()
@@ -329,17 +329,12 @@ class CpsatPlainSession(CoverageSession):
         self._guards.clear()
 
     def _solve(self, time_limit: float | None) -> Counterexample | None:
-        cp = self._cp
-        solver = cp.CpSolver()
-        solver.parameters.num_workers = 1
-        if time_limit is not None:
-            solver.parameters.max_time_in_seconds = time_limit
         self.model.ClearAssumptions()
         self.model.AddAssumptions(self._guards)
-        status = solver.Solve(self.model)
-        if status == cp.INFEASIBLE:
+        status, solver = run_cpsat(self.model, deadline=deadline_after(time_limit))
+        if status == "infeasible":
             return None
-        if status not in (cp.OPTIMAL, cp.FEASIBLE):
+        if status not in ("optimal", "feasible"):
             raise TimeLimitReached(float(time_limit or 0.0), dict(self.stats))
         n = len(self.items)
         wins = [0] * n
@@ -409,7 +404,7 @@ class ClassStringSession(CoverageSession):
     def __init__(self, items: Sequence[ItemId], engine: str, buffer: int, classes: Mapping[ItemId, str]) -> None:
         super().__init__(items, engine, buffer=buffer, classes=classes)
         from anyorder.certify.recursive_classes import ClassMachine
-        from anyorder.encodings.classes import CpsatClassStrings, PysatClassStrings
+        from anyorder.certify.class_strings import CpsatClassStrings, PysatClassStrings
 
         self._machine_type = ClassMachine
         counts = ClassMachine(self.items, [], self.classes, buffer).start_counts()  # type: ignore[arg-type]
