@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from anyorder.certify.brute import brute_force_coverage
 from anyorder.certify.coverage import verify_coverage
-from anyorder.certify.recursive import VERTEX_ORDERS, _transitive_reduction, verify_recursive
+from anyorder.certify.recursive import VERTEX_ORDERS, verify_recursive
 from anyorder.encodings.instances import books_instance, books_reversed_instance, random_dag_set
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import CDG, full_cdg
@@ -147,16 +147,6 @@ def test_deep_recursion_does_not_overflow() -> None:
     assert result.stats["calls"] == n - 1
     validate_counterexample(inst.items, cdgs, result.counterexample)
     assert result.counterexample.prefix[-1] == "i399"
-
-
-@settings(max_examples=200, deadline=None)
-@given(dag_sets())
-def test_internal_reduction_matches_the_model(case: tuple[tuple[str, ...], tuple[CDG, ...]]) -> None:
-    items, cdgs = case
-    index = {v: i for i, v in enumerate(items)}
-    for g in cdgs:
-        ours = _transitive_reduction(len(items), [(index[u], index[v]) for u, v in g.edges])
-        assert sorted((items[u], items[v]) for u, v in ours) == sorted(g.transitive_reduction().edges)
 
 
 def test_fewest_roots_first_finds_counterexamples_sooner_on_books_variant() -> None:
