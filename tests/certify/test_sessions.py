@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from strategies import NAMES
 
 from anyorder.certify.coverage import ENGINES, verify_instance
-from anyorder.certify.ndop import certify_ndop, prefix_cover
+from anyorder.certify.ndop import certify_ndop
 from anyorder.certify.sessions import (
     ClassStringSession,
     CpsatPlainSession,
@@ -21,7 +21,7 @@ from anyorder.errors import InputError
 from anyorder.model import CDG, Container, CoverageInstance, Item
 from anyorder.options import CertifyOptions
 from anyorder.oracle.synthetic import SyntheticOracle
-from anyorder.orders import validate_counterexample
+from anyorder.orders import prefix_cover, validate_counterexample
 
 VARIANTS = ("plain", "buffer", "classes")
 

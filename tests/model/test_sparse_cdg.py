@@ -6,7 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from strategies import plan_sets
 
-from anyorder.model import CDG, Counterexample, find_cycle, item_index
+from anyorder.graphs import find_cycle
+from anyorder.model import CDG, Counterexample, item_index
 from anyorder.orders import InvalidCounterexample, dead_position, validate_counterexample
 
 
