@@ -233,7 +233,7 @@ def _run_plan(args: argparse.Namespace) -> int:
                 sys.stdout.write(f"{name}: {outcome}\n")
             sys.stdout.write(f"no plan: {result.reason}\n")
         return EXIT_OK
-    doc = plan_to_json(result, container, planner.stats)
+    doc = plan_to_json(result, container, planner.stats, item_set.items)
     if args.output is not None:
         args.output.write_text(json.dumps(doc, indent=1) + "\n")
     if args.png is not None:
@@ -700,6 +700,172 @@ def _run_pack(args: argparse.Namespace) -> int:
     return _pack_qop(runner, arrivals, interactive, args)
 
 
+# --- simulate -----------------------------------------------------------------
+
+
+def _add_simulate(sub: argparse._SubParsersAction) -> None:
+    from anyorder import simulate as sim
+
+    p = sub.add_parser(
+        "simulate",
+        help="replay plans in a physics engine (pybullet): does every item stay where it was put?",
+        description=(
+            "Place the items of a plan (anyorder plan -o) or of a certificate's plans one at a time at their "
+            "poses in pybullet, settle after each, and report how far each item moved and turned. Exit 1 if any "
+            "item moved beyond the tolerance. A certificate without --order replays every plan in its own order; "
+            "with --order, the placements anyorder pack gives for that arrival order."
+        ),
+    )
+    p.add_argument("plan", type=Path, metavar="PLAN_OR_CERT", help="plan file (anyorder-plan/1) or certificate")
+    p.add_argument("--order", default=None, metavar="A,B,C",
+                   help="arrival order (certificate) or packing order (plan; must respect its CDG)")
+    p.add_argument("--items", type=Path, default=None, metavar="ITEMS.json",
+                   help="items file, for a plan file that names no items")
+    p.add_argument("--distance", type=_positive_float, default=sim.DEFAULT_DISTANCE_TOLERANCE, metavar="M",
+                   help=f"an item moved if its centre of mass ends farther than this (default {sim.DEFAULT_DISTANCE_TOLERANCE})")
+    p.add_argument("--degrees", type=_positive_float, default=sim.DEFAULT_ANGLE_TOLERANCE, metavar="DEG",
+                   help=f"... or it turned more than this (default {sim.DEFAULT_ANGLE_TOLERANCE:g})")
+    p.add_argument("--mu", type=float, default=None,
+                   help="friction coefficient (default: the certificate's, else 0.5)")
+    p.add_argument("--settle", type=_positive_float, default=sim.DEFAULT_SETTLE, metavar="S",
+                   help=f"seconds of settling after each placement (default {sim.DEFAULT_SETTLE:g})")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _simulation_inputs(args: argparse.Namespace) -> tuple[object, list[tuple[dict, list[tuple[str, object]]]], dict, float]:
+    """The container, the replays (label, [(item, pose)]), each item's (vertices, faces, mass) and mu."""
+    from anyorder.model import Container
+    from anyorder.proofs.certificate import decode_mesh, load_certificate
+
+    try:
+        data = json.loads(args.plan.read_text())
+    except OSError as exc:
+        raise InputError(f"cannot read {str(args.plan)!r}: {exc.strerror}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{str(args.plan)!r} is not JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{str(args.plan)!r} is neither a plan nor a certificate")
+    order = None if args.order is None else [v.strip() for v in args.order.split(",") if v.strip()]
+    kind = data.get("format")
+    try:
+        c = data["container"]
+        container = Container(str(c.get("name", "container")), float(c["length"]), float(c["width"]),
+                              float(c["height"]))
+    except (KeyError, TypeError, ValueError, AttributeError):
+        raise InputError(f"{str(args.plan)!r} has no readable container") from None
+    if kind == "anyorder-plan/1":
+        return container, *_plan_replay(data, order, args), 0.5 if args.mu is None else args.mu
+    if kind != "anyorder-certificate/1":
+        raise InputError(f"{str(args.plan)!r} is neither a plan (anyorder-plan/1) nor a certificate")
+    data = load_certificate(args.plan)
+    if not data.get("geometry"):
+        raise InputError("the certificate's plans come from an abstract oracle: there is no geometry to simulate")
+    runner = _PackRunner(data)
+    solids = {}
+    for entry in data["items"]:
+        vertices, faces = decode_mesh(entry["mesh"], args.plan.parent)
+        solids[str(entry["id"])] = (vertices, faces, float(entry["mass"]))
+    if order is None:
+        replays = [({"plan": k, "order": list(plan.order)}, [(v, plan.poses[v]) for v in plan.order])
+                   for k, plan in enumerate(runner.plans)]
+    else:
+        replays = [_certificate_replay(runner, order)]
+    mu = args.mu if args.mu is not None else float((data.get("physics") or {}).get("mu", 0.5))
+    return container, replays, solids, mu
+
+
+def _plan_replay(data: dict, order: list[str] | None, args: argparse.Namespace):
+    from anyorder.model import CDG, Item
+    from anyorder.oracle.items import load_items, load_shape
+    from anyorder.proofs.certificate import pose_from_json
+
+    try:
+        plan_order = [str(v) for v in data["order"]]
+        poses = {v: pose_from_json(data["poses"][v]) for v in plan_order}
+        cdg = CDG(plan_order, [tuple(e) for e in data.get("cdg") or []])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"the plan cannot be read ({exc.__class__.__name__}: {exc})") from None
+    if args.items is not None:
+        items = {it.id: it for it in load_items(args.items).items}
+    elif data.get("items"):
+        try:
+            items = {str(e["id"]): Item(str(e["id"]), str(e["source"]), mass=float(e["mass"])) for e in data["items"]}
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"the plan's items cannot be read ({exc.__class__.__name__}: {exc})") from None
+    else:
+        raise InputError("the plan file names no items: give the items file with --items")
+    missing = [v for v in plan_order if v not in items]
+    if missing:
+        raise InputError(f"item {missing[0]!r} of the plan is not in the items")
+    if order is None:
+        order = plan_order
+    elif sorted(order) != sorted(plan_order):
+        raise InputError("--order must name every item of the plan exactly once")
+    rank = {v: i for i, v in enumerate(order)}
+    for u, w in cdg.edges:
+        if rank[u] > rank[w]:
+            raise InputError(f"--order puts {w!r} before {u!r}, against the plan's CDG")
+    solids = {}
+    for v in order:
+        shape = load_shape(items[v])
+        solids[v] = (shape.mesh.vertices, shape.mesh.faces, shape.mass)
+    return [({"order": order}, [(v, poses[v]) for v in order])], solids
+
+
+def _certificate_replay(runner: "_PackRunner", order: list[str]) -> tuple[dict, list]:
+    from anyorder.policy import PolicyBroken, ndop_schedule
+
+    unknown = [v for v in order if v not in runner.items]
+    if unknown:
+        raise InputError(f"item {unknown[0]!r} is not in the certificate")
+    if len(set(order)) != len(order) or len(order) != len(runner.items):
+        raise InputError("--order must name every item of the certificate exactly once")
+    try:
+        if runner.kind == "ndop":
+            index, actions = ndop_schedule(runner.plans, order, buffer=runner.buffer, classes=runner.classes or None)
+            label: dict = {"plan": index, "order": order}
+        else:
+            packer = runner.policy()
+            actions = [a for v in order for a in packer.arrive(v)]
+            label = {"order": order}
+    except PolicyBroken as exc:
+        raise InputError(f"the certificate does not handle this order: {exc}") from None
+    return label, [(a.item, a.pose) for a in actions if a.kind == "place"]
+
+
+def _run_simulate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from anyorder.simulate import Placement, replay_to_json, simulate_placements
+
+    container, replays, solids, mu = _simulation_inputs(args)
+    if not (mu >= 0):
+        raise InputError(f"--mu must be non-negative, got {mu!r}")
+    out, placed, moved = [], 0, 0
+    for label, steps in replays:
+        placements = [Placement(v, *solids[v][:2], solids[v][2], np.asarray(pose.matrix())) for v, pose in steps]
+        replay = simulate_placements(placements, container, mu=mu, settle=args.settle,
+                                     distance_tolerance=args.distance, angle_tolerance=args.degrees)
+        doc = replay_to_json(replay, label)
+        out.append(doc)
+        placed += doc["placed"]
+        moved += doc["moved"]
+        if not args.json:
+            head = f"plan {label['plan']}, " if "plan" in label else ""
+            sys.stdout.write(f"{head}order {','.join(label['order'])}: {doc['placed']} placed, {doc['moved']} moved\n")
+            for m in doc["items"]:
+                flag = "" if not m["moved"] else "  MOVED" + (
+                    f" (when {m['moved_at']} was placed)" if m["moved_at"] != m["item"] else "")
+                sys.stdout.write(f"  {m['item']:24.24s} {1000 * m['displacement']:8.1f} mm {m['rotation_degrees']:7.1f} deg"
+                                 f"  [{m['shape']}]{flag}\n")
+    if args.json:
+        _print_json({"replays": out, "placed": placed, "moved": moved})
+    else:
+        sys.stdout.write(f"{placed} placements, {moved} moved more than {1000 * args.distance:g} mm "
+                         f"or {args.degrees:g} deg\n")
+    return EXIT_REJECTED if moved else EXIT_OK
+
+
 # --- dataset / batch / report -------------------------------------------------
 
 
@@ -846,6 +1012,7 @@ _COMMANDS: dict[str, tuple[Callable[[argparse._SubParsersAction], None], Callabl
     "certify": (_add_certify, _run_certify),
     "check": (_add_check, _run_check),
     "pack": (_add_pack, _run_pack),
+    "simulate": (_add_simulate, _run_simulate),
     "demo": (_add_demo, _run_demo),
     "plan": (_add_plan, _run_plan),
     "reduce": (_add_reduce, _run_reduce),

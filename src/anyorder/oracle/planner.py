@@ -767,11 +767,15 @@ def first_fitting_container(
     return None, result, tried
 
 
-def plan_to_json(plan: Plan, container: Container, stats: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def plan_to_json(
+    plan: Plan, container: Container, stats: Mapping[str, Any] | None = None, items: Sequence[Item] = ()
+) -> dict[str, Any]:
     """A plan as the JSON object ``anyorder plan -o`` writes.
 
     Poses are (4, 4) matrices mapping the item's frame (origin at its centre of
-    mass) to the container frame; ``cdg`` is the edge list.
+    mass) to the container frame; ``cdg`` is the edge list; ``items`` (when
+    given) names each item's source and mass, so that the plan can be replayed
+    on its own (``anyorder simulate``).
 
     Examples
     --------
@@ -791,5 +795,6 @@ def plan_to_json(plan: Plan, container: Container, stats: Mapping[str, Any] | No
         "order": list(plan.order),
         "poses": {v: plan.poses[v].matrix() for v in plan.order},
         "cdg": plan.cdg.to_json(),
+        "items": [{"id": it.id, "source": it.source, "mass": load_shape(it).mass} for it in items],
         "stats": {k: v for k, v in (stats or {}).items() if isinstance(v, (int, float, str, list, dict))},
     }

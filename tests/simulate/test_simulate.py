@@ -1,0 +1,130 @@
+"""The pybullet replay: resting piles stay, lifted and tilted items are flagged; the command's exits."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from anyorder.cli import main
+from anyorder.model import Container
+from anyorder.simulate import Placement, collision_parts, simulate_placements
+
+BOX = Container("box", 0.4, 0.3, 0.3)
+BRICK = trimesh.creation.box((0.2, 0.1, 0.05))
+
+
+def _pose(x: float, y: float, z: float, rotation: np.ndarray | None = None) -> np.ndarray:
+    pose = np.eye(4)
+    pose[:3, :3] = np.eye(3) if rotation is None else rotation
+    pose[:3, 3] = (x, y, z)
+    return pose
+
+
+def _brick(name: str, pose: np.ndarray, mass: float = 0.5) -> Placement:
+    return Placement(name, BRICK.vertices, BRICK.faces, mass, pose)
+
+
+def test_a_resting_brick_stack_stays() -> None:
+    stack = [_brick(f"b{k}", _pose(0.2, 0.15, 0.025 + 0.05 * k)) for k in range(3)]
+    replay = simulate_placements(stack, BOX)
+    assert replay.ok, [m for m in replay.motions]
+    assert all(m.displacement < 0.002 and m.rotation_degrees < 1.0 for m in replay.motions)
+
+
+def test_an_item_lifted_3_cm_is_flagged_and_the_one_below_is_not() -> None:
+    pile = [_brick("low", _pose(0.2, 0.15, 0.025)), _brick("high", _pose(0.2, 0.15, 0.075 + 0.03))]
+    replay = simulate_placements(pile, BOX)
+    low, high = replay.motions
+    assert not low.moved
+    assert high.moved and high.moved_at == "high" and 0.025 < high.displacement < 0.035
+
+
+def test_an_item_tilted_45_degrees_is_flagged() -> None:
+    turn = Rotation.from_euler("x", 45, degrees=True).as_matrix()
+    lowest = float((BRICK.vertices @ turn.T)[:, 2].min())
+    replay = simulate_placements([_brick("tilted", _pose(0.2, 0.15, -lowest, turn))], BOX)
+    (tilted,) = replay.motions
+    assert tilted.moved and tilted.rotation_degrees > 30.0
+
+
+def test_a_brick_far_over_an_edge_topples_and_takes_the_blame() -> None:
+    pile = [_brick("base", _pose(0.1, 0.15, 0.025)), _brick("over", _pose(0.1 + 0.16, 0.15, 0.075))]
+    replay = simulate_placements(pile, BOX)
+    assert [m.item for m in replay.moved] == ["over"]
+
+
+def test_a_concave_solid_gets_convex_parts_close_to_it() -> None:
+    cup = trimesh.creation.annulus(0.03, 0.05, 0.08)
+    kind, deviation, parts = collision_parts(cup.vertices, cup.faces)
+    assert kind == "parts" and deviation <= 0.0011
+    # the parts cover the solid: every vertex of the cup is inside (or on) some part
+    hulls = [trimesh.convex.convex_hull(p) for p in parts]
+    inside = np.zeros(len(cup.vertices), dtype=bool)
+    for h in hulls:
+        inside |= h.contains(cup.vertices) | (np.abs(trimesh.proximity.signed_distance(h, cup.vertices)) < 1e-6)
+    assert inside.all()
+    # and a ring rests on the floor where it was put (its hole is not filled in)
+    replay = simulate_placements([Placement("ring", cup.vertices, cup.faces, 0.2, _pose(0.2, 0.15, 0.04))], BOX,
+                                 settle=0.5)
+    assert replay.ok
+
+
+def _plan_file(tmp_path, lift: float = 0.0):
+    doc = {
+        "format": "anyorder-plan/1",
+        "container": {"name": "box", "length": 0.4, "width": 0.3, "height": 0.3},
+        "order": ["low", "high"],
+        "poses": {"low": _pose(0.2, 0.15, 0.025).tolist(), "high": _pose(0.2, 0.15, 0.075 + lift).tolist()},
+        "cdg": [["low", "high"]],
+        "items": [{"id": "low", "source": "box:0.2,0.1,0.05", "mass": 0.5},
+                  {"id": "high", "source": "box:0.2,0.1,0.05", "mass": 0.5}],
+    }
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_the_command_passes_a_resting_plan_and_fails_a_lifted_one(tmp_path, capsys) -> None:
+    assert main(["simulate", str(_plan_file(tmp_path)), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["placed"] == 2 and out["moved"] == 0
+    (tmp_path / "plan.json").unlink()
+    assert main(["simulate", str(_plan_file(tmp_path, lift=0.03))]) == 1
+    text = capsys.readouterr().out
+    assert "MOVED" in text and "1 moved" in text
+
+
+@pytest.mark.parametrize(
+    "content, args, message",
+    [
+        ("not json", [], "not JSON"),
+        ('{"format": "other"}', [], "no readable container"),
+        (None, ["--order", "high,low"], "against the plan's CDG"),
+        (None, ["--order", "low"], "every item of the plan"),
+        (None, ["--mu", "-1"], "non-negative"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, content, args, message) -> None:
+    path = _plan_file(tmp_path)
+    if content is not None:
+        path.write_text(content)
+    assert main(["simulate", str(path), *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+
+
+def test_a_plan_without_items_needs_the_items_file(tmp_path, capsys) -> None:
+    path = _plan_file(tmp_path)
+    doc = json.loads(path.read_text())
+    del doc["items"]
+    path.write_text(json.dumps(doc))
+    assert main(["simulate", str(path)]) == 2
+    assert "--items" in capsys.readouterr().err
+    items = tmp_path / "items.json"
+    items.write_text(json.dumps({"items": [{"id": "low", "source": "box:0.2,0.1,0.05", "mass": 0.5},
+                                           {"id": "high", "source": "box:0.2,0.1,0.05", "mass": 0.5}]}))
+    assert main(["simulate", str(path), "--items", str(items)]) == 0
