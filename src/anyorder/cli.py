@@ -129,12 +129,12 @@ def _certify_parent() -> argparse.ArgumentParser:
     return p
 
 
-def _certify_options(args: argparse.Namespace, workers: int = 1) -> CertifyOptions:
+def _certify_options(args: argparse.Namespace, workers: int = 1, dask: str | None = None) -> CertifyOptions:
     """The options object of a ``certify`` or ``batch`` command line (validated here, once)."""
     return CertifyOptions(
         mode=args.mode, engine=args.engine, strategy=args.strategy, buffer=args.buffer, classes=args.classes,
         max_plans=args.max_plans, max_nodes=args.max_nodes, time_limit=args.time_limit,
-        counterexamples=args.counterexamples, workers=workers,
+        counterexamples=args.counterexamples, workers=workers, dask=dask,
         oracle=OracleOptions(args.oracle, args.keep_probability, args.seed, args.resolution),
     )
 
@@ -294,6 +294,9 @@ def _add_certify(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--container", default=None, metavar="NAME", help="certify this container only")
     p.add_argument("--workers", type=_positive_int, default=1, metavar="N",
                    help="NDOP: plan a round's counterexamples on a pool of N processes (default 1)")
+    p.add_argument("--dask", default=None, metavar="local|tcp://HOST:PORT",
+                   help="NDOP: plan a round's counterexamples on a Dask cluster (local: a LocalCluster of --workers "
+                        "processes, or the CPU count); use with --counterexamples N")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.add_argument("--force", action="store_true", help="replace an existing output file")
 
@@ -306,7 +309,7 @@ def _run_certify(args: argparse.Namespace) -> int:
 
     inputs = [args.items] + ([args.containers] if args.containers else [])
     _refuse_overwrite(args.output, inputs, args.force)
-    options = _certify_options(args, workers=args.workers)
+    options = _certify_options(args, workers=args.workers, dask=args.dask)
     items = load_items(args.items).items
     boxes = _catalogue(args)
     show = None if args.quiet else ProgressLine()

@@ -100,22 +100,22 @@ class CDG:
             if len(e) != 2:
                 raise InputError(f"an edge must be a pair [before, after], got {list(e)!r}")
             u, v = e
-            for w in (u, v):
-                if w not in order:
-                    raise InputError(f"unknown item {w!r}")
+            if u not in order or v not in order:
+                raise InputError(f"unknown item {u if u not in order else v!r}")
             if u == v:
                 raise InputError(f"self-loop on item {u!r}")
             clean.add((u, v))
         sorted_edges = tuple(sorted(clean, key=lambda e: (order[e[0]], order[e[1]])))
         object.__setattr__(self, "items", items)
         object.__setattr__(self, "edges", sorted_edges)
-        succ: dict[ItemId, list[ItemId]] = {}
-        for u, v in sorted_edges:
-            succ.setdefault(u, []).append(v)
-        touched = sorted({w for e in sorted_edges for w in e}, key=order.__getitem__)
-        cycle = find_cycle_in(touched, succ)  # only items with an edge can lie on a cycle
-        if cycle:
-            raise InputError("cycle " + " -> ".join(cycle))
+        if any(order[u] > order[v] for u, v in sorted_edges):  # all edges forward in the item order: acyclic
+            succ: dict[ItemId, list[ItemId]] = {}
+            for u, v in sorted_edges:
+                succ.setdefault(u, []).append(v)
+            touched = sorted({w for e in sorted_edges for w in e}, key=order.__getitem__)
+            cycle = find_cycle_in(touched, succ)  # only items with an edge can lie on a cycle
+            if cycle:
+                raise InputError("cycle " + " -> ".join(cycle))
 
     @cached_property
     def parents(self) -> dict[ItemId, tuple[ItemId, ...]]:
@@ -186,7 +186,14 @@ class CDG:
         """The CDG with every edge implied by others removed (same compatible orders)."""
         index = self._index
         kept = transitive_reduction(len(self.items), [(index[u], index[v]) for u, v in self.edges])
-        return CDG(self.items, [(self.items[u], self.items[v]) for u, v in kept])
+        return self._subgraph(tuple((self.items[u], self.items[v]) for u, v in sorted(kept)))
+
+    def _subgraph(self, edges: tuple[Edge, ...]) -> CDG:
+        """A CDG on the same items with some of its (sorted, acyclic) edges: nothing to validate again."""
+        out = object.__new__(CDG)
+        object.__setattr__(out, "items", self.items)
+        object.__setattr__(out, "edges", edges)
+        return out
 
     def transitive_closure_edges(self) -> frozenset[Edge]:
         """Every pair ``(u, v)`` with u an ancestor of v."""

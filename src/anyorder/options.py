@@ -127,6 +127,8 @@ class CertifyOptions:
         NDOP: distinct counterexamples drawn per round.
     workers : int
         NDOP: plan a round's counterexamples on a pool of this many processes.
+    dask : str or None
+        NDOP: plan them on a Dask cluster instead (``"local"`` or ``tcp://HOST:PORT``).
     oracle : OracleOptions
         The offline planner to build (the command line and batch build it).
 
@@ -149,6 +151,7 @@ class CertifyOptions:
     time_limit: float | None = None
     counterexamples: int = 1
     workers: int = 1
+    dask: str | None = None
     oracle: OracleOptions = field(default_factory=OracleOptions)
 
     def __post_init__(self) -> None:
@@ -161,6 +164,12 @@ class CertifyOptions:
         _check_int("node cap", self.max_nodes, 0, optional=True)
         _check_int("number of counterexamples per round", self.counterexamples, 1)
         _check_int("number of workers", self.workers, 1)
+        if self.dask is not None:
+            from anyorder.certify.planners import check_dask_address
+
+            if not isinstance(self.dask, str):
+                raise InputError(f"dask must be 'local' or a scheduler address, got {self.dask!r}")
+            check_dask_address(self.dask)
         if self.time_limit is not None and (isinstance(self.time_limit, bool) or not self.time_limit > 0):
             raise InputError(f"the time limit must be positive, got {self.time_limit!r}")
         if self.strategy == "large-to-small" and self.time_limit is None:

@@ -46,3 +46,25 @@ def test_refuses_to_overwrite_and_bad_counts(items_file, tmp_path, capsys):
     assert _status(["certify", str(items_file), "-o", str(tmp_path / "x.json"), "--workers", "0"]) == 2
     assert _status(["certify", str(items_file), "-o", str(items_file), "--force", "--oracle", "synthetic"]) == 2
     assert "also an input" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("extra", [[], ["--buffer", "1"], ["--engine", "cpsat"], ["--engine", "recursive"]])
+def test_certificate_of_an_incremental_run_passes_check(items_file, tmp_path, capsys, extra):
+    """NDOP-Solve grows its plans in a coverage session; the proof is still of the canonical CNF."""
+    out = tmp_path / "cert.json"
+    code = main(["certify", str(items_file), "-o", str(out), "--oracle", "synthetic", "--keep-probability", "0.5",
+                 "--container", "shipping-box", "--max-plans", "500", "--quiet", "--classes", "none", *extra])
+    assert code == 0
+    cert = load_certificate(out)
+    assert len(cert["plans"]) > 1  # several rounds, so the session answered more than once
+    report = check_certificate(cert, tmp_path)
+    assert report.valid, report.reasons
+    assert main(["check", str(out)]) == 0
+
+
+def test_bad_dask_address_is_one_line_and_status_2(items_file, tmp_path, capsys):
+    status = _status(["certify", str(items_file), "-o", str(tmp_path / "c.json"), "--oracle", "synthetic",
+                      "--dask", "nowhere"])
+    assert status == 2
+    err = capsys.readouterr().err
+    assert "--dask takes" in err and "Traceback" not in err

@@ -1,14 +1,14 @@
 """NDOP-Solve (Alg. 2): grow a set of offline plans until their CDGs cover every order.
 
 Each round asks a coverage session (:mod:`anyorder.certify.sessions`: one
-engine kept alive across rounds, each new plan's CDG added to it) for a counterexample, hands its must-precede
-set (plain coverage) or its arrival prefix (with a buffer or classes) to the
-oracle, and adds the plan that comes back.  The loop ends when the engine
+engine kept alive across rounds, each new plan's CDG added to it) for a
+counterexample, hands its must-precede set (plain coverage) or its arrival
+prefix (with a buffer or classes) to the oracle, and adds the plan that comes back.  The loop ends when the engine
 answers "covered" (the plans are a certificate) or when the oracle cannot pack
 a counterexample (the answer is "no guarantee found", with that witness).
 
 Optionally several counterexamples are drawn per round and planned in
-parallel on a process pool: after the first, each further one is found by
+parallel on a process pool or a Dask cluster (:mod:`anyorder.certify.planners`): after the first, each further one is found by
 adding a *virtual* CDG that covers every completion of the previous prefixes,
 so they are pairwise different and each needs a plan of its own.
 """
@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
+from anyorder.certify.planners import PlanPool
 from anyorder.certify.sessions import open_session
 from anyorder.deadline import planning_deadline
 from anyorder.errors import InputError, OracleError, TimeLimitReached
@@ -121,8 +121,10 @@ def certify_ndop(
         Uses ``engine``, ``buffer`` (the oracle is asked buffer-aware),
         ``max_plans`` (stop uncertified past it), ``time_limit`` (seconds overall;
         raises :class:`~anyorder.errors.TimeLimitReached`), ``counterexamples``
-        (distinct counterexamples drawn per verification round) and ``workers``
-        (plan a round's counterexamples on a process pool of this size).
+        (distinct counterexamples drawn per verification round), ``workers``
+        (plan a round's counterexamples on a process pool of this size) and
+        ``dask`` (plan them on a Dask cluster instead, :mod:`anyorder.certify.planners`).
+        A round with one counterexample is planned in-process on every route.
     classes : dict, optional
         Item id -> class name for identical items.
     initial_plans : sequence of Plan
@@ -152,7 +154,7 @@ def certify_ndop(
     plans: list[Plan] = list(initial_plans)
     stats: dict[str, Any] = {"plans": 0, "rounds": 0, "oracle_calls": 0, "verify_calls": 0,
                              "verify_seconds": 0.0, "oracle_seconds": 0.0}
-    pool = ProcessPoolExecutor(max_workers=options.workers) if options.workers > 1 else None
+    pool = PlanPool(options.workers, options.dask) if options.workers > 1 or options.dask else None
 
     def out_of_time() -> TimeLimitReached:  # carries this run's progress, not the last engine's or planner's
         stats["plans"] = len(plans)
@@ -211,7 +213,7 @@ def certify_ndop(
                     for c in batch]
             stats["oracle_calls"] += len(jobs)
             try:
-                answers = list(pool.map(_plan_one, jobs)) if pool and len(jobs) > 1 else [_plan_one(j) for j in jobs]
+                answers = pool.map(_plan_one, jobs) if pool and len(jobs) > 1 else [_plan_one(j) for j in jobs]
             except TimeLimitReached:  # a planner call stopped at the deadline
                 raise out_of_time() from None
             for (answer, seconds), c, job in zip(answers, batch, jobs):
@@ -225,4 +227,4 @@ def certify_ndop(
     finally:
         session.close()
         if pool:
-            pool.shutdown(cancel_futures=True)
+            pool.close()

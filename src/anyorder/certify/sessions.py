@@ -62,7 +62,7 @@ from anyorder.model import CDG, Counterexample, CoverageInstance, ItemId
 from anyorder.orders import InvalidCounterexample, precedences_for_prefix, shortest_dead_prefix
 
 FULL_TRANSITIVITY_ITEMS = 64
-SCAN_EDGES = 5_000
+SCAN_EDGES = 1_000
 
 
 class CoverageSession:
@@ -114,8 +114,8 @@ class CoverageSession:
 
         ``temporary=True`` keeps it only until :meth:`clear_temporary`.
         """
-        if cdg.items != self.items and tuple(cdg.items) != self.items:
-            cdg = CDG(self.items, cdg.edges)
+        if cdg.items is not self.items and (len(cdg.items) != len(self.items) or set(cdg.items) != set(self.items)):
+            raise InputError("a session's CDGs must be over its items")
         (self.temporary if temporary else self.cdgs).append(cdg)
         self._added(cdg, temporary)
 
@@ -238,14 +238,15 @@ class SatPlainSession(CoverageSession):
     def _order(self, model: Sequence[int]) -> tuple[ItemId, ...]:
         n = len(self.items)
         wins = [0] * n
-        value = {abs(x): x > 0 for x in model}
-        if self.full:
-            for i, j in combinations(range(n), 2):
-                wins[i if value.get(_pair(n, i, j), False) else j] += 1
+        if self.full:  # the model lists variable k at index k - 1, and the pair variables come first
+            size = len(model)  # variables in no clause yet may be missing: they count as false
+            for k, (i, j) in enumerate(combinations(range(n), 2)):
+                wins[i if k < size and model[k] > 0 else j] += 1
             order = sorted(range(n), key=lambda x: -wins[x])
             if sorted(wins) != list(range(n)):
                 raise InvalidCounterexample("the solver's pair variables do not form a total order")
             return tuple(self.items[x] for x in order)
+        value = {abs(x): x > 0 for x in model}
         edges = [(self.items[i], self.items[j]) if value.get(var, False) else (self.items[j], self.items[i])
                  for (i, j), var in self._lazy.items()]
         return tuple(topological_order(self.items, edges))

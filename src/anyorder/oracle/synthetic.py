@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -25,8 +26,12 @@ from anyorder.oracle.base import PlanFailure
 from anyorder.oracle.request import check_request, linear_extension
 
 
-def grid_slots(container: Container, count: int) -> list[Pose]:
+@lru_cache(maxsize=64)
+def grid_slots(container: Container, count: int) -> tuple[Pose, ...]:
     """``count`` distinct poses on a regular grid over the container floor.
+
+    Cached: every plan of a run shares the same pose objects (a run of
+    hundreds of thousands of plans holds one grid).
 
     Examples
     --------
@@ -40,7 +45,7 @@ def grid_slots(container: Container, count: int) -> list[Pose]:
     for k in range(count):
         r, c = divmod(k, columns)
         out.append(Pose(Pose.identity().rotation, (round((c + 0.5) * step_x, 12), round((r + 0.5) * step_y, 12), 0.0)))
-    return out
+    return tuple(out)
 
 
 class SyntheticOracle:

@@ -1,0 +1,187 @@
+"""Fig. 14 with coverage sessions beside the rebuild-per-round loop, in one run.
+
+Each cell (model p, variant, n, engine, loop) runs NDOP-Solve with the
+synthetic oracle in a child process whose ``PYTHONPATH`` is the new source
+(``--new``, default: this checkout's ``src``) or an old checkout (``--old``,
+e.g. a ``git worktree`` of the commit before sessions).  The child reports
+plans, verification calls and seconds, the whole run's seconds and its peak
+resident memory.  A cell stops at ``--cap-seconds`` of the whole run
+(planning included); larger n of a capped (variant, engine, loop) are skipped.
+
+Usage::
+
+    git worktree add /tmp/old-sessions <commit before sessions>
+    python benchmarks/fig14_sessions.py --old /tmp/old-sessions/src --cap-seconds 60 --markdown --json out.json
+    python benchmarks/fig14_sessions.py --plot docs/fig14.png --from-json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+CHILD = r"""
+import json, resource, sys, time
+n, keep, buffer, n_classes, engine, cap = json.loads(sys.argv[1])
+from anyorder.certify.ndop import certify_ndop
+from anyorder.errors import TimeLimitReached
+from anyorder.model import Container, Item
+from anyorder.oracle.synthetic import SyntheticOracle
+items = [Item(f"i{j}", "box:0.1,0.1,0.1") for j in range(n)]
+classes = {f"i{j}": f"c{j % n_classes}" for j in range(n)} if n_classes else None
+oracle = SyntheticOracle(keep_probability=keep, seed=n)
+box = Container("abstract", 1.0, 1.0, 1.0)
+start = time.perf_counter()
+try:
+    try:
+        from anyorder.options import CertifyOptions
+    except ImportError:
+        r = certify_ndop(items, box, oracle, engine=engine, buffer=buffer, classes=classes, max_plans=None,
+                         time_limit=cap)
+    else:
+        opts = CertifyOptions(engine=engine, buffer=buffer, max_plans=None, time_limit=cap)
+        r = certify_ndop(items, box, oracle, opts, classes=classes)
+    stats, capped = r.stats, "" if r.certified else "failed"
+except TimeLimitReached as exc:
+    stats, capped = exc.stats, "time"
+out = {"plans": stats.get("plans", 0), "verify_calls": stats.get("verify_calls", 0),
+       "verify_seconds": stats.get("verify_seconds", 0.0), "seconds": time.perf_counter() - start,
+       "capped": capped, "peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+print(json.dumps(out))
+"""
+
+VARIANTS = [("Std", 0, 0), ("Buf 1", 1, 0), ("Buf 2", 2, 0), ("Buf 3", 3, 0),
+            ("Equiv 1", 0, 1), ("Equiv 2", 0, 2), ("Equiv 3", 0, 3), ("Equiv 4", 0, 4)]
+
+
+def run_cell(src: str, n: int, keep: float, buffer: int, n_classes: int, engine: str, cap: float) -> dict:
+    """One NDOP-Solve run in a child process on the source tree ``src``."""
+    env = dict(os.environ, PYTHONPATH=src)
+    args = json.dumps([n, keep, buffer, n_classes, engine, cap])
+    try:
+        done = subprocess.run([sys.executable, "-c", CHILD, args], env=env, capture_output=True, text=True,
+                              timeout=cap * 3 + 120)
+    except subprocess.TimeoutExpired:
+        return {"plans": 0, "verify_calls": 0, "verify_seconds": 0.0, "seconds": cap, "capped": "time",
+                "peak_mib": 0.0}
+    if done.returncode != 0:
+        raise SystemExit(f"cell {args} on {src} failed:\n{done.stderr}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def fmt(cell: dict) -> str:
+    if cell["capped"] == "time":
+        return f"cap ({cell['plans']} plans)"
+    per = 1000 * cell["verify_seconds"] / max(cell["verify_calls"], 1)
+    return f"{cell['plans']} / {cell['seconds']:.2f} s / {per:.3f} ms"
+
+
+def tables(results: dict, markdown: bool) -> str:
+    out = []
+    for keep in sorted({k for k, *_ in results}, reverse=True):
+        for label, *_ in VARIANTS:
+            rows = sorted({n for k, lab, n, *_ in results if k == keep and lab == label})
+            if not rows:
+                continue
+            cols = sorted({(e, loop) for k, lab, n, e, loop in results if k == keep and lab == label},
+                          key=lambda c: (c[0], c[1] != "old"))
+            header = ["n"] + [f"{e} {loop}" for e, loop in cols]
+            body = [[str(n)] + [fmt(results[keep, label, n, e, loop]) if (keep, label, n, e, loop) in results
+                                else "skipped" for e, loop in cols] for n in rows]
+            title = f"{label}, p = {keep}: plans / run seconds / verification ms per round"
+            if markdown:
+                lines = [f"**{title}**", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+                lines += ["| " + " | ".join(r) + " |" for r in body]
+            else:
+                lines = [title] + ["  ".join(r) for r in [header] + body]
+            out.append("\n".join(lines) + "\n")
+    return "\n".join(out)
+
+
+def plot(results: dict, path: str) -> None:
+    """Run seconds against n (log scale), one panel per p; new loop solid, old dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
+
+    keeps = sorted({k for k, *_ in results}, reverse=True)
+    fig, axes = plt.subplots(1, len(keeps), figsize=(6.5 * len(keeps), 4.8), squeeze=False)
+    for col, keep in enumerate(keeps):
+        ax = axes[0][col]
+        for li, (label, *_) in enumerate(VARIANTS):
+            for loop, style in (("new", "-"), ("old", "--")):
+                pts = sorted((n, c["seconds"]) for (k, lab, n, e, lp), c in results.items()
+                             if k == keep and lab == label and lp == loop and e == "sat" and not c["capped"])
+                if pts:
+                    ax.plot([n for n, _ in pts], [max(s, 1e-3) for _, s in pts], style, color=f"C{li}", marker="o",
+                            ms=3, label=f"{label} ({loop})")
+        ax.set_title(f"Fig. 14{'ab'[col] if len(keeps) == 2 else ''}: p = {keep}, sat engine")
+        ax.set_yscale("log")
+        ax.set_xlabel("items n")
+        ax.set_ylabel("NDOP-Solve seconds (planning included)")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--new", default=str(Path(__file__).resolve().parent.parent / "src"))
+    parser.add_argument("--old", default=None, help="the old source tree (its src directory)")
+    parser.add_argument("--engines", default="sat")
+    parser.add_argument("--keep", default="1.0,0.5")
+    parser.add_argument("--variants", default=None, help="e.g. 'Std,Buf 1'")
+    parser.add_argument("--min-n", type=int, default=4)
+    parser.add_argument("--max-n", type=int, default=12)
+    parser.add_argument("--cap-seconds", type=float, default=60.0, help="per cell, whole run (paper: 600)")
+    parser.add_argument("--markdown", action="store_true")
+    parser.add_argument("--json", default=None, help="append the cells to this JSON file")
+    parser.add_argument("--from-json", default=None, help="only print / plot cells stored earlier")
+    parser.add_argument("--plot", default=None, metavar="PNG")
+    args = parser.parse_args(argv)
+    results: dict = {}
+    if args.from_json:
+        for row in json.loads(Path(args.from_json).read_text()):
+            results[tuple(row["key"])] = row["cell"]
+    else:
+        loops = [("new", args.new)] + ([("old", args.old)] if args.old else [])
+        for keep in (float(p) for p in args.keep.split(",")):
+            for label, buffer, n_classes in VARIANTS:
+                if args.variants and label not in args.variants.split(","):
+                    continue
+                stopped: set[tuple[str, str]] = set()
+                for n in range(args.min_n, args.max_n + 1):
+                    for engine in args.engines.split(","):
+                        for loop, src in loops:
+                            if (engine, loop) in stopped:
+                                continue
+                            cell = run_cell(src, n, keep, buffer, n_classes, engine, args.cap_seconds)
+                            results[keep, label, n, engine, loop] = cell
+                            print(f"  [{label} p={keep} n={n} {engine} {loop}] {fmt(cell)} "
+                                  f"peak {cell['peak_mib']:.0f} MiB", file=sys.stderr, flush=True)
+                            if cell["capped"]:
+                                stopped.add((engine, loop))
+                    if len(stopped) == len(loops) * len(args.engines.split(",")):
+                        break
+        if args.json:
+            path = Path(args.json)
+            rows = json.loads(path.read_text()) if path.exists() else []
+            rows += [{"key": list(k), "cell": c} for k, c in results.items()]
+            path.write_text(json.dumps(rows, indent=1) + "\n")
+    print(tables(results, args.markdown))
+    if args.plot:
+        plot(results, args.plot)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
