@@ -185,6 +185,11 @@ def _run_verify(args: argparse.Namespace) -> int:
 # --- plan ---------------------------------------------------------------------
 
 
+def _add_units_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--units", choices=("m", "cm", "mm"), default=None,
+                   help="unit of the items' numbers and mesh files when the items file states none (default m)")
+
+
 def _add_plan(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "plan", parents=[_catalogue_parent()],
@@ -203,6 +208,7 @@ def _add_plan(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resolution", type=_positive_float, default=0.005, metavar="M",
                    help="heightmap cell size in metres (default 0.005)")
     p.add_argument("--yaw-steps", type=int, default=4, metavar="N", help="yaw angles per resting pose (default 4)")
+    _add_units_option(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument("--force", action="store_true", help="replace existing output files")
 
@@ -220,7 +226,7 @@ def _run_plan(args: argparse.Namespace) -> int:
         raise InputError("-o and --png name the same file")
     if args.yaw_steps < 1:
         raise InputError(f"--yaw-steps must be at least 1, got {args.yaw_steps}")
-    item_set = load_items(args.items)
+    item_set = load_items(args.items, args.units)
     containers = _catalogue(args)
     planner = HeightmapPlanner(resolution=args.resolution, yaw_steps=args.yaw_steps)
     container, result, tried = first_fitting_container(planner, item_set.items, containers)
@@ -248,22 +254,18 @@ def _run_plan(args: argparse.Namespace) -> int:
 
 
 def _plan_text(doc: dict, tried: list[tuple[str, str]]) -> str:
-    import warnings
-
-    import numpy as np
-    from scipy.spatial.transform import Rotation
-
     c = doc["container"]
     lines = [f"{name}: {outcome}" for name, outcome in tried[:-1]]
     lines.append(f"packed in {c['name']} ({c['length']:g} x {c['width']:g} x {c['height']:g} m)")
-    lines.append("order  item                      x      y      z (m)   roll  pitch    yaw (deg)")
+    lines.append("poses of each item's own mesh file (scaled to metres) in the container frame; "
+                 "quaternion scalar-last (x, y, z, w)")
+    lines.append("order  item                      x      y      z (m)    qx      qy      qz      qw")
     for rank, v in enumerate(doc["order"], start=1):
-        m = np.asarray(doc["poses"][v])
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)  # gimbal lock: the angles are still a valid triple
-            roll, pitch, yaw = Rotation.from_matrix(m[:3, :3]).as_euler("xyz", degrees=True) + 0.0
-        x, y, z = m[:3, 3]
-        lines.append(f"{rank:5d}  {v:22.22s} {x:6.3f} {y:6.3f} {z:6.3f}   {roll:6.1f} {pitch:6.1f} {yaw:6.1f}")
+        place = doc["placements"][v]
+        x, y, z = place["position"]
+        qx, qy, qz, qw = place["quaternion_xyzw"]
+        lines.append(f"{rank:5d}  {v:22.22s} {x:6.3f} {y:6.3f} {z:6.3f}   "
+                     f"{qx:6.3f}  {qy:6.3f}  {qz:6.3f}  {qw:6.3f}")
     edges = ", ".join(f"{u} -> {w}" for u, w in doc["cdg"]) or "none (any order works)"
     lines.append(f"CDG edges: {edges}")
     st = doc["stats"]
@@ -299,6 +301,7 @@ def _add_certify(sub: argparse._SubParsersAction) -> None:
                         "processes, or the CPU count); use with --counterexamples N")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.add_argument("--force", action="store_true", help="replace an existing output file")
+    _add_units_option(p)
 
 
 def _run_certify(args: argparse.Namespace) -> int:
@@ -310,7 +313,7 @@ def _run_certify(args: argparse.Namespace) -> int:
     inputs = [args.items] + ([args.containers] if args.containers else [])
     _refuse_overwrite(args.output, inputs, args.force)
     options = _certify_options(args, workers=args.workers, dask=args.dask)
-    items = load_items(args.items).items
+    items = load_items(args.items, args.units).items
     boxes = _catalogue(args)
     show = None if args.quiet else ProgressLine()
     try:
@@ -512,8 +515,9 @@ def _add_pack(sub: argparse._SubParsersAction) -> None:
     p.add_argument("certificate", type=Path, help="certificate file (anyorder-certificate/1)")
     p.add_argument("arrivals", nargs="*", metavar="ITEM", help="arriving items in order (default: read stdin)")
     p.add_argument("--order", default=None, metavar="A,B,C", help="NDOP: the whole arrival order, comma-separated")
-    p.add_argument("--rotation", choices=("axis-angle", "matrix"), default="axis-angle",
-                   help="how rotations are printed (default axis-angle)")
+    p.add_argument("--rotation", choices=("quaternion", "axis-angle", "matrix"), default="quaternion",
+                   help="how rotations are printed: quaternion scalar-last (x, y, z, w) (default), "
+                        "axis-angle or matrix")
     p.add_argument("--json", action="store_true", help="one JSON object per line")
     p.add_argument("--no-check", action="store_true", help="skip the structural check of the certificate")
 
@@ -551,6 +555,9 @@ class _PackRunner:
             self.grasps = [dict(p.get("grasps") or {}) for p in data["plans"]]
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"the certificate's plans cannot be read ({exc.__class__.__name__}: {exc})") from None
+        from anyorder.poses import MeshFrame
+
+        self.frames = {str(i["id"]): MeshFrame.from_json(i.get("frame")) for i in data["items"]}
 
     def _class(self, v: str) -> str:
         return self.classes[v] if self.classes else v
@@ -586,12 +593,15 @@ class _PackRunner:
 def _action_json(runner: _PackRunner, action, prefer: int | None = None) -> dict:
     import math
 
+    from anyorder.poses import MeshFrame, pose_record, user_matrix
+
     if action.kind == "hold":
         return {"action": "hold", "item": action.item}
-    m = action.pose.matrix()
-    axis, angle = _axis_angle([row[:3] for row in m[:3]])
-    return {"action": "place", "item": action.item, "position": [row[3] for row in m[:3]],
-            "rotation": [row[:3] for row in m[:3]], "axis": axis, "angle_degrees": round(math.degrees(angle), 6),
+    record = pose_record(user_matrix(action.pose, runner.frames.get(action.item, MeshFrame())))
+    rotation = [row[:3] for row in record["matrix"][:3]]
+    axis, angle = _axis_angle(rotation)
+    return {"action": "place", "item": action.item, **record, "rotation": rotation, "axis": axis,
+            "angle_degrees": round(math.degrees(angle), 6), "local_pose": action.pose.matrix(),
             "grasp": runner.grasp_of(action.item, action.pose, prefer)}
 
 
@@ -602,6 +612,8 @@ def _action_text(entry: dict, rotation: str) -> str:
     if rotation == "matrix":
         rows = ("[" + ", ".join(f"{v:.6f}" for v in row) + "]" for row in entry["rotation"])
         rot = "rotation [" + ", ".join(rows) + "]"
+    elif rotation == "quaternion":
+        rot = "quaternion xyzw (" + ", ".join(f"{q:.6f}" for q in entry["quaternion_xyzw"]) + ")"
     else:
         ax, ay, az = entry["axis"]
         rot = f"rotation {entry['angle_degrees']:.3f} deg about ({ax:.4f}, {ay:.4f}, {az:.4f})"
@@ -792,7 +804,8 @@ def _plan_replay(data: dict, order: list[str] | None, args: argparse.Namespace):
         items = {it.id: it for it in load_items(args.items).items}
     elif data.get("items"):
         try:
-            items = {str(e["id"]): Item(str(e["id"]), str(e["source"]), mass=float(e["mass"])) for e in data["items"]}
+            items = {str(e["id"]): Item(str(e["id"]), str(e["source"]), mass=float(e["mass"]), unit=str(e.get("unit", "m")))
+                     for e in data["items"]}
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"the plan's items cannot be read ({exc.__class__.__name__}: {exc})") from None
     else:

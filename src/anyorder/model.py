@@ -12,7 +12,7 @@ calls a solver.  The semantics follow DESIGN.md:
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from itertools import combinations
@@ -428,6 +428,9 @@ class Item:
         Kilograms; ``None`` means volume times ``density``.
     density : float
         kg / m^3, used when ``mass`` is ``None``.
+    unit : str
+        The length unit of the source's numbers or mesh file: ``"m"``, ``"cm"``
+        or ``"mm"``; the shape is scaled to metres when loaded.
     """
 
     id: ItemId
@@ -435,6 +438,7 @@ class Item:
     class_name: str = ""
     mass: float | None = None
     density: float = 500.0
+    unit: str = "m"
 
 
 @dataclass(frozen=True)
@@ -483,9 +487,23 @@ class Plan:
 
 @dataclass(frozen=True)
 class ItemSet:
-    """The items of one order, with their equivalence classes."""
+    """The items of one order, with their equivalence classes.
+
+    Examples
+    --------
+    >>> s = ItemSet((Item("a", "box:0.1,0.1,0.1"), Item("b", "box:0.1,0.1,0.1")))
+    >>> [i.id for i in s], len(s)
+    (['a', 'b'], 2)
+    """
 
     items: tuple[Item, ...]
+
+    def __iter__(self) -> Iterator[Item]:
+        """The items in file order (``for item in item_set``)."""
+        return iter(self.items)
+
+    def __len__(self) -> int:
+        return len(self.items)
 
     @property
     def ids(self) -> tuple[ItemId, ...]:

@@ -26,28 +26,35 @@ def container_to_json(container: Container) -> dict[str, Any]:
     return {"name": container.name, "length": container.length, "width": container.width, "height": container.height}
 
 
-def plan_to_json(plan: Plan) -> dict[str, Any]:
-    """One plan: order, 4 x 4 poses, CDG edges, grasp points."""
-    return {
+def plan_to_json(plan: Plan, frames: Mapping[ItemId, Any] | None = None) -> dict[str, Any]:
+    """One plan: order, 4 x 4 poses, CDG edges, grasp points; with frames, the user-frame placements."""
+    out: dict[str, Any] = {
         "order": list(plan.order),
         "poses": {v: p.matrix() for v, p in plan.poses.items()},
         "cdg": plan.cdg.to_json(),
         "grasps": {v: list(map(float, g)) for v, g in plan.grasps.items()},
     }
+    if frames:
+        from anyorder.poses import placements
+
+        out["placements"] = placements(plan.poses, frames)
+    return out
 
 
 def items_to_json(items: Sequence[Item], classes: Mapping[ItemId, str] | None, geometric: bool) -> list[dict[str, Any]]:
-    """Item entries; with geometry, the exact mesh (local frame, centre of mass at origin) and mass."""
+    """Item entries; with geometry, the exact mesh (local frame, centre of mass at origin), mass and the
+    frame of the user's own mesh (unit, scale, offset: see :mod:`anyorder.poses`)."""
     out = []
     for item in items:
         entry: dict[str, Any] = {"id": item.id, "source": item.source,
                                  "class": (classes or {}).get(item.id, item.class_name or item.source)}
         if geometric:
-            from anyorder.oracle.items import load_shape
+            from anyorder.oracle.items import load_shape, mesh_frame
 
             shape = load_shape(item)
             entry["mass"] = float(shape.mass)
             entry["mesh"] = encode_mesh(shape.mesh.vertices, shape.mesh.faces)
+            entry["frame"] = mesh_frame(item).to_json()
         out.append(entry)
     return out
 
@@ -87,6 +94,11 @@ def build_certificate(result: NdopResult | QopResult, items: Sequence[Item], ora
         raise ValueError("only a certified result makes a certificate")
     geometric, physics, gripper = _oracle_physics(oracle)
     ids = [i.id for i in items]
+    frames = None
+    if geometric:
+        from anyorder.oracle.items import mesh_frames
+
+        frames = mesh_frames(items)
     cert: dict[str, Any] = {
         "format": FORMAT,
         "claim": {"kind": "qop" if isinstance(result, QopResult) else "ndop", "buffer": result.buffer,
@@ -96,7 +108,7 @@ def build_certificate(result: NdopResult | QopResult, items: Sequence[Item], ora
         "geometry": geometric,
         "gripper": gripper,
         "physics": physics,
-        "plans": [plan_to_json(p) for p in result.plans],
+        "plans": [plan_to_json(p, frames) for p in result.plans],
         "coverage_proof": None,
         "policy": None,
         "solver": dict(solver or {}) | {"stats": dict(result.stats)},

@@ -313,6 +313,10 @@ class ItemShape:
         probable first.
     resting_probabilities : tuple of float
         The probability of each resting pose.
+    origin : tuple of float
+        Where the local frame's origin (the centre of mass) lies in the frame
+        of the mesh as given, metres: a point ``p`` of the given mesh is
+        ``p - origin`` in the local frame.
 
     Examples
     --------
@@ -327,6 +331,7 @@ class ItemShape:
     mass: float
     resting: tuple[np.ndarray, ...]
     resting_probabilities: tuple[float, ...] = field(default=())
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def extents(self) -> np.ndarray:
@@ -390,7 +395,8 @@ def shape_from_mesh(
     """
     solid = prepare_mesh(mesh, item.id, max_faces)
     solid = solid.copy()
-    solid.apply_translation(-np.asarray(solid.center_mass, dtype=float))
+    origin = tuple(float(c) + 0.0 for c in solid.center_mass)
+    solid.apply_translation(-np.asarray(origin, dtype=float))
     if mass is None:
         mass = item.mass
     if mass is None:
@@ -398,7 +404,7 @@ def shape_from_mesh(
     if not np.isfinite(mass) or mass <= 0:
         raise InputError(f"the mass of {item.id} must be positive, got {mass!r}")
     rotations, probabilities = resting_rotations(solid)
-    return ItemShape(item, solid, float(mass), rotations, probabilities)
+    return ItemShape(item, solid, float(mass), rotations, probabilities, origin)  # type: ignore[arg-type]
 
 
 def pose_matrix(pose: Pose | np.ndarray) -> np.ndarray:

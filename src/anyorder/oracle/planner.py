@@ -772,10 +772,12 @@ def plan_to_json(
 ) -> dict[str, Any]:
     """A plan as the JSON object ``anyorder plan -o`` writes.
 
-    Poses are (4, 4) matrices mapping the item's frame (origin at its centre of
-    mass) to the container frame; ``cdg`` is the edge list; ``items`` (when
-    given) names each item's source and mass, so that the plan can be replayed
-    on its own (``anyorder simulate``).
+    ``poses`` are (4, 4) matrices mapping the item's local frame (origin at its
+    centre of mass, metres) to the container frame; ``cdg`` is the edge list;
+    ``items`` (when given) names each item's source, unit and mass, so that the
+    plan can be replayed on its own (``anyorder simulate``), and ``frames`` and
+    ``placements`` give each pose for the user's own mesh file
+    (:func:`anyorder.poses.placements`: matrix, position, quaternion xyzw).
 
     Examples
     --------
@@ -784,7 +786,7 @@ def plan_to_json(
     >>> doc["format"], doc["order"], doc["cdg"]
     ('anyorder-plan/1', ['a'], [])
     """
-    return {
+    doc: dict[str, Any] = {
         "format": "anyorder-plan/1",
         "container": {
             "name": container.name,
@@ -795,6 +797,14 @@ def plan_to_json(
         "order": list(plan.order),
         "poses": {v: plan.poses[v].matrix() for v in plan.order},
         "cdg": plan.cdg.to_json(),
-        "items": [{"id": it.id, "source": it.source, "mass": load_shape(it).mass} for it in items],
+        "items": [{"id": it.id, "source": it.source, "unit": it.unit, "mass": load_shape(it).mass} for it in items],
         "stats": {k: v for k, v in (stats or {}).items() if isinstance(v, (int, float, str, list, dict))},
     }
+    if items:
+        from anyorder.oracle.items import mesh_frames
+        from anyorder.poses import placements
+
+        frames = mesh_frames(items)
+        doc["frames"] = {v: frames[v].to_json() for v in plan.order}
+        doc["placements"] = placements({v: plan.poses[v] for v in plan.order}, frames)
+    return doc
