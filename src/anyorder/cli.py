@@ -185,6 +185,45 @@ def _run_verify(args: argparse.Namespace) -> int:
 # --- plan ---------------------------------------------------------------------
 
 
+def _add_scene_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scene", type=Path, default=None, metavar="FILE.glb",
+                   help="write the container and the placed items as a 3D scene (.glb, .gltf, .obj, .ply, .stl), "
+                        "one node per item named by its id")
+    p.add_argument("--steps", action="store_true",
+                   help="with --scene: also write FILE-stepNN.glb, the box after each placement in order")
+    p.add_argument("--mjcf", type=Path, default=None, metavar="FILE.xml",
+                   help="write a MuJoCo model of the packing (meshes in FILE_meshes/)")
+
+
+def _scene_outputs(args: argparse.Namespace, count: int) -> list[Path]:
+    """Every file the scene options would write (checked before any work is done)."""
+    from anyorder.scene import check_mjcf_path, check_scene_path, step_paths
+
+    if args.steps and args.scene is None:
+        raise InputError("--steps needs --scene FILE")
+    outs = []
+    if args.scene is not None:
+        check_scene_path(args.scene)
+        outs.append(args.scene)
+        if args.steps:
+            outs += step_paths(args.scene, count)
+    if args.mjcf is not None:
+        check_mjcf_path(args.mjcf)
+        outs += [args.mjcf, args.mjcf.with_name(f"{args.mjcf.stem}_meshes")]
+    return outs
+
+
+def _write_scenes(args: argparse.Namespace, container, placed, masses, friction: float) -> None:
+    from anyorder.scene import packing_scene, write_mjcf, write_scene, write_steps
+
+    if args.scene is not None:
+        write_scene(packing_scene(container, placed), args.scene)
+        if args.steps:
+            write_steps(container, placed, args.scene)
+    if args.mjcf is not None:
+        write_mjcf(container, placed, args.mjcf, masses=masses, friction=friction)
+
+
 def _add_units_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--units", choices=("m", "cm", "mm"), default=None,
                    help="unit of the items' numbers and mesh files when the items file states none (default m)")
@@ -209,6 +248,7 @@ def _add_plan(sub: argparse._SubParsersAction) -> None:
                    help="heightmap cell size in metres (default 0.005)")
     p.add_argument("--yaw-steps", type=int, default=4, metavar="N", help="yaw angles per resting pose (default 4)")
     _add_units_option(p)
+    _add_scene_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument("--force", action="store_true", help="replace existing output files")
 
@@ -219,14 +259,14 @@ def _run_plan(args: argparse.Namespace) -> int:
     from anyorder.oracle.planner import HeightmapPlanner, first_fitting_container, plan_to_json
 
     inputs = [args.items] + ([args.containers] if args.containers is not None else [])
-    for out in (args.output, args.png):
-        if out is not None:
-            _refuse_overwrite(out, inputs, args.force)
-    if args.output is not None and args.png is not None and args.output.resolve() == args.png.resolve():
-        raise InputError("-o and --png name the same file")
+    item_set = load_items(args.items, args.units)
+    outputs = [out for out in (args.output, args.png) if out is not None] + _scene_outputs(args, len(item_set))
+    for out in outputs:
+        _refuse_overwrite(out, inputs, args.force)
+    if len({out.resolve() for out in outputs}) < len(outputs):
+        raise InputError("two of -o, --png, --scene and --mjcf name the same file")
     if args.yaw_steps < 1:
         raise InputError(f"--yaw-steps must be at least 1, got {args.yaw_steps}")
-    item_set = load_items(args.items, args.units)
     containers = _catalogue(args)
     planner = HeightmapPlanner(resolution=args.resolution, yaw_steps=args.yaw_steps)
     container, result, tried = first_fitting_container(planner, item_set.items, containers)
@@ -246,6 +286,13 @@ def _run_plan(args: argparse.Namespace) -> int:
         from anyorder.oracle.render import render_plan
 
         render_plan(result, item_set.items, container, args.png)
+    if args.scene is not None or args.mjcf is not None:
+        from anyorder.oracle.items import load_shape
+        from anyorder.scene import placed_items
+
+        by_id = {i.id: i for i in item_set}
+        masses = {v: load_shape(i).mass for v, i in by_id.items()}
+        _write_scenes(args, container, placed_items(by_id, result.poses, result.order), masses, planner.params.mu)
     if args.json:
         _print_json({"packed": True, **doc, "tried": [list(t) for t in tried]})
     else:
@@ -520,6 +567,8 @@ def _add_pack(sub: argparse._SubParsersAction) -> None:
                         "axis-angle or matrix")
     p.add_argument("--json", action="store_true", help="one JSON object per line")
     p.add_argument("--no-check", action="store_true", help="skip the structural check of the certificate")
+    _add_scene_options(p)
+    p.add_argument("--force", action="store_true", help="replace existing scene files")
 
 
 def _axis_angle(rotation) -> tuple[list[float], float]:
@@ -557,10 +606,46 @@ class _PackRunner:
             raise InputError(f"the certificate's plans cannot be read ({exc.__class__.__name__}: {exc})") from None
         from anyorder.poses import MeshFrame
 
-        self.frames = {str(i["id"]): MeshFrame.from_json(i.get("frame")) for i in data["items"]}
+        self.frames: dict[str, MeshFrame] = {str(i["id"]): MeshFrame.from_json(i.get("frame")) for i in data["items"]}
 
     def _class(self, v: str) -> str:
         return self.classes[v] if self.classes else v
+
+    def placed(self, actions) -> list:
+        """Scene entries (id, mesh, pose) of the place actions, in order: the item's own mesh at its
+        user-frame pose, or, when its source cannot be read here, the certificate's mesh at the local pose."""
+        import trimesh
+
+        from anyorder.model import Item
+        from anyorder.poses import user_matrix
+        from anyorder.proofs.certificate import decode_mesh
+        from anyorder.scene import item_mesh
+
+        entries = {str(i["id"]): i for i in self.data["items"]}
+        out = []
+        for action in actions:
+            if action.kind != "place":
+                continue
+            frame = self.frames[action.item]
+            try:
+                mesh = item_mesh(Item(action.item, str(entries[action.item].get("source")), unit=frame.unit))
+                matrix = user_matrix(action.pose, frame)
+            except InputError:
+                vertices, faces = decode_mesh(entries[action.item]["mesh"])
+                mesh, matrix = trimesh.Trimesh(vertices, faces, process=False), action.pose.matrix()
+            out.append((action.item, mesh, matrix))
+        return out
+
+    def write_scenes(self, actions, args: argparse.Namespace) -> None:
+        if args.scene is None and args.mjcf is None:
+            return
+        from anyorder.model import Container
+
+        box = self.data["container"]
+        container = Container(str(box.get("name", "container")), box["length"], box["width"], box["height"])
+        masses = {str(i["id"]): float(i["mass"]) for i in self.data["items"] if "mass" in i}
+        mu = float((self.data.get("physics") or {}).get("mu", 0.5))
+        _write_scenes(args, container, self.placed(actions), masses, mu)
 
     def grasp_of(self, item: str, pose, prefer: int | None = None) -> list[float] | None:
         """The grasp a plan gives an item of ``item``'s class at ``pose``."""
@@ -640,6 +725,7 @@ def _pack_ndop(runner: _PackRunner, order: list[str], args: argparse.Namespace) 
         sys.stderr.write(f"anyorder: the certificate does not handle this order: {exc}\n")
         return EXIT_REJECTED
     entries = [_action_json(runner, a, index) for a in actions]
+    runner.write_scenes(actions, args)
     if args.json:
         _print_json({"plan": index, "order": order, "actions": entries})
     else:
@@ -653,6 +739,7 @@ def _pack_qop(runner: _PackRunner, arrivals, interactive: bool, args: argparse.N
     from anyorder.policy import PolicyBroken
 
     packer = runner.policy()
+    done = []
     for raw in arrivals:
         item = raw.strip()
         if not item:
@@ -672,12 +759,14 @@ def _pack_qop(runner: _PackRunner, arrivals, interactive: bool, args: argparse.N
             sys.stderr.write(f"anyorder: the certificate's policy fails: {exc}\n")
             return EXIT_REJECTED
         entries = [_action_json(runner, a) for a in actions]
+        done += actions
         if args.json:
             _print_json({"arrival": item, "actions": entries})
         else:
             for entry in entries:
                 sys.stdout.write(_action_text(entry, args.rotation) + "\n")
         sys.stdout.flush()
+    runner.write_scenes(done, args)
     return EXIT_OK
 
 
@@ -686,6 +775,9 @@ def _run_pack(args: argparse.Namespace) -> int:
     from anyorder.proofs.check import check_structure
 
     data = load_certificate(args.certificate)
+    count = len(data.get("items") or []) if isinstance(data.get("items"), list) else 0
+    for out in _scene_outputs(args, count):
+        _refuse_overwrite(out, [args.certificate], args.force)
     if not args.no_check:
         reasons, _ = check_structure(data)
         if reasons:
