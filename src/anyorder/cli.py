@@ -143,6 +143,8 @@ def _certify_options(args: argparse.Namespace, workers: int = 1, dask: str | Non
 
 
 def _add_verify(sub: argparse._SubParsersAction) -> None:
+    from anyorder.encodings.backends import PROOF_SOLVERS, SAT_SOLVERS
+
     p = sub.add_parser(
         "verify",
         help="do these CDGs cover every arrival order?",
@@ -163,6 +165,11 @@ def _add_verify(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--proof", type=Path, default=None, metavar="FILE",
                    help="sat engine: write the CNF and its DRUP refutation here when covered")
     p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S", help="seconds")
+    p.add_argument("--solver", choices=SAT_SOLVERS, default=None,
+                   help=f"sat engine: the PySAT solver (default cadical195; --proof needs one of "
+                        f"{', '.join(PROOF_SOLVERS)})")
+    p.add_argument("--workers", type=_positive_int, default=1, metavar="N",
+                   help="cpsat engine: CP-SAT search workers (default 1)")
     p.add_argument("--force", action="store_true", help="replace an existing --proof file")
 
 
@@ -177,7 +184,8 @@ def _run_verify(args: argparse.Namespace) -> int:
         inst = replace(inst, buffer=args.buffer)
     if args.proof is not None:
         _refuse_overwrite(args.proof, [args.instance], args.force)
-    result = verify_instance(inst, args.engine, minimize=args.minimize, proof=args.proof, time_limit=args.time_limit)
+    result = verify_instance(inst, args.engine, minimize=args.minimize, proof=args.proof, time_limit=args.time_limit,
+                             solver=args.solver, workers=args.workers)
     _print_json(result.to_json())
     return EXIT_OK
 
@@ -394,18 +402,36 @@ def _add_reduce(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("formula", type=Path, help="DIMACS CNF file")
-    p.add_argument("-o", "--output", type=Path, required=True, metavar="INSTANCE.json", help="instance file to write")
+    p.add_argument("-o", "--output", type=Path, default=None, metavar="INSTANCE.json", help="instance file to write")
+    p.add_argument("--assignment", type=Path, default=None, metavar="COUNTEREXAMPLE.json",
+                   help="instead of reducing: read 'anyorder verify' output (or a bare counterexample) on the "
+                        "reduced instance and print the satisfying assignment it encodes ('v 1 -2 ... 0')")
     p.add_argument("--width", type=_non_negative_int, default=3, metavar="W",
                    help="required literals per clause (default 3; 0 accepts any width)")
     p.add_argument("--force", action="store_true", help="replace an existing output file")
 
 
+def _read_formula(args: argparse.Namespace):
+    from anyorder.encodings.threesat import ClauseWidthError, read_dimacs
+
+    try:
+        return read_dimacs(args.formula, width=args.width or None)
+    except ClauseWidthError as exc:
+        raise InputError(f"{exc} (--width 0 accepts clauses of any width)") from None
+
+
 def _run_reduce(args: argparse.Namespace) -> int:
-    from anyorder.encodings.threesat import read_dimacs, reduce_to_depset
+    from anyorder.encodings.threesat import reduce_to_depset
     from anyorder.instance import save_instance
 
+    if args.assignment is not None:
+        if args.output is not None:
+            raise InputError("--assignment prints an assignment; it writes no instance (drop -o)")
+        return _reduce_assignment(args)
+    if args.output is None:
+        raise InputError("reduce needs -o INSTANCE.json (or --assignment COUNTEREXAMPLE.json)")
     _refuse_overwrite(args.output, [args.formula], args.force)
-    formula = read_dimacs(args.formula, width=args.width or None)
+    formula = _read_formula(args)
     inst, _ = reduce_to_depset(formula)
     save_instance(inst, args.output)
     dropped = len(formula.clauses) - len(inst.cdgs)
@@ -413,6 +439,30 @@ def _run_reduce(args: argparse.Namespace) -> int:
         f"reduced {formula.num_vars} variables, {len(formula.clauses)} clauses ({dropped} tautological dropped) "
         f"to {len(inst.items)} items, {len(inst.cdgs)} CDGs: {args.output}\n"
     )
+    return EXIT_OK
+
+
+def _reduce_assignment(args: argparse.Namespace) -> int:
+    """Decode a counterexample of the reduced instance into the assignment it encodes, and check it."""
+    from anyorder.encodings.threesat import assignment_dimacs, reduce_to_depset
+    from anyorder.instance import read_json_file
+    from anyorder.model import Counterexample
+
+    formula = _read_formula(args)
+    data = read_json_file(args.assignment, "counterexample file")
+    if isinstance(data, dict) and "covered" in data:
+        if data["covered"]:
+            sys.stdout.write("s UNSATISFIABLE\n")
+            return EXIT_OK
+        data = data.get("counterexample")
+    if not isinstance(data, dict) or not isinstance(data.get("order"), list):
+        raise InputError(f"{args.assignment}: expected 'anyorder verify' output or a counterexample with an 'order'")
+    _, decode = reduce_to_depset(formula)
+    cx = Counterexample(order=tuple(str(v) for v in data["order"]), prefix=(), precedences=())
+    assignment = decode(cx)
+    if not formula.satisfied_by(assignment):
+        raise InputError(f"{args.assignment}: the order does not encode a satisfying assignment of {args.formula}")
+    sys.stdout.write("s SATISFIABLE\n" + assignment_dimacs(assignment) + "\n")
     return EXIT_OK
 
 

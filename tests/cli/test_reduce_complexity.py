@@ -62,7 +62,7 @@ def test_reduce_width_error_is_one_line(tmp_path: Path, capsys: pytest.CaptureFi
     out = tmp_path / "inst.json"
     assert main(["reduce", str(src), "-o", str(out)]) == 2
     err = capsys.readouterr().err
-    assert err == "anyorder: error: line 3: clause has 4 literals, expected 3\n"
+    assert err == "anyorder: error: line 3: clause has 4 literals, expected 3 (--width 0 accepts clauses of any width)\n"
     assert not out.exists()
     assert main(["reduce", str(src), "-o", str(out), "--width", "0"]) == 0
     assert len(load_instance(out).cdgs) == 2
@@ -79,7 +79,8 @@ def test_reduce_exit_code_in_a_subprocess(tmp_path: Path) -> None:
     proc = subprocess.run([str(exe), "reduce", str(src), "-o", str(tmp_path / "o.json")],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
-    assert proc.stderr.strip() == "anyorder: error: line 2: clause has 4 literals, expected 3"
+    assert proc.stderr.strip() == ("anyorder: error: line 2: clause has 4 literals, expected 3 "
+                                   "(--width 0 accepts clauses of any width)")
     assert "Traceback" not in proc.stderr
 
 

@@ -40,6 +40,8 @@ def verify_coverage(
     minimize: str = "none",
     proof: str | Path | None = None,
     time_limit: float | None = None,
+    solver: str | None = None,
+    workers: int = 1,
 ) -> CoverageResult:
     """Decide whether every arrival order is compatible with at least one CDG.
 
@@ -67,6 +69,11 @@ def verify_coverage(
         ``sat`` engine: where to write the CNF and its DRUP refutation when covered.
     time_limit : float, optional
         Seconds; :class:`~anyorder.errors.TimeLimitReached` is raised past it.
+    solver : str, optional
+        ``sat`` engine, plain coverage: the PySAT solver
+        (``anyorder.encodings.backends.SAT_SOLVERS``; default cadical195).
+    workers : int
+        ``cpsat`` engine, plain coverage: CP-SAT search workers (default 1).
 
     Returns
     -------
@@ -80,7 +87,8 @@ def verify_coverage(
     (False, ('b',))
     """
     inst = CoverageInstance.build(items, cdgs, classes, buffer)
-    return verify_instance(inst, engine, minimize=minimize, proof=proof, time_limit=time_limit)
+    return verify_instance(inst, engine, minimize=minimize, proof=proof, time_limit=time_limit, solver=solver,
+                           workers=workers)
 
 
 def verify_instance(
@@ -90,6 +98,8 @@ def verify_instance(
     minimize: str = "none",
     proof: str | Path | None = None,
     time_limit: float | None = None,
+    solver: str | None = None,
+    workers: int = 1,
 ) -> CoverageResult:
     """:func:`verify_coverage` on an already validated instance."""
     check_choice("engine", engine, ENGINES)
@@ -103,12 +113,18 @@ def verify_instance(
         raise InputError("--minimize reversed-edges needs the sat or cpsat engine")
     if proof is not None and engine != "sat":
         raise InputError("--proof needs the sat engine")
+    if solver is not None and (engine != "sat" or not plain):
+        raise InputError("--solver needs the sat engine and plain coverage (no buffer, no classes)")
+    if workers != 1 and (engine != "cpsat" or not plain):
+        raise InputError("--workers needs the cpsat engine and plain coverage (no buffer, no classes)")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InputError(f"the CP-SAT workers must be a positive integer, got {workers!r}")
     start = time.perf_counter()
     # The formula engines minimise prefixes and reversed edges inside their own formula;
     # everything else is decided first and minimised by anyorder.certify.minimal.
     inline = plain and engine != "recursive" and minimize in ("reversed-edges", "prefix")
     if plain:
-        result = _verify_plain(inst, engine, minimize if inline else "none", proof, time_limit)
+        result = _verify_plain(inst, engine, minimize if inline else "none", proof, time_limit, solver, workers)
     else:
         from anyorder.certify.variants import verify_variant
 
@@ -144,7 +160,8 @@ def _minimise(
 
 
 def _verify_plain(
-    inst: CoverageInstance, engine: str, minimize: str, proof: str | Path | None, time_limit: float | None
+    inst: CoverageInstance, engine: str, minimize: str, proof: str | Path | None, time_limit: float | None,
+    solver: str | None = None, workers: int = 1,
 ) -> CoverageResult:
     from anyorder.orders import validate_counterexample
 
@@ -155,11 +172,13 @@ def _verify_plain(
     elif engine == "sat":
         from anyorder.certify.solvers import verify_sat
 
-        result = verify_sat(inst.items, inst.cdgs, minimize=_OBJECTIVE[minimize], proof=proof, time_limit=time_limit)
+        result = verify_sat(inst.items, inst.cdgs, minimize=_OBJECTIVE[minimize], proof=proof, time_limit=time_limit,
+                            **({"solver": solver} if solver else {}))
     else:
         from anyorder.certify.solvers import verify_cpsat
 
-        result = verify_cpsat(inst.items, inst.cdgs, minimize=_OBJECTIVE[minimize], time_limit=time_limit)
+        result = verify_cpsat(inst.items, inst.cdgs, minimize=_OBJECTIVE[minimize], time_limit=time_limit,
+                              workers=workers)
     if result.counterexample is not None:
         validate_counterexample(inst.items, inst.cdgs, result.counterexample)
     return result

@@ -17,9 +17,15 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from pysat.formula import CNF
+
 from anyorder.errors import InputError
 from anyorder.model import CDG, Counterexample, CoverageInstance
 from anyorder.orders import counterexample_from_order
+
+
+class ClauseWidthError(InputError):
+    """A clause whose width differs from the one required (``--width 0`` accepts any)."""
 
 
 @dataclass(frozen=True)
@@ -63,7 +69,12 @@ _DIMACS_START = re.compile(r"^\s*(c|p|%|-?\d)")
 
 
 def read_dimacs(text_or_path: str | Path, width: int | None = 3) -> ThreeSat:
-    """Parse DIMACS CNF text or a ``.cnf`` file.
+    """Parse DIMACS CNF text or a ``.cnf`` file, strictly.
+
+    Reading stays here rather than in ``pysat.formula.CNF``, which accepts a
+    missing header, literals beyond the declared variables and a wrong clause
+    count without a word; this reader names the line of each such fault.
+    :func:`to_cnf` gives the result as PySAT's ``CNF``.
 
     Parameters
     ----------
@@ -87,7 +98,7 @@ def read_dimacs(text_or_path: str | Path, width: int | None = 3) -> ThreeSat:
     >>> read_dimacs("p cnf 4 1\\n1 2 3 4 0\\n")
     Traceback (most recent call last):
     ...
-    anyorder.errors.InputError: line 2: clause has 4 literals, expected 3
+    anyorder.encodings.threesat.ClauseWidthError: line 2: clause has 4 literals, expected 3
     """
     if width is not None and (isinstance(width, bool) or not isinstance(width, int) or width < 0):
         raise InputError(f"the clause width must be a non-negative integer, got {width!r}")
@@ -134,7 +145,8 @@ def _parse_dimacs(text: str, width: int | None) -> ThreeSat:
                 raise InputError(f"line {lineno}: {token!r} is not an integer literal") from None
             if lit == 0:
                 if width is not None and len(current) != width:
-                    raise InputError(f"line {start_line or lineno}: clause has {len(current)} literals, expected {width}")
+                    raise ClauseWidthError(
+                        f"line {start_line or lineno}: clause has {len(current)} literals, expected {width}")
                 clauses.append(tuple(current))
                 current = []
                 start_line = 0
@@ -156,7 +168,7 @@ def _parse_dimacs(text: str, width: int | None) -> ThreeSat:
 
 
 def dimacs_text(clauses: Sequence[Sequence[int]], num_vars: int, comments: Sequence[str] = ()) -> str:
-    """A DIMACS CNF, with ``c`` comment lines first.
+    """A DIMACS CNF, with ``c`` comment lines first, written by PySAT's ``CNF.to_dimacs``.
 
     Examples
     --------
@@ -165,15 +177,38 @@ def dimacs_text(clauses: Sequence[Sequence[int]], num_vars: int, comments: Seque
     p cnf 2 1
     1 -2 0
     """
-    lines = [f"c {c}" for c in comments]
-    lines.append(f"p cnf {num_vars} {len(clauses)}")
-    lines.extend(" ".join(map(str, c)) + (" 0" if c else "0") for c in clauses)
-    return "\n".join(lines) + "\n"
+    cnf = CNF(from_clauses=[list(c) for c in clauses])
+    cnf.comments = [f"c {c}" for c in comments]
+    cnf.nv = max(cnf.nv, num_vars)
+    return cnf.to_dimacs() + "\n"
 
+
+def to_cnf(formula: ThreeSat) -> CNF:
+    """The formula as PySAT's own :class:`pysat.formula.CNF` (variables declared even when unused).
+
+    Examples
+    --------
+    >>> to_cnf(ThreeSat(4, ((1, -2),))).nv
+    4
+    """
+    cnf = CNF(from_clauses=[list(c) for c in formula.clauses])
+    cnf.nv = max(cnf.nv, formula.num_vars)
+    return cnf
+
+
+def from_cnf(cnf: CNF) -> ThreeSat:
+    """A :class:`ThreeSat` from PySAT's :class:`~pysat.formula.CNF`.
+
+    Examples
+    --------
+    >>> from_cnf(CNF(from_clauses=[[1, -2], [2]])).clauses
+    ((1, -2), (2,))
+    """
+    return ThreeSat(int(cnf.nv), tuple(tuple(int(lit) for lit in c) for c in cnf.clauses))
 
 
 def to_dimacs(formula: ThreeSat) -> str:
-    """DIMACS CNF text of a formula (inverse of :func:`read_dimacs`).
+    """DIMACS CNF text of a formula (inverse of :func:`read_dimacs`), written by PySAT's ``CNF.to_dimacs``.
 
     Examples
     --------
@@ -182,6 +217,17 @@ def to_dimacs(formula: ThreeSat) -> str:
     1 -2 3 0
     """
     return dimacs_text(formula.clauses, formula.num_vars)
+
+
+def assignment_dimacs(assignment: Mapping[int, bool]) -> str:
+    """A satisfying assignment in the SAT competition's ``v`` line format.
+
+    Examples
+    --------
+    >>> assignment_dimacs({1: True, 2: False})
+    'v 1 -2 0'
+    """
+    return "v " + " ".join(str(k if assignment[k] else -k) for k in sorted(assignment)) + " 0"
 
 
 def literal_items(num_vars: int) -> tuple[str, ...]:
