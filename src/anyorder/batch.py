@@ -144,6 +144,16 @@ def run_one(task: Mapping[str, Any]) -> dict[str, Any]:
     >>> row["certified"], row["container"], row["n_items"], row["error"]
     (True, 'c', 3, None)
     """
+    from anyorder.notices import collected
+
+    with collected() as said:
+        row = _run_one(task)
+    if said:
+        row["notices"] = said
+    return row
+
+
+def _run_one(task: Mapping[str, Any]) -> dict[str, Any]:
     config = task["config"]
     row = _base_row(task)
     start = time.perf_counter()
@@ -358,6 +368,9 @@ class _Tracker:
 
 
 def _finish(row: dict[str, Any], config: BatchConfig, out: ResultsWriter, tracker: _Tracker) -> None:
+    from anyorder.notices import replay
+
+    replay(row.pop("notices", ()))  # a worker's warnings, each said once per run
     document = row.pop("document", None)
     if document is not None and config.certificates is not None:
         row["certificate"] = save_document(document, config.certificates, row["id"], bool(row["certified"]))

@@ -573,6 +573,7 @@ def _add_check(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_check(args: argparse.Namespace) -> int:
+    from anyorder.notices import plural
     from anyorder.proofs.certificate import load_certificate
     from anyorder.proofs.check import CheckLimits, check_certificate
 
@@ -586,11 +587,11 @@ def _run_check(args: argparse.Namespace) -> int:
         claim = data["claim"]
         extra = f", buffer {claim['buffer']}" if claim.get("buffer") else ""
         extra += ", with classes" if claim.get("classes") else ""
-        sys.stdout.write(f"valid: {claim['kind'].upper()} certificate{extra}, {len(data['items'])} items, "
-                         f"{len(data['plans'])} plans, container {data['container'].get('name', '')!s} "
+        sys.stdout.write(f"valid: {claim['kind'].upper()} certificate{extra}, {plural(len(data['items']), 'item')}, "
+                         f"{plural(len(data['plans']), 'plan')}, container {data['container'].get('name', '')!s} "
                          f"(checked in {report.stats['seconds']:.2f} s)\n")
     else:
-        sys.stdout.write(f"rejected: {len(report.reasons)} reason{'s' if len(report.reasons) != 1 else ''}\n")
+        sys.stdout.write(f"rejected: {plural(len(report.reasons), 'reason')}\n")
         for reason in report.reasons:
             sys.stdout.write(reason + "\n")
     return EXIT_OK if report.valid else EXIT_REJECTED
@@ -1054,6 +1055,7 @@ def _add_dataset(sub: argparse._SubParsersAction) -> None:
 
 def _run_dataset(args: argparse.Namespace) -> int:
     from anyorder.datasets import draw_item_sets, write_dataset
+    from anyorder.notices import plural
     from anyorder.progress import ProgressLine
 
     inputs = [args.containers] if args.containers else []
@@ -1078,7 +1080,7 @@ def _run_dataset(args: argparse.Namespace) -> int:
     finally:
         if show:
             show.close()
-    sys.stderr.write(f"{n} {args.category} item sets written to {args.output}\n")
+    sys.stderr.write(f"{plural(n, 'item set')} of category {args.category} written to {args.output}\n")
     return EXIT_OK
 
 
@@ -1207,6 +1209,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.write(f"anyorder: warning: {message}\n")
 
     warnings.showwarning = one_line_warning
+    from anyorder.notices import print_notices
+
+    print_notices()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not args.command:

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import json
 import os
-import warnings
 import zlib
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -46,6 +45,7 @@ import numpy as np
 
 from anyorder.errors import Infeasible, InputError
 from anyorder.model import Container, Item, Plan
+from anyorder.notices import notice
 
 CATEGORIES = ("2-5", "5", "10", "10-two-class")
 _ATTEMPTS_PER_SET = 50
@@ -234,7 +234,7 @@ def draw_one(
 
     Sets are independent of each other, so they can be drawn in any order or in parallel.  A
     candidate on which the planner raises (other than for bad input) is skipped with a
-    ``RuntimeWarning``.
+    warning (:func:`anyorder.notices.notice`).
 
     Raises
     ------
@@ -258,9 +258,9 @@ def draw_one(
         except InputError:
             raise
         except Exception as exc:  # a planner fault on one candidate must not end a long draw; it is reported
-            warnings.warn(f"{category} set {index}, candidate {attempt}: the offline planner failed on "
-                          f"{data['items']}: {type(exc).__name__}: {exc}; candidate skipped", RuntimeWarning,
-                          stacklevel=2)
+            notice(f"dataset:{category}:{index}:{attempt}",
+                   f"{category} set {index}, candidate {attempt}: the offline planner failed on "
+                   f"{data['items']}: {type(exc).__name__}: {exc}; candidate skipped")
             continue
         if box is not None:
             return DatasetRecord(f"{category}-{index:04d}", category, data, box), attempt + 1

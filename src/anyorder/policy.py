@@ -329,7 +329,18 @@ class Packer:
                 actions += self._enter_leaf()
         self.arrived.append(item)
         self.placements.extend(a for a in actions if a.kind == "place")
-        return actions
+        return _straight_through(actions)
+
+
+def _straight_through(actions: list[Action]) -> list[Action]:
+    """Drop a "hold X" that the very next action undoes by placing X: X goes straight to its place."""
+    out: list[Action] = []
+    for k, action in enumerate(actions):
+        following = actions[k + 1] if k + 1 < len(actions) else None
+        if action.kind == "hold" and following is not None and following.kind == "place" and following.item == action.item:
+            continue
+        out.append(action)
+    return out
 
 
 def ndop_schedule(

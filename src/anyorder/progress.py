@@ -19,9 +19,9 @@ class ProgressLine:
     >>> import io
     >>> out = io.StringIO()
     >>> show = ProgressLine(out, min_interval=0)
-    >>> show({"container": "M", "plans": 2, "open": 1})
+    >>> show({"container": "M", "plans": 2, "planning": "1 counterexample"})
     >>> out.getvalue()
-    'container M | plans 2 | open 1\\n'
+    'container M | plans 2 | planning 1 counterexample\\n'
     """
 
     def __init__(self, stream: TextIO | None = None, min_interval: float = 0.1) -> None:

@@ -24,6 +24,7 @@ from anyorder.datasets import (
 )
 from anyorder.errors import Infeasible, InputError
 from anyorder.model import Container, Plan
+from anyorder.notices import collected
 from anyorder.oracle.base import PlanFailure
 from anyorder.oracle.items import items_from_json, ycb_names
 from anyorder.oracle.synthetic import SyntheticOracle
@@ -176,7 +177,7 @@ def test_cli_dataset(tmp_path, capsys) -> None:
     assert [line["id"] for line in lines] == ["10-two-class-0000", "10-two-class-0001", "10-two-class-0002"]
     assert all(set(line) == {"id", "category", "items", "offline_container"} for line in lines)
     assert all(len(items_from_json(line["items"]).items) == 10 for line in lines)
-    assert "3 10-two-class item sets written" in capsys.readouterr().err
+    assert "3 item sets of category 10-two-class written" in capsys.readouterr().err
     before = out.read_text()
     assert main(["dataset", "--category", "5", "--count", "1", "--oracle", "synthetic", "-o", str(out)]) == 2
     assert out.read_text() == before
@@ -193,7 +194,8 @@ class _CrashesOnMugs(_NoMugs):
 
 
 def test_a_planner_fault_skips_the_candidate_with_a_warning() -> None:
-    with pytest.warns(RuntimeWarning, match="offline planner failed"):
+    with collected() as said:
         sets = list(draw_item_sets("5", 12, 2, catalogue=BOXES, oracle=_CrashesOnMugs(), names=POOL,
                                    skip_too_large=False))
+    assert said and all("offline planner failed" in m and m.count("\n") == 0 for m in said)
     assert len(sets) == 12 and not any(any("mug" in s for s in _sources(r)) for r in sets)

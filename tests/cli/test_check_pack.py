@@ -91,10 +91,13 @@ def test_check_unreadable_exits_2(tmp_path, capsys):
 
 
 def _pose(entry: dict) -> np.ndarray:
+    """The certificate's (local-frame) pose of a place action; boxes have no frame offset, so it is also the
+    user-frame pose the action prints."""
     m = np.eye(4)
     m[:3, :3] = entry["rotation"]
     m[:3, 3] = entry["position"]
-    return m
+    assert np.allclose(m, entry["local_pose"], atol=1e-9) and np.allclose(m, entry["matrix"], atol=1e-9)
+    return np.asarray(entry["local_pose"])
 
 
 def _feasible(cert: dict, arrivals: list[str], actions: list[dict], plan_index: int | None = None) -> str | None:
@@ -156,6 +159,10 @@ def test_qop_pack_is_feasible_on_every_permutation(certificates, capsys, name):
         assert code == 0
         assert [s["arrival"] for s in steps] == list(perm)
         assert _feasible(cert, list(perm), steps) is None, (perm, steps)
+        for s in steps:  # an arrival placed at once is never first said to be held
+            kinds = [(a["action"], a["item"]) for a in s["actions"]]
+            assert all(kinds[j] != ("hold", v) or kinds[j + 1] != ("place", v)
+                       for j, (_, v) in enumerate(kinds[:-1])), kinds
         if name == "real-qop":
             assert all(a["grasp"] is not None for s in steps for a in s["actions"] if a["action"] == "place")
 

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from anyorder.errors import InputError
 from anyorder.model import Item
+from anyorder.notices import collected
 from anyorder.oracle.items import items_from_json, load_items, load_shape, parse_source, ycb_names
 
 MESHES = Path(__file__).resolve().parents[1] / "data" / "meshes"
@@ -90,9 +91,11 @@ def test_mesh_files_load(name, volume):
     assert shape.mass == pytest.approx(shape.mesh.volume * 1000.0)
 
 
-def test_open_mesh_file_warns_naming_it():
-    with pytest.warns(UserWarning, match="item cup: .*open_cup.stl.*convex hull"):
-        load_shape(Item("cup", str(MESHES / "open_cup.stl"), density=123.0))
+def test_open_mesh_file_warns_once_naming_it():
+    with collected() as said:
+        load_shape(Item("cup", str(MESHES / "open_cup.stl"), density=124.0))
+        load_shape(Item("cup2", str(MESHES / "open_cup.stl"), density=125.0))
+    assert len(said) == 1 and "open_cup.stl" in said[0] and "convex hull" in said[0]
 
 
 @pytest.mark.parametrize("name", ["flat_square.stl", "empty.stl"])

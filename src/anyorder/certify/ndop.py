@@ -26,6 +26,7 @@ from anyorder.deadline import planning_deadline
 from anyorder.errors import InputError, OracleError, TimeLimitReached
 from anyorder.graphs import find_cycle
 from anyorder.model import CDG, Container, Counterexample, Edge, Item, ItemId, Plan
+from anyorder.notices import plural
 from anyorder.options import CertifyOptions
 from anyorder.oracle.base import Oracle, PlanFailure
 from anyorder.orders import prefix_cover
@@ -205,7 +206,8 @@ def certify_ndop(
             session.clear_temporary()
             stats["rounds"] += 1
             if progress:
-                progress({"stage": "planning", "plans": len(plans), "open": len(batch), "container": container.name})
+                progress({"stage": "planning", "plans": len(plans), "planning": plural(len(batch), "counterexample"),
+                          "container": container.name})
             if max_plans is not None and len(plans) + 1 > max_plans:
                 return finish(False, PlanFailure(f"plan cap of {max_plans} reached"), cx)
             left = remaining()

@@ -17,6 +17,7 @@ from anyorder.certify.export import build_attempt, build_certificate
 from anyorder.certify.ndop import NdopResult
 from anyorder.certify.qop import QopResult
 from anyorder.model import Container, Item, ItemId
+from anyorder.notices import plural
 from anyorder.options import CertifyOptions, ClassesMode
 
 
@@ -52,12 +53,12 @@ class CertifyOutcome:
         if not self.certified or self.result is None or self.container is None:
             return f"no guarantee found ({tried})"
         kind = "QOP" if isinstance(self.result, QopResult) else "NDOP"
-        size = (f"{self.result.stats.get('nodes', 0)} tree nodes, {len(self.result.plans)} plans"
-                if kind == "QOP" else f"{len(self.result.plans)} plans")
+        plans = plural(len(self.result.plans), "plan")
+        size = f"{plural(self.result.stats.get('nodes', 0), 'tree node')}, {plans}" if kind == "QOP" else plans
         extra = f", buffer {self.result.buffer}" if self.result.buffer else ""
         extra += ", with classes" if self.result.classes else ""
         return (f"{kind} guarantee in container {self.container.name} (cost {self.container.cost:g}){extra}: "
-                f"{size}, {self.stats.get('oracle_calls', 0)} planner calls, {self.stats.get('seconds', 0):.2f} s "
+                f"{size}, {plural(self.stats.get('oracle_calls', 0), 'planner call')}, {self.stats.get('seconds', 0):.2f} s "
                 f"[{tried}]")
 
 

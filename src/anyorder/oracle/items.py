@@ -38,6 +38,7 @@ import trimesh
 from anyorder.errors import InputError
 from anyorder.instance import read_json_file
 from anyorder.model import Item, ItemSet
+from anyorder.notices import notice
 from anyorder.oracle.geometry import ItemShape, shape_from_mesh
 from anyorder.poses import UNITS, MeshFrame, unit_scale
 
@@ -249,10 +250,10 @@ def load_shape(item: Item) -> ItemShape:
     InputError
         Bad source, unreadable or degenerate mesh, bad mass.
 
-    Warns
+    Notes
     -----
-    UserWarning
-        When a mesh that is not closed was repaired or replaced by its hull.
+    A mesh that is not closed is repaired or replaced by its hull; that is said
+    once per source and run through :func:`anyorder.notices.notice`.
 
     Examples
     --------
@@ -268,7 +269,7 @@ def load_shape(item: Item) -> ItemShape:
         warnings.simplefilter("always")
         cached = _cached_shape(source, mass, float(item.density), item.unit, _stamp(source))
     for warning in caught:
-        warnings.warn(f"item {item.id}: {warning.message}", warning.category, stacklevel=2)
+        notice(f"mesh:{source}", str(warning.message))
     check_plausible_size(item.id, cached.mesh.extents, item.unit, source)
     return ItemShape(item, cached.mesh, cached.mass, cached.resting, cached.resting_probabilities, cached.origin)
 
