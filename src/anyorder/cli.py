@@ -262,9 +262,8 @@ def _add_plan(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_plan(args: argparse.Namespace) -> int:
-    from anyorder.model import Plan
+    from anyorder.api import plan
     from anyorder.oracle.items import load_items
-    from anyorder.oracle.planner import HeightmapPlanner, first_fitting_container, plan_to_json
 
     inputs = [args.items] + ([args.containers] if args.containers is not None else [])
     item_set = load_items(args.items, args.units)
@@ -275,11 +274,11 @@ def _run_plan(args: argparse.Namespace) -> int:
         raise InputError("two of -o, --png, --scene and --mjcf name the same file")
     if args.yaw_steps < 1:
         raise InputError(f"--yaw-steps must be at least 1, got {args.yaw_steps}")
-    containers = _catalogue(args)
-    planner = HeightmapPlanner(resolution=args.resolution, yaw_steps=args.yaw_steps)
-    container, result, tried = first_fitting_container(planner, item_set.items, containers)
-    if container is None or not isinstance(result, Plan):
-        answer = {"packed": False, "reason": result.reason, "item": result.item, "tried": [list(t) for t in tried]}
+    result = plan(item_set, args.container, containers=args.containers, resolution=args.resolution,
+                  yaw_steps=args.yaw_steps)
+    tried = result.tried
+    if not result.packed:
+        answer = {"packed": False, "reason": result.reason, "item": result.failed_item, "tried": [list(t) for t in tried]}
         if args.json:
             _print_json(answer)
         else:
@@ -287,20 +286,16 @@ def _run_plan(args: argparse.Namespace) -> int:
                 sys.stdout.write(f"{name}: {outcome}\n")
             sys.stdout.write(f"no plan: {result.reason}\n")
         return EXIT_OK
-    doc = plan_to_json(result, container, planner.stats, item_set.items)
+    doc = result.document
+    assert doc is not None and result.plan is not None and result.container is not None
     if args.output is not None:
-        args.output.write_text(json.dumps(doc, indent=1) + "\n")
+        result.save(args.output)
     if args.png is not None:
         from anyorder.oracle.render import render_plan
 
-        render_plan(result, item_set.items, container, args.png)
+        render_plan(result.plan, item_set.items, result.container, args.png)
     if args.scene is not None or args.mjcf is not None:
-        from anyorder.oracle.items import load_shape
-        from anyorder.scene import placed_items
-
-        by_id = {i.id: i for i in item_set}
-        masses = {v: load_shape(i).mass for v, i in by_id.items()}
-        _write_scenes(args, container, placed_items(by_id, result.poses, result.order), masses, planner.params.mu)
+        _write_scenes(args, result.container, result.placed(), result.masses, result.friction)
     if args.json:
         _print_json({"packed": True, **doc, "tried": [list(t) for t in tried]})
     else:
@@ -622,123 +617,9 @@ def _add_pack(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--force", action="store_true", help="replace existing scene files")
 
 
-def _axis_angle(rotation) -> tuple[list[float], float]:
-    """Unit axis and angle (radians) of a rotation matrix (no rotation: the z axis, angle 0)."""
-    import numpy as np
-    from scipy.spatial.transform import Rotation
-
-    rotvec = Rotation.from_matrix(np.asarray(rotation, dtype=float)).as_rotvec()
-    angle = float(np.linalg.norm(rotvec))
-    if angle < 1e-9:
-        return [0.0, 0.0, 1.0], 0.0
-    axis = rotvec / angle
-    if np.pi - angle < 1e-6 and axis[np.argmax(np.abs(axis))] < 0:
-        axis = -axis  # a half turn about -a is one about a: report the axis whose largest component is positive
-    return [round(float(a), 9) for a in axis], angle
-
-
-class _PackRunner:
-    """A certificate's plans and policy, ready to answer arrivals."""
-
-    def __init__(self, data: dict) -> None:
-        from anyorder.model import CDG, Plan
-        from anyorder.proofs.certificate import pose_from_json
-
-        self.data = data
-        self.kind = data.get("claim", {}).get("kind")
-        self.buffer = int(data.get("claim", {}).get("buffer") or 0)
-        self.classes = data.get("claim", {}).get("classes")
-        try:
-            self.items = [str(i["id"]) for i in data["items"]]
-            self.plans = [Plan(tuple(p["order"]), {v: pose_from_json(m) for v, m in p["poses"].items()},
-                               CDG(self.items, [tuple(e) for e in p["cdg"]])) for p in data["plans"]]
-            self.grasps = [dict(p.get("grasps") or {}) for p in data["plans"]]
-        except (KeyError, TypeError, ValueError) as exc:
-            raise InputError(f"the certificate's plans cannot be read ({exc.__class__.__name__}: {exc})") from None
-        from anyorder.poses import MeshFrame
-
-        self.frames: dict[str, MeshFrame] = {str(i["id"]): MeshFrame.from_json(i.get("frame")) for i in data["items"]}
-
-    def _class(self, v: str) -> str:
-        return self.classes[v] if self.classes else v
-
-    def placed(self, actions) -> list:
-        """Scene entries (id, mesh, pose) of the place actions, in order: the item's own mesh at its
-        user-frame pose, or, when its source cannot be read here, the certificate's mesh at the local pose."""
-        import trimesh
-
-        from anyorder.model import Item
-        from anyorder.poses import user_matrix
-        from anyorder.proofs.certificate import decode_mesh
-        from anyorder.scene import item_mesh
-
-        entries = {str(i["id"]): i for i in self.data["items"]}
-        out = []
-        for action in actions:
-            if action.kind != "place":
-                continue
-            frame = self.frames[action.item]
-            try:
-                mesh = item_mesh(Item(action.item, str(entries[action.item].get("source")), unit=frame.unit))
-                matrix = user_matrix(action.pose, frame)
-            except InputError:
-                vertices, faces = decode_mesh(entries[action.item]["mesh"])
-                mesh, matrix = trimesh.Trimesh(vertices, faces, process=False), action.pose.matrix()
-            out.append((action.item, mesh, matrix))
-        return out
-
-    def write_scenes(self, actions, args: argparse.Namespace) -> None:
-        if args.scene is None and args.mjcf is None:
-            return
-        from anyorder.model import Container
-
-        box = self.data["container"]
-        container = Container(str(box.get("name", "container")), box["length"], box["width"], box["height"])
-        masses = {str(i["id"]): float(i["mass"]) for i in self.data["items"] if "mass" in i}
-        mu = float((self.data.get("physics") or {}).get("mu", 0.5))
-        _write_scenes(args, container, self.placed(actions), masses, mu)
-
-    def grasp_of(self, item: str, pose, prefer: int | None = None) -> list[float] | None:
-        """The grasp a plan gives an item of ``item``'s class at ``pose``."""
-        import numpy as np
-
-        target = np.asarray(pose.matrix())
-        order = list(range(len(self.plans)))
-        if prefer is not None:
-            order.remove(prefer)
-            order.insert(0, prefer)
-        for k in order:
-            plan = self.plans[k]
-            for u, p in plan.poses.items():
-                if (u in self.grasps[k] and self._class(u) == self._class(item)
-                        and np.allclose(np.asarray(p.matrix()), target, rtol=0.0, atol=1e-9)):
-                    return [float(g) for g in self.grasps[k][u]]
-        return None
-
-    def policy(self):
-        from anyorder.policy import Packer, PolicyNode
-
-        try:
-            raw = self.data["policy"]["root"]
-        except (KeyError, TypeError) as exc:
-            raise InputError(f"the certificate's policy tree cannot be read ({exc.__class__.__name__})") from None
-        return Packer(PolicyNode.from_json(raw), self.plans, self.items, buffer=self.buffer,
-                      classes=self.classes or None)
-
-
-def _action_json(runner: _PackRunner, action, prefer: int | None = None) -> dict:
-    import math
-
-    from anyorder.poses import MeshFrame, pose_record, user_matrix
-
-    if action.kind == "hold":
-        return {"action": "hold", "item": action.item}
-    record = pose_record(user_matrix(action.pose, runner.frames.get(action.item, MeshFrame())))
-    rotation = [row[:3] for row in record["matrix"][:3]]
-    axis, angle = _axis_angle(rotation)
-    return {"action": "place", "item": action.item, **record, "rotation": rotation, "axis": axis,
-            "angle_degrees": round(math.degrees(angle), 6), "local_pose": action.pose.matrix(),
-            "grasp": runner.grasp_of(action.item, action.pose, prefer)}
+def _write_pack_scenes(runner, actions, args: argparse.Namespace) -> None:
+    if args.scene is not None or args.mjcf is not None:
+        _write_scenes(args, runner.container, runner.placed(actions), runner.masses, runner.friction)
 
 
 def _action_text(entry: dict, rotation: str) -> str:
@@ -758,25 +639,16 @@ def _action_text(entry: dict, rotation: str) -> str:
     return f"place {entry['item']} at ({x:.4f}, {y:.4f}, {z:.4f}), {rot}, {where}"
 
 
-def _pack_ndop(runner: _PackRunner, order: list[str], args: argparse.Namespace) -> int:
-    from anyorder.policy import PolicyBroken, ndop_schedule
+def _pack_ndop(runner, order: list[str], args: argparse.Namespace) -> int:
+    from anyorder.policy import PolicyBroken
 
-    unknown = [v for v in order if v not in runner.items]
-    if unknown:
-        raise InputError(f"item {unknown[0]!r} is not in the certificate")
-    repeated = sorted({v for v in order if order.count(v) > 1})
-    if repeated:
-        raise InputError(f"item {repeated[0]!r} arrives twice")
-    missing = [v for v in runner.items if v not in order]
-    if missing:
-        raise InputError(f"the order misses item {missing[0]!r} (NDOP needs the whole order)")
     try:
-        index, actions = ndop_schedule(runner.plans, order, buffer=runner.buffer, classes=runner.classes or None)
+        index, actions = runner.schedule(order)
     except PolicyBroken as exc:
         sys.stderr.write(f"anyorder: the certificate does not handle this order: {exc}\n")
         return EXIT_REJECTED
-    entries = [_action_json(runner, a, index) for a in actions]
-    runner.write_scenes(actions, args)
+    entries = [runner.placement(a, index).to_json() for a in actions]
+    _write_pack_scenes(runner, actions, args)
     if args.json:
         _print_json({"plan": index, "order": order, "actions": entries})
     else:
@@ -786,10 +658,10 @@ def _pack_ndop(runner: _PackRunner, order: list[str], args: argparse.Namespace) 
     return EXIT_OK
 
 
-def _pack_qop(runner: _PackRunner, arrivals, interactive: bool, args: argparse.Namespace) -> int:
+def _pack_qop(runner, arrivals, interactive: bool, args: argparse.Namespace) -> int:
     from anyorder.policy import PolicyBroken
 
-    packer = runner.policy()
+    packer = runner.packer()
     done = []
     for raw in arrivals:
         item = raw.strip()
@@ -809,7 +681,7 @@ def _pack_qop(runner: _PackRunner, arrivals, interactive: bool, args: argparse.N
         except PolicyBroken as exc:
             sys.stderr.write(f"anyorder: the certificate's policy fails: {exc}\n")
             return EXIT_REJECTED
-        entries = [_action_json(runner, a) for a in actions]
+        entries = [runner.placement(a).to_json() for a in actions]
         done += actions
         if args.json:
             _print_json({"arrival": item, "actions": entries})
@@ -817,11 +689,12 @@ def _pack_qop(runner: _PackRunner, arrivals, interactive: bool, args: argparse.N
             for entry in entries:
                 sys.stdout.write(_action_text(entry, args.rotation) + "\n")
         sys.stdout.flush()
-    runner.write_scenes(done, args)
+    _write_pack_scenes(runner, done, args)
     return EXIT_OK
 
 
 def _run_pack(args: argparse.Namespace) -> int:
+    from anyorder.packing import CertificateRunner
     from anyorder.proofs.certificate import load_certificate
     from anyorder.proofs.check import check_structure
 
@@ -838,7 +711,7 @@ def _run_pack(args: argparse.Namespace) -> int:
             return EXIT_REJECTED
     elif data.get("format") != "anyorder-certificate/1":
         raise InputError("only a certificate can be packed, not a refuted attempt")
-    runner = _PackRunner(data)
+    runner = CertificateRunner(data)
     if runner.kind == "ndop":
         if args.order is not None and args.arrivals:
             raise InputError("give the order either with --order or as arguments, not both")
@@ -918,7 +791,9 @@ def _simulation_inputs(args: argparse.Namespace) -> tuple[object, list[tuple[dic
     data = load_certificate(args.plan)
     if not data.get("geometry"):
         raise InputError("the certificate's plans come from an abstract oracle: there is no geometry to simulate")
-    runner = _PackRunner(data)
+    from anyorder.packing import CertificateRunner
+
+    runner = CertificateRunner(data)
     solids = {}
     for entry in data["items"]:
         vertices, faces = decode_mesh(entry["mesh"], args.plan.parent)
@@ -971,7 +846,7 @@ def _plan_replay(data: dict, order: list[str] | None, args: argparse.Namespace):
     return [({"order": order}, [(v, poses[v]) for v in order])], solids
 
 
-def _certificate_replay(runner: "_PackRunner", order: list[str]) -> tuple[dict, list]:
+def _certificate_replay(runner, order: list[str]) -> tuple[dict, list]:
     from anyorder.policy import PolicyBroken, ndop_schedule
 
     unknown = [v for v in order if v not in runner.items]
@@ -984,7 +859,7 @@ def _certificate_replay(runner: "_PackRunner", order: list[str]) -> tuple[dict, 
             index, actions = ndop_schedule(runner.plans, order, buffer=runner.buffer, classes=runner.classes or None)
             label: dict = {"plan": index, "order": order}
         else:
-            packer = runner.policy()
+            packer = runner.packer()
             actions = [a for v in order for a in packer.arrive(v)]
             label = {"order": order}
     except PolicyBroken as exc:
