@@ -369,6 +369,10 @@ def check(certificate: Certificate | Mapping[str, Any] | str | os.PathLike, *, l
           geometry: bool = True) -> Any:
     """Recheck a certificate without trusting any solver (``anyorder check``).
 
+    A certificate is first matched against the shipped JSON Schema
+    (``anyorder/data/certificate.schema.json``, with :mod:`jsonschema`); each
+    violation is a reason ``schema: ...`` beside the checker's own.
+
     Returns
     -------
     anyorder.proofs.check.CheckReport
@@ -382,9 +386,19 @@ def check(certificate: Certificate | Mapping[str, Any] | str | os.PathLike, *, l
     """
     from anyorder.proofs.check import CheckLimits, check_certificate
 
+    from anyorder.proofs.certificate import FORMAT
+    from anyorder.proofs.check import CheckReport
+    from anyorder.schema import schema_problems
+
     cert = _certificate(certificate)
-    return check_certificate(cert.document, cert.base_dir or Path.cwd(), limits=limits or CheckLimits(),
-                             geometry=geometry)
+    report = check_certificate(cert.document, cert.base_dir or Path.cwd(), limits=limits or CheckLimits(),
+                               geometry=geometry)
+    if cert.document.get("format") != FORMAT:
+        return report
+    shape = [f"schema: {p}" for p in schema_problems(cert.document, "certificate")]
+    if not shape:
+        return report
+    return CheckReport(False, shape + [r for r in report.reasons if r not in shape], dict(report.stats))
 
 
 @dataclass(frozen=True)

@@ -568,14 +568,15 @@ def _add_check(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_check(args: argparse.Namespace) -> int:
+    from anyorder.api import Certificate, check
     from anyorder.notices import plural
-    from anyorder.proofs.certificate import load_certificate
-    from anyorder.proofs.check import CheckLimits, check_certificate
+    from anyorder.proofs.check import CheckLimits
 
-    data = load_certificate(args.certificate)
+    cert = Certificate.load(args.certificate)
+    data = cert.document
     limits = CheckLimits(max_mu=args.max_mu, max_contact_margin=args.max_contact_margin,
                          max_penetration_tolerance=args.max_penetration, max_down_sets=args.max_down_sets)
-    report = check_certificate(data, args.certificate.parent, limits=limits, geometry=not args.no_geometry)
+    report = check(cert, limits=limits, geometry=not args.no_geometry)
     if args.json:
         _print_json({"valid": report.valid, "reasons": report.reasons, "stats": report.stats})
     elif report.valid:

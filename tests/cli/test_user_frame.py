@@ -131,4 +131,4 @@ def test_a_bad_unit_is_one_line(tmp_path, capsys):
     path = tmp_path / "items.json"
     path.write_text(json.dumps({"units": "inch", "items": ["box:1,1,1"]}))
     assert main(["plan", str(path)]) == 2
-    assert "unknown unit 'inch'" in capsys.readouterr().err
+    assert "units must be one of ['m', 'cm', 'mm'], got 'inch'" in capsys.readouterr().err

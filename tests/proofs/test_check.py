@@ -263,7 +263,7 @@ def test_non_certificates():
 
 def test_schema_accepts_real_certificates(small):
     jsonschema = pytest.importorskip("jsonschema")
-    schema = json.loads((ROOT / "docs" / "certificate.schema.json").read_text())
+    schema = json.loads((ROOT / "src" / "anyorder" / "data" / "certificate.schema.json").read_text())
     jsonschema.Draft202012Validator.check_schema(schema)
     validator = jsonschema.Draft202012Validator(schema)
     for cert in small.values():

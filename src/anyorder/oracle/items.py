@@ -45,7 +45,6 @@ from anyorder.poses import UNITS, MeshFrame, unit_scale
 MESH_SUFFIXES = (".stl", ".obj", ".ply")
 DEFAULT_DENSITY = 500.0
 CYLINDER_SECTIONS = 32
-_ENTRY_KEYS = {"id", "source", "count", "class", "mass", "density", "units"}
 # An item to pack measures between these (largest extent, metres); outside, the unit is likely wrong.
 PLAUSIBLE_SIZE = (0.002, 5.0)
 _SHORTHAND = re.compile(r"^\s*(\d+)\s*[x*]\s*(\S.*?)\s*$")
@@ -312,26 +311,13 @@ def _default_name(source: str) -> str:
     return Path(source).stem
 
 
-def _positive(value: Any, what: str, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise InputError(f"{where}: {what} must be a positive number, got {value!r}")
-    return float(value)
-
-
-def _entry(raw: Any, index: int) -> dict[str, Any]:
-    where = f"item entry {index}"
+def _entry(raw: Any) -> dict[str, Any]:
+    """An entry (already of the schema's shape) as an object."""
     if isinstance(raw, str):
         match = _SHORTHAND.match(raw)
         if match:
             return {"source": match.group(2), "count": int(match.group(1))}
         return {"source": raw}
-    if not isinstance(raw, Mapping):
-        raise InputError(f"{where}: expected an object or a string like '3 x ycb:025_mug', got {raw!r}")
-    unknown = sorted(set(raw) - _ENTRY_KEYS)
-    if unknown:
-        raise InputError(f"{where}: unknown key {unknown[0]!r} (allowed: {', '.join(sorted(_ENTRY_KEYS))})")
-    if "source" not in raw:
-        raise InputError(f"{where}: missing 'source'")
     return dict(raw)
 
 
@@ -372,50 +358,30 @@ def items_from_json(data: Any, base_dir: str | os.PathLike[str] | None = None, u
     >>> s.classes["box#2"]
     'box:0.1,0.1,0.1'
     """
+    from anyorder.schema import check_items_shape
+
+    check_items_shape(data)  # the shipped items.schema.json: one line naming the entry and the key
     default_unit = units or "m"
+    entries = data["items"] if isinstance(data, Mapping) else data
     if isinstance(data, Mapping):
-        unknown = sorted(set(data) - {"items", "units"})
-        if unknown:
-            raise InputError(f"items file: unknown top-level key {unknown[0]!r} (expected 'items', 'units')")
-        if "items" not in data:
-            raise InputError("items file: missing 'items'")
-        entries = data["items"]
         default_unit = data.get("units", default_unit)
-    else:
-        entries = data
-    try:
-        unit_scale(default_unit)
-    except InputError as exc:
-        raise InputError(f"items file: {exc}") from None
-    if not isinstance(entries, list):
-        raise InputError("items file: 'items' must be a list")
-    if not entries:
-        raise InputError("items file: the item list is empty")
+    unit_scale(default_unit)
 
     parsed = []
     for index, raw in enumerate(entries):
-        entry = _entry(raw, index)
+        entry = _entry(raw)
         where = f"item entry {index}"
         try:
             source = parse_source(entry["source"], base_dir)
         except InputError as exc:
             raise InputError(f"{where}: {exc}") from None
-        count = entry.get("count", 1)
-        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-            raise InputError(f"{where}: count must be a positive integer, got {count!r}")
-        mass = None if entry.get("mass") is None else _positive(entry["mass"], "mass", where)
-        density = _positive(entry.get("density", DEFAULT_DENSITY), "density", where)
-        item_id = entry.get("id")
-        if item_id is not None and (not isinstance(item_id, str) or not item_id.strip() or "#" in item_id):
-            raise InputError(f"{where}: id must be a non-empty string without '#', got {item_id!r}")
-        klass = entry.get("class")
-        if klass is not None and (not isinstance(klass, str) or not klass.strip()):
-            raise InputError(f"{where}: class must be a non-empty string, got {klass!r}")
+        count = int(entry.get("count", 1))
+        if count < 1:
+            raise InputError(f"{where}: count must be a positive integer, got {count}")
+        mass = None if entry.get("mass") is None else float(entry["mass"])
+        density = float(entry.get("density", DEFAULT_DENSITY))
+        item_id, klass = entry.get("id"), entry.get("class")
         unit = "m" if source.startswith("ycb:") else entry.get("units", default_unit)
-        try:
-            unit_scale(unit)
-        except InputError as exc:
-            raise InputError(f"{where}: {exc}") from None
         parsed.append((index, source, count, mass, density, item_id, klass, unit))
 
     auto_totals: dict[str, int] = {}
