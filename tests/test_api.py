@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import anyorder
+from anyorder.options import OracleOptions
 from anyorder.oracle.geometry import place
 from anyorder.oracle.items import load_shape
 
@@ -58,7 +59,7 @@ def test_a_tampered_certificate_is_rejected_through_the_api():
 
 def test_qop_arrivals_one_by_one_match_pack():
     result = anyorder.certify_items(["2 x box:0.1,0.1,0.1", "box:0.2,0.1,0.1"], container="small-mailer",
-                                    mode="qop", buffer=1, oracle="synthetic", seed=2)
+                                    mode="qop", buffer=1, oracle=OracleOptions("synthetic", seed=2))
     assert result.certified and result.certificate.kind == "qop"
     ids = result.certificate.items
     for order in itertools.permutations(ids):

@@ -300,48 +300,24 @@ class CertifyResult:
     stats: dict[str, Any]
 
 
-def _oracle(oracle: Any, resolution: float | None, seed: int, keep_probability: float) -> Any:
-    if oracle is None or oracle == "heightmap":
-        from anyorder.oracle.planner import HeightmapPlanner
-
-        return HeightmapPlanner() if resolution is None else HeightmapPlanner(resolution=resolution)
-    if oracle == "synthetic":
-        from anyorder.oracle.synthetic import SyntheticOracle
-
-        return SyntheticOracle(keep_probability=keep_probability, seed=seed)
-    if isinstance(oracle, str):
-        raise InputError(f"unknown oracle {oracle!r} (heightmap, synthetic, or an Oracle object)")
-    return oracle
-
-
-def certify_items(items: ItemsLike, *, container: str | Container | None = None, containers: Any = None,
-            mode: str = "ndop", buffer: int = 0, classes: str = "auto", engine: str = "sat",
-            strategy: str = "cheapest-first", max_plans: int | None = 50, max_nodes: int | None = 5000,
-            time_limit: float | None = None, oracle: Any = None, resolution: float | None = None,
-            seed: int = 0, keep_probability: float = 0.5, units: str | None = None,
-            counterexamples: int = 1, workers: int = 1,
-            progress: Callable[[dict[str, Any]], None] | None = None) -> CertifyResult:
+def certify_items(items: ItemsLike, options: Any = None, *, container: str | Container | None = None,
+                  containers: Any = None, oracle: Any = None, units: str | None = None,
+                  progress: Callable[[dict[str, Any]], None] | None = None, **settings: Any) -> CertifyResult:
     """Find the cheapest container with an NDOP or QOP guarantee (``anyorder certify``).
 
     Parameters
     ----------
     items : ItemSet, list of Item, path or JSON data
+    options : anyorder.options.CertifyOptions, optional
+        Every certify option (mode, engine, strategy, buffer, classes, caps,
+        time limit, counterexamples, workers, oracle settings); or give its
+        fields as keywords (``mode="qop", buffer=1``).
     container, containers
         As for :func:`plan`.
-    mode : {"ndop", "qop"}
-    buffer : int
-    classes : {"auto", "none"}
-    engine : {"recursive", "sat", "cpsat"}
-    strategy : {"cheapest-first", "large-to-small"}
-    max_plans, max_nodes : int
-    time_limit : float, optional
-        Seconds overall; :class:`~anyorder.errors.TimeLimitReached` past it.
-    oracle : "heightmap", "synthetic" or an Oracle, optional
-    resolution, seed, keep_probability
-        Oracle settings (heightmap cell; synthetic seed and edge probability).
+    oracle : "heightmap", "synthetic", OracleOptions or an Oracle object, optional
+        The offline planner (default: the options' oracle, the heightmap planner).
     units : str, optional
-    counterexamples, workers : int
-        NDOP: counterexamples a round, planned on ``workers`` processes.
+        Unit of items that state none.
     progress : callable, optional
         Called with progress events (dicts).
 
@@ -352,15 +328,18 @@ def certify_items(items: ItemsLike, *, container: str | Container | None = None,
     (True, 'qop', True)
     """
     from anyorder.certify.pipeline import certify_item_set
+    from anyorder.options import CertifyOptions, OracleOptions
 
+    if options is not None and settings:
+        raise InputError("give the certify options either as an options object or as keywords, not both")
+    if isinstance(oracle, str):
+        settings["oracle"] = OracleOptions(oracle)  # type: ignore[arg-type]
+    elif isinstance(oracle, OracleOptions):
+        settings["oracle"] = oracle
+    options = options if options is not None else CertifyOptions(**settings)
+    planner = oracle if oracle is not None and not isinstance(oracle, (str, OracleOptions)) else options.oracle.build()
     item_set = as_item_set(items, units)
-    oracle_object = _oracle(oracle, resolution, seed, keep_probability)
-    name = oracle if isinstance(oracle, str) else ("heightmap" if oracle is None else type(oracle).__name__)
-    outcome = certify_item_set(
-        item_set.items, _catalogue(container, containers), oracle_object, mode=mode, buffer=buffer, classes=classes,
-        engine=engine, strategy=strategy, max_plans=max_plans, max_nodes=max_nodes, time_limit=time_limit,
-        progress=progress, oracle_name=name, counterexamples_per_round=counterexamples, workers=workers,
-    )
+    outcome = certify_item_set(item_set.items, _catalogue(container, containers), planner, options, progress=progress)
     return CertifyResult(outcome.certified, outcome.container, Certificate(outcome.document), outcome.summary(),
                          dict(outcome.stats))
 

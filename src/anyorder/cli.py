@@ -355,30 +355,29 @@ def _add_certify(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_certify(args: argparse.Namespace) -> int:
-    from anyorder.certify.pipeline import certify_item_set
+    from anyorder.api import certify_items
     from anyorder.oracle.items import load_items
     from anyorder.progress import ProgressLine
-    from anyorder.proofs.certificate import save_certificate
 
     inputs = [args.items] + ([args.containers] if args.containers else [])
     _refuse_overwrite(args.output, inputs, args.force)
     options = _certify_options(args, workers=args.workers, dask=args.dask)
-    items = load_items(args.items, args.units).items
-    boxes = _catalogue(args)
+    items = load_items(args.items, args.units)
     show = None if args.quiet else ProgressLine()
     try:
-        outcome = certify_item_set(items, boxes, options.oracle.build(), options, progress=show)
+        outcome = certify_items(items, options, container=args.container, containers=_boxes(args), progress=show)
     finally:
         if show:
             show.close()
-    save_certificate(outcome.document, args.output)
+    outcome.certificate.save(args.output)
+    document = outcome.certificate.document
     if args.json:
         _print_json({"certified": outcome.certified,
                      "container": outcome.container.name if outcome.container else None,
                      "output": str(args.output), "stats": outcome.stats,
-                     "attempts": outcome.document.get("solver", {}).get("attempts") or outcome.document.get("attempts")})
+                     "attempts": document.get("solver", {}).get("attempts") or document.get("attempts")})
     else:
-        sys.stdout.write(outcome.summary() + "\n")
+        sys.stdout.write(outcome.summary + "\n")
         sys.stdout.write(("certificate" if outcome.certified else "refuted attempt") + f" written to {args.output}\n")
     return EXIT_OK
 
