@@ -900,6 +900,70 @@ def _run_simulate(args: argparse.Namespace) -> int:
     return EXIT_REJECTED if moved else EXIT_OK
 
 
+# --- view -----------------------------------------------------------------------
+
+
+def _add_view(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "view",
+        help="write an interactive 3D page of a certificate's packing, stepping through an arrival order",
+        description=(
+            "Write one self-contained HTML page (WebGL, no network needed) showing the container and the items "
+            "placed as the certificate says for an arrival order: drag to turn, scroll to zoom, the slider or "
+            "the arrow keys step through the placements. -o FILE.png draws the same steps as a picture instead "
+            "(the top view after each placement). NDOP: --order is the whole order (default: the first "
+            "plan's); QOP: the arrivals one by one (default: the certificate's item order)."
+        ),
+    )
+    p.add_argument("certificate", type=Path, help="certificate file (anyorder-certificate/1)")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="VIEW.html",
+                   help="the page to write (.html), or a step-by-step picture (.png)")
+    p.add_argument("--order", default=None, metavar="A,B,C", help="the arrival order, comma-separated")
+    p.add_argument("--force", action="store_true", help="replace an existing page")
+
+
+def _run_view(args: argparse.Namespace) -> int:
+    from anyorder.api import Certificate
+    from anyorder.policy import PolicyBroken
+    from anyorder.viewer import write_view
+
+    if args.output.suffix.lower() not in (".html", ".htm", ".png"):
+        raise InputError(f"a view file must end in .html or .png, got {str(args.output)!r}")
+    _refuse_overwrite(args.output, [args.certificate], args.force)
+    runner = Certificate.load(args.certificate).runner()
+    if args.order is not None:
+        order = [v.strip() for v in args.order.split(",") if v.strip()]
+    else:
+        order = list(runner.plans[0].order) if runner.kind == "ndop" else list(runner.items)
+    try:
+        if runner.kind == "ndop":
+            index, actions = runner.schedule(order)
+            title = f"NDOP plan {index} in {runner.container.name}: arrival order {', '.join(order)}"
+        else:
+            packer = runner.packer()
+            actions = [a for v in order for a in packer.arrive(v)]
+            title = f"QOP policy in {runner.container.name}: arrivals {', '.join(order)}"
+    except PolicyBroken as exc:
+        sys.stderr.write(f"anyorder: the certificate does not handle this order: {exc}\n")
+        return EXIT_REJECTED
+    placed = runner.placed(actions)
+    labels = [f"{k}. place {v}" for k, (v, _, _) in enumerate(placed, start=1)]
+    if args.output.suffix.lower() == ".png":
+        from anyorder.oracle.bodies import PlacedBody
+        from anyorder.oracle.render import render_steps
+
+        bodies = []
+        for v, mesh, matrix in placed:
+            moved = mesh.copy()
+            moved.apply_transform(matrix)
+            bodies.append(PlacedBody(v, moved, runner.masses.get(v, 1.0), moved.center_mass))
+        render_steps(bodies, runner.container, args.output, title=title, labels=labels)
+    else:
+        write_view(args.output, runner.container, placed, title, labels)
+    sys.stdout.write(f"view of {len(placed)} placements written to {args.output}\n")
+    return EXIT_OK
+
+
 # --- dataset / batch / report -------------------------------------------------
 
 
@@ -1050,6 +1114,7 @@ _COMMANDS: dict[str, tuple[Callable[[argparse._SubParsersAction], None], Callabl
     "simulate": (_add_simulate, _run_simulate),
     "demo": (_add_demo, _run_demo),
     "plan": (_add_plan, _run_plan),
+    "view": (_add_view, _run_view),
     "reduce": (_add_reduce, _run_reduce),
     "complexity": (_add_complexity, _run_complexity),
     "dataset": (_add_dataset, _run_dataset),

@@ -39,7 +39,7 @@ from anyorder.poses import quaternion_xyzw, user_matrix
 WALL = 0.005  # wall and floor thickness drawn outside the inner space, metres
 SCENE_SUFFIXES = (".glb", ".gltf", ".obj", ".ply", ".stl")
 _CONTAINER_COLOUR = [150, 150, 160, 90]
-_PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
             (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
 
 
@@ -135,7 +135,7 @@ def packing_scene(container: Container, placed: Sequence[Placed]) -> trimesh.Sce
     scene.add_geometry(box, node_name="container", geom_name="container")
     for index, (v, mesh, matrix) in enumerate(placed):
         mesh = mesh.copy()
-        mesh.visual.face_colors = [*_PALETTE[index % len(_PALETTE)], 255]
+        mesh.visual.face_colors = [*PALETTE[index % len(PALETTE)], 255]
         scene.add_geometry(mesh, node_name=v, geom_name=v, transform=np.asarray(matrix, dtype=float))
     return scene
 
@@ -249,7 +249,7 @@ def mjcf_model(container: Container, placed: Sequence[Placed], mesh_dir: str,
         qx, qy, qz, qw = quaternion_xyzw(matrix[:3, :3])
         body = ET.SubElement(world, "body", name=v, pos=_numbers(matrix[:3, 3]), quat=_numbers([qw, qx, qy, qz]))
         ET.SubElement(body, "freejoint", name=f"{v}_joint")
-        colour = np.asarray(_PALETTE[index % len(_PALETTE)]) / 255.0
+        colour = np.asarray(PALETTE[index % len(PALETTE)]) / 255.0
         geom = ET.SubElement(body, "geom", name=f"{v}_geom", type="mesh", mesh=f"mesh_{index}",
                              rgba=_numbers([*colour, 1.0]), friction=f"{friction:g} 0.005 0.0001")
         if masses and v in masses:

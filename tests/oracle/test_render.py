@@ -134,3 +134,43 @@ def test_plan_command_bad_items_file(tmp_path, capsys):
     assert main(["plan", str(tmp_path / "missing.json")]) == 2
     err = capsys.readouterr().err
     assert err.count("anyorder: error:") == 2
+
+
+def test_crowded_labels_are_pushed_apart_and_stay_near():
+    from anyorder.oracle.render import label_positions
+
+    anchors = np.array([[0.05, 0.05], [0.051, 0.05], [0.05, 0.0505], [0.2, 0.1]])
+    spread = label_positions(anchors, 0.012)
+    gaps = [np.linalg.norm(spread[i] - spread[j]) for i in range(4) for j in range(i + 1, 4)]
+    assert min(gaps) >= 0.012 - 1e-9
+    assert np.allclose(spread[3], anchors[3])  # a label with room is not moved
+    assert np.abs(spread - anchors).max() < 0.02
+
+
+def test_the_side_view_has_its_own_range_and_the_cdg_a_panel(tmp_path):
+    from anyorder.oracle.render import render_steps
+
+    bodies = [_body("low", [0, 0, 0], [0.1, 0.1, 0.05]), _body("high", [0.0, 0.0, 0.05], [0.1, 0.1, 0.1])]
+    flat = Container("flat", 0.6, 0.5, 0.1)
+    two = mpimg.imread(render_bodies(bodies, flat, tmp_path / "two.png"))
+    three = mpimg.imread(render_bodies(bodies, flat, tmp_path / "three.png", cdg=[("low", "high")]))
+    assert three.shape[1] > two.shape[1] * 1.3
+    import matplotlib.pyplot as plt
+
+    captured = {}
+    real_savefig = plt.Figure.savefig
+
+    def spy(fig, *args, **kwargs):
+        captured["axes"] = [(ax.get_title(), ax.get_ylim()) for ax in fig.axes]
+        return real_savefig(fig, *args, **kwargs)
+
+    plt.Figure.savefig = spy
+    try:
+        render_bodies(bodies, flat, tmp_path / "spy.png", cdg=[("low", "high")])
+    finally:
+        plt.Figure.savefig = real_savefig
+    ranges = dict(captured["axes"])
+    assert ranges["from the side (x right, z up)"][1] < 0.2 < ranges["from above (x right, y up)"][1]
+    assert "dependency graph (u -> v: u before v)" in ranges
+    steps = mpimg.imread(render_steps(bodies, flat, tmp_path / "steps.png"))
+    assert steps.shape[1] > steps.shape[0]
