@@ -3,7 +3,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-slow bench clean
+.PHONY: demo test test-slow bench bench-full clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -22,8 +22,12 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow
 
+# A few minutes, one progress line per instance on stderr; bench-full runs the whole grid (hours).
 bench: $(STAMP)
-	$(BIN)/python benchmarks/coverage_engines.py
+	$(BIN)/python benchmarks/coverage_engines.py --quick --verbose --cap 60 --recursive-cap 20
+
+bench-full: $(STAMP)
+	$(BIN)/python benchmarks/coverage_engines.py --verbose
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info
