@@ -335,18 +335,24 @@ class BatchSummary:
 
 
 class _Tracker:
-    """Counts, rate and ETA for the progress line."""
+    """Counts, rate and ETA for the progress line (rate and ETA from tqdm's smoothed estimator)."""
 
     def __init__(self, total: int, skipped: int, certified: int,
                  progress: Callable[[dict[str, Any]], None] | None) -> None:
+        import io
+
+        from tqdm import tqdm
+
         self.total, self.skipped, self.certified = total, skipped, certified
         self.done = 0
         self.errors = 0
         self.progress = progress
-        self.start = time.monotonic()
+        # tqdm only measures here; the ProgressLine prints, so a log file gets plain lines.
+        self.meter = tqdm(total=max(0, total - skipped), file=io.StringIO(), mininterval=0, smoothing=0.3)
 
     def record(self, row: Mapping[str, Any]) -> None:
         self.done += 1
+        self.meter.update(1)
         self.certified += bool(row.get("certified"))
         self.errors += row.get("error") is not None
         self.show(row.get("id"))
@@ -354,12 +360,13 @@ class _Tracker:
     def show(self, last: Any = None) -> None:
         if self.progress is None:
             return
-        elapsed = time.monotonic() - self.start
-        rate = self.done / elapsed * 60 if elapsed > 0 else 0.0
+        from tqdm import tqdm
+
+        rate = self.meter.format_dict.get("rate") or 0.0  # sets per second
         left = self.total - self.skipped - self.done
-        eta = f"{left / (rate / 60):.0f} s" if rate > 0 else "?"
+        eta = tqdm.format_interval(left / rate) if rate > 0 else "?"
         event = {"done": f"{self.skipped + self.done}/{self.total}", "certified": self.certified,
-                 "rate": f"{rate:.1f}/min", "eta": eta}
+                 "rate": f"{rate * 60:.1f}/min", "eta": eta}
         if self.errors:
             event["errors"] = self.errors
         if last is not None:
