@@ -46,6 +46,19 @@ def notice(key: str, message: str) -> None:
     LOGGER.warning(message)
 
 
+def new_run() -> None:
+    """Forget what was said, so that the next run in this process says its warnings again.
+
+    Examples
+    --------
+    >>> with collected() as said:
+    ...     notice("r", "once"); new_run(); notice("r", "once")
+    >>> said
+    ['once', 'once']
+    """
+    _said.clear()
+
+
 def plural(count: int, noun: str, nouns: str | None = None) -> str:
     """``"1 plan"``, ``"2 plans"``: a count with its noun in the right number.
 

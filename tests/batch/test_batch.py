@@ -265,3 +265,28 @@ def test_cli_batch_reports_and_resumes(tmp_path, capsys) -> None:
     assert main(["batch", str(dataset), "-o", str(dataset), "--oracle", "synthetic"]) == 2
     assert main(args + ["--dask", "nowhere"]) == 2
     assert main(args + ["--container", "nope"]) == 2
+
+
+@pytest.mark.parametrize("dask", [None, "local"])
+def test_worker_warnings_are_said_once_per_run_on_one_line(tmp_path, dask) -> None:
+    import io
+
+    from anyorder.notices import LOGGER, new_run, print_notices
+
+    cup = str(Path(__file__).parents[1] / "data" / "meshes" / "open_cup.stl")
+    records = [DatasetRecord(f"cup-{k}", "5", {"items": [{"source": cup, "density": 400.0 + k}]}, "s")
+               for k in range(3)]
+    config = BatchConfig(CertifyOptions(), container="s", catalogue=BOXES)
+    said = io.StringIO()
+    saved = LOGGER.handlers[:]
+    print_notices(said)
+    new_run()
+    try:
+        run_batch(records, tmp_path / "r.jsonl", config, workers=2, dask=dask)
+    finally:
+        LOGGER.handlers[:] = saved
+    lines = said.getvalue().splitlines()
+    hull = [line for line in lines if "open_cup.stl" in line]
+    assert len(hull) == 1 and hull[0].startswith("anyorder: warning: the mesh of ") and "convex hull" in hull[0]
+    rows = read_results(tmp_path / "r.jsonl")
+    assert len(rows) == 3 and not any("notices" in r for r in rows)
