@@ -192,7 +192,7 @@ def plan(items: ItemsLike, container: str | Container | None = None, *, containe
     >>> r.packed, r.container.name, sorted(r.placements["box"])
     (True, 'small-mailer', ['matrix', 'position', 'quaternion_xyzw'])
     """
-    from anyorder.oracle.items import load_shape, mesh_frames
+    from anyorder.oracle.items import load_shape
     from anyorder.oracle.planner import HeightmapPlanner, first_fitting_container, plan_to_json
 
     if isinstance(yaw_steps, bool) or not isinstance(yaw_steps, int) or yaw_steps < 1:
@@ -204,7 +204,7 @@ def plan(items: ItemsLike, container: str | Container | None = None, *, containe
     if box is None or not isinstance(result, Plan):
         return PlanResult(False, None, None, item_set, None, tried, result.reason,  # type: ignore[arg-type]
                           getattr(result, "item", None))
-    document = plan_to_json(result, box, planner.stats, mesh_frames(item_set))
+    document = plan_to_json(result, box, planner.stats, item_set.items)
     masses = {i.id: load_shape(i).mass for i in item_set}
     return PlanResult(True, box, result, item_set, document, tried, None, None,  # type: ignore[arg-type]
                       masses, planner.params.mu)

@@ -143,7 +143,7 @@ def _certify_options(args: argparse.Namespace, workers: int = 1, dask: str | Non
 
 
 def _add_verify(sub: argparse._SubParsersAction) -> None:
-    from anyorder.encodings.backends import PROOF_SOLVERS, SAT_SOLVERS
+    from anyorder.certify.runner import PROOF_SOLVERS, SAT_SOLVERS
 
     p = sub.add_parser(
         "verify",

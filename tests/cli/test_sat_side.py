@@ -12,7 +12,7 @@ import pytest
 from pysat.formula import CNF
 
 from anyorder.cli import main
-from anyorder.encodings.backends import SAT_SOLVERS
+from anyorder.certify.runner import SAT_SOLVERS
 from anyorder.encodings.instances import random_3sat
 from anyorder.encodings.threesat import ThreeSat, from_cnf, read_dimacs, to_cnf, to_dimacs
 

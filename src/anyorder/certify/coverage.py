@@ -71,7 +71,7 @@ def verify_coverage(
         Seconds; :class:`~anyorder.errors.TimeLimitReached` is raised past it.
     solver : str, optional
         ``sat`` engine, plain coverage: the PySAT solver
-        (``anyorder.encodings.backends.SAT_SOLVERS``; default cadical195).
+        (``anyorder.certify.runner.SAT_SOLVERS``; default cadical195).
     workers : int
         ``cpsat`` engine, plain coverage: CP-SAT search workers (default 1).
 
