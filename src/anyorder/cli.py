@@ -469,6 +469,9 @@ def _add_check(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-down-sets", type=_non_negative_int, default=100_000, metavar="N",
                    help="reject a plan whose CDG has more down-sets than this (default 100000)")
     p.add_argument("--no-geometry", action="store_true", help="skip the geometric recheck")
+    p.add_argument("--abstract", action="store_true",
+                   help="accept a certificate of abstract plans ('geometry': false, e.g. from the synthetic oracle): "
+                        "only its coverage is checked, nothing physical")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
 
 
@@ -479,15 +482,22 @@ def _run_check(args: argparse.Namespace) -> int:
     data = load_certificate(args.certificate)
     limits = CheckLimits(max_mu=args.max_mu, max_contact_margin=args.max_contact_margin,
                          max_penetration_tolerance=args.max_penetration, max_down_sets=args.max_down_sets)
-    report = check_certificate(data, args.certificate.parent, limits=limits, geometry=not args.no_geometry)
+    report = check_certificate(data, args.certificate.parent, limits=limits, geometry=not args.no_geometry,
+                               abstract=args.abstract)
     if args.json:
-        _print_json({"valid": report.valid, "reasons": report.reasons, "stats": report.stats})
+        _print_json({"valid": report.valid, "abstract": report.abstract, "reasons": report.reasons,
+                     "stats": report.stats})
     elif report.valid:
         claim = data["claim"]
         extra = f", buffer {claim['buffer']}" if claim.get("buffer") else ""
         extra += ", with classes" if claim.get("classes") else ""
-        sys.stdout.write(f"valid: {claim['kind'].upper()} certificate{extra}, {len(data['items'])} items, "
-                         f"{len(data['plans'])} plans, container {data['container'].get('name', '')!s} "
+        if report.abstract:
+            what = f"ABSTRACT {claim['kind'].upper()} certificate (plans without geometry: coverage checked only)"
+        else:
+            what = f"{claim['kind'].upper()} certificate"
+            where = f", container {data['container'].get('name', '')!s}"
+            extra += where + (" (geometry not checked: --no-geometry)" if args.no_geometry else "")
+        sys.stdout.write(f"valid: {what}{extra}, {len(data['items'])} items, {len(data['plans'])} plans "
                          f"(checked in {report.stats['seconds']:.2f} s)\n")
     else:
         sys.stdout.write(f"rejected: {len(report.reasons)} reason{'s' if len(report.reasons) != 1 else ''}\n")
@@ -544,6 +554,7 @@ class _PackRunner:
         self.kind = data.get("claim", {}).get("kind")
         self.buffer = int(data.get("claim", {}).get("buffer") or 0)
         self.classes = data.get("claim", {}).get("classes")
+        self.abstract = data.get("geometry") is not True
         try:
             self.items = [str(i["id"]) for i in data["items"]]
             self.plans = [Plan(tuple(p["order"]), {v: pose_from_json(m) for v, m in p["poses"].items()},
@@ -557,6 +568,15 @@ class _PackRunner:
 
     def grasp_of(self, item: str, pose, prefer: int | None = None) -> list[float] | None:
         """The grasp a plan gives an item of ``item``'s class at ``pose``."""
+        found = self._slot(item, pose, prefer, need_grasp=True)
+        return None if found is None else [float(g) for g in self.grasps[found[0]][found[1]]]
+
+    def slot_of(self, item: str, pose, prefer: int | None = None) -> str | None:
+        """The item of a plan whose pose ``item`` takes (itself, or an item of its class)."""
+        found = self._slot(item, pose, prefer, need_grasp=False)
+        return None if found is None else found[1]
+
+    def _slot(self, item: str, pose, prefer: int | None, need_grasp: bool) -> tuple[int, str] | None:
         import numpy as np
 
         target = np.asarray(pose.matrix())
@@ -567,9 +587,9 @@ class _PackRunner:
         for k in order:
             plan = self.plans[k]
             for u, p in plan.poses.items():
-                if (u in self.grasps[k] and self._class(u) == self._class(item)
+                if ((u in self.grasps[k] or not need_grasp) and self._class(u) == self._class(item)
                         and np.allclose(np.asarray(p.matrix()), target, rtol=0.0, atol=1e-9)):
-                    return [float(g) for g in self.grasps[k][u]]
+                    return k, u
         return None
 
     def policy(self):
@@ -588,6 +608,9 @@ def _action_json(runner: _PackRunner, action, prefer: int | None = None) -> dict
 
     if action.kind == "hold":
         return {"action": "hold", "item": action.item}
+    if runner.abstract:  # a slot of an abstract plan is no placement
+        return {"action": "place", "item": action.item, "abstract": True,
+                "slot": runner.slot_of(action.item, action.pose, prefer)}
     m = action.pose.matrix()
     axis, angle = _axis_angle([row[:3] for row in m[:3]])
     return {"action": "place", "item": action.item, "position": [row[3] for row in m[:3]],
@@ -598,6 +621,8 @@ def _action_json(runner: _PackRunner, action, prefer: int | None = None) -> dict
 def _action_text(entry: dict, rotation: str) -> str:
     if entry["action"] == "hold":
         return f"hold {entry['item']} in the buffer"
+    if entry.get("abstract"):
+        return f"place {entry['item']} in the slot of {entry['slot']} (abstract plan: no placement)"
     x, y, z = entry["position"]
     if rotation == "matrix":
         rows = ("[" + ", ".join(f"{v:.6f}" for v in row) + "]" for row in entry["rotation"])
@@ -631,7 +656,7 @@ def _pack_ndop(runner: _PackRunner, order: list[str], args: argparse.Namespace) 
     if args.json:
         _print_json({"plan": index, "order": order, "actions": entries})
     else:
-        sys.stdout.write(f"plan {index}\n")
+        sys.stdout.write(f"plan {index}{' (abstract: an order, no placements)' if runner.abstract else ''}\n")
         for entry in entries:
             sys.stdout.write(_action_text(entry, args.rotation) + "\n")
     return EXIT_OK

@@ -33,8 +33,8 @@ def test_parallel_counterexamples_make_a_valid_certificate(items_file, tmp_path,
     assert code == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["certified"] and summary["container"] == "shipping-box"
-    report = check_certificate(load_certificate(out), tmp_path)
-    assert report.valid, report.reasons
+    report = check_certificate(load_certificate(out), tmp_path, abstract=True)
+    assert report.valid and report.abstract, report.reasons
     assert len(load_certificate(out)["plans"]) >= 24  # p = 1: one order per plan
 
 

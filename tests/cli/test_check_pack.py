@@ -45,13 +45,41 @@ def certificates(tmp_path_factory) -> dict[str, Path]:
 @pytest.mark.parametrize("name", [f"{m}-k{k}-{c}" for m, k, c in VARIANTS] + ["real-ndop", "real-qop"])
 def test_round_trip_certify_save_load_check(certificates, capsys, name):
     capsys.readouterr()
-    assert main(["check", str(certificates[name])]) == 0
-    assert capsys.readouterr().out.startswith("valid: ")
-    assert main(["check", str(certificates[name]), "--json"]) == 0
+    real = name.startswith("real")
+    flags = [] if real else ["--abstract"]
+    if not real:  # abstract plans are accepted only when asked for, and named as such
+        assert main(["check", str(certificates[name])]) == 1
+        assert "an abstract certificate" in capsys.readouterr().out
+    assert main(["check", str(certificates[name]), *flags]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("valid: ") and ("ABSTRACT" in out) != real
+    assert main(["check", str(certificates[name]), "--json", *flags]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["valid"] and report["reasons"] == []
-    if name.startswith("real"):
+    assert report["valid"] and report["reasons"] == [] and report["abstract"] != real
+    if real:
         assert report["stats"]["geometry"]["plans"] >= 1
+        assert main(["check", str(certificates[name]), "--abstract"]) == 0  # the flag never skips geometry
+        assert "ABSTRACT" not in capsys.readouterr().out
+
+
+def test_a_certificate_with_meshes_is_never_abstract(certificates, tmp_path, capsys):
+    cert = load_certificate(certificates["real-ndop"])
+    cert["geometry"] = False
+    path = tmp_path / "flipped.json"
+    path.write_text(json.dumps(cert))
+    capsys.readouterr()
+    assert main(["check", str(path), "--abstract"]) == 1
+    assert "cannot be checked as abstract" in capsys.readouterr().out
+    assert main(["pack", str(path), "--order", "a,b,c"]) == 1
+    assert "place" not in capsys.readouterr().out
+
+
+def test_pack_prints_no_placement_from_an_abstract_certificate(certificates, capsys):
+    capsys.readouterr()
+    assert main(["pack", str(certificates["ndop-k0-none"]), "--order", "m1,m2,b,c"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].endswith("(abstract: an order, no placements)")
+    assert all(line.endswith("(abstract plan: no placement)") and " at (" not in line for line in lines[1:])
 
 
 def test_check_lists_every_reason_one_per_line(certificates, tmp_path, capsys):
@@ -90,7 +118,10 @@ def test_check_unreadable_exits_2(tmp_path, capsys):
 # --- pack ------------------------------------------------------------------------
 
 
-def _pose(entry: dict) -> np.ndarray:
+def _pose(entry: dict) -> np.ndarray | str:
+    if entry.get("abstract"):  # an abstract plan gives no placement, only the slot (an item of the plan)
+        assert set(entry) == {"action", "item", "abstract", "slot"}
+        return entry["slot"]
     m = np.eye(4)
     m[:3, :3] = entry["rotation"]
     m[:3, 3] = entry["position"]
@@ -131,7 +162,7 @@ def _feasible(cert: dict, arrivals: list[str], actions: list[dict], plan_index: 
         ok = True
         for v, pose in placed:
             match = [r for r in ids if r not in used and cls[r] == cls[v] and parents[r] <= used
-                     and np.allclose(plan["poses"][r], pose, atol=1e-9)]
+                     and (r == pose if isinstance(pose, str) else np.allclose(plan["poses"][r], pose, atol=1e-9))]
             if not match:
                 ok = False
                 break
@@ -215,4 +246,4 @@ def test_pack_refuses_a_structurally_broken_certificate(certificates, tmp_path, 
     assert main(["pack", str(path), "m1"]) == 1
     assert "container height 0" in capsys.readouterr().err
     assert main(["pack", str(path), "m1", "--no-check"]) == 0
-    assert capsys.readouterr().out.startswith("place m1 at")
+    assert capsys.readouterr().out.startswith("place m1 in the slot of m")

@@ -20,23 +20,21 @@ from anyorder.options import CertifyOptions
 from anyorder.oracle.base import PhysicsParams
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.contacts import find_contacts
-from anyorder.oracle.gripper import Gripper
 from anyorder.oracle.stability import pile_equilibrium
 from anyorder.oracle.synthetic import SyntheticOracle
 from anyorder.proofs import CheckLimits, check_certificate
 from anyorder.proofs.check import check_structure, rigid_transform_problem
+from anyorder.proofs.contact_points import environment_contacts, pair_contacts
 from anyorder.proofs.equilibrium_lp import solve_equilibrium
 from anyorder.proofs.geometry_check import GeometryCache, Solid, check_plan_geometry, enumerate_down_sets
+from anyorder.proofs.gripper_model import GripperModel
+from anyorder.proofs.shapes import Body
 
 ROOT = Path(__file__).resolve().parents[2]
 PHYSICS = {"mu": 0.5, "contact_margin": 0.0025, "penetration_tolerance": 0.0005}
 
 
 # --- import discipline -----------------------------------------------------------
-
-ALLOWED_ORACLE = {"anyorder.oracle.collision", "anyorder.oracle.contacts", "anyorder.oracle.loading",
-                  "anyorder.oracle.gripper", "anyorder.oracle.bodies", "anyorder.oracle.base"}
-
 
 def _imports(path: Path) -> set[str]:
     found = set()
@@ -49,13 +47,12 @@ def _imports(path: Path) -> set[str]:
     return {m for m in found if m == "anyorder" or m.startswith("anyorder.")}
 
 
-def test_proofs_import_only_the_model_errors_and_geometry_primitives():
+def test_proofs_import_only_the_model_and_errors():
     files = sorted((ROOT / "src" / "anyorder" / "proofs").glob("*.py"))
     assert files
     for path in files:
         for module in _imports(path):
-            ok = (module in ("anyorder.model", "anyorder.errors") or module.startswith("anyorder.proofs")
-                  or module in ALLOWED_ORACLE)
+            ok = module in ("anyorder.model", "anyorder.errors") or module.startswith("anyorder.proofs")
             assert ok, f"{path.name} imports {module}"
 
 
@@ -132,6 +129,11 @@ def test_lp_equilibrium_agrees_with_the_planner_physics(name):
     assert lp.stable == planner.stable
     if not lp.stable:
         assert lp.worst_body is not None and lp.residual > 1e-3
+    # The checker's own contacts give the same verdict.
+    own = [Body(b.id, b.mesh, b.mass) for b in bodies]
+    found = [c for k, b in enumerate(own) for c in environment_contacts(b, 0.3, 0.3, 0.3)
+             + [c for o in own[k + 1:] for c in pair_contacts(b, o)]]
+    assert solve_equilibrium(own, found, 0.5).stable == planner.stable
 
 
 def test_lp_without_friction_cannot_hold_a_sliding_block():
@@ -159,7 +161,7 @@ def _shelf_plan(cdg_edges):
         poses[name][:3, 3] = (lo + hi) / 2
         grasps[name] = [float((lo[0] + hi[0]) / 2), float((lo[1] + hi[1]) / 2), float(hi[2])]
     order = ["v", "w", "u"]
-    return (order, poses, grasps, CDG(order, cdg_edges), solids, Container("c", 0.4, 0.2, 0.3), PHYSICS, Gripper())
+    return (order, poses, grasps, CDG(order, cdg_edges), solids, Container("c", 0.4, 0.2, 0.3), PHYSICS, GripperModel())
 
 
 def test_loading_blockers_must_be_descendants():
@@ -201,8 +203,9 @@ def _planner():
 
 def test_valid_certificates_and_stats(small):
     for name, cert in small.items():
-        report = check_certificate(cert, cache=GeometryCache())
+        report = check_certificate(cert, cache=GeometryCache(), abstract=name != "real")
         assert report.valid, report.reasons
+        assert report.abstract == (name != "real")
         assert report.stats["seconds"] >= 0 and "coverage" in report.stats
     geo = check_certificate(small["real"], cache=GeometryCache()).stats["geometry"]
     assert geo["plans"] == 1 and geo["down_sets"] >= 3 and geo["lp_solves"] >= 1 and geo["contacts"] > 0
@@ -236,7 +239,7 @@ def test_structure_reasons_are_all_listed(small):
 def test_class_map_must_match_items():
     items = [Item(f"m{k}", "box:0.1,0.1,0.1") for k in range(3)] + [Item("b", "box:0.2,0.1,0.1")]
     cert = certify_item_set(items, [Container("c", 1, 1, 1)], SyntheticOracle(0.5, seed=0)).document
-    assert cert["claim"]["classes"] is not None and check_certificate(cert).valid
+    assert cert["claim"]["classes"] is not None and check_certificate(cert, abstract=True).valid
     cert["items"][0]["class"] = "other"
     assert any("item 'm0' is of class 'other'" in r for r in check_certificate(cert).reasons)
     del cert["claim"]["classes"]["m1"]

@@ -293,6 +293,99 @@ def _geometric_mutations(name: str, cert: dict, plans: list[int]) -> list[Mutati
     return out
 
 
+def _move(plan: int, item: str, offset: tuple[float, float, float], grasp_too: bool) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        m = c["plans"][plan]["poses"][item]
+        for axis in range(3):
+            m[axis][3] += offset[axis]
+        grasp = c["plans"][plan]["grasps"].get(item)
+        if grasp_too and grasp is not None:
+            for axis in range(3):
+                grasp[axis] += offset[axis]
+        _follow_in_policy(c, plan, item)
+    return change
+
+
+def _move_grasps(plan: int, offset: tuple[float, float, float]) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        for grasp in c["plans"][plan]["grasps"].values():
+            for axis in range(3):
+                grasp[axis] += offset[axis]
+    return change
+
+
+def _swap_sources(i: int, j: int) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        a, b = c["items"][i], c["items"][j]
+        a["source"], b["source"] = b["source"], a["source"]
+    return change
+
+
+def _bounds(cert: dict, plan: int, item: str) -> np.ndarray:
+    entry = next(e for e in cert["items"] if e["id"] == item)
+    vertices, _ = decode_mesh(entry["mesh"])
+    m = np.asarray(cert["plans"][plan]["poses"][item])
+    world = vertices @ m[:3, :3].T + m[:3, 3]
+    return np.array([world.min(axis=0), world.max(axis=0)])
+
+
+def _into_neighbour(cert: dict, plan: int, depth: float) -> tuple[str, str, tuple[float, float, float]] | None:
+    """An item, its nearest side neighbour, and the move that makes them overlap by ``depth``."""
+    order = cert["plans"][plan]["order"]
+    best = None
+    for v in order:
+        bv = _bounds(cert, plan, v)
+        for u in order:
+            if u == v:
+                continue
+            bu = _bounds(cert, plan, u)
+            if bu[0][2] >= bv[1][2] or bv[0][2] >= bu[1][2]:
+                continue  # not side by side
+            for axis in (0, 1):
+                if np.all(np.delete(bu[0] < bv[1], axis)) and np.all(np.delete(bv[0] < bu[1], axis)):
+                    gap = bu[0][axis] - bv[1][axis]
+                    if gap >= 0 and (best is None or gap < best[0]):
+                        offset = [0.0, 0.0, 0.0]
+                        offset[axis] = gap + depth
+                        best = (gap, v, u, tuple(offset))
+    return None if best is None else best[1:]
+
+
+def _hole_mutations(name: str, cert: dict) -> list[Mutation]:
+    """What a checker sharing the planner's blind spots let through: abstract flips, grasps, sources, lifts."""
+    out = [Mutation(f"{name}: geometry flipped to false", name, _set(("geometry",), False),
+                    ("cannot be checked as abstract",))]
+    ids = [e["id"] for e in cert["items"]]
+    out.append(Mutation(f"{name}: sources of {ids[0]} and {ids[1]} swapped", name, _swap_sources(0, 1),
+                        (repr(ids[0]), "source")))
+    out.append(Mutation(f"{name}: source of {ids[0]} unknown", name,
+                        lambda c: c["items"][0].__setitem__("source", "ycb:no_such_thing"), (repr(ids[0]), "source")))
+    for p in range(min(2, len(cert["plans"]))):
+        plan = cert["plans"][p]
+        out.append(Mutation(f"{name}: plan {p} grasps 20 cm up", name, _move_grasps(p, (0.0, 0.0, 0.2)),
+                            (f"plan {p}", "grasp of item", "invalid")))
+        out.append(Mutation(f"{name}: plan {p} grasps 6 cm aside", name, _move_grasps(p, (0.06, 0.0, 0.0)),
+                            (f"plan {p}", "grasp of item", "invalid")))
+        top = plan["order"][-1]
+        for mm in (1, 2):
+            out.append(Mutation(f"{name}: plan {p} {top} lifted {mm} mm", name,
+                                _move(p, top, (0.0, 0.0, mm / 1000), True), (f"plan {p}", "not in equilibrium")))
+        found = _into_neighbour(cert, p, 0.001)
+        if found is not None:
+            v, u, offset = found
+            out.append(Mutation(f"{name}: plan {p} {v} pushed into {u}", name, _move(p, v, offset, True),
+                                (f"plan {p}", "interpenetrate")))
+    return out
+
+
+def _support_removed(name: str, cert: dict) -> list[Mutation]:
+    """The bottom of each stack is moved 0.5 m away: what stood on it stands on nothing."""
+    plan = cert["plans"][0]
+    bottom = plan["order"][0]
+    return [Mutation(f"{name}: plan 0 support {bottom} removed", name, _move(0, bottom, (0.5, 0.0, 0.0), True),
+                     ("plan 0", "not in equilibrium"))]
+
+
 def _edge_drops(name: str, cert: dict) -> list[Mutation]:
     """Drop each CDG edge whose removal lets an unsupported item be alone in the box (all, for a stack)."""
     out = []
@@ -418,9 +511,12 @@ def _all_mutations(certs: dict[str, dict]) -> list[Mutation]:
     for name, cert in certs.items():
         out.extend(_structural_mutations(name, cert))
         out.extend(_coverage_mutations(name, cert))
+        if not name.startswith("syn"):
+            out.extend(_hole_mutations(name, cert))
         if name.startswith("stack"):
             out.extend(_geometric_mutations(name, cert, [0, 3]))
             out.extend(_edge_drops(name, cert))
+            out.extend(_support_removed(name, cert))
         elif name.startswith("floor"):
             out.extend(_geometric_mutations(name, cert, list(range(len(cert["plans"])))))
     out.extend(_foreign_proofs(certs))
@@ -429,7 +525,7 @@ def _all_mutations(certs: dict[str, dict]) -> list[Mutation]:
 
 def test_unmodified_certificates_pass(certs):
     for name, cert in certs.items():
-        report = check_certificate(cert)
+        report = check_certificate(cert, abstract=name.startswith("syn"))
         assert report.valid, (name, report.reasons)
 
 
@@ -439,11 +535,14 @@ def test_every_mutation_is_rejected_with_a_specific_reason(certs):
     print(f"{len(mutations)} mutations")
     kinds = {m.cert for m in mutations}
     assert kinds == set(certs)
+    for kind in ("geometry flipped to false", "grasps 20 cm up", "grasps 6 cm aside", "sources of", "lifted 1 mm",
+                 "lifted 2 mm", "pushed into", "support"):
+        assert any(kind in m.name for m in mutations), kind
     failures = []
     for m in mutations:
         cert = copy.deepcopy(certs[m.cert])
         m.change(cert)
-        report = check_certificate(cert)
+        report = check_certificate(cert, abstract=m.cert.startswith("syn"))
         if report.valid:
             failures.append(f"{m.name}: accepted")
         elif not any(all(e in r for e in m.expect) for r in report.reasons):

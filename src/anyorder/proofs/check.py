@@ -36,13 +36,16 @@ import numpy as np
 
 from anyorder.errors import InputError
 from anyorder.model import CDG, Container
-from anyorder.oracle.gripper import Gripper
 from anyorder.proofs.certificate import ATTEMPT_FORMAT, FORMAT, CertificateUnreadable, decode_mesh
 from anyorder.proofs.coverage_check import check_coverage_proof
 from anyorder.proofs.geometry_check import GeometryCache, Solid, check_plan_geometry
+from anyorder.proofs.gripper_model import GripperModel
 from anyorder.proofs.policy_check import check_policy_tree
+from anyorder.proofs.sources import source_problem
 
 RIGID_TOLERANCE = 1e-6
+ABSTRACT_REASON = ("an abstract certificate ('geometry': false): its plans are not physical and nothing geometric "
+                   "can be checked; accept it only as abstract")
 # Pairwise geometric answers are keyed by their whole content, so every check of this process may share them.
 SHARED_CACHE = GeometryCache()
 _PHYSICS_KEYS = (("mu", "friction coefficient", ""), ("contact_margin", "contact margin", " m"),
@@ -93,11 +96,15 @@ class CheckReport:
         Every reason for rejecting, one line each.
     stats : dict
         Counts and seconds per check (``structure``, ``coverage``, ``geometry``).
+    abstract : bool
+        True for a certificate of abstract plans (``"geometry": false``): only its structure and
+        coverage were checked, nothing physical.
     """
 
     valid: bool
     reasons: list[str]
     stats: dict[str, Any] = field(default_factory=dict)
+    abstract: bool = False
 
     def __bool__(self) -> bool:
         return self.valid
@@ -126,7 +133,7 @@ class ParsedCertificate:
     container: Container | None
     geometry: bool
     physics: dict[str, float] | None
-    gripper: Gripper | None
+    gripper: GripperModel | None
     plans: list[CheckedPlan]
     data: Mapping[str, Any]
 
@@ -203,6 +210,11 @@ class _Structure:
         physics, gripper = self._physics(data, geometry)
         if geometry:
             self._geometric_items(items, entries, classes)
+        else:
+            meshed = [v for v in items if "mesh" in entries[v]]
+            if meshed:
+                self.fail(f"'geometry' is false but item {meshed[0]!r} carries a mesh: a certificate of real items "
+                          "cannot be checked as abstract")
         plans = self._plans(data.get("plans"), items, geometry)
         if kind == "qop":
             policy = data.get("policy")
@@ -265,7 +277,7 @@ class _Structure:
             sizes[key] = value
         return Container(str(raw.get("name", "")), sizes["length"], sizes["width"], sizes["height"])
 
-    def _physics(self, data: Mapping[str, Any], geometry: bool) -> tuple[dict[str, float] | None, Gripper | None]:
+    def _physics(self, data: Mapping[str, Any], geometry: bool) -> tuple[dict[str, float] | None, GripperModel | None]:
         if not geometry:
             return None, None
         raw = data.get("physics")
@@ -284,7 +296,7 @@ class _Structure:
             physics[key] = value
         gripper = None
         try:
-            gripper = Gripper.from_json(data.get("gripper"))
+            gripper = GripperModel.from_json(data.get("gripper"))
         except InputError as exc:
             self.fail(f"the gripper is unusable: {exc}")
         return (physics if len(physics) == len(_PHYSICS_KEYS) else None), gripper
@@ -424,6 +436,7 @@ def _solids(parsed: ParsedCertificate, base_dir: Path | None) -> tuple[dict[str,
     solids: dict[str, Solid] = {}
     reasons: list[str] = []
     by_hash: dict[str, Solid] = {}
+    by_source: dict[str, Any] = {}
     for v in parsed.items:
         entry = parsed.item_entries[v]
         mesh_entry = entry["mesh"]
@@ -434,6 +447,10 @@ def _solids(parsed: ParsedCertificate, base_dir: Path | None) -> tuple[dict[str,
             reasons.append(f"item {v!r}: {exc}")
             continue
         if key in by_hash:  # identical content (the hash was just verified): share the solid
+            problem = source_problem(entry.get("source"), vertices) if entry.get("source") != by_source[key] else None
+            if problem is not None:
+                reasons.append(f"item {v!r}: {problem}")
+                continue
             solids[v] = by_hash[key]
             continue
         if len(faces) == 0 or faces.min(initial=0) < 0 or faces.max(initial=0) >= len(vertices):
@@ -443,6 +460,11 @@ def _solids(parsed: ParsedCertificate, base_dir: Path | None) -> tuple[dict[str,
         if not mesh.is_watertight or not mesh.volume > 0:
             reasons.append(f"item {v!r}: its mesh is not a closed solid, so its centre of mass is undefined")
             continue
+        problem = source_problem(entry.get("source"), vertices)
+        if problem is not None:
+            reasons.append(f"item {v!r}: {problem}")
+            continue
+        by_source[key] = entry.get("source")
         solids[v] = by_hash[key] = Solid(vertices, faces, float(entry["mass"]), key)
     return solids, reasons
 
@@ -494,7 +516,7 @@ def _geometry(parsed: ParsedCertificate, base_dir: Path | None, limits: CheckLim
 
 def check_certificate(data: Mapping[str, Any], base_dir: str | Path | None = None, *,
                       limits: CheckLimits = CheckLimits(), geometry: bool = True,
-                      cache: GeometryCache | None = None) -> CheckReport:
+                      abstract: bool = False, cache: GeometryCache | None = None) -> CheckReport:
     """Recheck a loaded certificate; every reason it fails is listed.
 
     Parameters
@@ -507,6 +529,10 @@ def check_certificate(data: Mapping[str, Any], base_dir: str | Path | None = Non
         The most permissive physics accepted.
     geometry : bool
         False skips the geometric recheck (structure, limits and coverage only).
+    abstract : bool
+        Accept a certificate of abstract plans (``"geometry": false``, made with an oracle that has no
+        geometry); without it such a certificate is rejected, as nothing physical can be checked.  A
+        certificate whose items carry meshes is never abstract.
     cache : GeometryCache, optional
         Pairwise geometric answers to share; default :data:`SHARED_CACHE` (sound, as every
         answer is keyed by all it depends on).  Pass ``GeometryCache()`` for a cold check.
@@ -527,10 +553,12 @@ def check_certificate(data: Mapping[str, Any], base_dir: str | Path | None = Non
     ...         "geometry": False, "plans": [{"order": ["a", "b"], "poses": {"a": np.eye(4).tolist(),
     ...         "b": np.eye(4).tolist()}, "cdg": []}],
     ...         "coverage_proof": {"kind": "drup", "cnf": "pairwise-transitive/1", "lines": ["0"]}}
-    >>> check_certificate(cert).valid
+    >>> check_certificate(cert).reasons
+    ["an abstract certificate ('geometry': false): its plans are not physical and nothing geometric can be checked; accept it only as abstract"]
+    >>> check_certificate(cert, abstract=True).valid
     True
     >>> cert["plans"][0]["cdg"] = [["a", "b"]]
-    >>> check_certificate(cert).reasons
+    >>> check_certificate(cert, abstract=True).reasons
     ['DRUP proof line 1: lemma 0 is not implied by unit propagation']
     """
     base = Path(base_dir) if base_dir is not None else None
@@ -552,5 +580,8 @@ def check_certificate(data: Mapping[str, Any], base_dir: str | Path | None = Non
             stats["geometry"] = counts | {"total_seconds": round(time.perf_counter() - clock, 6)}
         else:
             stats["geometry"] = {"skipped": "abstract plans" if not parsed.geometry else "not asked"}
+    is_abstract = parsed is not None and not parsed.geometry
+    if is_abstract and not abstract:
+        reasons.append(ABSTRACT_REASON)
     stats["seconds"] = round(time.perf_counter() - start, 6)
-    return CheckReport(not reasons, reasons, stats)
+    return CheckReport(not reasons, reasons, stats, is_abstract)

@@ -30,8 +30,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
-from anyorder.oracle.bodies import GRAVITY, PlacedBody
-from anyorder.oracle.contacts import ENVIRONMENT, Contact, tangent_basis
+from anyorder.proofs.contact_points import ENVIRONMENT, ContactPoint, tangent_basis
+from anyorder.proofs.shapes import GRAVITY, Body
 
 RESIDUAL_TOLERANCE = 1e-3
 CONE_EDGES = 8
@@ -83,8 +83,8 @@ def cone_generators(normal: np.ndarray, mu: float) -> np.ndarray:
 
 
 def solve_equilibrium(
-    bodies: Sequence[PlacedBody],
-    contacts: Iterable[Contact],
+    bodies: Sequence[Body],
+    contacts: Iterable[ContactPoint],
     mu: float,
     tolerance: float = RESIDUAL_TOLERANCE,
     fixed: Iterable[str] = ENVIRONMENT,
@@ -93,9 +93,9 @@ def solve_equilibrium(
 
     Parameters
     ----------
-    bodies : sequence of PlacedBody
+    bodies : sequence of Body
         The pile (each mass positive).
-    contacts : iterable of Contact
+    contacts : iterable of ContactPoint
         Contacts of a larger pile may be given: only those between bodies of
         ``bodies``, or with something in ``fixed``, act.
     mu : float
@@ -112,11 +112,10 @@ def solve_equilibrium(
     Examples
     --------
     >>> import trimesh
-    >>> from anyorder.oracle.contacts import Contact
     >>> box = trimesh.creation.box(bounds=[[0, 0, 0], [0.1, 0.1, 0.1]])
-    >>> body = PlacedBody("b", box, 1.0, np.array([0.05, 0.05, 0.05]))
+    >>> body = Body("b", box, 1.0)
     >>> up = np.array([0.0, 0.0, 1.0])
-    >>> floor = [Contact("b", "floor", np.array([x, y, 0.0]), up) for x in (0, 0.1) for y in (0, 0.1)]
+    >>> floor = [ContactPoint("b", "floor", np.array([x, y, 0.0]), up) for x in (0, 0.1) for y in (0, 0.1)]
     >>> solve_equilibrium([body], floor, 0.5).stable
     True
     >>> res = solve_equilibrium([body], [], 0.5)
@@ -206,8 +205,8 @@ class DownSetEquilibrium:
 
     Parameters
     ----------
-    bodies : mapping of str to PlacedBody
-    contacts : sequence of Contact
+    bodies : mapping of str to Body
+    contacts : sequence of ContactPoint
         The whole pile's contacts.
     mu : float
     tolerance : float
@@ -224,7 +223,7 @@ class DownSetEquilibrium:
     (True, 0)
     """
 
-    def __init__(self, bodies: Mapping[str, PlacedBody], contacts: Sequence[Contact], mu: float,
+    def __init__(self, bodies: Mapping[str, Body], contacts: Sequence[ContactPoint], mu: float,
                  tolerance: float = RESIDUAL_TOLERANCE) -> None:
         self.bodies = dict(bodies)
         self.contacts = list(contacts)

@@ -1,20 +1,29 @@
-"""Recheck the geometry of one plan exactly, on every down-set of its CDG.
+"""Recheck the geometry of one plan, on every down-set of its CDG, with the checker's own geometry.
 
 For a plan (poses, grasps, CDG) the checker rebuilds every body from the
 certificate's own mesh data (the centre of mass is recomputed from the mesh,
-never read from the certificate) and verifies:
+never read from the certificate) and verifies, with
+:mod:`anyorder.proofs.shapes`, :mod:`anyorder.proofs.contact_points`,
+:mod:`anyorder.proofs.gripper_model` and :mod:`anyorder.proofs.equilibrium_lp`
+(no planner code):
 
-* containment of every body in ``[0, L] x [0, W] x [0, H]`` within the
-  penetration tolerance;
-* pairwise non-interference (python-fcl; touching within the tolerance);
-* top-down loadability: the swept volume of item ``v`` with the gripper at the
-  plan's grasp point for ``v``.  A wall in the way rejects the plan.  An item
-  ``u`` in the way is allowed only if ``v`` is an ancestor of ``u``; otherwise
-  the down-set ``anc(u) + {u} + anc(v)`` lets ``v`` come next with ``u`` in the
-  box, so the check is exact;
-* equilibrium of every down-set of the CDG (every set of items that is in the
-  box at some moment of some compatible order), one LP per connected group
-  (:mod:`anyorder.proofs.equilibrium_lp`), contacts computed once per plan.
+* containment of every vertex in ``[0, L] x [0, W] x [0, H]`` within the
+  penetration tolerance ``tol``;
+* non-interference: the two bodies shrunk by ``tol / 2`` have disjoint
+  surfaces (python-fcl) and neither holds the other;
+* the grasp: valid for the gripper on the item's surface
+  (:func:`~anyorder.proofs.gripper_model.grasp_problem`);
+* top-down loadability: the region swept by item ``v`` and the gripper
+  holding it (both shrunk by ``tol / 2``) while they come down from above
+  the container.  A wall in the way rejects the plan.  An item ``u`` in the
+  way is allowed only if ``v`` is an ancestor of ``u``; otherwise the
+  down-set ``anc(u) + {u} + anc(v)`` lets ``v`` come next with ``u`` in the
+  box;
+* equilibrium of every down-set of the CDG (every set of items in the box at
+  some moment of some compatible order), one LP per connected group, with
+  contacts found once per plan at gaps up to
+  :data:`~anyorder.proofs.contact_points.RESTING_GAP`, whatever margin the
+  certificate declares.
 """
 
 from __future__ import annotations
@@ -28,12 +37,14 @@ import numpy as np
 import trimesh
 
 from anyorder.model import CDG, Container
-from anyorder.oracle.bodies import PlacedBody
-from anyorder.oracle.collision import CollisionScene, contained
-from anyorder.oracle.contacts import Contact, environment_contacts, pair_contacts
-from anyorder.oracle.gripper import Gripper, gripper_mesh
-from anyorder.oracle.loading import loading_obstructions
+from anyorder.proofs.contact_points import RESTING_GAP, ContactPoint, environment_contacts, pair_contacts
 from anyorder.proofs.equilibrium_lp import RESIDUAL_TOLERANCE, DownSetEquilibrium
+from anyorder.proofs.gripper_model import GripperModel, grasp_problem, gripper_shape
+from anyorder.proofs.shapes import (Body, fcl_object, place, point_inside, shrunk, surface_heights,
+                                    surfaces_meet, sweep_boundary)
+
+SWEEP_CLEARANCE = 0.05
+WALL_THICKNESS = 0.05
 
 
 class TooManyDownSets(Exception):
@@ -156,21 +167,6 @@ def _name_set(ids: frozenset[str], order: Sequence[str]) -> str:
     return "{" + ", ".join(v for v in order if v in ids) + "}"
 
 
-def placed_body(item_id: str, solid: Solid, matrix: np.ndarray) -> PlacedBody:
-    """The item at a (4, 4) pose; the centre of mass is that of the transformed solid mesh.
-
-    Examples
-    --------
-    >>> box = trimesh.creation.box((0.1, 0.1, 0.1))
-    >>> m = np.eye(4); m[:3, 3] = (0.05, 0.05, 0.05)
-    >>> placed_body("b", Solid(box.vertices, box.faces, 1.0), m).com.round(6).tolist()
-    [0.05, 0.05, 0.05]
-    """
-    mesh = trimesh.Trimesh(np.asarray(solid.vertices, dtype=float), np.asarray(solid.faces), process=False)
-    mesh.apply_transform(matrix)
-    return PlacedBody(item_id, mesh, float(solid.mass), np.asarray(mesh.center_mass, dtype=float))
-
-
 def check_plan_geometry(
     index: int,
     order: Sequence[str],
@@ -180,7 +176,7 @@ def check_plan_geometry(
     solids: Mapping[str, Solid],
     container: Container,
     physics: Mapping[str, float],
-    gripper: Gripper,
+    gripper: GripperModel,
     max_down_sets: int | None = None,
     cache: GeometryCache | None = None,
 ) -> tuple[list[str], dict[str, Any]]:
@@ -201,7 +197,7 @@ def check_plan_geometry(
     container : Container
     physics : mapping
         ``mu``, ``contact_margin``, ``penetration_tolerance``.
-    gripper : Gripper
+    gripper : GripperModel
     max_down_sets : int, optional
         Refuse to enumerate more.
     cache : GeometryCache, optional
@@ -219,18 +215,17 @@ def check_plan_geometry(
     >>> m = np.eye(4); m[:3, 3] = (0.1, 0.1, 0.05)
     >>> physics = {"mu": 0.5, "contact_margin": 0.0025, "penetration_tolerance": 0.0005}
     >>> args = (["a"], {"a": m}, {"a": [0.1, 0.1, 0.1]}, CDG(("a",)), solid, Container("c", 0.2, 0.2, 0.2), physics)
-    >>> check_plan_geometry(0, *args, Gripper())[0]
+    >>> check_plan_geometry(0, *args, GripperModel())[0]
     []
     >>> m2 = m.copy(); m2[2, 3] += 0.01
-    >>> check_plan_geometry(0, ["a"], {"a": m2}, *args[2:], Gripper())[0]
+    >>> check_plan_geometry(0, ["a"], {"a": m2}, {"a": [0.1, 0.1, 0.11]}, *args[3:], GripperModel())[0]
     ["plan 0: down-set {a} is not in equilibrium: item 'a' is unbalanced (residual 1, tolerance 0.001)"]
     """
     cache = GeometryCache() if cache is None else cache
     tol = float(physics["penetration_tolerance"])
-    margin = float(physics["contact_margin"])
     mu = float(physics["mu"])
-    context = (container.length, container.width, container.height, tol, margin,
-               tuple(sorted(gripper.to_json().items())))
+    context = (container.length, container.width, container.height, tol, RESTING_GAP,
+               tuple(sorted(vars(gripper).items())))
     where = f"plan {index}"
     reasons: list[str] = []
     stats: dict[str, Any] = {}
@@ -238,62 +233,62 @@ def check_plan_geometry(
     hits_before = cache.hits
 
     clock = time.perf_counter()
-    bodies: dict[str, PlacedBody] = {}
+    bodies: dict[str, Body] = {}
     keys: dict[str, tuple] = {}
+    top = np.array([container.length, container.width, container.height])
     for v in order:
         matrix = np.asarray(poses[v], dtype=float)
-        bodies[v] = placed_body(v, solids[v], matrix)
         keys[v] = (v, solids[v].key or id(solids[v]), matrix.tobytes())
-        if not contained(bodies[v].mesh, container, tol):
-            lo, hi = bodies[v].mesh.bounds
+        bodies[v] = cache.get(("body", keys[v]), lambda v=v, m=matrix: place(
+            v, solids[v].vertices, solids[v].faces, solids[v].mass, m))
+        lo, hi = bodies[v].bounds
+        if np.any(lo < -tol) or np.any(hi > top + tol):
             reasons.append(f"{where}: item {v!r} sticks out of the container (bounds {np.round(lo, 4).tolist()} "
                            f"to {np.round(hi, 4).tolist()})")
     times["containment"] = time.perf_counter() - clock
 
     clock = time.perf_counter()
+    inner = {v: cache.get(("shrunk", tol, keys[v]), lambda v=v: _Shrunk(bodies[v].mesh, tol)) for v in order}
     pairs = 0
     for j, v in enumerate(order):
         for u in order[:j]:
             pairs += 1
-            depth = cache.get(("penetration", context, keys[u], keys[v]),
-                              lambda u=u, v=v: _penetration(bodies[u], bodies[v], tol))
-            if depth > tol:
-                reasons.append(f"{where}: items {u!r} and {v!r} interpenetrate by {1000 * depth:.2f} mm "
-                               f"(tolerance {1000 * tol:.2f} mm)")
+            if cache.get(("overlap", context, keys[u], keys[v]), lambda u=u, v=v: inner[u].overlaps(inner[v])):
+                reasons.append(f"{where}: items {u!r} and {v!r} interpenetrate by more than {1000 * tol:.2f} mm")
     stats["pairs"] = pairs
     times["collision"] = time.perf_counter() - clock
 
     clock = time.perf_counter()
-    contacts: list[Contact] = []
-    for v in order:  # the order of find_contacts: environment first, then pairs with the earlier body as a
-        contacts.extend(cache.get(("environment", context, keys[v]),
-                                  lambda v=v: environment_contacts(bodies[v], container, margin)))
+    contacts: list[ContactPoint] = []
+    for v in order:
+        contacts.extend(cache.get(("environment", context, keys[v]), lambda v=v: environment_contacts(
+            bodies[v], container.length, container.width, container.height)))
     for i, u in enumerate(order):
         for v in order[i + 1:]:
             contacts.extend(cache.get(("contacts", context, keys[u], keys[v]),
-                                      lambda u=u, v=v: pair_contacts(bodies[u], bodies[v], margin)))
+                                      lambda u=u, v=v: pair_contacts(bodies[u], bodies[v])))
     stats["contacts"] = len(contacts)
     times["contacts"] = time.perf_counter() - clock
 
     clock = time.perf_counter()
     anc = ancestors_of(cdg)
+    walls = cache.get(("walls", context), lambda: _walls(container))
     for v in order:
         grasp = grasps.get(v)
         if grasp is None:
-            reasons.append(f"{where}: item {v!r} has no grasp point")
+            reasons.append(f"{where}: item {v!r} has no grasp")
             continue
-        try:
-            grasp_array = np.asarray(grasp, dtype=float)
-            tool = gripper_mesh(gripper, bodies[v], grasp_array)
-        except (ValueError, TypeError) as exc:
-            reasons.append(f"{where}: the grasp of item {v!r} is unusable ({exc})")
+        load = (keys[v], repr(grasp))
+        problem = cache.get(("grasp", context, load), lambda v=v, g=grasp: grasp_problem(gripper, bodies[v], g))
+        if problem is not None:
+            reasons.append(f"{where}: the grasp of item {v!r} is invalid: {problem}")
             continue
-        load = (keys[v], grasp_array.tobytes())
+        sweep = cache.get(("sweep", context, load), lambda v=v, g=grasp: _Sweep(
+            inner[v].mesh, shrunk(gripper_shape(gripper, bodies[v], g), tol / 2), container))
         blockers = [u for u in order if u != v and cache.get(
-            ("loading", context, load, keys[u]),
-            lambda u=u: bool(loading_obstructions(bodies[v], tool, [bodies[u]], None, tol)))]
-        blockers += cache.get(("walls", context, load),
-                              lambda: loading_obstructions(bodies[v], tool, [], container, tol))
+            ("loading", context, load, keys[u]), lambda u=u: sweep.meets(inner[u]))]
+        blockers += cache.get(("wall-loading", context, load),
+                              lambda: [name for name, wall in walls if sweep.meets(wall)])
         for blocker in blockers:
             if blocker in bodies:
                 if v not in anc[blocker]:
@@ -312,7 +307,6 @@ def check_plan_geometry(
         states = []
     lp = DownSetEquilibrium(bodies, contacts, mu)
     unstable = 0
-    solved = 0
     for state in states:
         if not state:
             continue
@@ -326,18 +320,63 @@ def check_plan_geometry(
                                f"tolerance {RESIDUAL_TOLERANCE:g})")
     if unstable > 10:
         reasons.append(f"{where}: {unstable - 10} more down-sets are not in equilibrium")
-    solved += lp.solved
     stats["down_sets"] = len(states)
-    stats["lp_solves"] = solved
+    stats["lp_solves"] = lp.solved
     stats["cache_hits"] = cache.hits - hits_before
     times["equilibrium"] = time.perf_counter() - clock
     stats["seconds"] = {k: round(t, 6) for k, t in times.items()}
     return reasons, stats
 
 
-def _penetration(a: PlacedBody, b: PlacedBody, tol: float) -> float:
-    """How deep ``b`` interpenetrates ``a`` beyond touching (0 when apart or within the tolerance)."""
-    scene = CollisionScene(None)
-    scene.add(a)
-    hits = scene.penetrations(b.mesh, tol)
-    return max((depth for _, depth in hits), default=0.0)
+class _Shrunk:
+    """A body shrunk by ``tol / 2``, with its fcl BVH."""
+
+    def __init__(self, mesh: trimesh.Trimesh, tol: float) -> None:
+        self.mesh = shrunk(mesh, tol / 2)
+        self.fcl = fcl_object(self.mesh)
+        v = np.asarray(self.mesh.vertices)
+        self.bounds = np.array([v.min(axis=0), v.max(axis=0)])
+
+    def overlaps(self, other: _Shrunk) -> bool:
+        """Do the shrunk solids meet: surfaces crossing, or one inside the other?"""
+        if np.any(self.bounds[1] < other.bounds[0]) or np.any(other.bounds[1] < self.bounds[0]):
+            return False
+        if surfaces_meet(self.fcl, other.fcl):
+            return True
+        return (point_inside(other.mesh, self.mesh.vertices[0])
+                or point_inside(self.mesh, other.mesh.vertices[0]))
+
+
+class _Sweep:
+    """The region an item and the gripper holding it pass through from above the container down to the pose."""
+
+    def __init__(self, item: trimesh.Trimesh, tool: trimesh.Trimesh, container: Container) -> None:
+        self.parts = [item, tool]
+        held = trimesh.util.concatenate(self.parts)
+        self.lift = float(container.height + held.extents[2] + SWEEP_CLEARANCE)
+        self.fcl = fcl_object(trimesh.util.concatenate([sweep_boundary(part, self.lift) for part in self.parts]))
+        v = np.asarray(held.vertices)
+        self.bounds = np.array([v.min(axis=0), v.max(axis=0) + [0.0, 0.0, self.lift]])
+
+    def meets(self, other: _Shrunk) -> bool:
+        """Does ``other`` reach into the swept region (surfaces crossing, or wholly inside it)?"""
+        if np.any(self.bounds[1] < other.bounds[0]) or np.any(other.bounds[1] < self.bounds[0]):
+            return False
+        if surfaces_meet(self.fcl, other.fcl):
+            return True
+        p = np.asarray(other.mesh.vertices[0])
+        for part in self.parts:
+            low = surface_heights(part, p[None, :2], "bottom")[0]
+            high = surface_heights(part, p[None, :2], "top")[0]
+            if not np.isnan(low) and low <= p[2] <= high + self.lift:
+                return True
+        return False
+
+
+def _walls(container: Container) -> list[tuple[str, _Shrunk]]:
+    """The floor and the four walls as closed boxes outside the inner space, rising to the rim."""
+    L, W, H, t = container.length, container.width, container.height, WALL_THICKNESS
+    boxes = {"floor": ((-t, -t, -t), (L + t, W + t, 0.0)), "wall x-": ((-t, -t, -t), (0.0, W + t, H)),
+             "wall x+": ((L, -t, -t), (L + t, W + t, H)), "wall y-": ((-t, -t, -t), (L + t, 0.0, H)),
+             "wall y+": ((-t, W, -t), (L + t, W + t, H))}
+    return [(name, _Shrunk(trimesh.creation.box(bounds=np.array(b, dtype=float)), 0.0)) for name, b in boxes.items()]
