@@ -161,9 +161,12 @@ def _add_verify(sub: argparse._SubParsersAction) -> None:
                         "pairs among one-reversed-edge-per-CDG sets (faster; sat, cpsat), or shortest dead "
                         "prefix (every variant)")
     p.add_argument("--proof", type=Path, default=None, metavar="FILE",
-                   help="sat engine: write the CNF and its DRUP refutation here when covered")
+                   help="sat engine: write the CNF and its DRUP refutation here when covered (JSON), and as plain "
+                        "DIMACS and DRUP files beside it (same name, .cnf and .drup)")
+    p.add_argument("--dimacs", type=Path, default=None, metavar="FILE",
+                   help="write the instance's canonical CNF (unsatisfiable iff covered) as DIMACS here")
     p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S", help="seconds")
-    p.add_argument("--force", action="store_true", help="replace an existing --proof file")
+    p.add_argument("--force", action="store_true", help="replace an existing --proof or --dimacs file")
 
 
 def _run_verify(args: argparse.Namespace) -> int:
@@ -176,7 +179,20 @@ def _run_verify(args: argparse.Namespace) -> int:
     if args.buffer is not None:
         inst = replace(inst, buffer=args.buffer)
     if args.proof is not None:
-        _refuse_overwrite(args.proof, [args.instance], args.force)
+        from anyorder.certify.runner import proof_side_files
+
+        for path in (args.proof, *proof_side_files(args.proof)):
+            _refuse_overwrite(path, [args.instance], args.force)
+    if args.dimacs is not None:
+        from anyorder.proofs.canonical import canonical_cnf
+
+        _refuse_overwrite(args.dimacs, [args.instance], args.force)
+        if inst.classes:
+            raise InputError("an instance with classes has no canonical CNF (see docs/proofs.md)")
+        try:
+            args.dimacs.write_text(canonical_cnf(inst.items, inst.cdgs, inst.buffer).to_dimacs() + "\n")
+        except OSError as exc:
+            raise InputError(f"cannot write {str(args.dimacs)!r}: {exc.strerror or exc}") from None
     result = verify_instance(inst, args.engine, minimize=args.minimize, proof=args.proof, time_limit=args.time_limit)
     _print_json(result.to_json())
     return EXIT_OK
@@ -469,6 +485,11 @@ def _add_check(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-down-sets", type=_non_negative_int, default=100_000, metavar="N",
                    help="reject a plan whose CDG has more down-sets than this (default 100000)")
     p.add_argument("--no-geometry", action="store_true", help="skip the geometric recheck")
+    p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S",
+                   help="seconds; running out exits 3 (no verdict)")
+    p.add_argument("--export", type=Path, default=None, metavar="DIR",
+                   help="also write the canonical CNF (DIMACS, coverage.cnf) and the coverage proof (DRAT, "
+                        "coverage.drat) into DIR, for drat-trim or another standard checker")
     p.add_argument("--abstract", action="store_true",
                    help="accept a certificate of abstract plans ('geometry': false, e.g. from the synthetic oracle): "
                         "only its coverage is checked, nothing physical")
@@ -480,10 +501,15 @@ def _run_check(args: argparse.Namespace) -> int:
     from anyorder.proofs.check import CheckLimits, check_certificate
 
     data = load_certificate(args.certificate)
+    if args.export is not None:
+        from anyorder.proofs.standard_formats import export_coverage_proof
+
+        for path in export_coverage_proof(data, args.export):
+            sys.stderr.write(f"wrote {path}\n")
     limits = CheckLimits(max_mu=args.max_mu, max_contact_margin=args.max_contact_margin,
                          max_penetration_tolerance=args.max_penetration, max_down_sets=args.max_down_sets)
     report = check_certificate(data, args.certificate.parent, limits=limits, geometry=not args.no_geometry,
-                               abstract=args.abstract)
+                               abstract=args.abstract, time_limit=args.time_limit)
     if args.json:
         _print_json({"valid": report.valid, "abstract": report.abstract, "reasons": report.reasons,
                      "stats": report.stats})

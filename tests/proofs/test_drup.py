@@ -16,7 +16,7 @@ from anyorder.errors import Infeasible, InputError
 from anyorder.model import CDG
 from anyorder.proofs.canonical import BUFFER_CNF, PLAIN_CNF, canonical_cnf
 from anyorder.proofs.coverage_check import check_coverage_proof
-from anyorder.proofs.drup import check_drup, parse_drup_line
+from anyorder.proofs.drup import check_drup, check_drup_reference, parse_drup_line
 
 NAMES = "abcdefg"
 
@@ -81,6 +81,7 @@ def reference_verdict(formula, proof):
 
 def verdict(formula, proof):
     r = check_drup(formula, proof)
+    assert r == check_drup_reference(formula, proof)  # the compiled checker and the plain-Python one agree
     return r.valid, r.line
 
 

@@ -364,8 +364,9 @@ def _hole_mutations(name: str, cert: dict) -> list[Mutation]:
         plan = cert["plans"][p]
         out.append(Mutation(f"{name}: plan {p} grasps 20 cm up", name, _move_grasps(p, (0.0, 0.0, 0.2)),
                             (f"plan {p}", "grasp of item", "invalid")))
-        out.append(Mutation(f"{name}: plan {p} grasps 6 cm aside", name, _move_grasps(p, (0.06, 0.0, 0.0)),
-                            (f"plan {p}", "grasp of item", "invalid")))
+        aside = 0.2 if name.startswith("stack") else 0.06  # off the item (the stack's boxes are 19 cm long)
+        out.append(Mutation(f"{name}: plan {p} grasps {round(100 * aside)} cm aside", name,
+                            _move_grasps(p, (aside, 0.0, 0.0)), (f"plan {p}", "grasp of item", "invalid")))
         top = plan["order"][-1]
         for mm in (1, 2):
             out.append(Mutation(f"{name}: plan {p} {top} lifted {mm} mm", name,

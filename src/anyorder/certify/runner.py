@@ -359,36 +359,59 @@ def solve_cpsat(formula: Any, *, deadline: float | None = None, workers: int = 1
     return CpsatOutcome(status, model, stats)
 
 
+def proof_side_files(path: str | Path) -> tuple[Path, Path]:
+    """The plain DIMACS and DRUP files written beside a proof file: same name, ``.cnf`` and ``.drup``.
+
+    Examples
+    --------
+    >>> [p.name for p in proof_side_files("out/proof.json")]
+    ['proof.cnf', 'proof.drup']
+    """
+    target = Path(path)
+    if target.suffix in (".cnf", ".drup"):
+        target = target.with_name(target.name + ".proof")
+    return target.with_suffix(".cnf"), target.with_suffix(".drup")
+
+
 def write_proof_file(
     path: str | Path,
     cnf_text: str,
     proof_lines: Sequence[str],
     meta: dict[str, Any],
 ) -> Path:
-    """Write a refutation as one JSON object (format ``anyorder-drup/1``).
+    """Write a refutation as one JSON object (format ``anyorder-drup/1``), and as plain DIMACS and DRUP beside it.
 
     The object holds ``format``, the ``meta`` keys, ``cnf`` (the DIMACS text)
     and ``drup`` (the proof text, one lemma or ``d`` deletion a line, with the
     empty clause ``0``, added at the end when the solver left it implicit),
-    one key a line.
-    Written to a temporary file beside ``path`` and renamed into place.
+    one key a line.  The same CNF and proof are written as the files of
+    :func:`proof_side_files`, which standard checkers read
+    (``drat-trim proof.cnf proof.drup``).
+    Each file is written to a temporary file beside it and renamed into place.
     """
     target = Path(path)
     lines = list(proof_lines)
     if not any(line.strip() == "0" for line in lines):
         lines.append("0")
-    body = {"format": PROOF_FORMAT, **meta, "cnf": cnf_text, "drup": "\n".join(lines) + "\n"}
+    drup = "\n".join(lines) + "\n"
+    body = {"format": PROOF_FORMAT, **meta, "cnf": cnf_text, "drup": drup}
+    entries = (f" {json.dumps(k)}: {json.dumps(v)}" for k, v in body.items())
+    cnf_path, drup_path = proof_side_files(target)
+    for where, text in ((cnf_path, cnf_text), (drup_path, drup), (target, "{\n" + ",\n".join(entries) + "\n}\n")):
+        _write_atomically(where, text)
+    return target
+
+
+def _write_atomically(target: Path, text: str) -> None:
     tmp: Path | None = None
     try:
         with tempfile.NamedTemporaryFile(
             "w", encoding="utf-8", dir=target.parent, prefix=f".{target.name}.", suffix=".tmp", delete=False
         ) as out:
             tmp = Path(out.name)
-            entries = (f" {json.dumps(k)}: {json.dumps(v)}" for k, v in body.items())
-            out.write("{\n" + ",\n".join(entries) + "\n}\n")
+            out.write(text)
         tmp.replace(target)
     except OSError as exc:
         if tmp is not None:
             tmp.unlink(missing_ok=True)
         raise InputError(f"cannot write the proof to {str(target)!r}: {exc.strerror or exc}") from None
-    return target

@@ -27,14 +27,14 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from anyorder.errors import InputError
+from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import CDG, Container
 from anyorder.proofs.certificate import ATTEMPT_FORMAT, FORMAT, CertificateUnreadable, decode_mesh
 from anyorder.proofs.coverage_check import check_coverage_proof
@@ -414,7 +414,7 @@ def check_structure(data: Mapping[str, Any],
     return structure.reasons, parsed
 
 
-def _coverage(parsed: ParsedCertificate) -> tuple[list[str], dict[str, Any]]:
+def _coverage(parsed: ParsedCertificate, deadline: Callable[[], None]) -> tuple[list[str], dict[str, Any]]:
     cdgs = [p.cdg for p in parsed.plans if p.cdg is not None]
     try:
         if parsed.kind == "qop":
@@ -423,7 +423,8 @@ def _coverage(parsed: ParsedCertificate) -> tuple[list[str], dict[str, Any]]:
                                                 buffer=parsed.buffer, classes=parsed.classes)
             return reasons, {"kind": "policy-tree", **counts}
         proof = parsed.data["coverage_proof"]
-        reasons = check_coverage_proof(parsed.items, cdgs, proof, buffer=parsed.buffer, classes=parsed.classes)
+        reasons = check_coverage_proof(parsed.items, cdgs, proof, buffer=parsed.buffer, classes=parsed.classes,
+                                       deadline=deadline)
         extra = {"lines": len(proof.get("lines") or [])} if proof.get("kind") == "drup" else {}
         return [r if "proof" in r else f"coverage proof: {r}" for r in reasons], {"kind": proof.get("kind"), **extra}
     except (ValueError, TypeError, AttributeError, KeyError) as exc:
@@ -493,7 +494,7 @@ def borrowed_grasps(parsed: ParsedCertificate, plan: CheckedPlan) -> dict[str, A
 
 
 def _geometry(parsed: ParsedCertificate, base_dir: Path | None, limits: CheckLimits,
-              cache: GeometryCache) -> tuple[list[str], dict]:
+              cache: GeometryCache, deadline: Callable[[], None]) -> tuple[list[str], dict]:
     solids, reasons = _solids(parsed, base_dir)
     stats: dict[str, Any] = {"plans": 0, "down_sets": 0, "lp_solves": 0, "contacts": 0, "pairs": 0, "cache_hits": 0,
                              "seconds": {}}
@@ -502,9 +503,10 @@ def _geometry(parsed: ParsedCertificate, base_dir: Path | None, limits: CheckLim
     for index, plan in enumerate(parsed.plans):
         assert plan.cdg is not None
         grasps = borrowed_grasps(parsed, plan)
+        deadline()
         found, counts = check_plan_geometry(index, plan.order, plan.poses, grasps, plan.cdg, solids,
                                             parsed.container, parsed.physics, parsed.gripper, limits.max_down_sets,
-                                            cache)
+                                            cache, deadline)
         reasons.extend(found)
         stats["plans"] += 1
         for key in ("down_sets", "lp_solves", "contacts", "pairs", "cache_hits"):
@@ -516,7 +518,8 @@ def _geometry(parsed: ParsedCertificate, base_dir: Path | None, limits: CheckLim
 
 def check_certificate(data: Mapping[str, Any], base_dir: str | Path | None = None, *,
                       limits: CheckLimits = CheckLimits(), geometry: bool = True,
-                      abstract: bool = False, cache: GeometryCache | None = None) -> CheckReport:
+                      abstract: bool = False, cache: GeometryCache | None = None,
+                      time_limit: float | None = None) -> CheckReport:
     """Recheck a loaded certificate; every reason it fails is listed.
 
     Parameters
@@ -536,6 +539,8 @@ def check_certificate(data: Mapping[str, Any], base_dir: str | Path | None = Non
     cache : GeometryCache, optional
         Pairwise geometric answers to share; default :data:`SHARED_CACHE` (sound, as every
         answer is keyed by all it depends on).  Pass ``GeometryCache()`` for a cold check.
+    time_limit : float, optional
+        Seconds; running out raises :class:`~anyorder.errors.TimeLimitReached` (never a verdict).
 
     Returns
     -------
@@ -545,6 +550,8 @@ def check_certificate(data: Mapping[str, Any], base_dir: str | Path | None = Non
     ------
     CertificateUnreadable
         If ``data`` is not a certificate at all.
+    TimeLimitReached
+        If ``time_limit`` runs out first.
 
     Examples
     --------
@@ -563,6 +570,11 @@ def check_certificate(data: Mapping[str, Any], base_dir: str | Path | None = Non
     """
     base = Path(base_dir) if base_dir is not None else None
     start = time.perf_counter()
+
+    def deadline() -> None:
+        if time_limit is not None and time.perf_counter() - start > time_limit:
+            raise TimeLimitReached(time_limit, {"seconds": round(time.perf_counter() - start, 6)})
+
     reasons, parsed = check_structure(data, limits)
     stats: dict[str, Any] = {"structure": {"seconds": round(time.perf_counter() - start, 6)}}
     if parsed is not None and not reasons and not parsed.plans:
@@ -570,12 +582,13 @@ def check_certificate(data: Mapping[str, Any], base_dir: str | Path | None = Non
     if parsed is not None and not reasons:
         # Coverage and geometry are judged only on a certificate whose structure is sound.
         clock = time.perf_counter()
-        found, counts = _coverage(parsed)
+        deadline()
+        found, counts = _coverage(parsed, deadline)
         reasons.extend(found)
         stats["coverage"] = counts | {"seconds": round(time.perf_counter() - clock, 6)}
         if geometry and parsed.geometry:
             clock = time.perf_counter()
-            found, counts = _geometry(parsed, base, limits, SHARED_CACHE if cache is None else cache)
+            found, counts = _geometry(parsed, base, limits, SHARED_CACHE if cache is None else cache, deadline)
             reasons.extend(found)
             stats["geometry"] = counts | {"total_seconds": round(time.perf_counter() - clock, 6)}
         else:

@@ -14,7 +14,7 @@ For ``search-tree`` it walks the tree (:mod:`anyorder.proofs.search_tree`).
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 from anyorder.errors import InputError
@@ -33,6 +33,7 @@ def check_coverage_proof(
     *,
     buffer: int = 0,
     classes: Mapping[ItemId, str] | None = None,
+    deadline: Callable[[], None] | None = None,
 ) -> list[str]:
     """Every reason why ``proof`` fails to show that the CDGs cover every arrival.
 
@@ -49,6 +50,8 @@ def check_coverage_proof(
         The claim's k (0: no buffer).
     classes : dict, optional
         The claim's item id -> class name map.
+    deadline : callable, optional
+        Polled during a long DRUP check; it raises to stop it.
 
     Returns
     -------
@@ -93,7 +96,7 @@ def check_coverage_proof(
         claim = "without a buffer" if buffer == 0 else f"with a {buffer}-item buffer"
         return [f"CNF {name!r} does not fit a claim {claim} (expected {expected!r})"]
     cnf = canonical_cnf(items, graphs, buffer)
-    result = check_drup(cnf.clauses, lines)
+    result = check_drup(cnf.clauses, lines, deadline=deadline)
     if result.valid:
         return []
     where = "DRUP proof" if result.line is None else f"DRUP proof line {result.line}"

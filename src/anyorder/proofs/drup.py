@@ -33,8 +33,12 @@ True
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
+
+import numpy as np
+
+_SLICE = 4096  # proof lines per compiled call (the deadline is polled between two)
 
 
 @dataclass(frozen=True)
@@ -261,8 +265,109 @@ def _show(lits: Sequence[int]) -> str:
     return " ".join(map(str, [*lits, 0]))
 
 
-def check_drup(clauses: Iterable[Sequence[int]], proof: Iterable[str] | str) -> DrupResult:
-    """Check a DRUP refutation of ``clauses`` by forward reverse unit propagation.
+def check_drup(clauses: Iterable[Sequence[int]], proof: Iterable[str] | str, *,
+               deadline: Callable[[], None] | None = None) -> DrupResult:
+    """Check a DRUP refutation of ``clauses`` by forward reverse unit propagation (compiled inner loop).
+
+    Parameters
+    ----------
+    clauses : iterable of sequence of int
+        The formula, DIMACS literals (no trailing 0).
+    proof : iterable of str, or str
+        The proof lines (``"1 -2 0"``, ``"d 3 0"``, comments ``"c ..."``), or
+        the whole proof as one text.
+    deadline : callable, optional
+        Called every few thousand proof lines; it raises to stop the check
+        (``TimeLimitReached`` for a time limit).
+
+    Returns
+    -------
+    DrupResult
+        ``valid``; otherwise ``line`` and ``reason`` of the first failure.
+
+    Examples
+    --------
+    >>> check_drup([[1], [-1, 2], [-2]], []).valid  # unit propagation refutes it already
+    True
+    >>> r = check_drup([[1, 2], [-1, 2]], ["2 0", "0"])
+    >>> r.valid, r.line, r.reason
+    (False, 2, 'lemma 0 is not implied by unit propagation')
+    """
+    from anyorder.proofs import drup_kernel as kernel
+
+    keys = [_key(c) for c in clauses]
+    formula_count = len(keys)
+    by_key: dict[tuple[int, ...], list[int]] = {}
+    for cid, key in enumerate(keys):
+        by_key.setdefault(key, []).append(cid)
+    kind: list[int] = []
+    target: list[int] = []
+    lines: list[int] = []
+    originals: list[list[int]] = []  # each lemma as written, for the reason
+    malformed: tuple[int, str] | None = None
+    for number, text in enumerate(_proof_lines(proof), start=1):
+        try:
+            parsed = parse_drup_line(text)
+        except _MalformedLine as exc:
+            malformed = (number, str(exc))
+            break
+        if parsed is None:
+            continue
+        deletion, lits = parsed
+        key = _key(lits)
+        if deletion:
+            ids = by_key.get(key)
+            target.append(ids.pop() if ids else -1)
+            kind.append(1)
+        else:
+            target.append(len(keys))
+            by_key.setdefault(key, []).append(len(keys))
+            keys.append(key)
+            originals.append(lits)
+            kind.append(0)
+        lines.append(number)
+    top = max((abs(x) for key in keys for x in key[-1:] + key[:1]), default=0)
+    lengths = np.array([-1 if _tautology(k) else len(k) for k in keys], dtype=np.int64)
+    flat = np.fromiter((x for k, n in zip(keys, lengths) if n > 0 for x in k), dtype=np.int64)
+    lits = np.where(flat > 0, 2 * flat, -2 * flat + 1)
+    start = np.concatenate(([0], np.cumsum(np.maximum(lengths, 0))[:-1])).astype(np.int64)
+    arrays = kernel.new_state(2 * (top + 1), len(keys), len(lits))
+    args = (lits, start, lengths, arrays["deleted"], arrays["value"], arrays["trail"], arrays["whead"],
+            arrays["wnext"], arrays["state"])
+    kernel.add_formula(formula_count, *args)
+    if arrays["state"][kernel.CONFLICT]:
+        return DrupResult(True, lemmas=0)
+    kinds = np.array(kind, dtype=np.int64)
+    targets = np.array(target, dtype=np.int64)
+    op, code = 0, 0
+    for first in range(0, len(kinds), _SLICE):
+        if deadline is not None:
+            deadline()
+        op, code = kernel.run_ops(first, min(first + _SLICE, len(kinds)), kinds, targets, *args)
+        if code:
+            break
+    done = op + 1 if code == 1 else op
+    lemmas = int(np.count_nonzero(kinds[:done] == 0))
+    deleted = kinds[:op] == 1
+    deletions = int(np.count_nonzero(deleted & (targets[:op] >= 0)))
+    missing = int(np.count_nonzero(deleted & (targets[:op] < 0)))
+    if code == 1:
+        return DrupResult(True, "", None, lemmas, deletions, missing)
+    if code == 2:
+        reason = f"lemma {_show(originals[targets[op] - formula_count])} is not implied by unit propagation"
+        return DrupResult(False, reason, lines[op], lemmas, deletions, missing)
+    if malformed is not None:
+        return DrupResult(False, malformed[1], malformed[0], lemmas, deletions, missing)
+    reason = "the proof ends without a conflict (no empty clause derived)"
+    return DrupResult(False, reason, None, lemmas, deletions, missing)
+
+
+def _tautology(key: tuple[int, ...]) -> bool:
+    return any(-x in key for x in key if x > 0)
+
+
+def check_drup_reference(clauses: Iterable[Sequence[int]], proof: Iterable[str] | str) -> DrupResult:
+    """The same check as :func:`check_drup`, in plain Python (the reference the compiled checker is tested against).
 
     Parameters
     ----------
@@ -279,7 +384,7 @@ def check_drup(clauses: Iterable[Sequence[int]], proof: Iterable[str] | str) -> 
 
     Examples
     --------
-    >>> check_drup([[1], [-1, 2], [-2]], []).valid  # unit propagation refutes it already
+    >>> check_drup_reference([[1], [-1, 2], [-2]], []).valid  # unit propagation refutes it already
     True
     >>> r = check_drup([[1, 2], [-1, 2]], ["2 0", "0"])
     >>> r.valid, r.line, r.reason

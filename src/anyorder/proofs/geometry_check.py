@@ -29,7 +29,7 @@ never read from the certificate) and verifies, with
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -179,6 +179,7 @@ def check_plan_geometry(
     gripper: GripperModel,
     max_down_sets: int | None = None,
     cache: GeometryCache | None = None,
+    deadline: Callable[[], None] | None = None,
 ) -> tuple[list[str], dict[str, Any]]:
     """Every reason plan ``index`` is not feasible on every down-set of its CDG, and counts and times.
 
@@ -202,6 +203,8 @@ def check_plan_geometry(
         Refuse to enumerate more.
     cache : GeometryCache, optional
         Pairwise answers shared with other plans or checks.
+    deadline : callable, optional
+        Polled between items and down-sets; it raises to stop the check.
 
     Returns
     -------
@@ -222,6 +225,7 @@ def check_plan_geometry(
     ["plan 0: down-set {a} is not in equilibrium: item 'a' is unbalanced (residual 1, tolerance 0.001)"]
     """
     cache = GeometryCache() if cache is None else cache
+    poll = deadline if deadline is not None else (lambda: None)
     tol = float(physics["penetration_tolerance"])
     mu = float(physics["mu"])
     context = (container.length, container.width, container.height, tol, RESTING_GAP,
@@ -274,6 +278,7 @@ def check_plan_geometry(
     anc = ancestors_of(cdg)
     walls = cache.get(("walls", context), lambda: _walls(container))
     for v in order:
+        poll()
         grasp = grasps.get(v)
         if grasp is None:
             reasons.append(f"{where}: item {v!r} has no grasp")
@@ -307,7 +312,9 @@ def check_plan_geometry(
         states = []
     lp = DownSetEquilibrium(bodies, contacts, mu)
     unstable = 0
-    for state in states:
+    for count, state in enumerate(states):
+        if count % 64 == 0:
+            poll()
         if not state:
             continue
         group_key = ("equilibrium", context, mu, frozenset(keys[v] for v in state))
