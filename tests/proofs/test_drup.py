@@ -16,7 +16,7 @@ from anyorder.errors import Infeasible, InputError
 from anyorder.model import CDG
 from anyorder.proofs.canonical import BUFFER_CNF, PLAIN_CNF, canonical_cnf
 from anyorder.proofs.coverage_check import check_coverage_proof
-from anyorder.proofs.drup import check_drup, check_drup_reference, parse_drup_line
+from anyorder.proofs.drup import check_drup, check_drup_reference, check_lrat, elaborate_lrat, parse_drup_line
 
 NAMES = "abcdefg"
 
@@ -125,6 +125,15 @@ def test_generated_proofs_of_covered_instances_check(case, solver):
     assert check_drup(cnf.clauses, lines).valid
     assert reference_verdict(cnf.clauses, lines) == (True, None)
     assert check_coverage_proof(items, cdgs, {"kind": "drup", "cnf": name, "lines": lines}) == []
+    # Its LRAT elaboration checks in linear time; every hint dropped from a line breaks it.
+    lrat = elaborate_lrat(cnf.clauses, lines)
+    assert check_lrat(cnf.clauses, lrat).valid and lrat[-1].split()[1] == "0"
+    assert check_coverage_proof(items, cdgs, {"kind": "drup", "cnf": name, "lines": [], "lrat": lrat}) == []
+    for k, line in enumerate(lrat):
+        words = line.split()
+        if words[-2] != "0":
+            broken = lrat[:k] + [" ".join(words[:-2] + ["0"])] + lrat[k + 1:]
+            assert not check_lrat(cnf.clauses, broken).valid
 
 
 @settings(max_examples=40, deadline=None)

@@ -14,7 +14,7 @@ from anyorder.instance import save_instance
 from anyorder.model import Container, Item
 from anyorder.oracle.synthetic import SyntheticOracle
 from anyorder.proofs.canonical import canonical_cnf
-from anyorder.proofs.drup import check_drup
+from anyorder.proofs.drup import check_drup, check_lrat
 from anyorder.proofs.standard_formats import read_dimacs
 
 
@@ -38,6 +38,7 @@ def test_check_export_writes_files_the_checker_reads_back(certificate, tmp_path,
     expected = canonical_cnf([i["id"] for i in doc["items"]], [p["cdg"] for p in doc["plans"]])
     assert num_vars == expected.num_vars and [tuple(c) for c in clauses] == list(expected.clauses)
     assert check_drup(clauses, (out / "coverage.drat").read_text()).valid
+    assert check_lrat(clauses, (out / "coverage.lrat").read_text()).valid
     # A broken proof on disk is rejected when read back.
     assert not check_drup(clauses[:-1] if clauses[-1] else clauses[1:], ["0"]).valid
 

@@ -233,9 +233,49 @@ def _shrink_container(key: str, reach: float) -> Callable[[dict], None]:
 
 
 def _lines(new_lines: list[str]) -> Callable[[dict], None]:
+    """The DRUP lines replaced, and the LRAT elaboration dropped (so that the DRUP lines are what is checked)."""
     def change(c: dict) -> None:
         c["coverage_proof"]["lines"] = list(new_lines)
+        c["coverage_proof"].pop("lrat", None)
     return change
+
+
+def _lrat(new_lines: list[str]) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        c["coverage_proof"]["lrat"] = list(new_lines)
+    return change
+
+
+def _naive_lrat_accepts(clauses: list[list[int]], lines: list[str]) -> bool:
+    """Each step's hints, in order, are unit (or the last one falsified) under the step's negation; ends in 0."""
+    db = {k + 1: list(c) for k, c in enumerate(clauses)}
+    for line in lines:
+        words = [int(w) for w in line.split()]
+        cid, rest = words[0], words[1:]
+        cut = rest.index(0)
+        lemma, hints = rest[:cut], rest[cut + 1:-1]
+        if cid in db or any(cid <= k for k in db):
+            return False
+        value = {abs(x): x < 0 for x in lemma}
+        closed = False
+        for h in hints:
+            if h not in db:
+                return False
+            free = [x for x in db[h] if abs(x) not in value]
+            if any(value[abs(x)] == (x > 0) for x in db[h] if abs(x) in value):
+                return False
+            if not free:
+                closed = True
+                break
+            if len(set(free)) > 1:
+                return False
+            value[abs(free[0])] = free[0] > 0
+        if not closed:
+            return False
+        db[cid] = lemma
+        if not lemma:
+            return True
+    return False
 
 
 def _policy_nodes(root: dict) -> list[tuple[tuple[int, ...], dict]]:
@@ -475,6 +515,20 @@ def _coverage_mutations(name: str, cert: dict) -> list[Mutation]:
     for label, new in candidates:
         if not _naive_rup_refutes(clauses, new):
             out.append(Mutation(f"{name}: proof {label}", name, _lines(new), ("proof",)))
+    lrat = list(proof.get("lrat") or [])
+    assert lrat and _naive_lrat_accepts(clauses, lrat)
+    changed: list[tuple[str, list[str]]] = [("truncated", lrat[:-1]), ("empty clause only", lrat[-1:])]
+    for k in range(len(lrat) - 1):
+        words = lrat[k].split()
+        cut = words.index("0")
+        changed.append((f"line {k + 1} deleted", lrat[:k] + lrat[k + 1:]))
+        changed.append((f"line {k + 1} last hint dropped", lrat[:k] + [" ".join(words[:-2] + ["0"])] + lrat[k + 1:]))
+        if cut > 1:
+            flipped = " ".join([words[0], str(-int(words[1]))] + words[2:])
+            changed.append((f"line {k + 1} literal flipped", lrat[:k] + [flipped] + lrat[k + 1:]))
+    for label, new in changed:
+        if new and not _naive_lrat_accepts(clauses, new):
+            out.append(Mutation(f"{name}: LRAT {label}", name, _lrat(new), ("LRAT proof",)))
     for p in range(len(cert["plans"])):
         rest = [q["cdg"] for k, q in enumerate(cert["plans"]) if k != p]
         if not _covered_by_brute_force(items, rest):

@@ -70,7 +70,8 @@ def coverage_proof(items: Sequence[ItemId], plans: Sequence[Plan], buffer: int,
     cdgs = [p.cdg for p in plans]
     if classes is None and (len(items) > TREE_PROOF_MAX_ITEMS or buffer == 0):
         name, lines = proofgen.drup_proof_of_coverage(items, cdgs, buffer=buffer)
-        return {"kind": "drup", "cnf": name, "lines": list(lines)}
+        return {"kind": "drup", "cnf": name, "lines": list(lines),
+                "lrat": proofgen.lrat_of_coverage_proof(items, cdgs, lines, buffer=buffer)}
     return {"kind": "search-tree", "tree": proofgen.search_tree_proof(items, cdgs, buffer=buffer, classes=classes)}
 
 

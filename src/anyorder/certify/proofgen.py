@@ -7,6 +7,9 @@ neither this module nor any engine.
   1.9.5 by default) on the canonical CNF of :mod:`anyorder.proofs.canonical`
   and returns its DRUP lines.  Plain coverage and k-buffers; classes have no
   canonical CNF.
+* :func:`lrat_of_coverage_proof` elaborates such a proof into LRAT (each
+  needed lemma with the clauses its unit propagation uses), checked in linear
+  time.
 * :func:`search_tree_proof` runs an exact search over arrival prefixes and
   records it in the ``anyorder-search-tree/1`` format of
   :mod:`anyorder.proofs.search_tree`: plain, buffered, classes, or both.
@@ -24,9 +27,27 @@ from anyorder.certify.runner import PROOF_SOLVERS, SatRun, deadline_after
 from anyorder.errors import Infeasible, InputError, TimeLimitReached
 from anyorder.model import CDG, ItemId, validate_classes
 from anyorder.proofs.canonical import canonical_cnf, normalise_cdgs
+from anyorder.proofs.drup import elaborate_lrat
 from anyorder.proofs.search_tree import TREE_FORMAT
 
 State = tuple[int, int, int]  # (plan index, packed mask, buffer mask)
+
+
+def lrat_of_coverage_proof(items: Sequence[ItemId], cdgs: Iterable[CDG | Iterable[Sequence[ItemId]]],
+                           lines: Sequence[str], buffer: int = 0) -> list[str]:
+    """The LRAT elaboration of a DRUP coverage proof: the lemmas it needs, each with its unit-propagation hints.
+
+    Made once here, it lets the checker verify the claim in time linear in the
+    proof (:func:`anyorder.proofs.drup.check_lrat`) instead of redoing every
+    unit propagation.
+
+    Examples
+    --------
+    >>> items, cdgs = ["a", "b"], [[("a", "b")], [("b", "a")]]
+    >>> lrat_of_coverage_proof(items, cdgs, drup_proof_of_coverage(items, cdgs)[1])
+    ['4 0 1 2 0']
+    """
+    return elaborate_lrat(canonical_cnf(items, cdgs, buffer).clauses, lines)
 
 
 def drup_proof_of_coverage(

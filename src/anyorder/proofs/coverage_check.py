@@ -2,7 +2,7 @@
 
 A coverage proof is one of::
 
-    {"kind": "drup", "cnf": NAME, "lines": [DRUP line, ...]}
+    {"kind": "drup", "cnf": NAME, "lines": [DRUP line, ...], "lrat": [LRAT line, ...]}   "lrat" optional
     {"kind": "search-tree", "tree": {...}}
 
 For ``drup`` the checker derives the canonical CNF named ``NAME`` itself from
@@ -20,7 +20,7 @@ from typing import Any
 from anyorder.errors import InputError
 from anyorder.model import CDG, ItemId
 from anyorder.proofs.canonical import CNF_NAMES, canonical_cnf, canonical_cnf_name, normalise_cdgs
-from anyorder.proofs.drup import check_drup
+from anyorder.proofs.drup import check_drup, check_lrat
 from anyorder.proofs.search_tree import check_search_tree
 
 PROOF_KINDS = ("drup", "search-tree")
@@ -96,8 +96,16 @@ def check_coverage_proof(
         claim = "without a buffer" if buffer == 0 else f"with a {buffer}-item buffer"
         return [f"CNF {name!r} does not fit a claim {claim} (expected {expected!r})"]
     cnf = canonical_cnf(items, graphs, buffer)
-    result = check_drup(cnf.clauses, lines, deadline=deadline)
+    lrat = proof.get("lrat")
+    if lrat is not None:  # the elaborated proof: checked in linear time, the DRUP lines are not needed
+        if not isinstance(lrat, list) or not all(isinstance(x, str) for x in lrat):
+            return ["the LRAT proof's 'lrat' must be a list of strings"]
+        if deadline is not None:
+            deadline()
+        result, what = check_lrat(cnf.clauses, lrat), "LRAT proof"
+    else:
+        result, what = check_drup(cnf.clauses, lines, deadline=deadline), "DRUP proof"
     if result.valid:
         return []
-    where = "DRUP proof" if result.line is None else f"DRUP proof line {result.line}"
+    where = what if result.line is None else f"{what} line {result.line}"
     return [f"{where}: {result.reason}"]

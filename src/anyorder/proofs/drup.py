@@ -36,6 +36,8 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
+import warnings
+
 import numpy as np
 
 _SLICE = 4096  # proof lines per compiled call (the deadline is polled between two)
@@ -293,73 +295,234 @@ def check_drup(clauses: Iterable[Sequence[int]], proof: Iterable[str] | str, *,
     >>> r.valid, r.line, r.reason
     (False, 2, 'lemma 0 is not implied by unit propagation')
     """
+    return _Run(clauses, proof, deadline, record=False).result
+
+
+def elaborate_lrat(clauses: Iterable[Sequence[int]], proof: Iterable[str] | str, *,
+                   deadline: Callable[[], None] | None = None) -> list[str]:
+    """Turn a valid DRUP refutation into LRAT: each needed lemma with the clauses its RUP check uses.
+
+    Clause ids are 1-based: the formula's clauses in order, then each lemma at
+    ``number of formula clauses + its position among the lemmas``; only the
+    lemmas the refutation rests on are kept (backwards from the empty clause),
+    and the last line adds the empty clause.  No deletions are written.
+
+    Raises
+    ------
+    ValueError
+        If the DRUP proof is not valid (the reason of :func:`check_drup`).
+
+    Examples
+    --------
+    >>> elaborate_lrat([[1, 2], [-1, 2], [1, -2], [-1, -2]], ["2 0", "0"])
+    ['5 2 0 2 1 0', '7 0 5 4 3 0']
+    """
+    run = _Run(clauses, proof, deadline, record=True)
+    if not run.result.valid:
+        raise ValueError(f"not a valid DRUP refutation: {run.result.reason}")
+    return run.lrat_lines()
+
+
+def check_lrat(clauses: Iterable[Sequence[int]], proof: Iterable[str] | str) -> DrupResult:
+    """Check an LRAT refutation of ``clauses``: every hint must be unit in turn, one per step; linear time.
+
+    Only additions are read (``id literals 0 hints 0``, hints positive, in
+    order); the last addition must be the empty clause.  ``lemmas`` counts the
+    additions checked.
+
+    Examples
+    --------
+    >>> formula = [[1, 2], [-1, 2], [1, -2], [-1, -2]]
+    >>> check_lrat(formula, ["5 2 0 2 1 0", "7 0 5 4 3 0"]).valid
+    True
+    >>> r = check_lrat(formula, ["5 2 0 1 0", "7 0 5 4 3 0"])
+    >>> r.valid, r.line, r.reason
+    (False, 1, 'LRAT step 5: the hints end before a clause is falsified')
+    """
     from anyorder.proofs import drup_kernel as kernel
 
     keys = [_key(c) for c in clauses]
-    formula_count = len(keys)
-    by_key: dict[tuple[int, ...], list[int]] = {}
-    for cid, key in enumerate(keys):
-        by_key.setdefault(key, []).append(cid)
-    kind: list[int] = []
-    target: list[int] = []
-    lines: list[int] = []
-    originals: list[list[int]] = []  # each lemma as written, for the reason
-    malformed: tuple[int, str] | None = None
+    content: list[str] = []
+    line_of: list[int] = []
     for number, text in enumerate(_proof_lines(proof), start=1):
-        try:
-            parsed = parse_drup_line(text)
-        except _MalformedLine as exc:
-            malformed = (number, str(exc))
-            break
-        if parsed is None:
-            continue
-        deletion, lits = parsed
-        key = _key(lits)
-        if deletion:
-            ids = by_key.get(key)
-            target.append(ids.pop() if ids else -1)
-            kind.append(1)
-        else:
-            target.append(len(keys))
-            by_key.setdefault(key, []).append(len(keys))
-            keys.append(key)
-            originals.append(lits)
-            kind.append(0)
-        lines.append(number)
-    top = max((abs(x) for key in keys for x in key[-1:] + key[:1]), default=0)
-    lengths = np.array([-1 if _tautology(k) else len(k) for k in keys], dtype=np.int64)
-    flat = np.fromiter((x for k, n in zip(keys, lengths) if n > 0 for x in k), dtype=np.int64)
+        words = text.split()
+        if words and not words[0].startswith("c"):
+            content.append(text)
+            line_of.append(number)
+    if not content:
+        return DrupResult(False, "the LRAT proof is empty")
+    counts = np.array([len(t.split()) for t in content], dtype=np.int64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        numbers = np.fromstring(" ".join(content), dtype=np.int64, sep=" ")
+    ends = np.cumsum(counts)
+    begins = ends - counts
+    zeros = np.flatnonzero(numbers == 0) if len(numbers) == ends[-1] else np.zeros(0, dtype=np.int64)
+    per_line = np.bincount(np.searchsorted(ends, zeros, side="right"), minlength=len(content))[:len(content)]
+    bad = (per_line != 2) | (numbers[np.minimum(ends, len(numbers)) - 1] != 0) if len(zeros) else None
+    if bad is None or bad.any():
+        k = int(np.argmax(bad)) if bad is not None else next(
+            (k for k, t in enumerate(content) if not all(w.lstrip("-").isdigit() for w in t.split())), 0)
+        return DrupResult(False, f"LRAT line {line_of[k]} is not 'id literals 0 hints 0': {content[k].strip()!r}",
+                          line_of[k])
+    middle = zeros[0::2]
+    ids = numbers[begins]
+    negative_hint = np.flatnonzero(numbers < 0)
+    negative_hint = negative_hint[negative_hint > middle[np.searchsorted(ends, negative_hint, side="right")]]
+    if (ids <= 0).any() or len(negative_hint):
+        k = int(np.argmax(ids <= 0)) if (ids <= 0).any() else int(np.searchsorted(ends, negative_hint[0], "right"))
+        return DrupResult(False, f"LRAT line {line_of[k]}: clause ids and hints must be positive", line_of[k])
+    if middle[-1] != begins[-1] + 1:
+        return DrupResult(False, "the LRAT proof does not end with the empty clause", None, len(content))
+    lemma_lengths = middle - begins - 1
+    lemma_lits = numbers[_ranges(begins + 1, middle)]
+    hint_counts = ends - 1 - (middle + 1)
+    hints = numbers[_ranges(middle + 1, ends - 1)]
+    lengths = np.concatenate([np.array([len(k) for k in keys], dtype=np.int64), lemma_lengths])
+    flat = np.concatenate([np.fromiter((x for k in keys for x in k), dtype=np.int64), lemma_lits])
     lits = np.where(flat > 0, 2 * flat, -2 * flat + 1)
-    start = np.concatenate(([0], np.cumsum(np.maximum(lengths, 0))[:-1])).astype(np.int64)
-    arrays = kernel.new_state(2 * (top + 1), len(keys), len(lits))
-    args = (lits, start, lengths, arrays["deleted"], arrays["value"], arrays["trail"], arrays["whead"],
-            arrays["wnext"], arrays["state"])
-    kernel.add_formula(formula_count, *args)
-    if arrays["state"][kernel.CONFLICT]:
-        return DrupResult(True, lemmas=0)
-    kinds = np.array(kind, dtype=np.int64)
-    targets = np.array(target, dtype=np.int64)
-    op, code = 0, 0
-    for first in range(0, len(kinds), _SLICE):
-        if deadline is not None:
-            deadline()
-        op, code = kernel.run_ops(first, min(first + _SLICE, len(kinds)), kinds, targets, *args)
-        if code:
-            break
-    done = op + 1 if code == 1 else op
-    lemmas = int(np.count_nonzero(kinds[:done] == 0))
-    deleted = kinds[:op] == 1
-    deletions = int(np.count_nonzero(deleted & (targets[:op] >= 0)))
-    missing = int(np.count_nonzero(deleted & (targets[:op] < 0)))
-    if code == 1:
-        return DrupResult(True, "", None, lemmas, deletions, missing)
-    if code == 2:
-        reason = f"lemma {_show(originals[targets[op] - formula_count])} is not implied by unit propagation"
-        return DrupResult(False, reason, lines[op], lemmas, deletions, missing)
-    if malformed is not None:
-        return DrupResult(False, malformed[1], malformed[0], lemmas, deletions, missing)
-    reason = "the proof ends without a conflict (no empty clause derived)"
-    return DrupResult(False, reason, None, lemmas, deletions, missing)
+    start = np.concatenate(([0], np.cumsum(lengths)[:-1])).astype(np.int64)
+    slot = np.full(max(len(keys), int(ids.max())) + 1, -1, dtype=np.int64)
+    slot[1:len(keys) + 1] = np.arange(len(keys))
+    hint_end = np.cumsum(hint_counts).astype(np.int64)
+    hint_start = hint_end - hint_counts
+    variables = int(np.abs(flat).max(initial=0)) + 1
+    value = np.zeros(2 * variables, dtype=np.uint8)
+    trail = np.zeros(variables + 1, dtype=np.int64)
+    step, code = kernel.check_lrat_steps(lits, start, lengths, slot, ids, hint_start, hint_end, hints, value, trail)
+    if code == 0:
+        return DrupResult(True, "", None, len(content))
+    why = {1: "its id is not larger than every earlier clause id", 2: "a hint names no clause",
+           3: "a hint is neither unit nor falsified", 4: "the hints end before a clause is falsified"}[code]
+    return DrupResult(False, f"LRAT step {int(ids[step])}: {why}", line_of[step], int(step))
+
+
+def _ranges(first: np.ndarray, stop: np.ndarray) -> np.ndarray:
+    """The concatenation of ``arange(first[k], stop[k])`` over k."""
+    sizes = stop - first
+    if sizes.sum() == 0:
+        return np.zeros(0, dtype=np.int64)
+    return np.repeat(first - np.concatenate(([0], np.cumsum(sizes)[:-1])), sizes) + np.arange(sizes.sum())
+
+
+class _Run:
+    """One pass of the compiled checker over a DRUP proof, optionally recording LRAT hints."""
+
+    def __init__(self, clauses: Iterable[Sequence[int]], proof: Iterable[str] | str,
+                 deadline: Callable[[], None] | None, record: bool) -> None:
+        from anyorder.proofs import drup_kernel as kernel
+
+        keys = [_key(c) for c in clauses]
+        self.formula_count = formula_count = len(keys)
+        by_key: dict[tuple[int, ...], list[int]] = {}
+        for cid, key in enumerate(keys):
+            by_key.setdefault(key, []).append(cid)
+        kind: list[int] = []
+        target: list[int] = []
+        lines: list[int] = []
+        self.originals = originals = []  # each lemma as written
+        malformed: tuple[int, str] | None = None
+        for number, text in enumerate(_proof_lines(proof), start=1):
+            try:
+                parsed = parse_drup_line(text)
+            except _MalformedLine as exc:
+                malformed = (number, str(exc))
+                break
+            if parsed is None:
+                continue
+            deletion, lits = parsed
+            key = _key(lits)
+            if deletion:
+                ids = by_key.get(key)
+                target.append(ids.pop() if ids else -1)
+                kind.append(1)
+            else:
+                target.append(len(keys))
+                by_key.setdefault(key, []).append(len(keys))
+                keys.append(key)
+                originals.append(lits)
+                kind.append(0)
+            lines.append(number)
+        top = max((abs(x) for key in keys for x in key[-1:] + key[:1]), default=0)
+        lengths = np.array([-1 if _tautology(k) else len(k) for k in keys], dtype=np.int64)
+        flat = np.fromiter((x for k, n in zip(keys, lengths) if n > 0 for x in k), dtype=np.int64)
+        lits = np.where(flat > 0, 2 * flat, -2 * flat + 1)
+        start = np.concatenate(([0], np.cumsum(np.maximum(lengths, 0))[:-1])).astype(np.int64)
+        arrays = kernel.new_state(2 * (top + 1), len(keys), len(lits))
+        args = (lits, start, lengths, arrays["deleted"], arrays["value"], arrays["trail"], arrays["whead"],
+                arrays["wnext"], arrays["state"], arrays["reason"])
+        kinds = np.array(kind, dtype=np.int64)
+        targets = np.array(target, dtype=np.int64)
+        self.kinds, self.targets = kinds, targets
+        self.hints = np.zeros(max(1024, 64 * len(kinds)) if record else 0, dtype=np.int64)
+        self.hint_end = np.zeros(len(kinds), dtype=np.int64)
+        self.used = 0
+        self.final: np.ndarray | None = None
+        kernel.add_formula(formula_count, *args)
+        state = arrays["state"]
+        if state[kernel.CONFLICT]:
+            self.result = DrupResult(True, lemmas=0)
+            if record:
+                room = np.zeros(len(keys) + 1, dtype=np.int64)
+                end = kernel.explain_final(state[kernel.CONFLICT_CLAUSE], *args[:3], arrays["trail"], state,
+                                           arrays["reason"], arrays["seen"], arrays["stack"], arrays["order"], room)
+                self.final = room[:end]
+            return
+        extra = (arrays["seen"], arrays["stack"], arrays["order"])
+        op, code, first = 0, 0, 0
+        while first < len(kinds):
+            if deadline is not None:
+                deadline()
+            last = min(first + _SLICE, len(kinds))
+            op, code, self.used = kernel.run_ops(first, last, kinds, targets, *args, *extra, self.hints,
+                                                 self.hint_end, self.used)
+            if code == 3:
+                raise MemoryError("no room for the LRAT hints")  # 64 per proof line is far more than needed
+            if code:
+                break
+            first = last
+        if code == 1 and record:
+            self.final = self.hints[self.hint_end[op]:self.used]
+        self.stop = op
+        done = op + 1 if code == 1 else op
+        lemmas = int(np.count_nonzero(kinds[:done] == 0))
+        deleted = kinds[:op] == 1
+        deletions = int(np.count_nonzero(deleted & (targets[:op] >= 0)))
+        missing = int(np.count_nonzero(deleted & (targets[:op] < 0)))
+        if code == 1:
+            self.result = DrupResult(True, "", None, lemmas, deletions, missing)
+        elif code == 2:
+            reason = f"lemma {_show(originals[targets[op] - formula_count])} is not implied by unit propagation"
+            self.result = DrupResult(False, reason, lines[op], lemmas, deletions, missing)
+        elif malformed is not None:
+            self.result = DrupResult(False, malformed[1], malformed[0], lemmas, deletions, missing)
+        else:
+            reason = "the proof ends without a conflict (no empty clause derived)"
+            self.result = DrupResult(False, reason, None, lemmas, deletions, missing)
+
+    def lrat_lines(self) -> list[str]:
+        """The needed lemmas with their hints, backwards from the empty clause, as LRAT text lines."""
+        assert self.final is not None
+        needed = np.zeros(self.formula_count + len(self.originals) + 1, dtype=bool)
+        needed[self.final] = True
+        stop = getattr(self, "stop", -1)
+        chosen: list[int] = []
+        for op in range(stop, -1, -1):
+            if self.kinds[op] != 0 or not needed[self.targets[op]]:
+                continue
+            begin = self.hint_end[op - 1] if op > 0 else 0
+            needed[self.hints[begin:self.hint_end[op]]] = True
+            chosen.append(op)
+        out = []
+        for op in reversed(chosen):
+            cid = int(self.targets[op])
+            begin = self.hint_end[op - 1] if op > 0 else 0
+            lemma = " ".join(map(str, _key(self.originals[cid - self.formula_count])))
+            hints = " ".join(map(str, (self.hints[begin:self.hint_end[op]] + 1).tolist()))
+            out.append(f"{cid + 1} {lemma} 0 {hints} 0".replace("  ", " "))
+        final = " ".join(map(str, (np.asarray(self.final) + 1).tolist()))
+        out.append(f"{self.formula_count + len(self.originals) + 1} 0 {final} 0")
+        return out
 
 
 def _tautology(key: tuple[int, ...]) -> bool:

@@ -1,10 +1,12 @@
 """A certificate's coverage proof in the formats standard checkers read: DIMACS CNF and DRAT text.
 
 :func:`export_coverage_proof` writes, for a certificate whose coverage proof
-is DRUP, the canonical CNF of its claim (``coverage.cnf``) and the proof
-(``coverage.drat``; DRUP is DRAT without RAT steps), so that drat-trim
-(``drat-trim coverage.cnf coverage.drat``) or any other DRAT checker can
-recheck the coverage claim without anyorder.  :func:`read_dimacs` reads a CNF
+is DRUP, the canonical CNF of its claim (``coverage.cnf``), the proof
+(``coverage.drat``; DRUP is DRAT without RAT steps) and its LRAT elaboration
+when the certificate carries one (``coverage.lrat``), so that drat-trim
+(``drat-trim coverage.cnf coverage.drat``), an LRAT checker (``lrat-check
+coverage.cnf coverage.lrat``, cake_lpr) or any other checker can recheck the
+coverage claim without anyorder.  :func:`read_dimacs` reads a CNF
 back (the project's own checker then reads the DRAT file with
 :func:`~anyorder.proofs.drup.check_drup`).
 """
@@ -20,6 +22,7 @@ from anyorder.proofs.canonical import CanonicalCnf, canonical_cnf_named
 
 CNF_FILE = "coverage.cnf"
 DRAT_FILE = "coverage.drat"
+LRAT_FILE = "coverage.lrat"
 
 
 def read_dimacs(text: str) -> tuple[int, list[list[int]]]:
@@ -92,7 +95,9 @@ def certificate_cnf(data: Mapping[str, Any]) -> CanonicalCnf:
 
 
 def export_coverage_proof(data: Mapping[str, Any], folder: str | Path) -> list[Path]:
-    """Write ``coverage.cnf`` (DIMACS) and ``coverage.drat`` into ``folder``; the paths written.
+    """Write ``coverage.cnf`` (DIMACS), ``coverage.drat`` and, if made, ``coverage.lrat`` into ``folder``.
+
+    Returns the paths written.
 
     The folder is created if needed; existing files are never replaced.
 
@@ -111,15 +116,19 @@ def export_coverage_proof(data: Mapping[str, Any], folder: str | Path) -> list[P
     lines = [str(line) for line in data["coverage_proof"].get("lines") or []]
     if not any(line.strip() == "0" for line in lines):
         lines.append("0")
+    texts = {CNF_FILE: cnf.to_dimacs() + "\n", DRAT_FILE: "\n".join(lines) + "\n"}
+    lrat = data["coverage_proof"].get("lrat")
+    if isinstance(lrat, list):
+        texts[LRAT_FILE] = "\n".join(map(str, lrat)) + "\n"
     target = Path(folder)
-    paths = [target / CNF_FILE, target / DRAT_FILE]
+    paths = [target / name for name in texts]
     for path in paths:
         if path.exists():
             raise InputError(f"{str(path)!r} already exists; export into an empty folder")
     try:
         target.mkdir(parents=True, exist_ok=True)
-        paths[0].write_text(cnf.to_dimacs() + "\n", encoding="ascii")
-        paths[1].write_text("\n".join(lines) + "\n", encoding="ascii")
+        for path in paths:
+            path.write_text(texts[path.name], encoding="ascii")
     except OSError as exc:
         raise InputError(f"cannot write into {str(target)!r}: {exc.strerror or exc}") from None
     return paths
