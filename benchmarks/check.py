@@ -1,18 +1,28 @@
-"""Checking a certificate against certifying it: 5-item NDOP and QOP sets of YCB objects.
+"""Checking a certificate against certifying it, per family: YCB sets (geometry) and dense coverage proofs.
 
-For each seeded set of five small YCB objects (drawn without repetition from
-a pool of boxes, cans and the mug), certify it with the heightmap planner over
-the default catalogue (cheapest container first), then recheck the certificate
-with :func:`anyorder.proofs.check_certificate` from a cold geometric cache (no
+Family ``ycb`` (default): for each seeded set of ``--size`` small YCB objects
+(drawn without repetition from a pool of boxes, cans and the mug), certify it
+with the heightmap planner over the default catalogue (cheapest container
+first), then recheck the certificate with
+:func:`anyorder.proofs.check_certificate` from a cold geometric cache (no
 answer reused between certificates).  Reported per set and mode: the winning
 container, plans (and QOP tree nodes), the down-sets whose equilibrium was
-solved, certification and checking time (wall clock), and their ratio.  The
-target is a ratio at most 1: checking no slower than certifying.
+solved, certification and checking time (wall clock), and their ratio.
+
+Family ``dag``: the dense random DAG sets (30 items, 400 CDGs of 3 edges,
+seeds ``--seed`` on), covered, whose coverage proofs are the largest:
+certifying is what the certificate's coverage proof costs (CaDiCaL's DRUP
+proof and its LRAT elaboration, as ``certify`` makes it), checking is
+:func:`anyorder.proofs.coverage_check.check_coverage_proof` of that proof;
+the compiled forward DRUP check of the same lines is shown beside.
+
+The target is a ratio at most 1: checking no slower than certifying.
 
 Usage::
 
     python benchmarks/check.py --quick
     python benchmarks/check.py --sets 4 --markdown
+    python benchmarks/check.py --family dag --sets 3 --markdown
 """
 
 from __future__ import annotations
@@ -80,6 +90,43 @@ def table(rows: list[dict], markdown: bool) -> str:
         body.append([r["set"], r["mode"], r["container"], str(r["plans"]), str(r["nodes"] or "-"), str(r["down_sets"]),
                      str(r["lp_solves"]), f"{r['certify']:.1f}", f"{r['check']:.2f}",
                      f"{r['check'] / r['certify']:.2f}", "yes" if r["valid"] else "NO"])
+    return _render(header, body, markdown)
+
+
+def run_dag(seed: int) -> dict:
+    """Prove and check the coverage of one dense random DAG set; the row of the table."""
+    from anyorder.certify.proofgen import drup_proof_of_coverage, lrat_of_coverage_proof
+    from anyorder.encodings.instances import random_dag_set
+    from anyorder.proofs.canonical import canonical_cnf
+    from anyorder.proofs.coverage_check import check_coverage_proof
+    from anyorder.proofs.drup import check_drup
+
+    inst = random_dag_set(30, 400, 3, seed)
+    start = time.perf_counter()
+    name, lines = drup_proof_of_coverage(inst.items, inst.cdgs)
+    solve = time.perf_counter() - start
+    lrat = lrat_of_coverage_proof(inst.items, inst.cdgs, lines)
+    certify = time.perf_counter() - start
+    start = time.perf_counter()
+    reasons = check_coverage_proof(inst.items, inst.cdgs, {"kind": "drup", "cnf": name, "lines": lines, "lrat": lrat})
+    check = time.perf_counter() - start
+    start = time.perf_counter()
+    drup = check_drup(canonical_cnf(inst.items, inst.cdgs).clauses, lines)
+    drup_seconds = time.perf_counter() - start
+    return {"set": f"random (30, 400) seed {seed}", "lemmas": drup.lemmas, "lrat": len(lrat), "solve": solve,
+            "certify": certify, "check": check, "drup": drup_seconds, "valid": not reasons and drup.valid}
+
+
+def dag_table(rows: list[dict], markdown: bool) -> str:
+    header = ["set", "DRUP lemmas", "LRAT lines", "solve s", "certify s (solve + LRAT)", "check s (LRAT)",
+              "check/certify", "DRUP check s", "valid"]
+    body = [[r["set"], str(r["lemmas"]), str(r["lrat"]), f"{r['solve']:.1f}", f"{r['certify']:.1f}",
+             f"{r['check']:.2f}", f"{r['check'] / r['certify']:.2f}", f"{r['drup']:.1f}", "yes" if r["valid"] else "NO"]
+            for r in rows]
+    return _render(header, body, markdown)
+
+
+def _render(header: list[str], body: list[list[str]], markdown: bool) -> str:
     if markdown:
         lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         lines += ["| " + " | ".join(row) + " |" for row in body]
@@ -99,10 +146,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--time-limit", type=float, default=600.0, help="seconds per certification")
     parser.add_argument("--quick", action="store_true", help="one set of 4 items")
     parser.add_argument("--markdown", action="store_true")
+    parser.add_argument("--family", choices=("ycb", "dag"), default="ycb")
     args = parser.parse_args(argv)
     if args.quick:
         args.sets, args.size = 1, 4
     warnings.simplefilter("ignore")
+    if args.family == "dag":
+        rows = []
+        for seed in range(args.seed, args.seed + args.sets):
+            rows.append(run_dag(seed))
+            sys.stderr.write(f"{rows[-1]['set']}: certify {rows[-1]['certify']:.1f} s, check {rows[-1]['check']:.2f} s\n")
+        print(dag_table(rows, args.markdown))
+        return 0
     rows = []
     for items in item_sets(args.sets, args.size, args.seed):
         for mode in args.modes.split(","):

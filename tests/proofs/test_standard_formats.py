@@ -12,6 +12,7 @@ from anyorder.cli import main
 from anyorder.encodings.instances import books_instance
 from anyorder.instance import save_instance
 from anyorder.model import Container, Item
+from anyorder.options import CertifyOptions
 from anyorder.oracle.synthetic import SyntheticOracle
 from anyorder.proofs.canonical import canonical_cnf
 from anyorder.proofs.drup import check_drup, check_lrat
@@ -21,8 +22,8 @@ from anyorder.proofs.standard_formats import read_dimacs
 @pytest.fixture(scope="module")
 def certificate(tmp_path_factory) -> Path:
     items = [Item(f"m{k}", "box:0.1,0.1,0.1") for k in range(3)] + [Item("b", "box:0.2,0.1,0.1")]
-    doc = certify_item_set(items, [Container("c", 1, 1, 1)], SyntheticOracle(0.4, seed=5), mode="ndop",
-                           classes="none").document
+    doc = certify_item_set(items, [Container("c", 1, 1, 1)], SyntheticOracle(0.4, seed=5),
+                           CertifyOptions(mode="ndop", classes="none")).document
     assert doc["coverage_proof"]["kind"] == "drup" and len(doc["plans"]) >= 2
     path = tmp_path_factory.mktemp("cert") / "cert.json"
     path.write_text(json.dumps(doc))
