@@ -57,9 +57,9 @@ def test_certificate_of_an_incremental_run_passes_check(items_file, tmp_path, ca
     assert code == 0
     cert = load_certificate(out)
     assert len(cert["plans"]) > 1  # several rounds, so the session answered more than once
-    report = check_certificate(cert, tmp_path)
-    assert report.valid, report.reasons
-    assert main(["check", str(out)]) == 0
+    report = check_certificate(cert, tmp_path, abstract=True)  # synthetic plans: abstract
+    assert report.valid and report.abstract, report.reasons
+    assert main(["check", str(out), "--abstract"]) == 0
 
 
 def test_bad_dask_address_is_one_line_and_status_2(items_file, tmp_path, capsys):
