@@ -16,11 +16,11 @@ and returns a typed result::
     >>> path = os.path.join(tempfile.mkdtemp(), "cert.json")
     >>> result.certificate.save(path)
     >>> cert = anyorder.Certificate.load(path)
-    >>> anyorder.check(cert).valid
+    >>> anyorder.check(cert, abstract=True).valid   # the synthetic oracle's plans are abstract (no geometry)
     True
     >>> packed = anyorder.pack(cert, ["box#2", "box#1", "box#3"])
-    >>> [(p.action, p.item) for p in packed.steps][0][0]
-    'place'
+    >>> [(p.action, p.slot is not None) for p in packed.steps][0]
+    ('place', True)
 
 Poses are given for the user's own mesh files (see :mod:`anyorder.poses`):
 ``Placement.matrix``, ``position`` and the scalar-last ``quaternion_xyzw``.
@@ -345,10 +345,13 @@ def certify_items(items: ItemsLike, options: Any = None, *, container: str | Con
 
 
 def check(certificate: Certificate | Mapping[str, Any] | str | os.PathLike, *, limits: Any = None,
-          geometry: bool = True) -> Any:
+          geometry: bool = True, abstract: bool = False, time_limit: float | None = None) -> Any:
     """Recheck a certificate without trusting any solver (``anyorder check``).
 
-    A certificate is first matched against the shipped JSON Schema
+    ``abstract`` accepts a certificate of abstract plans (``"geometry": false``,
+    coverage checked only); ``time_limit`` (seconds) raises
+    :class:`~anyorder.errors.TimeLimitReached` past it.  A certificate is
+    first matched against the shipped JSON Schema
     (``anyorder/data/certificate.schema.json``, with :mod:`jsonschema`); each
     violation is a reason ``schema: ...`` beside the checker's own.
 
@@ -360,8 +363,8 @@ def check(certificate: Certificate | Mapping[str, Any] | str | os.PathLike, *, l
     Examples
     --------
     >>> r = certify_items(["2 x box:0.1,0.1,0.1"], container="small-mailer", oracle="synthetic")
-    >>> check(r.certificate).valid
-    True
+    >>> check(r.certificate).valid, check(r.certificate, abstract=True).valid
+    (False, True)
     """
     from anyorder.proofs.check import CheckLimits, check_certificate
 
@@ -371,13 +374,14 @@ def check(certificate: Certificate | Mapping[str, Any] | str | os.PathLike, *, l
 
     cert = _certificate(certificate)
     report = check_certificate(cert.document, cert.base_dir or Path.cwd(), limits=limits or CheckLimits(),
-                               geometry=geometry)
+                               geometry=geometry, abstract=abstract, time_limit=time_limit)
     if cert.document.get("format") != FORMAT:
         return report
     shape = [f"schema: {p}" for p in schema_problems(cert.document, "certificate")]
     if not shape:
         return report
-    return CheckReport(False, shape + [r for r in report.reasons if r not in shape], dict(report.stats))
+    return CheckReport(False, shape + [r for r in report.reasons if r not in shape], dict(report.stats),
+                       report.abstract)
 
 
 @dataclass(frozen=True)

@@ -163,14 +163,17 @@ def _add_verify(sub: argparse._SubParsersAction) -> None:
                         "pairs among one-reversed-edge-per-CDG sets (faster; sat, cpsat), or shortest dead "
                         "prefix (every variant)")
     p.add_argument("--proof", type=Path, default=None, metavar="FILE",
-                   help="sat engine: write the CNF and its DRUP refutation here when covered")
+                   help="sat engine: write the CNF and its DRUP refutation here when covered (JSON), and as plain "
+                        "DIMACS and DRUP files beside it (same name, .cnf and .drup)")
+    p.add_argument("--dimacs", type=Path, default=None, metavar="FILE",
+                   help="write the instance's canonical CNF (unsatisfiable iff covered) as DIMACS here")
     p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S", help="seconds")
     p.add_argument("--solver", choices=SAT_SOLVERS, default=None,
                    help=f"sat engine: the PySAT solver (default cadical195; --proof needs one of "
                         f"{', '.join(PROOF_SOLVERS)})")
     p.add_argument("--workers", type=_positive_int, default=1, metavar="N",
                    help="cpsat engine: CP-SAT search workers (default 1)")
-    p.add_argument("--force", action="store_true", help="replace an existing --proof file")
+    p.add_argument("--force", action="store_true", help="replace an existing --proof or --dimacs file")
 
 
 def _run_verify(args: argparse.Namespace) -> int:
@@ -183,7 +186,20 @@ def _run_verify(args: argparse.Namespace) -> int:
     if args.buffer is not None:
         inst = replace(inst, buffer=args.buffer)
     if args.proof is not None:
-        _refuse_overwrite(args.proof, [args.instance], args.force)
+        from anyorder.certify.runner import proof_side_files
+
+        for path in (args.proof, *proof_side_files(args.proof)):
+            _refuse_overwrite(path, [args.instance], args.force)
+    if args.dimacs is not None:
+        from anyorder.proofs.canonical import canonical_cnf
+
+        _refuse_overwrite(args.dimacs, [args.instance], args.force)
+        if inst.classes:
+            raise InputError("an instance with classes has no canonical CNF (see docs/proofs.md)")
+        try:
+            args.dimacs.write_text(canonical_cnf(inst.items, inst.cdgs, inst.buffer).to_dimacs() + "\n")
+        except OSError as exc:
+            raise InputError(f"cannot write {str(args.dimacs)!r}: {exc.strerror or exc}") from None
     result = verify_instance(inst, args.engine, minimize=args.minimize, proof=args.proof, time_limit=args.time_limit,
                              solver=args.solver, workers=args.workers)
     _print_json(result.to_json())
@@ -563,6 +579,14 @@ def _add_check(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-down-sets", type=_non_negative_int, default=100_000, metavar="N",
                    help="reject a plan whose CDG has more down-sets than this (default 100000)")
     p.add_argument("--no-geometry", action="store_true", help="skip the geometric recheck")
+    p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S",
+                   help="seconds; running out exits 3 (no verdict)")
+    p.add_argument("--export", type=Path, default=None, metavar="DIR",
+                   help="also write the canonical CNF (DIMACS, coverage.cnf) and the coverage proof (DRAT, "
+                        "coverage.drat) into DIR, for drat-trim or another standard checker")
+    p.add_argument("--abstract", action="store_true",
+                   help="accept a certificate of abstract plans ('geometry': false, e.g. from the synthetic oracle): "
+                        "only its coverage is checked, nothing physical")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
 
 
@@ -573,17 +597,29 @@ def _run_check(args: argparse.Namespace) -> int:
 
     cert = Certificate.load(args.certificate)
     data = cert.document
+    if args.export is not None:
+        from anyorder.proofs.standard_formats import export_coverage_proof
+
+        for path in export_coverage_proof(data, args.export):
+            sys.stderr.write(f"wrote {path}\n")
     limits = CheckLimits(max_mu=args.max_mu, max_contact_margin=args.max_contact_margin,
                          max_penetration_tolerance=args.max_penetration, max_down_sets=args.max_down_sets)
-    report = check(cert, limits=limits, geometry=not args.no_geometry)
+    report = check(cert, limits=limits, geometry=not args.no_geometry, abstract=args.abstract,
+                   time_limit=args.time_limit)
     if args.json:
-        _print_json({"valid": report.valid, "reasons": report.reasons, "stats": report.stats})
+        _print_json({"valid": report.valid, "abstract": report.abstract, "reasons": report.reasons,
+                     "stats": report.stats})
     elif report.valid:
         claim = data["claim"]
         extra = f", buffer {claim['buffer']}" if claim.get("buffer") else ""
         extra += ", with classes" if claim.get("classes") else ""
-        sys.stdout.write(f"valid: {claim['kind'].upper()} certificate{extra}, {plural(len(data['items']), 'item')}, "
-                         f"{plural(len(data['plans']), 'plan')}, container {data['container'].get('name', '')!s} "
+        if report.abstract:
+            what = f"ABSTRACT {claim['kind'].upper()} certificate (plans without geometry: coverage checked only)"
+        else:
+            what = f"{claim['kind'].upper()} certificate"
+            where = f", container {data['container'].get('name', '')!s}"
+            extra += where + (" (geometry not checked: --no-geometry)" if args.no_geometry else "")
+        sys.stdout.write(f"valid: {what}{extra}, {plural(len(data['items']), 'item')}, {plural(len(data['plans']), 'plan')} "
                          f"(checked in {report.stats['seconds']:.2f} s)\n")
     else:
         sys.stdout.write(f"rejected: {plural(len(report.reasons), 'reason')}\n")
@@ -625,6 +661,8 @@ def _write_pack_scenes(runner, actions, args: argparse.Namespace) -> None:
 def _action_text(entry: dict, rotation: str) -> str:
     if entry["action"] == "hold":
         return f"hold {entry['item']} in the buffer"
+    if entry.get("abstract"):
+        return f"place {entry['item']} in the slot of {entry['slot']} (abstract plan: no placement)"
     x, y, z = entry["position"]
     if rotation == "matrix":
         rows = ("[" + ", ".join(f"{v:.6f}" for v in row) + "]" for row in entry["rotation"])
@@ -652,7 +690,7 @@ def _pack_ndop(runner, order: list[str], args: argparse.Namespace) -> int:
     if args.json:
         _print_json({"plan": index, "order": order, "actions": entries})
     else:
-        sys.stdout.write(f"plan {index}\n")
+        sys.stdout.write(f"plan {index}{' (abstract: an order, no placements)' if runner.abstract else ''}\n")
         for entry in entries:
             sys.stdout.write(_action_text(entry, args.rotation) + "\n")
     return EXIT_OK

@@ -60,6 +60,9 @@ class Placement:
         The certificate's local-frame pose (centre of mass at the origin).
     grasp : list of float or None
         Where the gripper holds it (container frame), when the plan records one.
+    slot : str or None
+        An abstract plan (``"geometry": false``) has no placements: the item of
+        the plan whose slot the item takes, and no pose.
 
     Examples
     --------
@@ -74,11 +77,14 @@ class Placement:
     quaternion_xyzw: list[float] | None = None
     local_pose: list[list[float]] | None = None
     grasp: list[float] | None = None
+    slot: str | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The object ``pack --json`` prints (with the rotation also as a matrix and as axis and angle)."""
         if self.action == "hold":
             return {"action": "hold", "item": self.item}
+        if self.matrix is None:  # a slot of an abstract plan is no placement
+            return {"action": "place", "item": self.item, "abstract": True, "slot": self.slot}
         assert self.matrix is not None
         rotation = [row[:3] for row in self.matrix[:3]]
         axis, angle = axis_angle(rotation)
@@ -109,6 +115,7 @@ class CertificateRunner:
         self.kind = claim.get("kind")
         self.buffer = int(claim.get("buffer") or 0)
         self.classes = claim.get("classes")
+        self.abstract = data.get("geometry") is not True
         try:
             self.items = [str(i["id"]) for i in data["items"]]
             self.plans = [Plan(tuple(p["order"]), {v: pose_from_json(m) for v, m in p["poses"].items()},
@@ -139,6 +146,15 @@ class CertificateRunner:
 
     def grasp_of(self, item: str, pose: Any, prefer: int | None = None) -> list[float] | None:
         """The grasp a plan gives an item of ``item``'s class at ``pose`` (plan ``prefer`` first)."""
+        found = self._slot(item, pose, prefer, need_grasp=True)
+        return None if found is None else [float(g) for g in self.grasps[found[0]][found[1]]]
+
+    def slot_of(self, item: str, pose: Any, prefer: int | None = None) -> str | None:
+        """The item of a plan whose pose ``item`` takes (itself, or an item of its class)."""
+        found = self._slot(item, pose, prefer, need_grasp=False)
+        return None if found is None else found[1]
+
+    def _slot(self, item: str, pose: Any, prefer: int | None, need_grasp: bool) -> tuple[int, str] | None:
         target = np.asarray(pose.matrix())
         order = list(range(len(self.plans)))
         if prefer is not None:
@@ -146,15 +162,17 @@ class CertificateRunner:
             order.insert(0, prefer)
         for k in order:
             for u, p in self.plans[k].poses.items():
-                if (u in self.grasps[k] and self._class(u) == self._class(item)
+                if ((u in self.grasps[k] or not need_grasp) and self._class(u) == self._class(item)
                         and np.allclose(np.asarray(p.matrix()), target, rtol=0.0, atol=1e-9)):
-                    return [float(g) for g in self.grasps[k][u]]
+                    return k, u
         return None
 
     def placement(self, action: Any, prefer: int | None = None) -> Placement:
         """A :class:`Placement` of a policy action (``anyorder.policy.Action``)."""
         if action.kind == "hold":
             return Placement("hold", action.item)
+        if self.abstract:
+            return Placement("place", action.item, slot=self.slot_of(action.item, action.pose, prefer))
         record = pose_record(user_matrix(action.pose, self.frames.get(action.item, MeshFrame())))
         return Placement("place", action.item, record["matrix"], record["position"], record["quaternion_xyzw"],
                          action.pose.matrix(), self.grasp_of(action.item, action.pose, prefer))
@@ -188,26 +206,14 @@ class CertificateRunner:
 
     def packer(self) -> Any:
         """QOP: a fresh :class:`anyorder.policy.Packer` over the certificate's policy tree."""
-        from anyorder.certify.qop import PolicyNode
-        from anyorder.policy import Packer
-        from anyorder.proofs.certificate import pose_from_json
-
-        def node(raw: dict) -> PolicyNode:
-            leaf = raw.get("leaf")
-            return PolicyNode(
-                arrival=raw.get("arrival"), item=raw.get("item"),
-                packed=[(str(v), pose_from_json(m)) for v, m in raw.get("packed") or []],
-                buffer=tuple(raw.get("buffer") or ()),
-                children={str(c["arrival"]): node(c) for c in raw.get("children") or []},
-                leaf_plan=None if leaf is None else int(leaf["plan"]),
-                leaf_assignment={} if leaf is None else dict(leaf.get("assignment") or {}),
-            )
+        from anyorder.policy import Packer, PolicyNode
 
         try:
-            root = node(self.data["policy"]["root"])
-        except (KeyError, TypeError, ValueError) as exc:
+            raw = self.data["policy"]["root"]
+        except (KeyError, TypeError) as exc:
             raise InputError(f"the certificate's policy tree cannot be read ({exc.__class__.__name__})") from None
-        return Packer(root, self.plans, self.items, buffer=self.buffer, classes=self.classes or None)
+        return Packer(PolicyNode.from_json(raw), self.plans, self.items, buffer=self.buffer,
+                      classes=self.classes or None)
 
     def placed(self, actions: Sequence[Any]) -> list[tuple[str, Any, np.ndarray]]:
         """Scene entries (id, mesh, pose) of the place actions, in order: the item's own mesh at its
@@ -218,6 +224,8 @@ class CertificateRunner:
         from anyorder.proofs.certificate import decode_mesh
         from anyorder.scene import item_mesh
 
+        if self.abstract:
+            raise InputError("the certificate's plans are abstract (no geometry): there is nothing to show")
         entries = {str(i["id"]): i for i in self.data["items"]}
         out = []
         for action in actions:

@@ -33,8 +33,8 @@ def test_parallel_counterexamples_make_a_valid_certificate(items_file, tmp_path,
     assert code == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["certified"] and summary["container"] == "shipping-box"
-    report = check_certificate(load_certificate(out), tmp_path)
-    assert report.valid, report.reasons
+    report = check_certificate(load_certificate(out), tmp_path, abstract=True)
+    assert report.valid and report.abstract, report.reasons
     assert len(load_certificate(out)["plans"]) >= 24  # p = 1: one order per plan
 
 
@@ -57,9 +57,9 @@ def test_certificate_of_an_incremental_run_passes_check(items_file, tmp_path, ca
     assert code == 0
     cert = load_certificate(out)
     assert len(cert["plans"]) > 1  # several rounds, so the session answered more than once
-    report = check_certificate(cert, tmp_path)
-    assert report.valid, report.reasons
-    assert main(["check", str(out)]) == 0
+    report = check_certificate(cert, tmp_path, abstract=True)  # synthetic plans: abstract
+    assert report.valid and report.abstract, report.reasons
+    assert main(["check", str(out), "--abstract"]) == 0
 
 
 def test_bad_dask_address_is_one_line_and_status_2(items_file, tmp_path, capsys):

@@ -233,9 +233,49 @@ def _shrink_container(key: str, reach: float) -> Callable[[dict], None]:
 
 
 def _lines(new_lines: list[str]) -> Callable[[dict], None]:
+    """The DRUP lines replaced, and the LRAT elaboration dropped (so that the DRUP lines are what is checked)."""
     def change(c: dict) -> None:
         c["coverage_proof"]["lines"] = list(new_lines)
+        c["coverage_proof"].pop("lrat", None)
     return change
+
+
+def _lrat(new_lines: list[str]) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        c["coverage_proof"]["lrat"] = list(new_lines)
+    return change
+
+
+def _naive_lrat_accepts(clauses: list[list[int]], lines: list[str]) -> bool:
+    """Each step's hints, in order, are unit (or the last one falsified) under the step's negation; ends in 0."""
+    db = {k + 1: list(c) for k, c in enumerate(clauses)}
+    for line in lines:
+        words = [int(w) for w in line.split()]
+        cid, rest = words[0], words[1:]
+        cut = rest.index(0)
+        lemma, hints = rest[:cut], rest[cut + 1:-1]
+        if cid in db or any(cid <= k for k in db):
+            return False
+        value = {abs(x): x < 0 for x in lemma}
+        closed = False
+        for h in hints:
+            if h not in db:
+                return False
+            free = [x for x in db[h] if abs(x) not in value]
+            if any(value[abs(x)] == (x > 0) for x in db[h] if abs(x) in value):
+                return False
+            if not free:
+                closed = True
+                break
+            if len(set(free)) > 1:
+                return False
+            value[abs(free[0])] = free[0] > 0
+        if not closed:
+            return False
+        db[cid] = lemma
+        if not lemma:
+            return True
+    return False
 
 
 def _policy_nodes(root: dict) -> list[tuple[tuple[int, ...], dict]]:
@@ -291,6 +331,100 @@ def _geometric_mutations(name: str, cert: dict, plans: list[int]) -> list[Mutati
         out.append(Mutation(f"{name}: mesh of {entry['id']} corrupted", name, _corrupt_mesh(k),
                             (repr(entry["id"]), "SHA-256")))
     return out
+
+
+def _move(plan: int, item: str, offset: tuple[float, float, float], grasp_too: bool) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        m = c["plans"][plan]["poses"][item]
+        for axis in range(3):
+            m[axis][3] += offset[axis]
+        grasp = c["plans"][plan]["grasps"].get(item)
+        if grasp_too and grasp is not None:
+            for axis in range(3):
+                grasp[axis] += offset[axis]
+        _follow_in_policy(c, plan, item)
+    return change
+
+
+def _move_grasps(plan: int, offset: tuple[float, float, float]) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        for grasp in c["plans"][plan]["grasps"].values():
+            for axis in range(3):
+                grasp[axis] += offset[axis]
+    return change
+
+
+def _swap_sources(i: int, j: int) -> Callable[[dict], None]:
+    def change(c: dict) -> None:
+        a, b = c["items"][i], c["items"][j]
+        a["source"], b["source"] = b["source"], a["source"]
+    return change
+
+
+def _bounds(cert: dict, plan: int, item: str) -> np.ndarray:
+    entry = next(e for e in cert["items"] if e["id"] == item)
+    vertices, _ = decode_mesh(entry["mesh"])
+    m = np.asarray(cert["plans"][plan]["poses"][item])
+    world = vertices @ m[:3, :3].T + m[:3, 3]
+    return np.array([world.min(axis=0), world.max(axis=0)])
+
+
+def _into_neighbour(cert: dict, plan: int, depth: float) -> tuple[str, str, tuple[float, float, float]] | None:
+    """An item, its nearest side neighbour, and the move that makes them overlap by ``depth``."""
+    order = cert["plans"][plan]["order"]
+    best = None
+    for v in order:
+        bv = _bounds(cert, plan, v)
+        for u in order:
+            if u == v:
+                continue
+            bu = _bounds(cert, plan, u)
+            if bu[0][2] >= bv[1][2] or bv[0][2] >= bu[1][2]:
+                continue  # not side by side
+            for axis in (0, 1):
+                if np.all(np.delete(bu[0] < bv[1], axis)) and np.all(np.delete(bv[0] < bu[1], axis)):
+                    gap = bu[0][axis] - bv[1][axis]
+                    if gap >= 0 and (best is None or gap < best[0]):
+                        offset = [0.0, 0.0, 0.0]
+                        offset[axis] = gap + depth
+                        best = (gap, v, u, tuple(offset))
+    return None if best is None else best[1:]
+
+
+def _hole_mutations(name: str, cert: dict) -> list[Mutation]:
+    """What a checker sharing the planner's blind spots let through: abstract flips, grasps, sources, lifts."""
+    out = [Mutation(f"{name}: geometry flipped to false", name, _set(("geometry",), False),
+                    ("cannot be checked as abstract",))]
+    ids = [e["id"] for e in cert["items"]]
+    out.append(Mutation(f"{name}: sources of {ids[0]} and {ids[1]} swapped", name, _swap_sources(0, 1),
+                        (repr(ids[0]), "source")))
+    out.append(Mutation(f"{name}: source of {ids[0]} unknown", name,
+                        lambda c: c["items"][0].__setitem__("source", "ycb:no_such_thing"), (repr(ids[0]), "source")))
+    for p in range(min(2, len(cert["plans"]))):
+        plan = cert["plans"][p]
+        out.append(Mutation(f"{name}: plan {p} grasps 20 cm up", name, _move_grasps(p, (0.0, 0.0, 0.2)),
+                            (f"plan {p}", "grasp of item", "invalid")))
+        aside = 0.2 if name.startswith("stack") else 0.06  # off the item (the stack's boxes are 19 cm long)
+        out.append(Mutation(f"{name}: plan {p} grasps {round(100 * aside)} cm aside", name,
+                            _move_grasps(p, (aside, 0.0, 0.0)), (f"plan {p}", "grasp of item", "invalid")))
+        top = plan["order"][-1]
+        for mm in (1, 2):
+            out.append(Mutation(f"{name}: plan {p} {top} lifted {mm} mm", name,
+                                _move(p, top, (0.0, 0.0, mm / 1000), True), (f"plan {p}", "not in equilibrium")))
+        found = _into_neighbour(cert, p, 0.001)
+        if found is not None:
+            v, u, offset = found
+            out.append(Mutation(f"{name}: plan {p} {v} pushed into {u}", name, _move(p, v, offset, True),
+                                (f"plan {p}", "interpenetrate")))
+    return out
+
+
+def _support_removed(name: str, cert: dict) -> list[Mutation]:
+    """The bottom of each stack is moved 0.5 m away: what stood on it stands on nothing."""
+    plan = cert["plans"][0]
+    bottom = plan["order"][0]
+    return [Mutation(f"{name}: plan 0 support {bottom} removed", name, _move(0, bottom, (0.5, 0.0, 0.0), True),
+                     ("plan 0", "not in equilibrium"))]
 
 
 def _edge_drops(name: str, cert: dict) -> list[Mutation]:
@@ -381,6 +515,20 @@ def _coverage_mutations(name: str, cert: dict) -> list[Mutation]:
     for label, new in candidates:
         if not _naive_rup_refutes(clauses, new):
             out.append(Mutation(f"{name}: proof {label}", name, _lines(new), ("proof",)))
+    lrat = list(proof.get("lrat") or [])
+    assert lrat and _naive_lrat_accepts(clauses, lrat)
+    changed: list[tuple[str, list[str]]] = [("truncated", lrat[:-1]), ("empty clause only", lrat[-1:])]
+    for k in range(len(lrat) - 1):
+        words = lrat[k].split()
+        cut = words.index("0")
+        changed.append((f"line {k + 1} deleted", lrat[:k] + lrat[k + 1:]))
+        changed.append((f"line {k + 1} last hint dropped", lrat[:k] + [" ".join(words[:-2] + ["0"])] + lrat[k + 1:]))
+        if cut > 1:
+            flipped = " ".join([words[0], str(-int(words[1]))] + words[2:])
+            changed.append((f"line {k + 1} literal flipped", lrat[:k] + [flipped] + lrat[k + 1:]))
+    for label, new in changed:
+        if new and not _naive_lrat_accepts(clauses, new):
+            out.append(Mutation(f"{name}: LRAT {label}", name, _lrat(new), ("LRAT proof",)))
     for p in range(len(cert["plans"])):
         rest = [q["cdg"] for k, q in enumerate(cert["plans"]) if k != p]
         if not _covered_by_brute_force(items, rest):
@@ -418,9 +566,12 @@ def _all_mutations(certs: dict[str, dict]) -> list[Mutation]:
     for name, cert in certs.items():
         out.extend(_structural_mutations(name, cert))
         out.extend(_coverage_mutations(name, cert))
+        if not name.startswith("syn"):
+            out.extend(_hole_mutations(name, cert))
         if name.startswith("stack"):
             out.extend(_geometric_mutations(name, cert, [0, 3]))
             out.extend(_edge_drops(name, cert))
+            out.extend(_support_removed(name, cert))
         elif name.startswith("floor"):
             out.extend(_geometric_mutations(name, cert, list(range(len(cert["plans"])))))
     out.extend(_foreign_proofs(certs))
@@ -429,7 +580,7 @@ def _all_mutations(certs: dict[str, dict]) -> list[Mutation]:
 
 def test_unmodified_certificates_pass(certs):
     for name, cert in certs.items():
-        report = check_certificate(cert)
+        report = check_certificate(cert, abstract=name.startswith("syn"))
         assert report.valid, (name, report.reasons)
 
 
@@ -439,11 +590,14 @@ def test_every_mutation_is_rejected_with_a_specific_reason(certs):
     print(f"{len(mutations)} mutations")
     kinds = {m.cert for m in mutations}
     assert kinds == set(certs)
+    for kind in ("geometry flipped to false", "grasps 20 cm up", "grasps 6 cm aside", "sources of", "lifted 1 mm",
+                 "lifted 2 mm", "pushed into", "support"):
+        assert any(kind in m.name for m in mutations), kind
     failures = []
     for m in mutations:
         cert = copy.deepcopy(certs[m.cert])
         m.change(cert)
-        report = check_certificate(cert)
+        report = check_certificate(cert, abstract=m.cert.startswith("syn"))
         if report.valid:
             failures.append(f"{m.name}: accepted")
         elif not any(all(e in r for e in m.expect) for r in report.reasons):

@@ -2,7 +2,7 @@
 
 A coverage proof is one of::
 
-    {"kind": "drup", "cnf": NAME, "lines": [DRUP line, ...]}
+    {"kind": "drup", "cnf": NAME, "lines": [DRUP line, ...], "lrat": [LRAT line, ...]}   "lrat" optional
     {"kind": "search-tree", "tree": {...}}
 
 For ``drup`` the checker derives the canonical CNF named ``NAME`` itself from
@@ -14,13 +14,13 @@ For ``search-tree`` it walks the tree (:mod:`anyorder.proofs.search_tree`).
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 from anyorder.errors import InputError
 from anyorder.model import CDG, ItemId
 from anyorder.proofs.canonical import CNF_NAMES, canonical_cnf, canonical_cnf_name, normalise_cdgs
-from anyorder.proofs.drup import check_drup
+from anyorder.proofs.drup import check_drup, check_lrat
 from anyorder.proofs.search_tree import check_search_tree
 
 PROOF_KINDS = ("drup", "search-tree")
@@ -33,6 +33,7 @@ def check_coverage_proof(
     *,
     buffer: int = 0,
     classes: Mapping[ItemId, str] | None = None,
+    deadline: Callable[[], None] | None = None,
 ) -> list[str]:
     """Every reason why ``proof`` fails to show that the CDGs cover every arrival.
 
@@ -49,6 +50,8 @@ def check_coverage_proof(
         The claim's k (0: no buffer).
     classes : dict, optional
         The claim's item id -> class name map.
+    deadline : callable, optional
+        Polled during a long DRUP check; it raises to stop it.
 
     Returns
     -------
@@ -93,8 +96,16 @@ def check_coverage_proof(
         claim = "without a buffer" if buffer == 0 else f"with a {buffer}-item buffer"
         return [f"CNF {name!r} does not fit a claim {claim} (expected {expected!r})"]
     cnf = canonical_cnf(items, graphs, buffer)
-    result = check_drup(cnf.clauses, lines)
+    lrat = proof.get("lrat")
+    if lrat is not None:  # the elaborated proof: checked in linear time, the DRUP lines are not needed
+        if not isinstance(lrat, list) or not all(isinstance(x, str) for x in lrat):
+            return ["the LRAT proof's 'lrat' must be a list of strings"]
+        if deadline is not None:
+            deadline()
+        result, what = check_lrat(cnf.clauses, lrat), "LRAT proof"
+    else:
+        result, what = check_drup(cnf.clauses, lines, deadline=deadline), "DRUP proof"
     if result.valid:
         return []
-    where = "DRUP proof" if result.line is None else f"DRUP proof line {result.line}"
+    where = what if result.line is None else f"{what} line {result.line}"
     return [f"{where}: {result.reason}"]
