@@ -116,6 +116,21 @@ def test_certificate_and_pack_poses_round_trip(items_file, tmp_path, capsys):
         _assert_round_trip(items[v], np.asarray(plan["poses"][v]), np.asarray(record["matrix"]))
 
 
+def test_the_checker_binds_each_source_in_its_unit(items_file, tmp_path, capsys):
+    cert = tmp_path / "cert.json"
+    assert main(["certify", str(items_file), "-o", str(cert), "--quiet", "--container", "medium-box"]) == 0
+    data = json.loads(cert.read_text())
+    for entry in data["items"]:
+        if entry["id"] == "brick":
+            entry["frame"]["scale"] = 0.01  # claims the brick's numbers are centimetres: a 1 m brick
+    forged = tmp_path / "forged.json"
+    forged.write_text(json.dumps(data))
+    capsys.readouterr()
+    assert main(["check", str(forged)]) == 1
+    out = capsys.readouterr().out
+    assert "item 'brick': its mesh is not the shape of its source 'box:100,60,40'" in out
+
+
 def test_a_millimetre_mesh_read_as_metres_is_rejected_naming_the_unit(tmp_path, capsys):
     _cone_mm(tmp_path)
     path = tmp_path / "items.json"
