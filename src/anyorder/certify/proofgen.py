@@ -23,6 +23,7 @@ import time
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
+from anyorder.certify.recursive_classes import ClassMachine
 from anyorder.certify.runner import PROOF_SOLVERS, SatRun, deadline_after
 from anyorder.errors import Infeasible, InputError, TimeLimitReached
 from anyorder.model import CDG, ItemId, validate_classes
@@ -114,7 +115,13 @@ def drup_proof_of_coverage(
 
 
 class _TreeBuilder:
-    """Exact search over arrival prefixes that writes every node it proves."""
+    """Exact search over arrival prefixes that writes every node it proves.
+
+    The search moves are the class search's (:class:`~anyorder.certify.recursive_classes.ClassMachine`:
+    arrival steps, cleaning, the success test, the singleton test); without
+    classes every item is its own class.  What this adds is the record of each
+    node and the memo that turns the tree into a DAG.
+    """
 
     def __init__(
         self,
@@ -126,31 +133,9 @@ class _TreeBuilder:
     ) -> None:
         self.items = items
         self.k = k
-        index = {v: i for i, v in enumerate(items)}
-        n = len(items)
-        self.full = (1 << n) - 1
-        self.anc: list[list[int]] = []
-        self.desc: list[list[int]] = []
-        for g in cdgs:
-            anc = [0] * n
-            desc = [0] * n
-            for v, before in g.ancestors.items():
-                for u in before:
-                    anc[index[v]] |= 1 << index[u]
-                    desc[index[u]] |= 1 << index[v]
-            self.anc.append(anc)
-            self.desc.append(desc)
-        if classes is None:
-            self.symbols = list(items)
-            self.masks = [1 << i for i in range(n)]
-        else:
-            names: dict[str, int] = {}
-            for v in items:
-                names.setdefault(classes[v], len(names))
-            self.symbols = list(names)
-            self.masks = [0] * len(names)
-            for i, v in enumerate(items):
-                self.masks[names[classes[v]]] |= 1 << i
+        self.machine = ClassMachine(items, cdgs, classes if classes is not None else {v: v for v in items}, k)
+        self.symbols = list(self.machine.class_names)
+        self.masks = list(self.machine.class_masks)
         self.with_classes = classes is not None
         self.nodes: list[dict[str, Any]] = []
         self.memo: dict[tuple[tuple[int, ...], frozenset[State]], int] = {}
@@ -161,58 +146,9 @@ class _TreeBuilder:
     def _names(self, mask: int) -> list[ItemId]:
         return [v for i, v in enumerate(self.items) if mask >> i & 1]
 
-    def _clean(self, plan: int, packed: int, buffer: int) -> tuple[int, int]:
-        anc = self.anc[plan]
-        changed = True
-        while changed and buffer:
-            changed = False
-            rest = buffer
-            while rest:
-                low = rest & -rest
-                rest ^= low
-                if not anc[low.bit_length() - 1] & ~packed:
-                    packed |= low
-                    buffer ^= low
-                    changed = True
-        return packed, buffer
-
-    def _step(self, state: State, symbol: int) -> list[State]:
-        plan, packed, buffer = state
-        anc = self.anc[plan]
-        out = []
-        rest = self.masks[symbol] & ~(packed | buffer)
-        while rest:
-            low = rest & -rest
-            rest ^= low
-            if not anc[low.bit_length() - 1] & ~packed:
-                out.append((plan, *self._clean(plan, packed | low, buffer)))
-            elif buffer.bit_count() < self.k:
-                out.append((plan, packed, buffer | low))
-        return out
-
-    def _waiting(self, state: State) -> int:
-        plan, packed, buffer = state
-        anc = self.anc[plan]
-        count = buffer.bit_count()
-        rest = self.full & ~(packed | buffer)
-        while rest:
-            low = rest & -rest
-            rest ^= low
-            if anc[low.bit_length() - 1] & ~packed:
-                count += 1
-        return count
-
     def _skippable(self, states: Iterable[State], symbol: int) -> bool:
-        for plan, packed, buffer in states:
-            anc, desc = self.anc[plan], self.desc[plan]
-            rest = self.masks[symbol] & ~(packed | buffer)
-            while rest:
-                low = rest & -rest
-                rest ^= low
-                i = low.bit_length() - 1
-                if (anc[i] | desc[i]) & ~packed:
-                    return False
-        return True
+        # Every state has the class's unarrived items (as many as are left), so None means "not all singletons".
+        return all(self.machine.free_class_item(state, symbol) is not None for state in states)
 
     def _leaf(self, plan: int, packed: int, buffer: int) -> dict[str, Any]:
         if not self.with_classes:
@@ -228,7 +164,7 @@ class _TreeBuilder:
         if first_key in self.memo:
             return self.memo[first_key]
         for state in sorted(states):
-            if self._waiting(state) <= self.k:
+            if self.machine.succeeds(state):
                 self.nodes.append(self._leaf(*state))
                 self.memo[first_key] = len(self.nodes) - 1
                 return len(self.nodes) - 1
@@ -253,7 +189,7 @@ class _TreeBuilder:
         for s, left in enumerate(counts):
             if not left:
                 continue
-            child = frozenset(t for state in states for t in self._step(state, s))
+            child = frozenset(t for state in states for t in self.machine.step(state, s))
             child_counts = counts[:s] + (left - 1,) + counts[s + 1 :]
             branch[self.symbols[s]] = self.build(child_counts, child, [*prefix, s])
         node["branch"] = branch
