@@ -13,8 +13,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from anyorder.errors import AnyorderError, InputError, TimeLimitReached
 from anyorder.options import CLASSES, ENGINES, MODES, ORACLES, STRATEGIES, CertifyOptions, OracleOptions
@@ -68,6 +70,19 @@ def _refuse_overwrite(path: Path, inputs: Sequence[Path], force: bool = False) -
 
 def _print_json(obj: object) -> None:
     sys.stdout.write(json.dumps(obj, indent=None, sort_keys=False) + "\n")
+
+
+@contextmanager
+def _progress(args: argparse.Namespace) -> Iterator[Any]:
+    """A progress line on stderr unless ``--quiet``, closed however the command ends."""
+    from anyorder.progress import ProgressLine
+
+    show = None if args.quiet else ProgressLine()
+    try:
+        yield show
+    finally:
+        if show:
+            show.close()
 
 
 # --- options shared by several subcommands (argparse parents) -------------------
@@ -320,7 +335,6 @@ def _add_certify(sub: argparse._SubParsersAction) -> None:
 def _run_certify(args: argparse.Namespace) -> int:
     from anyorder.certify.pipeline import certify_item_set
     from anyorder.oracle.items import load_items
-    from anyorder.progress import ProgressLine
     from anyorder.proofs.certificate import save_certificate
 
     inputs = [args.items] + ([args.containers] if args.containers else [])
@@ -328,12 +342,8 @@ def _run_certify(args: argparse.Namespace) -> int:
     options = _certify_options(args, workers=args.workers, dask=args.dask)
     items = load_items(args.items).items
     boxes = _catalogue(args)
-    show = None if args.quiet else ProgressLine()
-    try:
+    with _progress(args) as show:
         outcome = certify_item_set(items, boxes, options.oracle.build(), options, progress=show)
-    finally:
-        if show:
-            show.close()
     save_certificate(outcome.document, args.output)
     if args.json:
         _print_json({"certified": outcome.certified,
@@ -950,7 +960,6 @@ def _add_dataset(sub: argparse._SubParsersAction) -> None:
 
 def _run_dataset(args: argparse.Namespace) -> int:
     from anyorder.datasets import draw_item_sets, write_dataset
-    from anyorder.progress import ProgressLine
 
     inputs = [args.containers] if args.containers else []
     _refuse_overwrite(args.output, inputs)
@@ -967,13 +976,9 @@ def _run_dataset(args: argparse.Namespace) -> int:
             names, too_large = usable_ycb_names(boxes)
         if too_large:
             sys.stderr.write(f"left out, too large for the largest container: {', '.join(too_large)}\n")
-    show = None if args.quiet else ProgressLine()
-    try:
+    with _progress(args) as show:
         n = write_dataset(draw_item_sets(args.category, args.count, args.seed, catalogue=boxes, oracle=oracle,
                                          names=names, skip_too_large=False, progress=show), args.output)
-    finally:
-        if show:
-            show.close()
     sys.stderr.write(f"{n} {args.category} item sets written to {args.output}\n")
     return EXIT_OK
 
@@ -1004,7 +1009,6 @@ def _add_batch(sub: argparse._SubParsersAction) -> None:
 def _run_batch(args: argparse.Namespace) -> int:
     from anyorder.batch import BatchConfig, run_batch
     from anyorder.datasets import read_dataset
-    from anyorder.progress import ProgressLine
 
     inputs = [args.dataset] + ([args.containers] if args.containers else [])
     for p in inputs:
@@ -1017,13 +1021,9 @@ def _run_batch(args: argparse.Namespace) -> int:
         options, container=args.container, catalogue=tuple(_boxes(args)) if args.containers else (),
         certificates=str(args.certificates) if args.certificates else None,
     )
-    show = None if args.quiet else ProgressLine()
-    try:
+    with _progress(args) as show:
         summary = run_batch(records, args.output, config, workers=args.workers, dask=args.dask,
                             base_dir=str(args.dataset.resolve().parent), progress=show)
-    finally:
-        if show:
-            show.close()
     sys.stderr.write(
         f"{summary.done} sets run, {summary.skipped} already done, {summary.certified}/{summary.total} certified"
         + (f", {summary.errors} errors" if summary.errors else "") + f" ({summary.seconds:.1f} s): {args.output}\n"
