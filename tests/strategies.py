@@ -40,7 +40,7 @@ def ancestors(cdg: CDG) -> dict[str, set[str]]:
 
 
 def accepts(order, cdg: CDG, k: int) -> bool:
-    """DESIGN.md's rule, literally: at every t at most k arrived items have an ancestor still to come."""
+    """The rule of docs/design.md, literally: at every t at most k arrived items have an ancestor still to come."""
     anc = ancestors(cdg)
     for t in range(1, len(order) + 1):
         arrived = set(order[:t])

@@ -7,7 +7,7 @@ Two exact tests, shared by every engine of the buffered and class variants:
   buffer it; after each packing, *clean* the buffer by packing every buffered item
   that became free, repeatedly).  The buffer after arrival ``t`` is exactly the
   set of arrived items with an ancestor not yet arrived, so the order is
-  buffer-compatible iff that set never exceeds k (DESIGN.md).
+  buffer-compatible iff that set never exceeds k (docs/design.md).
 * :func:`class_compatible` asks whether some assignment of the arriving class
   string to items of those classes is a linear extension of the CDG (or, with a
   buffer, a buffer-compatible order).  The search runs over down-sets: the state

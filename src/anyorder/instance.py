@@ -1,4 +1,4 @@
-"""Read and write DEPSET-COMPAT instance files (the JSON format of DESIGN.md).
+"""Read and write DEPSET-COMPAT instance files (the JSON format of docs/formats.md).
 
 ::
 

@@ -1,7 +1,7 @@
 """The plain data of anyorder: items, CDGs, plans, containers, answers.
 
 Everything here is a frozen dataclass or a free function over them; nothing here
-calls a solver.  The semantics follow DESIGN.md:
+calls a solver.  The semantics follow docs/design.md:
 
 * a **CDG** is a DAG on item ids, edge ``(u, v)`` meaning *u is packed before v*;
 * an order is **compatible** with a CDG iff every edge has its tail first;

@@ -1,4 +1,4 @@
-"""buffer_compatible and class_compatible against DESIGN.md's definitions, by enumeration."""
+"""buffer_compatible and class_compatible against the definitions of docs/design.md, by enumeration."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ def dags(draw, max_n: int = 6) -> CDG:
 
 
 def waiting_counts(order, cdg):
-    """DESIGN.md: after t arrivals, the arrived items with an ancestor not yet arrived."""
+    """docs/design.md: after t arrivals, the arrived items with an ancestor not yet arrived."""
     out = []
     for t in range(1, len(order) + 1):
         arrived = set(order[:t])

@@ -19,7 +19,7 @@ from strategies import accepts
 NAMES = "abcdefg"
 
 
-# --- brute force, from DESIGN.md's definitions ------------------------------------
+# --- brute force, from docs/design.md's definitions ------------------------------------
 
 
 def brute_covered(items, cdgs, k=0, classes=None):

@@ -1,6 +1,6 @@
 """Exact references by enumeration, for tests: slow, simple, independent of the engines.
 
-Everything here follows DESIGN.md's definitions literally, by listing every
+Everything here follows the definitions of docs/design.md literally, by listing every
 permutation (or every way of using the buffer), so that each engine can be
 cross-checked on small cases.  Nothing here is meant for more than about eight
 items.
@@ -43,7 +43,7 @@ def is_compatible(order: Sequence[ItemId], cdg: CDG) -> bool:
 
 
 def buffer_compatible(order: Sequence[ItemId], cdg: CDG, k: int) -> bool:
-    """DESIGN.md's k-buffer rule: at every time t at most k arrived items have an ancestor still to come.
+    """The k-buffer rule of docs/design.md: at every time t at most k arrived items have an ancestor still to come.
 
     Examples
     --------
