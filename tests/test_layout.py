@@ -72,8 +72,9 @@ def test_encodings_are_pure_translations():
 
 
 def test_nothing_imports_the_command_line():
+    front_ends = ("anyorder.cli", "anyorder.__main__")
     offences = sorted(mod for mod, names in _modules().items()
-                      if mod not in ("anyorder.cli", "anyorder.__main__") and any(_within(n, ("anyorder.cli",)) for n in names))
+                      if mod not in front_ends and any(_within(n, ("anyorder.cli",)) for n in names))
     assert offences == []
 
 
