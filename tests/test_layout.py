@@ -9,8 +9,6 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "anyorder"
 
 
@@ -95,7 +93,5 @@ def test_the_plain_data_modules_stand_alone():
     assert offences == []
 
 
-@pytest.mark.xfail(strict=True, reason="proofs/ still imports oracle geometry; the independent checker is being "
-                                       "rewritten to import only model and errors (remove this mark when it lands)")
 def test_the_checker_imports_only_model_and_errors():
     assert _offences("proofs", ("anyorder.model", "anyorder.errors")) == []
