@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from anyorder.errors import AnyorderError, InputError, TimeLimitReached
-from anyorder.options import CLASSES, ENGINES, MODES, ORACLES, STRATEGIES, CertifyOptions, OracleOptions
+from anyorder.options import CLASSES, ENGINES, MINIMIZE, MODES, ORACLES, STRATEGIES, CertifyOptions, OracleOptions
 
 EXIT_OK, EXIT_REJECTED, EXIT_INPUT, EXIT_TIMEOUT = 0, 1, 2, 3
 
@@ -171,7 +171,7 @@ def _add_verify(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--engine", choices=ENGINES, default="sat", help="default: sat")
     p.add_argument("--buffer", type=_non_negative_int, default=None, metavar="K",
                    help="k-item buffer (overrides the instance's 'buffer')")
-    p.add_argument("--minimize", choices=("none", "pairs", "reversed-edges", "prefix"), default="none",
+    p.add_argument("--minimize", choices=MINIMIZE, default="none",
                    help="provably smallest counterexample: fewest must-precede pairs (plain coverage), fewest "
                         "pairs among one-reversed-edge-per-CDG sets (faster; sat, cpsat), or shortest dead "
                         "prefix (every variant)")

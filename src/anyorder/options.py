@@ -23,12 +23,14 @@ Engine = Literal["recursive", "sat", "cpsat"]
 Strategy = Literal["cheapest-first", "large-to-small"]
 ClassesMode = Literal["auto", "none"]
 OracleKind = Literal["heightmap", "synthetic"]
+Minimize = Literal["none", "pairs", "reversed-edges", "prefix"]
 
 MODES: tuple[Mode, ...] = get_args(Mode)
 ENGINES: tuple[Engine, ...] = get_args(Engine)
 STRATEGIES: tuple[Strategy, ...] = get_args(Strategy)
 CLASSES: tuple[ClassesMode, ...] = get_args(ClassesMode)
 ORACLES: tuple[OracleKind, ...] = get_args(OracleKind)
+MINIMIZE: tuple[Minimize, ...] = get_args(Minimize)
 
 
 def check_choice(what: str, value: object, choices: tuple[str, ...]) -> None:
@@ -129,6 +131,9 @@ class CertifyOptions:
         NDOP: plan a round's counterexamples on a pool of this many processes.
     dask : str or None
         NDOP: plan them on a Dask cluster instead (``"local"`` or ``tcp://HOST:PORT``).
+    minimize : {"none", "pairs", "reversed-edges", "prefix"}
+        NDOP: hand the oracle smallest counterexamples (``docs/encodings.md``,
+        "Minimal counterexamples"; ``docs/results.md`` measures what they change).
     oracle : OracleOptions
         The offline planner to build (the command line and batch build it).
 
@@ -152,6 +157,7 @@ class CertifyOptions:
     counterexamples: int = 1
     workers: int = 1
     dask: str | None = None
+    minimize: Minimize = "none"
     oracle: OracleOptions = field(default_factory=OracleOptions)
 
     def __post_init__(self) -> None:
@@ -159,6 +165,7 @@ class CertifyOptions:
         check_choice("engine", self.engine, ENGINES)
         check_choice("strategy", self.strategy, STRATEGIES)
         check_choice("classes", self.classes, CLASSES)
+        check_choice("minimize", self.minimize, MINIMIZE)
         _check_int("buffer", self.buffer, 0)
         _check_int("plan cap", self.max_plans, 0, optional=True)
         _check_int("node cap", self.max_nodes, 0, optional=True)

@@ -178,4 +178,27 @@ def test_formula_sizes_are_cubic_in_items_and_linear_in_cdgs():
     two = PrecedenceFormula(items, [CDG(items, [("v0", "v1")]), CDG(items, [("v1", "v0")]), CDG(items, [("v0", "v1")])])
     assert one.sizes["must_pairs"] == 20 and two.sizes["distinct_cdgs"] == 2
     per_cdg = two.sizes["variables"] - one.sizes["variables"]
-    assert per_cdg == 5 + 20 - 1  # one "cycle" flag per item, one "step" per ordered pair that is not an edge
+    assert per_cdg == 5 + 20 - 1  # one "cycle" flag per item, one "step" per ordered pair not joined by a path
+    chain = PrecedenceFormula(items, [CDG(items, [("v0", "v1"), ("v1", "v2")])])
+    # three pairs joined by paths (v0 -> v2 too), so 20 - 3 steps
+    assert chain.sizes["variables"] - one.sizes["variables"] == (5 + 20 - 3) - (5 + 20 - 1)
+
+
+@pytest.mark.parametrize("minimize", ["none", "pairs", "reversed-edges", "prefix"])
+@pytest.mark.parametrize("buffer, classes", [(0, None), (1, None), (0, {"i0": "x", "i1": "x", "i2": "y", "i3": "y"})])
+def test_ndop_with_smallest_counterexamples_certifies(minimize, buffer, classes):
+    from anyorder.certify.ndop import certify_ndop
+    from anyorder.options import CertifyOptions
+    from anyorder.model import Container, CoverageInstance, Item
+    from anyorder.oracle.synthetic import SyntheticOracle
+
+    items = [Item(f"i{k}", "box:0.1,0.1,0.1") for k in range(4)]
+    r = certify_ndop(items, Container("box", 1, 1, 1), SyntheticOracle(keep_probability=0.5, seed=1),
+                     CertifyOptions(buffer=buffer, minimize=minimize), classes=classes)
+    assert r.certified and r.stats["rounds"] == len(r.plans)
+    ids = tuple(i.id for i in items)
+    cdgs = [p.cdg for p in r.plans]
+    assert brute_min_prefix(ids, cdgs, buffer=buffer, classes=classes) is None
+    # the last plan was needed: without it some arrival is uncovered
+    inst = CoverageInstance(ids, tuple(cdgs[:-1]), classes, buffer)
+    assert not verify_coverage(inst.items, inst.cdgs, buffer=buffer, classes=classes).covered

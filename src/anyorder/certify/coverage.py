@@ -22,11 +22,10 @@ from pathlib import Path
 
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import CDG, CoverageInstance, CoverageResult, ItemId
-from anyorder.options import ENGINES, check_choice
+from anyorder.options import ENGINES, MINIMIZE, check_choice
 
 __all__ = ["ENGINES", "MINIMIZE", "verify_coverage", "verify_instance"]
 
-MINIMIZE = ("none", "pairs", "reversed-edges", "prefix")
 _OBJECTIVE = {"none": "none", "reversed-edges": "pairs", "prefix": "prefix"}  # the depset formula's objectives
 
 

@@ -10,7 +10,7 @@ their answer optimal or raise :class:`~anyorder.errors.TimeLimitReached`.
     ``("must", a, b)`` over every ordered pair of items; an order
     ``("before", a, b)`` with full transitivity extends them, so R is acyclic;
     for each CDG G a set ``("cycle", g, v)`` of items, non-empty, in which
-    every item has a successor in the set along an edge of G or a pair of R
+    every item has a successor in the set along a path of G or a pair of R
     (``("step", g, v, w)``).  A finite digraph has a cycle iff such a set
     exists, so the models are exactly the counterexample sets R.  The count
     of R is minimised by SAT-UNSAT linear search (PySAT) or a CP-SAT objective.
@@ -127,11 +127,15 @@ class PrecedenceFormula:
         for a, b, c in combinations(self.items, 3):
             clauses.append([-before(a, b), -before(b, c), before(a, c)])
             clauses.append([before(a, b), before(b, c), -before(a, c)])
-        distinct = list(dict.fromkeys(g.edges for g in self.cdgs))
-        for g, edges in enumerate(distinct):
+        distinct = list({g.edges: g for g in self.cdgs}.values())
+        for g, graph in enumerate(distinct):
+            edges = graph.edges
+            # successors along G's transitive closure: R + G has a cycle iff R + closure(G) has
+            # one, and closure pairs need no step variable
             succ: dict[ItemId, set[ItemId]] = {v: set() for v in self.items}
-            for u, v in edges:
-                succ[u].add(v)
+            for v, ancestors in graph.ancestors.items():
+                for u in ancestors:
+                    succ[u].add(v)
             # implied (every extension of R is uncovered), and it guides the search
             clauses.append([before(v, u) for u, v in edges])
             cycle = {v: pool.id(("cycle", g, v)) for v in self.items}

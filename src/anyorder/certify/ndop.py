@@ -25,7 +25,7 @@ from anyorder.certify.sessions import open_session
 from anyorder.deadline import planning_deadline
 from anyorder.errors import InputError, OracleError, TimeLimitReached
 from anyorder.graphs import find_cycle
-from anyorder.model import CDG, Container, Counterexample, Edge, Item, ItemId, Plan
+from anyorder.model import CDG, Container, Counterexample, CoverageInstance, Edge, Item, ItemId, Plan
 from anyorder.options import CertifyOptions
 from anyorder.oracle.base import Oracle, PlanFailure
 from anyorder.orders import prefix_cover
@@ -97,6 +97,20 @@ def serves(plan: Plan, precedences: Sequence[Edge]) -> bool:
     return find_cycle(plan.cdg.items, list(precedences) + list(plan.cdg.edges)) is None
 
 
+def _smallest(
+    ids: tuple[ItemId, ...], cdgs: Sequence[CDG], classes: Mapping[ItemId, str] | None, buffer: int,
+    minimize: str, engine: str, time_limit: float | None,
+) -> Counterexample:
+    """The session found a counterexample: the smallest one instead (same CDGs)."""
+    from anyorder.certify.coverage import verify_instance
+
+    inst = CoverageInstance(ids, tuple(cdgs), classes, buffer)
+    cx = verify_instance(inst, engine, minimize=minimize, time_limit=time_limit).counterexample
+    if cx is None:
+        raise AssertionError("the coverage engine finds covered what the session found uncovered")
+    return cx
+
+
 def certify_ndop(
     items: Sequence[Item],
     container: Container,
@@ -122,8 +136,11 @@ def certify_ndop(
         ``max_plans`` (stop uncertified past it), ``time_limit`` (seconds overall;
         raises :class:`~anyorder.errors.TimeLimitReached`), ``counterexamples``
         (distinct counterexamples drawn per verification round), ``workers``
-        (plan a round's counterexamples on a process pool of this size) and
-        ``dask`` (plan them on a Dask cluster instead, :mod:`anyorder.certify.planners`).
+        (plan a round's counterexamples on a process pool of this size),
+        ``dask`` (plan them on a Dask cluster instead, :mod:`anyorder.certify.planners`)
+        and ``minimize`` (ask the oracle for smallest counterexamples,
+        :mod:`anyorder.certify.minimal`; ``pairs`` and ``reversed-edges`` mean
+        ``prefix`` with a buffer or classes).
         A round with one counterexample is planned in-process on every route.
     classes : dict, optional
         Item id -> class name for identical items.
@@ -171,11 +188,17 @@ def certify_ndop(
     session = open_session(ids, engine, buffer=buffer, classes=classes)
     for p in plans:
         session.add(p.cdg)
+    minimize = options.minimize
+    if (buffer or classes is not None) and minimize in ("pairs", "reversed-edges"):
+        minimize = "prefix"
+    virtual: list[CDG] = []  # the session's temporary CDGs, for the minimiser
 
     def verify() -> Counterexample | None:
         t0 = time.perf_counter()
         try:
             cx = session.counterexample(time_limit=remaining())
+            if cx is not None and minimize != "none":
+                cx = _smallest(ids, [p.cdg for p in plans] + virtual, classes, buffer, minimize, engine, remaining())
         except TimeLimitReached:
             stats["verify_seconds"] += time.perf_counter() - t0
             raise out_of_time() from None
@@ -197,12 +220,14 @@ def certify_ndop(
                 return finish(True)
             batch = [cx]
             while len(batch) < options.counterexamples:
-                session.add(prefix_cover(ids, batch[-1].prefix), temporary=True)
+                virtual.append(prefix_cover(ids, batch[-1].prefix))
+                session.add(virtual[-1], temporary=True)
                 more = verify()
                 if more is None:
                     break
                 batch.append(more)
             session.clear_temporary()
+            virtual.clear()
             stats["rounds"] += 1
             if progress:
                 progress({"stage": "planning", "plans": len(plans), "open": len(batch), "container": container.name})
