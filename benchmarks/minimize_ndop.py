@@ -14,6 +14,12 @@ Usage::
     python benchmarks/minimize_ndop.py --category 5 --sets 20
     python benchmarks/minimize_ndop.py --category 10 --sets 20 --buffer 1
     python benchmarks/minimize_ndop.py --category 5 --sets 3 --oracle heightmap --time-limit 60
+    python benchmarks/minimize_ndop.py --calls 10 --keep 0.1 --plans 5,15,30
+
+``--calls N`` measures one minimiser call instead: NDOP (no minimisation,
+synthetic oracle) certifies N abstract items, then each setting answers once
+on the first k of its plans, and the table shows the counterexample size
+(pairs of R / prefix length) and the seconds of that call.
 """
 
 from __future__ import annotations
@@ -66,10 +72,43 @@ def run(record, minimize: str, args: argparse.Namespace) -> dict:
             "verify_seconds": s["verify_seconds"], "oracle_seconds": s["oracle_seconds"], "seconds": s["seconds"]}
 
 
+def calls(args: argparse.Namespace, settings: list[str]) -> None:
+    """Seconds and counterexample size of one verification per setting, on growing plan sets."""
+    from anyorder.certify.coverage import verify_instance
+    from anyorder.model import Container, CoverageInstance, Item
+    from anyorder.oracle.synthetic import SyntheticOracle
+
+    items = [Item(f"i{k}", "box:0.1,0.1,0.1") for k in range(args.calls)]
+    counts = [int(x) for x in args.plans.split(",")]
+    r = certify_ndop(items, Container("abstract", 1, 1, 1), SyntheticOracle(args.keep, seed=args.seed),
+                     CertifyOptions(max_plans=max(counts) + 1))
+    ids = tuple(i.id for i in items)
+    print(f"{args.calls} items, synthetic oracle keep {args.keep} seed {args.seed}: "
+          f"{len(r.plans)} plans{' to certify' if r.certified else ' (capped)'}; "
+          "cells: |R| / prefix length / seconds of one call")
+    print("| plans | " + " | ".join(settings) + " |")
+    print("|---|" + "---|" * len(settings))
+    for k in counts:
+        if k >= len(r.plans):
+            continue
+        inst = CoverageInstance(ids, tuple(p.cdg for p in r.plans[:k]))
+        cells = []
+        for m in settings:
+            t0 = time.perf_counter()
+            try:
+                cx = verify_instance(inst, args.engine, minimize=m, time_limit=args.time_limit).counterexample
+            except TimeLimitReached:
+                cells.append(f"> {args.time_limit:g} s")
+                continue
+            cells.append(f"{len(cx.precedences)} / {len(cx.prefix)} / {time.perf_counter() - t0:.2f}")
+        print(f"| {k} | " + " | ".join(cells) + " |")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--category", default="5", help="dataset: 5, 10, 2-5, 10-two-class")
     parser.add_argument("--sets", type=int, default=20)
+    parser.add_argument("--ids", default="", help="comma-separated set ids instead of the first --sets")
     parser.add_argument("--oracle", choices=("synthetic", "heightmap"), default="synthetic")
     parser.add_argument("--keep", type=float, default=0.5, help="synthetic oracle keep probability")
     parser.add_argument("--seed", type=int, default=0)
@@ -78,20 +117,30 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--classes", action="store_true", help="identical items as classes ('auto')")
     parser.add_argument("--time-limit", type=float, default=60.0)
     parser.add_argument("--settings", default=",".join(SETTINGS))
+    parser.add_argument("--calls", type=int, default=0, metavar="N", help="time single calls on N items instead")
+    parser.add_argument("--plans", default="5,15,30,45", help="with --calls: plan counts to time")
     args = parser.parse_args(argv)
     settings = args.settings.split(",")
+    if args.calls:
+        calls(args, settings)
+        return 0
     if args.buffer or args.classes:
         settings = [m for m in settings if m in ("none", "prefix")]
-    records = read_dataset(DATASETS / f"{args.category}.jsonl")[: args.sets]
+    records = read_dataset(DATASETS / f"{args.category}.jsonl")
+    wanted = [x for x in args.ids.split(",") if x]
+    records = [r for r in records if r.id in wanted] if wanted else records[: args.sets]
     rows = {m: [] for m in settings}
-    for record in records:
-        for m in settings:
-            rows[m].append(run(record, m, args))
+    for i, record in enumerate(records):
+        # rotate the settings: the first run of a set warms up mesh loading and caches
+        for m in settings[i % len(settings):] + settings[: i % len(settings)]:
+            rows[m].append({**run(record, m, args), "index": i})
             row = rows[m][-1]
             print(f"{record.id} {m}: done {row['done']} certified {row['certified']} rounds {row['rounds']} "
                   f"calls {row['oracle_calls']} seconds {row['seconds']:.2f}", file=sys.stderr, flush=True)
+    rows = {m: sorted(rows[m], key=lambda r: r["index"]) for m in settings}
     finished = [i for i in range(len(records)) if all(rows[m][i]["done"] for m in settings)]
-    print(f"category {args.category}, {len(records)} sets, oracle {args.oracle}"
+    print(f"category {args.category}, {len(records)} sets" + (f" ({args.ids})" if wanted else "")
+          + f", oracle {args.oracle}"
           + (f" (keep {args.keep})" if args.oracle == "synthetic" else "")
           + f", engine {args.engine}, buffer {args.buffer}, classes {args.classes}, "
           f"limit {args.time_limit:g} s; sums over the {len(finished)} sets every setting finished")

@@ -140,6 +140,8 @@ def _certify_parent() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S", help="seconds per item set")
     p.add_argument("--counterexamples", type=_positive_int, default=1, metavar="N",
                    help="NDOP: draw N distinct counterexamples per round (default 1)")
+    p.add_argument("--minimize", choices=MINIMIZE, default="none",
+                   help="NDOP: hand the planner smallest counterexamples (default none; see docs/results.md)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     return p
 
@@ -149,7 +151,7 @@ def _certify_options(args: argparse.Namespace, workers: int = 1, dask: str | Non
     return CertifyOptions(
         mode=args.mode, engine=args.engine, strategy=args.strategy, buffer=args.buffer, classes=args.classes,
         max_plans=args.max_plans, max_nodes=args.max_nodes, time_limit=args.time_limit,
-        counterexamples=args.counterexamples, workers=workers, dask=dask,
+        counterexamples=args.counterexamples, workers=workers, dask=dask, minimize=args.minimize,
         oracle=OracleOptions(args.oracle, args.keep_probability, args.seed, args.resolution),
     )
 

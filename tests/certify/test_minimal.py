@@ -202,3 +202,11 @@ def test_ndop_with_smallest_counterexamples_certifies(minimize, buffer, classes)
     # the last plan was needed: without it some arrival is uncovered
     inst = CoverageInstance(ids, tuple(cdgs[:-1]), classes, buffer)
     assert not verify_coverage(inst.items, inst.cdgs, buffer=buffer, classes=classes).covered
+
+
+def test_certify_options_refuse_an_unknown_minimisation():
+    from anyorder.options import CertifyOptions
+
+    assert CertifyOptions(minimize="pairs").minimize == "pairs"
+    with pytest.raises(InputError, match="minimize"):
+        CertifyOptions(minimize="smallest")
