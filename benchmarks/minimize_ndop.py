@@ -72,7 +72,7 @@ def run(record, minimize: str, args: argparse.Namespace) -> dict:
             "verify_seconds": s["verify_seconds"], "oracle_seconds": s["oracle_seconds"], "seconds": s["seconds"]}
 
 
-def calls(args: argparse.Namespace, settings: list[str]) -> None:
+def single_calls(args: argparse.Namespace, settings: list[str]) -> None:
     """Seconds and counterexample size of one verification per setting, on growing plan sets."""
     from anyorder.certify.coverage import verify_instance
     from anyorder.model import Container, CoverageInstance, Item
@@ -122,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     settings = args.settings.split(",")
     if args.calls:
-        calls(args, settings)
+        single_calls(args, settings)
         return 0
     if args.buffer or args.classes:
         settings = [m for m in settings if m in ("none", "prefix")]

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import time
-from itertools import combinations
 
 import pytest
 from hypothesis import given, settings
@@ -21,6 +20,7 @@ from anyorder.certify.variants import validate_buffered_counterexample, validate
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import CDG
 from anyorder.orders import validate_counterexample
+from strategies import plan_sets
 
 # The four instances where one reversed edge per CDG is not smallest: (items, CDGs, fewest pairs, reversed edges).
 ISSUE_CASES = [
@@ -35,20 +35,6 @@ ISSUE_CASES = [
     (("i0", "i1", "i2", "i3"),
      [[("i1", "i3")], [("i0", "i1"), ("i2", "i1")], [("i0", "i2"), ("i3", "i0")], [("i3", "i2")]], 3, 4),
 ]
-
-
-@st.composite
-def instances(draw, max_items=6, max_cdgs=6):
-    """Random DAG sets: each CDG takes up to 3 forward pairs of a random permutation."""
-    n = draw(st.integers(1, max_items))
-    items = tuple(f"i{k}" for k in range(n))
-    cdgs = []
-    for _ in range(draw(st.integers(0, max_cdgs))):
-        perm = draw(st.permutations(items))
-        forward = list(combinations(perm, 2))
-        edges = draw(st.lists(st.sampled_from(forward), max_size=3, unique=True)) if forward else []
-        cdgs.append(CDG(items, edges))
-    return items, tuple(cdgs)
 
 
 @pytest.mark.parametrize("items, edges, fewest, reversed_edges", ISSUE_CASES)
@@ -75,7 +61,7 @@ def test_first_issue_instance_has_the_named_witness():
 
 
 @pytest.mark.parametrize("engine", ["sat", "cpsat", "recursive"])
-@given(inst=instances())
+@given(inst=plan_sets(max_n=6, max_m=6))
 @settings(max_examples=40, deadline=None)
 def test_pairs_is_the_fewest_over_all_acyclic_pair_sets(engine, inst):
     items, cdgs = inst
@@ -91,7 +77,7 @@ def test_pairs_is_the_fewest_over_all_acyclic_pair_sets(engine, inst):
     assert best <= reference
 
 
-@given(inst=instances())
+@given(inst=plan_sets(max_n=6, max_m=6))
 @settings(max_examples=40, deadline=None)
 def test_min_precedences_backends_agree(inst):
     items, cdgs = inst
@@ -105,7 +91,7 @@ def test_min_precedences_backends_agree(inst):
 
 @st.composite
 def variant_instances(draw):
-    items, cdgs = draw(instances(max_items=6, max_cdgs=4))
+    items, cdgs = draw(plan_sets(max_n=6, max_m=4))
     buffer = draw(st.integers(0, 2))
     classes = None
     if draw(st.booleans()):
