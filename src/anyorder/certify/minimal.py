@@ -32,6 +32,7 @@ Examples
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping, Sequence
 from itertools import combinations
 from typing import Any
@@ -330,8 +331,6 @@ def shortest_dead_prefix_search(
     >>> shortest_dead_prefix_search(items, [g], classes=cls)[0]
     ('y',)
     """
-    import time
-
     from anyorder.certify.recursive_classes import ClassMachine
 
     items = tuple(items)
