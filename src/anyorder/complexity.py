@@ -288,6 +288,18 @@ def format_table(rows: Iterable[dict[str, Any]]) -> str:
     return text
 
 
+def _median_panel(ax: Any, groups: Sequence[dict[str, Any]], x: str, xlabel: str, title: str) -> None:
+    """One panel: each engine's median time per instance against ``x``, on a log scale."""
+    for engine in sorted({g["engine"] for g in groups}):
+        pts = sorted((g[x], g["median_seconds"]) for g in groups if g["engine"] == engine)
+        ax.plot([p[0] for p in pts], [max(p[1], 1e-6) for p in pts], marker="o", label=engine)
+    ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("median time per instance (s)")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+
+
 def plot_complexity(rows: Iterable[dict[str, Any]], path: str | Path) -> Path:
     """Write a PNG: median time against variables (log scale), and the ratio sweep if there is one.
 
@@ -311,25 +323,13 @@ def plot_complexity(rows: Iterable[dict[str, Any]], path: str | Path) -> Path:
     if size_groups:
         ax = axes[0][col]
         col += 1
-        for engine in sorted({g["engine"] for g in size_groups}):
-            pts = sorted((g["num_vars"], g["median_seconds"]) for g in size_groups if g["engine"] == engine)
-            ax.plot([p[0] for p in pts], [max(p[1], 1e-6) for p in pts], marker="o", label=engine)
-        ax.set_yscale("log")
-        ax.set_xlabel("variables (items = 2 x variables)")
-        ax.set_ylabel("median time per instance (s)")
-        ax.set_title(f"random 3-SAT, ratio {size_groups[0]['ratio']:g}")
-        ax.grid(True, which="both", alpha=0.3)
+        _median_panel(ax, size_groups, "num_vars", "variables (items = 2 x variables)",
+                      f"random 3-SAT, ratio {size_groups[0]['ratio']:g}")
         ax.legend()
     if ratio_groups:
         ax = axes[0][col]
-        for engine in sorted({g["engine"] for g in ratio_groups}):
-            pts = sorted((g["ratio"], g["median_seconds"]) for g in ratio_groups if g["engine"] == engine)
-            ax.plot([p[0] for p in pts], [max(p[1], 1e-6) for p in pts], marker="o", label=engine)
-        ax.set_yscale("log")
-        ax.set_xlabel("clauses / variables")
-        ax.set_ylabel("median time per instance (s)")
-        ax.set_title(f"random 3-SAT, {ratio_groups[0]['num_vars']} variables")
-        ax.grid(True, which="both", alpha=0.3)
+        _median_panel(ax, ratio_groups, "ratio", "clauses / variables",
+                      f"random 3-SAT, {ratio_groups[0]['num_vars']} variables")
         frac = satisfiable_fraction(rows, "ratio")
         twin = ax.twinx()
         twin.plot(list(frac), list(frac.values()), color="black", linestyle="--", label="satisfiable")
