@@ -23,6 +23,7 @@ A result row::
 
 from __future__ import annotations
 
+import contextlib
 import json
 import multiprocessing
 import os
@@ -30,7 +31,7 @@ import signal
 import time
 import traceback
 import zlib
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -38,11 +39,12 @@ from pathlib import Path
 from typing import Any
 
 from anyorder.datasets import DatasetRecord
-from anyorder.errors import InputError
+from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import Container
 from anyorder.options import CertifyOptions, OracleOptions
 
 _POOL_RESTARTS = 3
+_LOCK_FD: int | None = None  # the results lock this process holds (closed in forked workers)
 _PLANNERS: dict[OracleOptions, Any] = {}
 
 
@@ -71,6 +73,11 @@ class BatchConfig:
     container: str | None = None
     catalogue: tuple[Container, ...] = field(default_factory=tuple)
     certificates: str | None = None
+    cpu_limit: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.cpu_limit is not None and (isinstance(self.cpu_limit, bool) or not self.cpu_limit > 0):
+            raise InputError(f"the CPU limit must be positive, got {self.cpu_limit!r}")
 
 
 def make_task(record: DatasetRecord, config: BatchConfig, base_dir: str | None = None) -> dict[str, Any]:
@@ -87,6 +94,7 @@ def make_task(record: DatasetRecord, config: BatchConfig, base_dir: str | None =
     config_data = {
         "options": config.options.to_json(),
         "container": config.container,
+        "cpu_limit": config.cpu_limit,
         "catalogue": [{"name": c.name, "length": c.length, "width": c.width, "height": c.height}
                       for c in config.catalogue],
     }
@@ -147,6 +155,22 @@ def run_one(task: Mapping[str, Any]) -> dict[str, Any]:
     config = task["config"]
     row = _base_row(task)
     start = time.perf_counter()
+    import anyorder.certify.pipeline  # noqa: F401  (imported before the clocks start: not the set's work)
+    import anyorder.oracle.planner  # noqa: F401
+
+    cpu_start = time.process_time()
+    try:
+        with cpu_limit(config.get("cpu_limit")):
+            return _certify_task(task, row, start)
+    except TimeLimitReached:  # out of CPU seconds: not a refutation
+        row.update({"seconds": round(time.perf_counter() - start, 6), "timed_out": True})
+        return row
+    finally:
+        row["cpu_seconds"] = round(time.process_time() - cpu_start, 6)
+
+
+def _certify_task(task: Mapping[str, Any], row: dict[str, Any], start: float) -> dict[str, Any]:
+    config = task["config"]
     try:
         from anyorder.certify.pipeline import certify_item_set, resolve_classes
         from anyorder.oracle.items import items_from_json
@@ -154,8 +178,12 @@ def run_one(task: Mapping[str, Any]) -> dict[str, Any]:
         items = items_from_json(task["items"], task.get("base_dir")).items
         row["n_items"] = len(items)
         options = CertifyOptions.from_json(config["options"])
+        if options.time_limit is not None:  # the limit covers loading the items too
+            options = options.replace(time_limit=max(options.time_limit - (time.perf_counter() - start), 1e-3))
         row["classes_used"] = resolve_classes(items, options.classes) is not None
         outcome = certify_item_set(items, _catalogue(config), _oracle(options.oracle, task["id"]), options)
+    except TimeLimitReached:
+        raise
     except Exception as exc:  # a batch must outlive one bad set; the row says what went wrong
         row["seconds"] = round(time.perf_counter() - start, 6)
         row["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0]
@@ -169,7 +197,7 @@ def run_one(task: Mapping[str, Any]) -> dict[str, Any]:
         "oracle_calls": stats.get("oracle_calls", 0),
         "plans": stats.get("plans"),
         "nodes": stats.get("nodes"),
-        "timed_out": any(a.outcome == "timeout" for a in outcome.choice.attempts),
+        "timed_out": outcome.timed_out,
         "attempts": [[a.container, a.outcome] for a in outcome.choice.attempts],
     })
     if task.get("want_document"):
@@ -177,46 +205,118 @@ def run_one(task: Mapping[str, Any]) -> dict[str, Any]:
     return row
 
 
+class _OutOfCpu(BaseException):
+    """Raised by the SIGXCPU handler; a BaseException so that no ``except Exception`` in the work swallows it."""
+
+
+@contextlib.contextmanager
+def cpu_limit(seconds: float | None) -> Iterator[None]:
+    """Stop the work after ``seconds`` of this process's CPU time, as :class:`TimeLimitReached`.
+
+    A profiling timer (``ITIMER_PROF``: user and system time of the process) raises SIGPROF when
+    the CPU seconds are spent; the work is interrupted the next time Python code runs (a call
+    inside a C solver finishes first).  CPU seconds do not depend on the machine's load, so a batch
+    run with a CPU limit gives the same answers on a busy machine.  Main thread only (the pool
+    workers' and ``workers=0``).
+
+    Examples
+    --------
+    >>> with cpu_limit(None):
+    ...     pass
+    """
+    if seconds is None:
+        yield
+        return
+
+    def out_of_cpu(signum: int, frame: Any) -> None:
+        raise _OutOfCpu()
+
+    previous = signal.signal(signal.SIGPROF, out_of_cpu)
+    signal.setitimer(signal.ITIMER_PROF, seconds)
+    try:
+        yield
+    except _OutOfCpu:
+        raise TimeLimitReached(seconds) from None
+    finally:
+        signal.setitimer(signal.ITIMER_PROF, 0)
+        signal.signal(signal.SIGPROF, previous)
+
+
 # --- the results file ------------------------------------------------------------
 
 
+# The fields every result row has, and the types they take (None allowed where a set has no value).
+_ROW_TYPES: dict[str, tuple[type, ...]] = {
+    "id": (str,), "mode": (str,), "certified": (bool,), "buffer": (int,), "seconds": (int, float),
+    "oracle_calls": (int,), "plans": (int, type(None)), "nodes": (int, type(None)), "timed_out": (bool,),
+    "container": (str, type(None)), "offline_container": (str, type(None)), "category": (str,),
+    "error": (str, type(None)), "cpu_seconds": (int, float, type(None)),
+}
+_ROW_REQUIRED = ("id", "mode", "certified")
+_DATASET_RECORD = "a dataset record, not a result row (no certified)"
+
+
+def row_problem(row: Any) -> str | None:
+    """What makes ``row`` not a result row, or None.
+
+    Examples
+    --------
+    >>> row_problem({"id": "a", "mode": "ndop", "certified": True, "seconds": "x"})
+    "'seconds' must be a number, got 'x'"
+    >>> row_problem({"id": "a", "category": "5", "items": ["ycb:062_dice"]})
+    'a dataset record, not a result row (no certified)'
+    """
+    if not isinstance(row, dict):
+        return "not a JSON object"
+    missing = [k for k in _ROW_REQUIRED if k not in row]
+    if missing:
+        if "items" in row and "certified" not in row:
+            return _DATASET_RECORD
+        return f"not a result row (no {', '.join(missing)})"
+    for key, types in _ROW_TYPES.items():
+        value = row.get(key)
+        if key in row and (not isinstance(value, types) or (isinstance(value, bool) and bool not in types)):
+            kind = "a number" if float in types else " or ".join(
+                {str: "a string", bool: "true or false", int: "a whole number", type(None): "null"}[t] for t in types)
+            return f"{key!r} must be {kind}, got {value!r}"
+    return None
+
+
 def read_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """The complete rows of a results file (a partial last line from a crash is ignored).
+    """The complete rows of a results file (a torn last line from a crash is ignored).
+
+    A last line without its final newline counts if it is a whole row.
 
     Raises
     ------
     InputError
-        A line other than the last that is not a JSON object.
+        A line that is not a result row (with its line number), such as a dataset file given instead.
 
     Examples
     --------
     >>> import tempfile
     >>> path = os.path.join(tempfile.mkdtemp(), "r.jsonl")
-    >>> _ = open(path, "w").write('{"id": "a"}\\n{"id": "b", "cert')
+    >>> _ = open(path, "w").write('{"id": "a", "mode": "ndop", "certified": true}\\n{"id": "b", "cert')
     >>> [r["id"] for r in read_results(path)]
     ['a']
     """
+    from anyorder.instance import read_json_lines
+    from anyorder.limits import one_line
+
     path = Path(path)
     if not path.exists():
         return []
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read results {path}: {exc}") from None
-    lines = text.split("\n")
-    # Everything after the last newline was never completed.
-    complete = lines[:-1]
-    rows = []
-    for number, line in enumerate(complete, start=1):
-        if not line.strip():
-            continue
-        try:
-            row = json.loads(line)
-        except json.JSONDecodeError:
-            raise InputError(f"{path} line {number} is not valid JSON; the results file is damaged") from None
-        if not isinstance(row, dict) or "id" not in row:
-            raise InputError(f"{path} line {number} is not a result row (no 'id')")
-        rows.append(row)
+    rows, problems = [], []
+    for number, row in read_json_lines(path, "results file", torn_tail_ok=True):
+        problem = row_problem(row)
+        if problem is not None:
+            problems.append(f"line {number}: {problem}")
+        else:
+            rows.append(row)
+    if problems and not rows and all(p.endswith(_DATASET_RECORD) for p in problems):
+        raise InputError(f"{path} is a dataset file, not a results file (run 'anyorder batch' on it first)")
+    if problems:
+        raise InputError(f"{path} is not a results file: " + one_line(problems, "bad lines"))
     return rows
 
 
@@ -230,7 +330,7 @@ class ResultsWriter:
     >>> import tempfile
     >>> path = os.path.join(tempfile.mkdtemp(), "r.jsonl")
     >>> with ResultsWriter(path) as out:
-    ...     out.write({"id": "a", "certified": True})
+    ...     out.write({"id": "a", "mode": "ndop", "certified": True})
     >>> read_results(path)[0]["certified"]
     True
     """
@@ -242,7 +342,11 @@ class ResultsWriter:
             end = data.rfind(b"\n") + 1
             if end != len(data):
                 with open(self.path, "r+b") as fh:
-                    fh.truncate(end)
+                    if _is_row(data[end:]):
+                        fh.seek(0, os.SEEK_END)
+                        fh.write(b"\n")  # a whole row that only lacks its newline is kept
+                    else:
+                        fh.truncate(end)
         self.handle = open(self.path, "a", encoding="utf-8")
 
     def write(self, row: Mapping[str, Any]) -> None:
@@ -262,6 +366,13 @@ class ResultsWriter:
         self.close()
 
 
+def _is_row(line: bytes) -> bool:
+    try:
+        return row_problem(json.loads(line)) is None
+    except (ValueError, RecursionError):
+        return False
+
+
 def save_document(document: Mapping[str, Any], folder: str | os.PathLike[str], set_id: str, certified: bool) -> str:
     """Write a set's certificate (``<id>.json``) or refuted attempt (``<id>.attempt.json``); returns the path.
 
@@ -278,6 +389,11 @@ def save_document(document: Mapping[str, Any], folder: str | os.PathLike[str], s
     """
     from anyorder.proofs.certificate import save_certificate
 
+    from anyorder.limits import safe_name_problem
+
+    problem = safe_name_problem(set_id)
+    if problem is not None:
+        raise InputError(f"set id {problem}")
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     stem = set_id if certified else f"{set_id}.attempt"
@@ -374,6 +490,7 @@ def _base_row(task: Mapping[str, Any]) -> dict[str, Any]:
         "n_items": None, "certified": False, "container": None, "offline_container": task.get("offline_container"),
         "seconds": 0.0, "oracle_calls": 0, "plans": None, "nodes": None, "timed_out": False, "attempts": [],
         "oracle": options["oracle"]["kind"], "certificate": None, "error": None,
+        "time_limit": options.get("time_limit"), "cpu_limit": config.get("cpu_limit"), "cpu_seconds": None,
     }
 
 
@@ -381,9 +498,36 @@ def _error_row(task: Mapping[str, Any], message: str) -> dict[str, Any]:
     return {**_base_row(task), "error": message}
 
 
-def _ignore_interrupts() -> None:
-    # Ctrl-C is handled once, by the process that owns the results file.
+def _worker_init(parent: int) -> None:
+    """Pool worker setup: Ctrl-C is the parent's to handle, and the worker dies with its parent.
+
+    The kernel ends the worker when its parent dies (``PR_SET_PDEATHSIG``, Linux), and a watchdog
+    thread ends it when its parent has changed (other systems, or a parent gone before the call).
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if _LOCK_FD is not None:  # a forked worker must not keep the results lock alive after its parent
+        try:
+            os.close(_LOCK_FD)
+        except OSError:
+            pass
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent:
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    import threading
+
+    threading.Thread(target=watch, name="anyorder-parent-watch", daemon=True).start()
 
 
 def _stop_pool(pool: ProcessPoolExecutor, others: set[multiprocessing.process.BaseProcess]) -> None:
@@ -406,7 +550,7 @@ def _run_pool(tasks: list[dict[str, Any]], workers: int | None, config: BatchCon
         if not pending:
             return
         others = set(multiprocessing.active_children())
-        pool = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_interrupts)
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init, initargs=(os.getpid(),))
         try:
             futures = {pool.submit(run_one, task): set_id for set_id, task in pending.items()}
             for future in as_completed(futures):
@@ -530,13 +674,46 @@ def run_batch(
     ids = [r.id for r in records]
     if len(set(ids)) != len(ids):
         raise InputError("the dataset repeats an id")
+    if config.cpu_limit is not None and dask is not None:
+        raise InputError("--cpu-limit needs the process pool or --workers 0, not --dask (its tasks run in threads)")
     start = time.monotonic()
+    with _exclusive(results):
+        return _run_locked(records, results, config, workers, dask, base_dir, progress, start)
+
+
+@contextlib.contextmanager
+def _exclusive(results: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold an exclusive lock on the results file for the whole run: a second batch on it is refused."""
+    import fcntl
+
+    try:
+        handle = open(results, "a", encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"cannot open results file {str(results)!r}: {exc.strerror}") from None
+    global _LOCK_FD
+    with handle:
+        try:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise InputError(f"another batch is writing {str(results)!r}; wait for it or choose another "
+                             "results file") from None
+        _LOCK_FD = handle.fileno()
+        try:
+            yield
+        finally:
+            _LOCK_FD = None
+
+
+def _run_locked(records: Sequence[DatasetRecord], results: str | os.PathLike[str], config: BatchConfig,
+                workers: int | None, dask: str | None, base_dir: str | None,
+                progress: Callable[[dict[str, Any]], None] | None, start: float) -> BatchSummary:
     old = read_results(results)
     _check_same_settings(old, config, results)
     done_ids = {row["id"] for row in old}
     todo = [make_task(r, config, base_dir) for r in records if r.id not in done_ids]
     skipped = len(records) - len(todo)
-    certified_before = sum(bool(row.get("certified")) for row in old if row["id"] in set(ids))
+    ids = {r.id for r in records}
+    certified_before = sum(bool(row.get("certified")) for row in old if row["id"] in ids)
     tracker = _Tracker(len(records), skipped, certified_before, progress)
     tracker.show()
     with ResultsWriter(results) as out:

@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -59,13 +61,45 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _refuse_overwrite(path: Path, inputs: Sequence[Path], force: bool = False) -> None:
-    """Never write over an input file; refuse an existing output unless forced."""
+def _refuse_overwrite(path: Path, inputs: Sequence[Path], force: bool = False, *, append: bool = False,
+                      suffix: str | None = None) -> None:
+    """Check an output file before any work: never an input, never a folder, in a writable folder.
+
+    An existing file is refused unless ``force`` (or ``append``: a results file that is resumed).
+    """
     for p in inputs:
         if p.exists() and path.exists() and path.resolve() == p.resolve():
             raise InputError(f"output {str(path)!r} is also an input; choose another name")
-    if path.exists() and not force:
-        raise InputError(f"{str(path)!r} already exists (use --force to replace it)")
+    if suffix is not None and path.suffix.lower() != suffix:
+        raise InputError(f"{str(path)!r}: the picture is written as {suffix[1:].upper()}; name it *{suffix}")
+    if path.is_dir():
+        raise InputError(f"output {str(path)!r} is a folder; name a file")
+    if path.exists() or path.is_symlink():
+        if not (force or append):
+            raise InputError(f"{str(path)!r} already exists (use --force to replace it)")
+        if not os.access(path, os.W_OK):
+            raise InputError(f"output {str(path)!r} is not writable")
+        return
+    parent = path.parent
+    if not parent.is_dir():
+        raise InputError(f"cannot write {str(path)!r}: folder {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"cannot write {str(path)!r}: folder {str(parent)!r} is not writable")
+
+
+def _check_output_folder(folder: Path, what: str) -> None:
+    """A folder to be written (created if missing): not a file, and writable where it is or will be made."""
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"{what} {str(folder)!r} is a file, not a folder")
+    probe = folder
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise InputError(f"cannot create {what} {str(folder)!r}: {str(probe)!r} is a file")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise InputError(f"{what} {str(folder)!r} cannot be written: {str(probe)!r} is not writable")
 
 
 def _print_json(obj: object) -> None:
@@ -192,18 +226,19 @@ def _run_verify(args: argparse.Namespace) -> int:
     from anyorder.certify.coverage import verify_instance
     from anyorder.instance import load_instance
 
-    inst = load_instance(args.instance)
-    if args.buffer is not None:
-        inst = replace(inst, buffer=args.buffer)
-    if args.proof is not None:
+    if args.proof is not None:  # outputs are checked before any work
         from anyorder.certify.runner import proof_side_files
 
         for path in (args.proof, *proof_side_files(args.proof)):
             _refuse_overwrite(path, [args.instance], args.force)
     if args.dimacs is not None:
+        _refuse_overwrite(args.dimacs, [args.instance], args.force)
+    inst = load_instance(args.instance)
+    if args.buffer is not None:
+        inst = replace(inst, buffer=args.buffer)
+    if args.dimacs is not None:
         from anyorder.proofs.canonical import canonical_cnf
 
-        _refuse_overwrite(args.dimacs, [args.instance], args.force)
         if inst.classes:
             raise InputError("an instance with classes has no canonical CNF (see docs/proofs.md)")
         try:
@@ -246,16 +281,19 @@ def _run_plan(args: argparse.Namespace) -> int:
     from anyorder.oracle.planner import HeightmapPlanner, first_fitting_container, plan_to_json
 
     inputs = [args.items] + ([args.containers] if args.containers is not None else [])
-    for out in (args.output, args.png):
-        if out is not None:
-            _refuse_overwrite(out, inputs, args.force)
+    if args.output is not None:
+        _refuse_overwrite(args.output, inputs, args.force)
+    if args.png is not None:
+        _refuse_overwrite(args.png, inputs, args.force, suffix=".png")
     if args.output is not None and args.png is not None and args.output.resolve() == args.png.resolve():
         raise InputError("-o and --png name the same file")
-    if args.yaw_steps < 1:
-        raise InputError(f"--yaw-steps must be at least 1, got {args.yaw_steps}")
+    from anyorder.limits import MAX_YAW_STEPS
+
+    if not 1 <= args.yaw_steps <= MAX_YAW_STEPS:
+        raise InputError(f"--yaw-steps must lie in 1..{MAX_YAW_STEPS}, got {args.yaw_steps}")
+    planner = HeightmapPlanner(resolution=args.resolution, yaw_steps=args.yaw_steps)  # checks the resolution first
     item_set = load_items(args.items)
     containers = _catalogue(args)
-    planner = HeightmapPlanner(resolution=args.resolution, yaw_steps=args.yaw_steps)
     container, result, tried = first_fitting_container(planner, item_set.items, containers)
     if container is None or not isinstance(result, Plan):
         answer = {"packed": False, "reason": result.reason, "item": result.item, "tried": [list(t) for t in tried]}
@@ -342,19 +380,29 @@ def _run_certify(args: argparse.Namespace) -> int:
     inputs = [args.items] + ([args.containers] if args.containers else [])
     _refuse_overwrite(args.output, inputs, args.force)
     options = _certify_options(args, workers=args.workers, dask=args.dask)
+    started = time.monotonic()
     items = load_items(args.items).items
     boxes = _catalogue(args)
+    if options.time_limit is not None:  # the limit covers loading the items too
+        left = options.time_limit - (time.monotonic() - started)
+        if left <= 0:
+            raise TimeLimitReached(options.time_limit)
+        options = options.replace(time_limit=left)
     with _progress(args) as show:
         outcome = certify_item_set(items, boxes, options.oracle.build(), options, progress=show)
     save_certificate(outcome.document, args.output)
     if args.json:
-        _print_json({"certified": outcome.certified,
+        _print_json({"certified": outcome.certified, "timed_out": outcome.timed_out,
                      "container": outcome.container.name if outcome.container else None,
                      "output": str(args.output), "stats": outcome.stats,
                      "attempts": outcome.document.get("solver", {}).get("attempts") or outcome.document.get("attempts")})
     else:
         sys.stdout.write(outcome.summary() + "\n")
-        sys.stdout.write(("certificate" if outcome.certified else "refuted attempt") + f" written to {args.output}\n")
+        what = "certificate" if outcome.certified else "unfinished attempt" if outcome.timed_out else "refuted attempt"
+        sys.stdout.write(f"{what} written to {args.output}\n")
+    if outcome.timed_out:
+        sys.stderr.write(f"anyorder: {outcome.document['reason']}\n")
+        return EXIT_TIMEOUT
     return EXIT_OK
 
 
@@ -471,6 +519,7 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
 def _run_demo(args: argparse.Namespace) -> int:
     from anyorder.demo import run_demo
 
+    _check_output_folder(args.out, "--out folder")
     return run_demo(args.out)
 
 
@@ -554,7 +603,8 @@ def _add_pack(sub: argparse._SubParsersAction) -> None:
         description=(
             "QOP: give arrivals one by one (as arguments, or on stdin one item a line); for each, the pose to "
             "place it at or the buffer action. NDOP: give the whole order at once (--order a,b,c); prints the "
-            "plan to follow and its placements. The certificate's structure is checked first (--no-check skips)."
+            "plan to follow and its placements. The certificate is checked first, as by 'anyorder check' (--no-check "
+            "skips it; the actions are still held to the claim: its buffer, each item placed once, after it arrives)."
         ),
     )
     p.add_argument("certificate", type=Path, help="certificate file (anyorder-certificate/1)")
@@ -563,7 +613,8 @@ def _add_pack(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rotation", choices=("axis-angle", "matrix"), default="axis-angle",
                    help="how rotations are printed (default axis-angle)")
     p.add_argument("--json", action="store_true", help="one JSON object per line")
-    p.add_argument("--no-check", action="store_true", help="skip the structural check of the certificate")
+    p.add_argument("--no-check", action="store_true",
+                   help="skip the check of the certificate (its actions are still held to its claim)")
 
 
 def _axis_angle(rotation) -> tuple[list[float], float]:
@@ -734,15 +785,15 @@ def _pack_qop(runner: _PackRunner, arrivals, interactive: bool, args: argparse.N
 
 def _run_pack(args: argparse.Namespace) -> int:
     from anyorder.proofs.certificate import load_certificate
-    from anyorder.proofs.check import check_structure
+    from anyorder.proofs.check import check_certificate
 
     data = load_certificate(args.certificate)
     if not args.no_check:
-        reasons, _ = check_structure(data)
-        if reasons:
-            sys.stderr.write("anyorder: the certificate fails its structural check:\n")
-            for reason in reasons:
-                sys.stderr.write(reason + "\n")
+        # The same check as 'anyorder check': a certificate it rejects is never driven.
+        report = check_certificate(data, args.certificate.parent)
+        if not report.valid:
+            more = f" (and {len(report.reasons) - 1} more; see 'anyorder check')" if len(report.reasons) > 1 else ""
+            sys.stderr.write(f"anyorder: the certificate is rejected: {report.reasons[0]}{more}\n")
             return EXIT_REJECTED
     elif data.get("format") != "anyorder-certificate/1":
         raise InputError("only a certificate can be packed, not a refuted attempt")
@@ -1006,6 +1057,9 @@ def _add_batch(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dask", default=None, metavar="local|tcp://HOST:PORT", help="run the tasks on a Dask cluster")
     p.add_argument("--certificates", type=Path, default=None, metavar="DIR",
                    help="write DIR/<id>.json (certificate) or DIR/<id>.attempt.json (refuted attempt)")
+    p.add_argument("--cpu-limit", type=_positive_float, default=None, metavar="S",
+                   help="CPU seconds per item set, of the process doing the work: the same answers on a busy "
+                        "machine (recorded in each row; not with --dask)")
 
 
 def _run_batch(args: argparse.Namespace) -> int:
@@ -1013,15 +1067,15 @@ def _run_batch(args: argparse.Namespace) -> int:
     from anyorder.datasets import read_dataset
 
     inputs = [args.dataset] + ([args.containers] if args.containers else [])
-    for p in inputs:
-        if p.exists() and args.output.exists() and p.resolve() == args.output.resolve():
-            raise InputError(f"output {str(args.output)!r} is also an input; choose another name")
+    _refuse_overwrite(args.output, inputs, append=True)
+    if args.certificates is not None:
+        _check_output_folder(args.certificates, "certificate folder")
     options = _certify_options(args)
     records = read_dataset(args.dataset)
     _catalogue(args)  # a bad catalogue or --container fails here, not in every task
     config = BatchConfig(
         options, container=args.container, catalogue=tuple(_boxes(args)) if args.containers else (),
-        certificates=str(args.certificates) if args.certificates else None,
+        certificates=str(args.certificates) if args.certificates else None, cpu_limit=args.cpu_limit,
     )
     with _progress(args) as show:
         summary = run_batch(records, args.output, config, workers=args.workers, dask=args.dask,
@@ -1052,6 +1106,8 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
 def _run_report(args: argparse.Namespace) -> int:
     from anyorder.report import build_report
 
+    if args.output is not None:
+        _check_output_folder(args.output, "report folder")
     report = build_report(args.results, args.output, force=args.force)
     sys.stdout.write(report.markdown)
     sys.stdout.flush()
@@ -1097,6 +1153,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(action.choices)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns (and exits with) the status code."""
     import warnings
@@ -1106,10 +1167,19 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     warnings.showwarning = one_line_warning
     parser = build_parser()
-    args = parser.parse_args(argv)
-    if not args.command:
-        parser.print_help()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv:
+        parser.print_help(sys.stderr)
         return EXIT_INPUT
+    if argv[0] in _COMMANDS:
+        # Options may come anywhere, even among a subcommand's positional arguments.
+        args = _subparsers(parser)[argv[0]].parse_intermixed_args(argv[1:])
+        args.command = argv[0]
+    else:
+        args = parser.parse_args(argv)  # --help, --version, or a usage error
+        if not args.command:
+            parser.print_help(sys.stderr)
+            return EXIT_INPUT
     _, run = _COMMANDS[args.command]
     try:
         return run(args)
@@ -1125,6 +1195,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("anyorder: interrupted\n")
         return 130
+    except BrokenPipeError:
+        # The reader left (``anyorder pack ... | head -1``): stop quietly, as a filter does.
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_OK
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from anyorder.errors import Infeasible, InputError
+from anyorder.limits import safe_name_problem
 from anyorder.model import Container, Item, Plan
 
 CATEGORIES = ("2-5", "5", "10", "10-two-class")
@@ -103,6 +104,9 @@ class DatasetRecord:
                 raise InputError(f"{where}: missing {key!r}")
         if not isinstance(data["id"], str) or not data["id"].strip():
             raise InputError(f"{where}: 'id' must be a non-empty string")
+        problem = safe_name_problem(data["id"])
+        if problem is not None:  # ids become file names (batch --certificates)
+            raise InputError(f"{where}: id {problem}")
         items = data["items"]
         if isinstance(items, list):
             items = {"items": items}
@@ -412,26 +416,26 @@ def read_dataset(path: str | os.PathLike[str]) -> list[DatasetRecord]:
     >>> read_dataset(path)[0].items
     {'items': ['ycb:062_dice']}
     """
+    from anyorder.instance import read_json_lines
+    from anyorder.limits import MAX_DATASET_RECORDS, one_line
+
     path = Path(path)
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except FileNotFoundError:
-        raise InputError(f"dataset file not found: {path}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read dataset {path}: {exc}") from None
     out: list[DatasetRecord] = []
     seen: set[str] = set()
-    for number, line in enumerate(lines, start=1):
-        if not line.strip():
-            continue
-        where = f"{path} line {number}"
+    problems: list[str] = []
+    for number, data in read_json_lines(path, "dataset file"):
+        where = f"line {number}"
         try:
-            data = json.loads(line)
-        except json.JSONDecodeError as exc:
-            raise InputError(f"{where} is not valid JSON: {exc.msg}") from None
-        record = DatasetRecord.from_json(data, where)
-        if record.id in seen:
-            raise InputError(f"{where}: repeated id {record.id!r}")
+            record = DatasetRecord.from_json(data, where)
+            if record.id in seen:
+                raise InputError(f"{where}: repeated id {record.id!r}")
+        except InputError as exc:
+            problems.append(str(exc))
+            continue
         seen.add(record.id)
         out.append(record)
+        if len(out) > MAX_DATASET_RECORDS:
+            raise InputError(f"dataset {path} holds more than {MAX_DATASET_RECORDS} item sets")
+    if problems:
+        raise InputError(f"dataset {path}: " + one_line(problems, "bad lines"))
     return out

@@ -62,19 +62,95 @@ def instance_to_json(inst: CoverageInstance) -> dict[str, Any]:
     return out
 
 
-def read_json_file(path: str | Path, what: str = "file") -> Any:
-    """Parse a JSON file, turning every failure into a one-line :class:`InputError`."""
-    p = Path(path)
+def parse_json(text: str | bytes, where: str) -> Any:
+    """Parse JSON text held to :data:`~anyorder.limits.MAX_JSON_DEPTH`; every failure is one :class:`InputError`.
+
+    Parameters
+    ----------
+    text : str or bytes
+        UTF-8 bytes are decoded here.
+    where : str
+        Names the text in messages (``"'items.json'"``, ``"'d.jsonl' line 3"``).
+
+    Examples
+    --------
+    >>> parse_json('{"a": [1, 2]}', "x")
+    {'a': [1, 2]}
+    >>> parse_json("[" * 100000, "x")
+    Traceback (most recent call last):
+    anyorder.errors.InputError: x is not valid JSON: nested deeper than 100 levels
+    """
+    from anyorder.limits import MAX_JSON_DEPTH, json_depth_error
+
+    if isinstance(text, bytes):
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise InputError(f"{where} is not UTF-8 text (byte {exc.start})") from None
     try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{what} {str(p)!r} does not exist") from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read {what} {str(p)!r}: {exc.__class__.__name__}") from None
-    try:
-        return json.loads(text)
+        data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise InputError(f"{str(p)!r} is not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+        raise InputError(f"{where} is not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    except RecursionError:  # deeper than the interpreter's own limit: certainly past ours
+        data, problem = None, f"nested deeper than {MAX_JSON_DEPTH} levels"
+    else:
+        problem = json_depth_error(data, MAX_JSON_DEPTH)
+    if problem is not None:
+        raise InputError(f"{where} is not valid JSON: {problem}")
+    return data
+
+
+def read_json_file(path: str | Path, what: str = "file") -> Any:
+    """Parse a JSON file, turning every failure into a one-line :class:`InputError`.
+
+    The file is held to :data:`~anyorder.limits.MAX_JSON_BYTES` (checked before reading) and its
+    nesting to :data:`~anyorder.limits.MAX_JSON_DEPTH`.
+    """
+    from anyorder.limits import MAX_JSON_BYTES, read_capped
+
+    p = Path(path)
+    return parse_json(read_capped(p, what, MAX_JSON_BYTES), repr(str(p)))
+
+
+def read_json_lines(path: str | Path, what: str = "file", *, torn_tail_ok: bool = False) -> list[tuple[int, Any]]:
+    """The parsed non-blank lines of a JSON-lines file, as ``(line number, value)`` pairs.
+
+    The file is held to :data:`~anyorder.limits.MAX_JSONL_BYTES`, each line to
+    :data:`~anyorder.limits.MAX_JSON_LINE_BYTES` and the nesting limit.
+
+    Parameters
+    ----------
+    torn_tail_ok : bool
+        A last line with no final newline that does not parse is dropped (a write cut short by a
+        crash) instead of refused; one that parses is kept.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), "r.jsonl")
+    >>> _ = open(path, "w").write('{"id": "a"}\\n\\n{"id": "b"}')
+    >>> read_json_lines(path)
+    [(1, {'id': 'a'}), (3, {'id': 'b'})]
+    """
+    from anyorder.limits import MAX_JSON_LINE_BYTES, MAX_JSONL_BYTES, read_capped
+
+    p = Path(path)
+    raw = read_capped(p, what, MAX_JSONL_BYTES)
+    lines = raw.split(b"\n")
+    out: list[tuple[int, Any]] = []
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        where = f"{what} {str(p)!r} line {number}"
+        if len(line) > MAX_JSON_LINE_BYTES:
+            raise InputError(f"{where} is longer than the limit of {MAX_JSON_LINE_BYTES} bytes")
+        try:
+            out.append((number, parse_json(line, where)))
+        except InputError:
+            if torn_tail_ok and number == len(lines):
+                break  # everything after the last newline was never completed
+            raise
+    return out
 
 
 def load_instance(path: str | Path) -> CoverageInstance:

@@ -293,8 +293,13 @@ class Packer:
 
     def _enter_leaf(self) -> list[Action]:
         node = self.node
+        if not 0 <= node.leaf_plan < len(self.plans):
+            raise PolicyBroken(f"a leaf names plan {node.leaf_plan}, but the certificate has {len(self.plans)} plans")
         plan = self.plans[node.leaf_plan]
-        held_real = [self.tree_to_real[t] for t in node.buffer]
+        try:
+            held_real = [self.tree_to_real[t] for t in node.buffer]
+        except KeyError as exc:
+            raise PolicyBroken(f"a leaf holds {exc.args[0]!r}, which has not arrived") from None
         self.greedy = GreedyRunner(plan, self.classes, self.k, node.leaf_assignment.values(), held_real)
         return self.greedy.clean()
 
@@ -321,15 +326,38 @@ class Packer:
                 raise PolicyBroken(f"the policy tree has no branch for {item!r} here")
             self.tree_to_real[child.item] = item
             self.node = child
-            actions = [Action("place", self.tree_to_real[t], pose) for t, pose in child.packed]
+            try:
+                actions = [Action("place", self.tree_to_real[t], pose) for t, pose in child.packed]
+            except KeyError as exc:
+                raise PolicyBroken(f"the policy places {exc.args[0]!r} before it arrives") from None
             if child.item not in {t for t, _ in child.packed}:
                 # The arrival waits: nothing is packed, or a held item is packed first, making room.
                 actions.append(Action("hold", item))
             if child.leaf_plan is not None:
                 actions += self._enter_leaf()
+        self._within_claim(item, actions)
         self.arrived.append(item)
         self.placements.extend(a for a in actions if a.kind == "place")
         return actions
+
+    def _within_claim(self, item: ItemId, actions: Sequence[Action]) -> None:
+        """Refuse actions a broken tree asks for: placing an item twice or before it arrives, or a buffer past k."""
+        placed = {a.item for a in self.placements}
+        arrived = set(self.arrived) | {item}
+        held = set(self.arrived) - placed
+        for a in actions:
+            if a.item not in arrived:
+                raise PolicyBroken(f"the policy {a.kind}s {a.item!r} before it arrives")
+            if a.kind == "place":
+                if a.item in placed:
+                    raise PolicyBroken(f"the policy places {a.item!r} twice")
+                placed.add(a.item)
+                held.discard(a.item)
+            else:
+                held.add(a.item)
+            if len(held) > self.k:
+                raise PolicyBroken(f"the policy holds {len(held)} items, more than the buffer of {self.k} "
+                                   "the claim allows")
 
 
 def ndop_schedule(

@@ -104,13 +104,13 @@ def load_rows(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any]]:
     Raises
     ------
     InputError
-        A missing file.
+        A missing file, a file of no complete row, or a line that is not a result row.
 
     Examples
     --------
     >>> import tempfile
     >>> path = os.path.join(tempfile.mkdtemp(), "r.jsonl")
-    >>> _ = open(path, "w").write('{"id": "a", "mode": "ndop"}\\n{"id": "a", "mode": "ndop", "certified": true}\\n')
+    >>> _ = open(path, "w").write('{"id": "a", "mode": "ndop", "certified": false}\\n{"id": "a", "mode": "ndop", "certified": true}\\n')
     >>> load_rows([path])[0]["certified"]
     True
     """
@@ -120,7 +120,10 @@ def load_rows(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any]]:
     for path in paths:
         if not Path(path).is_file():
             raise InputError(f"results file not found: {path}")
-        for row in read_results(path):
+        rows = read_results(path)
+        if not rows:
+            raise InputError(f"{path} holds no complete result row")
+        for row in rows:
             by_key[(row["id"], row.get("mode"), row.get("buffer", 0), row.get("classes"),
                     row.get("requested_container"), row.get("oracle"))] = row
     return list(by_key.values())
@@ -293,16 +296,33 @@ def container_order(rows: Iterable[Mapping[str, Any]]) -> list[str]:
     return [n for n in known if n in seen] + sorted(seen - set(known))
 
 
+def _ndop_outcome(row: Mapping[str, Any]) -> str:
+    """The certified container, ``timeout`` when time ran out before an answer, else ``none``."""
+    if row.get("certified") and row.get("container"):
+        return str(row["container"])
+    return "timeout" if row.get("timed_out") else "none"
+
+
 def fig11_counts(groups: Sequence[GroupStats]) -> dict[str, tuple[list[str], list[int], list[int]]]:
-    """Per category: container labels (plus ``none``), offline counts, NDOP counts."""
+    """Per category: container labels (plus ``none`` and ``timeout``), offline counts, NDOP counts.
+
+    A set whose time ran out is counted under ``timeout``, apart from the sets refuted in every container.
+
+    Examples
+    --------
+    >>> rows = [{"certified": False, "timed_out": True, "offline_container": "mailer"},
+    ...         {"certified": False, "timed_out": False, "offline_container": "mailer"}]
+    >>> names, offline, ndop = fig11_counts([summarise(GroupKey("5", "ndop", 0, "auto", "optimise"), rows)])["5"]
+    >>> dict(zip(names, ndop))
+    {'mailer': 0, 'none': 1, 'timeout': 1}
+    """
     out: dict[str, tuple[list[str], list[int], list[int]]] = {}
     chosen = [g for g in groups
               if g.key.mode == "ndop" and g.key.buffer == 0 and g.key.scope == "optimise" and g.key.classes == "auto"]
-    names = container_order([r for g in chosen for r in g.rows]) + ["none"]
+    names = container_order([r for g in chosen for r in g.rows]) + ["none", "timeout"]
     for g in chosen:
         offline = [sum((r.get("offline_container") or "none") == n for r in g.rows) for n in names]
-        ndop = [sum(((r.get("container") if r.get("certified") else None) or "none") == n for r in g.rows)
-                for n in names]
+        ndop = [sum(_ndop_outcome(r) == n for r in g.rows) for n in names]
         out[g.key.category] = (names, offline, ndop)
     return out
 

@@ -142,10 +142,10 @@ def test_a_damaged_middle_line_is_an_input_error(tmp_path) -> None:
 def test_results_writer_appends_durable_lines(tmp_path) -> None:
     path = tmp_path / "r.jsonl"
     with ResultsWriter(path) as out:
-        out.write({"id": "a"})
-        assert path.read_text() == '{"id": "a"}\n'  # visible before close
+        out.write({"id": "a", "mode": "ndop", "certified": True})
+        assert path.read_text() == '{"id": "a", "mode": "ndop", "certified": true}\n'  # visible before close
     with ResultsWriter(path) as out:
-        out.write({"id": "b"})
+        out.write({"id": "b", "mode": "ndop", "certified": False})
     assert [r["id"] for r in read_results(path)] == ["a", "b"]
 
 

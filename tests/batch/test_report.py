@@ -65,10 +65,10 @@ def test_fig15_and_fig16_tables(markdown: str) -> None:
 def test_fig11_counts_offline_versus_ndop() -> None:
     counts = fig11_counts(group_rows(load_rows([DATA])))
     names, offline, ndop = counts["2-5"]
-    assert names == ["small-mailer", "mailer", "medium-box", "large-box", "shipping-box", "none"]
-    assert offline == [2, 1, 1, 0, 0, 0]
-    assert ndop == [1, 1, 1, 0, 0, 1]
-    assert counts["10"][2] == [0, 0, 0, 0, 1, 1]
+    assert names == ["small-mailer", "mailer", "medium-box", "large-box", "shipping-box", "none", "timeout"]
+    assert offline == [2, 1, 1, 0, 0, 0, 0]
+    assert ndop == [1, 1, 1, 0, 0, 1, 0]
+    assert counts["10"][2] == [0, 0, 0, 0, 1, 0, 1]  # the set that ran out of time is not a "none"
 
 
 def test_all_groups_table_counts_errors_and_timeouts(markdown: str) -> None:

@@ -52,7 +52,9 @@ def test_proofs_import_only_the_model_and_errors():
     assert files
     for path in files:
         for module in _imports(path):
-            ok = module in ("anyorder.model", "anyorder.errors") or module.startswith("anyorder.proofs")
+            # anyorder.instance and anyorder.limits: the one guarded JSON reader and the input limits.
+            ok = (module in ("anyorder.model", "anyorder.errors", "anyorder.instance", "anyorder.limits")
+                  or module.startswith("anyorder.proofs"))
             assert ok, f"{path.name} imports {module}"
 
 

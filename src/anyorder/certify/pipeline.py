@@ -46,9 +46,16 @@ class CertifyOutcome:
     choice: ContainerChoice
     stats: dict[str, Any] = field(default_factory=dict)
 
+    @property
+    def timed_out(self) -> bool:
+        """True iff nothing was certified and the time limit stopped the search (not a refutation)."""
+        return not self.certified and self.document.get("timed_out") is not None
+
     def summary(self) -> str:
         """One line for a person."""
         tried = ", ".join(f"{a.container}: {a.outcome}" for a in self.choice.attempts)
+        if self.timed_out:
+            return f"no answer: the time limit was reached ({tried or 'no container tried'})"
         if not self.certified or self.result is None or self.container is None:
             return f"no guarantee found ({tried})"
         kind = "QOP" if isinstance(self.result, QopResult) else "NDOP"
@@ -122,9 +129,21 @@ def certify_item_set(
     attempts = [{"container": a.container, "outcome": a.outcome, "seconds": round(a.seconds, 6), "detail": a.detail}
                 for a in choice.attempts]
     if choice.container is None or not isinstance(choice.result, (NdopResult, QopResult)):
-        reason = "no container of the catalogue has a guarantee"
         cx = _last_counterexample(choice)
-        return CertifyOutcome(False, None, None, build_attempt(items, attempts, reason, cx), choice, stats)
+        timed_out = [a.container for a in choice.attempts if a.outcome == "timeout"]
+        tried = {a.container for a in choice.attempts}
+        not_tried = [c.name for c in sorted(catalogue, key=lambda c: (c.cost, c.name)) if c.name not in tried]
+        if timed_out or (not_tried and options.time_limit is not None):
+            # Out of time is not a refutation: the boxes not refuted are named, not counted as failures.
+            reason = ("time limit reached before an answer: "
+                      f"out of time in {', '.join(timed_out) or 'none'}"
+                      + (f"; not tried: {', '.join(not_tried)}" if not_tried else ""))
+            document = build_attempt(items, attempts, reason, cx)
+            document["timed_out"] = timed_out
+            document["not_tried"] = not_tried
+        else:
+            document = build_attempt(items, attempts, "no container of the catalogue has a guarantee", cx)
+        return CertifyOutcome(False, None, None, document, choice, stats)
     oracle_name = getattr(oracle, "name", None) or type(oracle).__name__
     solver = {"mode": options.mode, "engine": options.engine, "oracle": oracle_name, "attempts": attempts}
     document = build_certificate(choice.result, items, oracle, solver)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from anyorder.errors import InputError
+from anyorder.limits import MAX_DIMACS_CLAUSES, MAX_DIMACS_PRODUCT, MAX_DIMACS_VARIABLES
 from anyorder.model import CDG, Counterexample, CoverageInstance
 from anyorder.orders import counterexample_from_order
 
@@ -92,12 +93,12 @@ def read_dimacs(text_or_path: str | Path, width: int | None = 3) -> ThreeSat:
     if width is not None and (isinstance(width, bool) or not isinstance(width, int) or width < 0):
         raise InputError(f"the clause width must be a non-negative integer, got {width!r}")
     if isinstance(text_or_path, Path) or ("\n" not in text_or_path and not _DIMACS_START.match(text_or_path)):
+        from anyorder.limits import MAX_DIMACS_BYTES, read_capped
+
         path = Path(text_or_path)
         try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise InputError(f"formula file {str(path)!r} does not exist") from None
-        except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+            text = read_capped(path, "formula file", MAX_DIMACS_BYTES).decode("utf-8")
+        except UnicodeDecodeError as exc:
             raise InputError(f"cannot read formula file {str(path)!r}: {exc.__class__.__name__}") from None
     else:
         text = text_or_path
@@ -123,6 +124,11 @@ def _parse_dimacs(text: str, width: int | None) -> ThreeSat:
             if len(fields) != 4 or fields[1] != "cnf" or not all(f.isdigit() for f in fields[2:]):
                 raise InputError(f"line {lineno}: bad header {line!r}, expected 'p cnf VARIABLES CLAUSES'")
             num_vars, num_clauses = int(fields[2]), int(fields[3])
+            if (num_vars > MAX_DIMACS_VARIABLES or num_clauses > MAX_DIMACS_CLAUSES
+                    or num_vars * num_clauses > MAX_DIMACS_PRODUCT):
+                raise InputError(f"line {lineno}: {num_vars} variables and {num_clauses} clauses, past the limits "
+                                 f"of {MAX_DIMACS_VARIABLES} variables, {MAX_DIMACS_CLAUSES} clauses and "
+                                 f"{MAX_DIMACS_PRODUCT} for their product")
             header_line = lineno
             continue
         if num_vars is None:

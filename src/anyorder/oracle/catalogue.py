@@ -19,6 +19,7 @@ from typing import Any
 
 from anyorder.errors import InputError
 from anyorder.instance import read_json_file
+from anyorder.limits import MAX_EXTENT
 from anyorder.model import Container
 
 _KEYS = {"name", "length", "width", "height"}
@@ -73,6 +74,8 @@ def catalogue_from_data(data: Any, where: str = "catalogue") -> list[Container]:
             value = entry[key]
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
                 raise InputError(f"{where}: container {name!r} {key} must be a positive number of metres, got {value!r}")
+            if value > MAX_EXTENT:
+                raise InputError(f"{where}: container {name!r} {key} {value:g} m is past the limit of {MAX_EXTENT:g} m")
             dims.append(float(value))
         out.append(Container(name, *dims))
     return sorted(out, key=lambda c: (c.cost, c.name))
@@ -114,16 +117,13 @@ def load_catalogue(path: str | os.PathLike[str]) -> list[Container]:
         raise InputError(f"catalogue {path}: expected a .json or .toml file")
     if suffix == ".json":
         return catalogue_from_data(read_json_file(path, "catalogue file"), f"catalogue {path}")
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"catalogue file {str(path)!r} does not exist") from None
-    except OSError as exc:
-        raise InputError(f"cannot read catalogue file {str(path)!r}: {exc.__class__.__name__}") from None
+    from anyorder.limits import MAX_JSON_BYTES, read_capped
+
+    raw = read_capped(path, "catalogue file", MAX_JSON_BYTES)
     try:
         data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"catalogue {path} cannot be parsed: {exc}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise InputError(f"catalogue {path} cannot be parsed: {exc.__class__.__name__}: {exc}") from None
     return catalogue_from_data(data, f"catalogue {path}")
 
 

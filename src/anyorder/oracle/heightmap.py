@@ -24,6 +24,7 @@ over the container's cell ``(i + a, j + b)``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -115,6 +116,26 @@ def _cell_bounds(
     return cell[:, 0] * shape[1] + cell[:, 1], bound
 
 
+def check_grid(length: float, width: float, resolution: float, what: str) -> None:
+    """Refuse a heightmap past :data:`~anyorder.limits.MAX_GRID_CELLS` cells before it is allocated.
+
+    Examples
+    --------
+    >>> check_grid(0.6, 0.4, 0.005, "a tote")
+    >>> check_grid(1e6, 1.0, 0.005, "a hangar")
+    Traceback (most recent call last):
+    anyorder.errors.InputError: a hangar at 0.005 m cells needs 4e+10 heightmap cells, past the limit of 4000000
+    """
+    from anyorder.limits import MAX_GRID_CELLS
+
+    if not (np.isfinite(length) and np.isfinite(width)):
+        raise InputError(f"{what} has no finite size")
+    cells = math.ceil(length / resolution - 1e-9) * math.ceil(width / resolution - 1e-9)
+    if cells > MAX_GRID_CELLS:
+        raise InputError(f"{what} at {resolution:g} m cells needs {cells:.3g} heightmap cells, past the limit of "
+                         f"{MAX_GRID_CELLS}")
+
+
 def rasterize(
     vertices: np.ndarray, faces: np.ndarray, resolution: float, shape: tuple[int, int] | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -158,6 +179,7 @@ def rasterize(
     if shape is None:
         extent = np.ceil(vertices[:, :2].max(axis=0) / resolution - _SLIVER / resolution)
         shape = (max(int(extent[0]), 1), max(int(extent[1]), 1))
+    check_grid(shape[0] * resolution, shape[1] * resolution, resolution, "an item")
     low = np.full(shape, np.inf)
     high = np.full(shape, -np.inf)
     normal = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
@@ -253,6 +275,7 @@ class Heightmap:
             raise InputError(f"the heightmap resolution must be positive, got {resolution!r}")
         self.container = container
         self.resolution = float(resolution)
+        check_grid(container.length, container.width, resolution, f"container {container.name!r}")
         nx = max(int(np.ceil(container.length / resolution - 1e-9)), 1)
         ny = max(int(np.ceil(container.width / resolution - 1e-9)), 1)
         self.heights = np.zeros((nx, ny))

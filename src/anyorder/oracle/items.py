@@ -25,10 +25,12 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import trimesh
 
 from anyorder.errors import InputError
 from anyorder.instance import read_json_file
+from anyorder.limits import MAX_EXTENT, MAX_ITEMS, MAX_MESH_BYTES, MAX_MESH_ELEMENTS, one_line, read_capped
 from anyorder.model import Item, ItemSet
 from anyorder.oracle.geometry import ItemShape, shape_from_mesh
 
@@ -81,6 +83,8 @@ def _numbers(text: str, count: int, source: str) -> tuple[float, ...]:
         values = ()
     if len(values) != count or not all(math.isfinite(v) and v > 0 for v in values):
         raise InputError(f"{source!r} needs {count} positive numbers (metres) after the colon")
+    if max(values) > MAX_EXTENT:
+        raise InputError(f"{source!r}: {max(values):g} m is past the size limit of {MAX_EXTENT:g} m")
     return values
 
 
@@ -142,15 +146,47 @@ def source_mesh(source: str) -> trimesh.Trimesh:
     if kind == "cylinder":
         radius, height = _numbers(rest, 2, source)
         return trimesh.creation.cylinder(radius=radius, height=height, sections=CYLINDER_SECTIONS)
-    path = Path(source)
-    if not path.is_file():
-        raise InputError(f"mesh file not found: {path}")
+    return read_mesh_file(Path(source))
+
+
+def read_mesh_file(path: Path) -> trimesh.Trimesh:
+    """A mesh file (STL, OBJ, PLY) read within :data:`~anyorder.limits.MAX_MESH_BYTES` and element limits.
+
+    Raises
+    ------
+    InputError
+        Missing, too large, not a mesh of its suffix's format, too many elements, or no finite extent
+        within :data:`~anyorder.limits.MAX_EXTENT`.
+    """
+    import io
+
+    data = read_capped(path, "mesh file", MAX_MESH_BYTES)
+    kind = path.suffix.lower().lstrip(".")
+    if kind == "stl" and not data.lstrip().startswith(b"solid"):
+        # Binary STL: an 80-byte header, a triangle count, 50 bytes a triangle; anything else is not one.
+        count = int.from_bytes(data[80:84], "little") if len(data) >= 84 else -1
+        if count < 0 or len(data) != 84 + 50 * count:
+            raise InputError(f"mesh file {path} is not an STL file (neither ASCII nor binary of the right length)")
+        if count > MAX_MESH_ELEMENTS:
+            raise InputError(f"mesh file {path} has {count} triangles, past the limit of {MAX_MESH_ELEMENTS}")
     try:
-        loaded = trimesh.load(str(path), force="mesh")
+        loaded = trimesh.load(io.BytesIO(data), file_type=kind, force="mesh", process=False)
     except Exception as exc:  # trimesh raises many kinds on a corrupt file
-        raise InputError(f"cannot read mesh file {path}: {exc}") from None
-    if not isinstance(loaded, trimesh.Trimesh):
+        raise InputError(f"cannot read mesh file {path}: {exc.__class__.__name__}: {exc}".splitlines()[0]) from None
+    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise InputError(f"mesh file {path} holds no triangle mesh")
+    if len(loaded.vertices) > MAX_MESH_ELEMENTS or len(loaded.faces) > MAX_MESH_ELEMENTS:
+        raise InputError(f"mesh file {path} has more than {MAX_MESH_ELEMENTS} vertices or faces")
+    if not np.all(np.isfinite(loaded.vertices)):
+        raise InputError(f"mesh file {path} has vertices that are not finite numbers (NaN or infinity)")
+    if len(loaded.faces) < 4:
+        raise InputError(f"mesh file {path} has {len(loaded.faces)} triangle{'s' if len(loaded.faces) > 1 else ''}; "
+                         "a solid needs a closed surface of at least 4")
+    loaded.process()  # merge duplicate vertices, as trimesh does by default
+    size = float(np.max(loaded.extents))
+    if size > MAX_EXTENT:
+        raise InputError(f"mesh file {path} is {' x '.join(f'{e:.3g}' for e in loaded.extents)} m, past the size "
+                         f"limit of {MAX_EXTENT:g} m (a mesh in millimetres?)")
     return loaded
 
 
@@ -243,6 +279,29 @@ def _entry(raw: Any, index: int) -> dict[str, Any]:
     return dict(raw)
 
 
+def _parsed_entry(raw: Any, index: int, base_dir: str | os.PathLike[str] | None) -> tuple[Any, ...]:
+    entry = _entry(raw, index)
+    where = f"item entry {index}"
+    count = entry.get("count", 1)
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise InputError(f"{where}: count must be a positive integer, got {count!r}")
+    if count > MAX_ITEMS:
+        raise InputError(f"{where}: count {count} is past the limit of {MAX_ITEMS} items in one set")
+    try:
+        source = parse_source(entry["source"], base_dir)
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from None
+    mass = None if entry.get("mass") is None else _positive(entry["mass"], "mass", where)
+    density = _positive(entry.get("density", DEFAULT_DENSITY), "density", where)
+    item_id = entry.get("id")
+    if item_id is not None and (not isinstance(item_id, str) or not item_id.strip() or "#" in item_id):
+        raise InputError(f"{where}: id must be a non-empty string without '#', got {item_id!r}")
+    klass = entry.get("class")
+    if klass is not None and (not isinstance(klass, str) or not klass.strip()):
+        raise InputError(f"{where}: class must be a non-empty string, got {klass!r}")
+    return (index, source, count, mass, density, item_id, klass)
+
+
 def items_from_json(data: Any, base_dir: str | os.PathLike[str] | None = None) -> ItemSet:
     """Read the items-file data structure (see ``docs/formats.md``) into an :class:`ItemSet`.
 
@@ -291,26 +350,17 @@ def items_from_json(data: Any, base_dir: str | os.PathLike[str] | None = None) -
     if not entries:
         raise InputError("items file: the item list is empty")
 
-    parsed = []
+    parsed, problems = [], []
     for index, raw in enumerate(entries):
-        entry = _entry(raw, index)
-        where = f"item entry {index}"
         try:
-            source = parse_source(entry["source"], base_dir)
-        except InputError as exc:
-            raise InputError(f"{where}: {exc}") from None
-        count = entry.get("count", 1)
-        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-            raise InputError(f"{where}: count must be a positive integer, got {count!r}")
-        mass = None if entry.get("mass") is None else _positive(entry["mass"], "mass", where)
-        density = _positive(entry.get("density", DEFAULT_DENSITY), "density", where)
-        item_id = entry.get("id")
-        if item_id is not None and (not isinstance(item_id, str) or not item_id.strip() or "#" in item_id):
-            raise InputError(f"{where}: id must be a non-empty string without '#', got {item_id!r}")
-        klass = entry.get("class")
-        if klass is not None and (not isinstance(klass, str) or not klass.strip()):
-            raise InputError(f"{where}: class must be a non-empty string, got {klass!r}")
-        parsed.append((index, source, count, mass, density, item_id, klass))
+            parsed.append(_parsed_entry(raw, index, base_dir))
+        except InputError as exc:  # every bad entry is reported, not only the first
+            problems.append(str(exc))
+    if problems:
+        raise InputError(one_line(problems, "bad item entries"))
+    total = sum(count for _, _, count, *_ in parsed)
+    if total > MAX_ITEMS:
+        raise InputError(f"items file: {total} items, past the limit of {MAX_ITEMS} items in one set")
 
     auto_totals: dict[str, int] = {}
     for _, source, count, _, _, item_id, _ in parsed:

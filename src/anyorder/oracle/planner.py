@@ -224,8 +224,10 @@ class HeightmapPlanner:
     ) -> None:
         if not resolution > 0:
             raise InputError(f"the heightmap resolution must be positive, got {resolution!r}")
-        if yaw_steps < 1:
-            raise InputError(f"yaw_steps must be at least 1, got {yaw_steps!r}")
+        from anyorder.limits import MAX_YAW_STEPS
+
+        if not 1 <= yaw_steps <= MAX_YAW_STEPS:
+            raise InputError(f"yaw_steps must lie in 1..{MAX_YAW_STEPS}, got {yaw_steps!r}")
         if max_tries < 1:
             raise InputError(f"max_tries must be at least 1, got {max_tries!r}")
         if score_pool < 1:

@@ -33,12 +33,13 @@ True
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
-import warnings
-
 import numpy as np
+
+from anyorder.limits import MAX_LITERAL
 
 _SLICE = 4096  # proof lines per compiled call (the deadline is polled between two)
 
@@ -104,6 +105,8 @@ def parse_drup_line(text: str) -> tuple[bool, list[int]] | None:
         raise _MalformedLine(f"not a clause: {text.strip()!r}") from None
     if not numbers or numbers[-1] != 0 or 0 in numbers[:-1]:
         raise _MalformedLine(f"a clause line must end with a single 0: {text.strip()!r}")
+    if max(map(abs, numbers)) > MAX_LITERAL:  # literals size the checker's arrays: bound them first
+        raise _MalformedLine(f"a literal is past the limit of {MAX_LITERAL}: {text.strip()[:60]!r}")
     return deletion, numbers[:-1]
 
 

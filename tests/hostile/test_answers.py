@@ -1,0 +1,77 @@
+"""A time limit is never a refutation, and a file of the wrong kind is never read as an empty answer."""
+
+from __future__ import annotations
+
+import json
+
+from conftest import EXAMPLES, anyorder, refused
+
+
+def test_certify_out_of_time_exits_3_and_names_the_boxes(tmp_path) -> None:
+    out = tmp_path / "o.json"
+    run = anyorder("certify", EXAMPLES / "four-items.json", "-o", out, "--time-limit", "0.5", "--quiet")
+    assert run.code == 3, run.err
+    assert "time limit" in run.message and "small-mailer" in run.message
+    doc = json.loads(out.read_text())
+    assert doc["format"] == "anyorder-attempt/1"
+    assert doc["timed_out"] == ["small-mailer"]
+    assert "mailer" in doc["not_tried"] and "shipping-box" in doc["not_tried"]
+    assert "no container of the catalogue has a guarantee" not in doc["reason"]
+    assert "no guarantee found" not in run.out
+
+
+def test_certify_json_says_timed_out(tmp_path) -> None:
+    run = anyorder("certify", EXAMPLES / "four-items.json", "-o", tmp_path / "o.json", "--time-limit", "0.5",
+                   "--json", "--quiet")
+    assert run.code == 3
+    answer = json.loads(run.out)
+    assert answer["timed_out"] is True and answer["certified"] is False
+
+
+def _row(**kw) -> str:
+    row = {"id": "a", "category": "5", "mode": "ndop", "buffer": 0, "classes": "auto", "certified": True,
+           "container": "mailer", "offline_container": "mailer", "seconds": 2.0, "oracle_calls": 3, "plans": 2,
+           "timed_out": False}
+    row.update(kw)
+    return json.dumps(row)
+
+
+def test_report_refuses_a_dataset_file(tmp_path) -> None:
+    path = tmp_path / "sets.jsonl"
+    path.write_text("".join(json.dumps({"id": f"5-{k}", "category": "5", "items": ["ycb:062_dice"]}) + "\n"
+                            for k in range(8)))
+    refused(anyorder("report", path), "dataset file, not a results file")
+
+
+def test_report_reads_a_last_line_without_newline(tmp_path) -> None:
+    path = tmp_path / "r.jsonl"
+    path.write_text(_row())
+    run = anyorder("report", path)
+    assert run.code == 0, run.err
+    assert "1 results from" in run.out
+
+
+def test_report_refuses_a_row_of_bad_types(tmp_path) -> None:
+    path = tmp_path / "r.jsonl"
+    path.write_text(_row(seconds="x") + "\n")
+    refused(anyorder("report", path), "line 1", "'seconds' must be a number")
+
+
+def test_report_lists_every_bad_line(tmp_path) -> None:
+    path = tmp_path / "r.jsonl"
+    path.write_text("\n".join([_row(seconds="x"), _row(id="b"), _row(id="c", certified="yes"), _row(id="d", plans=1.5),
+                               _row(id="e", oracle_calls=None)]) + "\n")
+    line = refused(anyorder("report", path), "4 bad lines")
+    for where in ("line 1", "line 3", "line 4", "line 5"):
+        assert where in line
+
+
+def test_fig11_counts_timeouts_apart(tmp_path) -> None:
+    path = tmp_path / "r.jsonl"
+    path.write_text(_row() + "\n" + _row(id="b", certified=False, container=None, timed_out=True) + "\n"
+                    + _row(id="c", certified=False, container=None) + "\n")
+    run = anyorder("report", path)
+    assert run.code == 0
+    section = run.out.split("## Fig. 11")[1].split("##")[0]
+    assert "|  | mailer | none | timeout |" in section, section
+    assert "| NDOP | 1 | 1 | 1 |" in section, section

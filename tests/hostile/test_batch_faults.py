@@ -1,0 +1,96 @@
+"""Batch faults: workers die with their parent, one results file takes one batch, CPU limits are recorded."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+
+import pytest
+
+from conftest import EXAMPLES, anyorder, refused, start_anyorder
+
+
+def _dataset(tmp_path, sets: int = 4):
+    items = json.loads((EXAMPLES / "four-items.json").read_text())
+    path = tmp_path / "d.jsonl"
+    path.write_text("".join(json.dumps({"id": f"s-{k}", "category": "5", "items": items}) + "\n"
+                            for k in range(sets)))
+    return path
+
+
+def _children(pid: int) -> set[int]:
+    found = set()
+    for task in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{task}/children") as fh:
+                found.update(int(p) for p in fh.read().split())
+        except OSError:
+            pass
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _wait_for(condition, seconds: float) -> bool:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        if condition():
+            return True
+        time.sleep(0.2)
+    return condition()
+
+
+@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM])
+def test_workers_die_with_their_parent(tmp_path, how) -> None:
+    batch = start_anyorder("batch", _dataset(tmp_path), "-o", tmp_path / "r.jsonl", "--workers", "2",
+                           "--time-limit", "120", "--quiet")
+    try:
+        assert _wait_for(lambda: len(_children(batch.pid)) >= 2, 90), batch.stderr
+        workers = _children(batch.pid)
+    finally:
+        batch.send_signal(how)
+        batch.wait(timeout=30)
+    assert _wait_for(lambda: not any(_alive(p) for p in workers), 10), [p for p in workers if _alive(p)]
+
+
+def test_a_second_batch_on_one_results_file_is_refused(tmp_path) -> None:
+    results = tmp_path / "r.jsonl"
+    first = start_anyorder("batch", _dataset(tmp_path), "-o", results, "--workers", "0", "--time-limit", "120",
+                           "--quiet")
+    try:
+        assert _wait_for(results.exists, 60)
+        time.sleep(0.5)
+        refused(anyorder("batch", _dataset(tmp_path), "-o", results, "--workers", "0", "--quiet"),
+                "another batch is writing")
+    finally:
+        first.kill()
+        first.wait(timeout=30)
+
+
+def test_cpu_limit_is_a_timeout_recorded_in_each_row(tmp_path) -> None:
+    path = tmp_path / "d.jsonl"
+    items = json.loads((EXAMPLES / "four-items.json").read_text())
+    path.write_text(json.dumps({"id": "slow", "category": "5", "items": items}) + "\n"
+                    + json.dumps({"id": "quick", "category": "5", "items": {"items": ["box:0.1,0.1,0.1"]}}) + "\n")
+    run = anyorder("batch", path, "-o", tmp_path / "r.jsonl", "--workers", "0", "--cpu-limit", "1", "--quiet",
+                   timeout=120)
+    assert run.code == 0, run.err
+    rows = {r["id"]: r for r in map(json.loads, (tmp_path / "r.jsonl").read_text().splitlines())}
+    assert rows["slow"]["timed_out"] is True and rows["slow"]["certified"] is False
+    assert rows["slow"]["error"] is None
+    assert 0.9 <= rows["slow"]["cpu_seconds"] < 2.0
+    assert rows["quick"]["certified"] is True and rows["quick"]["cpu_seconds"] < 1.0
+    assert all(r["cpu_limit"] == 1.0 for r in rows.values())
+
+
+def test_cpu_limit_is_refused_with_dask(tmp_path) -> None:
+    refused(anyorder("batch", _dataset(tmp_path, 1), "-o", tmp_path / "r.jsonl", "--dask", "local",
+                     "--cpu-limit", "5", "--quiet"), "--cpu-limit")

@@ -1,0 +1,46 @@
+"""Output paths are checked before any work: a missing folder, a folder named as a file, a file as a folder.
+
+Each command is given an input that does not exist: the answer names the output,
+which proves the output was checked first.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from conftest import anyorder, refused
+
+MISSING = "/nonexistent/anyorder-out"
+
+
+CASES = {
+    "certify missing folder": (["certify", "{nothing}", "-o", f"{MISSING}/o.json"], "does not exist"),
+    "certify folder": (["certify", "{nothing}", "-o", "{folder}"], "is a folder"),
+    "certify existing": (["certify", "{nothing}", "-o", "{file}"], "already exists"),
+    "plan -o": (["plan", "{nothing}", "-o", f"{MISSING}/p.json"], "does not exist"),
+    "plan --png folder": (["plan", "{nothing}", "--png", "{folder}"], "png"),
+    "plan --png suffix": (["plan", "{nothing}", "--png", "{tmp}/p.xyz"], "*.png"),
+    "plan --png missing": (["plan", "{nothing}", "--png", f"{MISSING}/p.png"], "does not exist"),
+    "reduce": (["reduce", "{nothing}", "-o", f"{MISSING}/i.json"], "does not exist"),
+    "verify --proof": (["verify", "{nothing}", "--proof", "{folder}"], "is a folder"),
+    "dataset": (["dataset", "--category", "5", "--count", "1", "-o", f"{MISSING}/d.jsonl", "--containers",
+                 "{nothing}"], "does not exist"),
+    "batch -o": (["batch", "{nothing}", "-o", "{folder}"], "is a folder"),
+    "batch -o missing": (["batch", "{nothing}", "-o", f"{MISSING}/r.jsonl"], "does not exist"),
+    "batch --certificates": (["batch", "{nothing}", "-o", "{tmp}/r.jsonl", "--certificates", "{file}"],
+                             "is a file, not a folder"),
+    "report": (["report", "{nothing}", "-o", "{file}"], "is a file, not a folder"),
+    "demo": (["demo", "--out", "{file}"], "is a file, not a folder"),
+    "complexity": (["complexity", "--plot", "{folder}"], "is a folder"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_bad_output_is_refused_first(tmp_path, name) -> None:
+    (tmp_path / "a-folder").mkdir()
+    (tmp_path / "a-file").write_text("mine\n")
+    names = {"folder": tmp_path / "a-folder", "file": tmp_path / "a-file", "tmp": tmp_path,
+             "nothing": tmp_path / "no-such-input.json"}
+    argv, words = CASES[name]
+    refused(anyorder(*(a.format(**names) for a in argv)), words)
+    assert (tmp_path / "a-file").read_text() == "mine\n"
