@@ -1027,6 +1027,8 @@ def _run_dataset(args: argparse.Namespace) -> int:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # mesh repairs are reported when the planner loads the items
             names, too_large = usable_ycb_names(boxes)
+        if not names:
+            raise InputError(f"no YCB object fits the largest container of the catalogue ({len(too_large)} tried)")
         if too_large:
             sys.stderr.write(f"left out, too large for the largest container: {', '.join(too_large)}\n")
     with _progress(args) as show:

@@ -128,3 +128,15 @@ def test_a_results_file_sized_certificate_is_refused_unread(tmp_path) -> None:
     with open(path, "wb") as fh:
         fh.truncate(128 * 2**20)
     refused(anyorder("check", path, memory_mb=1000), "larger than the limit of 64 MiB")
+
+
+def test_a_pose_scaled_by_4e_7_is_not_rigid(certificate, tmp_path) -> None:
+    doc = json.loads(json.dumps(certificate))
+    plan = doc["plans"][0]
+    item = next(iter(plan["poses"]))
+    pose = plan["poses"][item]
+    for row in range(3):
+        for col in range(3):
+            pose[row][col] *= 1 + 4e-7
+    out = _rejected(_check(tmp_path, doc), "not a rigid transform", "allowed 1 +- 1e-06")
+    assert "reflection" not in out

@@ -167,8 +167,10 @@ def rigid_transform_problem(matrix: Any) -> str | None:
     if err > RIGID_TOLERANCE:
         return f"its rotation is not orthonormal (|R^T R - I| = {err:.3g})"
     det = float(np.linalg.det(r))
+    if det < 0.0:
+        return f"its rotation is a reflection (det {det:.9g})"
     if abs(det - 1.0) > RIGID_TOLERANCE:
-        return f"its rotation is a reflection (det {det:.3g})"
+        return f"it is not a rigid transform (det {det:.9g}, allowed 1 +- {RIGID_TOLERANCE:g})"
     return None
 
 
