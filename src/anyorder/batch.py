@@ -18,7 +18,13 @@ A result row::
      "classes_used": false, "requested_container": null, "n_items": 5, "certified": true,
      "container": "mailer", "offline_container": "mailer", "seconds": 3.2, "oracle_calls": 2,
      "plans": 1, "nodes": null, "timed_out": false, "attempts": [...], "oracle": "heightmap",
-     "certificate": "certs/5-0007.json", "error": null}
+     "certificate": "certs/5-0007.json", "error": null, "time_limit": 60.0, "cpu_limit": null,
+     "cpu_seconds": 3.1}
+
+``timed_out`` is true when the time limit (wall-clock ``time_limit`` or, with
+``cpu_limit``, CPU seconds of the working process) stopped the set before an
+answer: such a set is neither certified nor refuted.  One batch at a time holds
+a results file (an exclusive lock), and pool workers die with their parent.
 """
 
 from __future__ import annotations
