@@ -789,8 +789,9 @@ def _run_pack(args: argparse.Namespace) -> int:
 
     data = load_certificate(args.certificate)
     if not args.no_check:
-        # The same check as 'anyorder check': a certificate it rejects is never driven.
-        report = check_certificate(data, args.certificate.parent)
+        # The same check as 'anyorder check' (with --abstract for abstract plans, which pack drives as slots):
+        # a certificate it rejects is never driven.
+        report = check_certificate(data, args.certificate.parent, abstract=data.get("geometry") is False)
         if not report.valid:
             more = f" (and {len(report.reasons) - 1} more; see 'anyorder check')" if len(report.reasons) > 1 else ""
             sys.stderr.write(f"anyorder: the certificate is rejected: {report.reasons[0]}{more}\n")
