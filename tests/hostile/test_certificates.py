@@ -140,3 +140,11 @@ def test_a_pose_scaled_by_4e_7_is_not_rigid(certificate, tmp_path) -> None:
             pose[row][col] *= 1 + 4e-7
     out = _rejected(_check(tmp_path, doc), "not a rigid transform", "allowed 1 +- 1e-06")
     assert "reflection" not in out
+
+
+@pytest.mark.parametrize("line", ["1000000000000 0 1 2 0", "5 3000000000 0 1 0", "99999999999999999999 0 1 0"])
+def test_huge_lrat_ids_and_literals_are_bounded(line) -> None:
+    code = ("from anyorder.proofs.drup import check_lrat; "
+            f"r = check_lrat([[1, 2], [-1, 2], [1, -2], [-1, -2]], ['{line}']); print(r.valid, r.line, r.reason)")
+    out = python(code, memory_mb=1500)
+    assert out.startswith("False 1 ") and "past the limit of 10000000" in out, out

@@ -368,6 +368,10 @@ def check_lrat(clauses: Iterable[Sequence[int]], proof: Iterable[str] | str) -> 
             (k for k, t in enumerate(content) if not all(w.lstrip("-").isdigit() for w in t.split())), 0)
         return DrupResult(False, f"LRAT line {line_of[k]} is not 'id literals 0 hints 0': {content[k].strip()!r}",
                           line_of[k])
+    too_big = np.flatnonzero(np.abs(numbers) > MAX_LITERAL)  # ids and literals size arrays: bound them first
+    if len(too_big):
+        k = int(np.searchsorted(ends, too_big[0], side="right"))
+        return DrupResult(False, f"LRAT line {line_of[k]}: a number is past the limit of {MAX_LITERAL}", line_of[k])
     middle = zeros[0::2]
     ids = numbers[begins]
     negative_hint = np.flatnonzero(numbers < 0)
