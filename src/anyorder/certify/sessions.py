@@ -279,8 +279,8 @@ class SatPlainSession(CoverageSession):
         for g, _ in fresh:  # the clauses just added must hold: a cheap guard against encoding slips
             if g.is_compatible(order):
                 raise InvalidCounterexample("the solver's order is compatible with a CDG just added")
-        cdgs = self.cdgs + self.temporary
         if self._edges <= self.scan_edges:
+            cdgs = self.cdgs + self.temporary
             prefix = shortest_dead_prefix(cdgs, order)
             return Counterexample(order, prefix, precedences_for_prefix(cdgs, prefix))
         return Counterexample(order, order, tuple(zip(order, order[1:])))
