@@ -74,9 +74,9 @@ def run_cell(src: str, n: int, keep: float, buffer: int, n_classes: int, engine:
 
 
 def fmt(cell: dict) -> str:
-    if cell["capped"] == "time":
-        return f"cap ({cell['plans']} plans)"
     per = 1000 * cell["verify_seconds"] / max(cell["verify_calls"], 1)
+    if cell["capped"] == "time":
+        return f"cap ({cell['plans']} plans, {per:.3f} ms)"
     return f"{cell['plans']} / {cell['seconds']:.2f} s / {per:.3f} ms"
 
 
@@ -92,7 +92,8 @@ def tables(results: dict, markdown: bool) -> str:
             header = ["n"] + [f"{e} {loop}" for e, loop in cols]
             body = [[str(n)] + [fmt(results[keep, label, n, e, loop]) if (keep, label, n, e, loop) in results
                                 else "skipped" for e, loop in cols] for n in rows]
-            title = f"{label}, p = {keep}: plans / run seconds / verification ms per round"
+            title = (f"{label}, p = {keep}: plans / run seconds / verification ms per round "
+                     "(cap: plans and ms per round when the time ran out)")
             if markdown:
                 lines = [f"**{title}**", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
                 lines += ["| " + " | ".join(r) + " |" for r in body]

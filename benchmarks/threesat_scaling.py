@@ -5,7 +5,8 @@ to DEPSET-COMPAT (2N items, one three-edge CDG per clause), written as an
 instance file, read back, and verified with ``--engine sat``; CaDiCaL 1.9.5
 then solves the original formula.  Each source tree (``--new``, and ``--old``
 for a checkout before the sparse CDGs) runs in its own child process, so
-start-up (imports) is excluded from every number.
+start-up (imports, and a warm-up verification that loads the engine's lazy
+imports) is excluded from every number.
 
 Usage::
 
@@ -29,6 +30,8 @@ from pysat.solvers import Solver
 from anyorder.certify.coverage import verify_instance
 from anyorder.encodings.threesat import ThreeSat, reduce_to_depset
 from anyorder.instance import load_instance, save_instance
+warm, _ = reduce_to_depset(ThreeSat(2, ((1, 2), (-1, 2))))
+verify_instance(warm, "sat")  # lazy imports inside the engine are start-up too
 rng = random.Random(seed * 100003 + N)
 clauses = tuple(tuple(rng.choice((1, -1)) * v for v in rng.sample(range(1, N + 1), 3)) for _ in range(round(ratio * N)))
 formula = ThreeSat(N, clauses)
