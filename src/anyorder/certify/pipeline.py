@@ -135,9 +135,9 @@ def certify_item_set(
         not_tried = [c.name for c in sorted(catalogue, key=lambda c: (c.cost, c.name)) if c.name not in tried]
         if timed_out or (not_tried and options.time_limit is not None):
             # Out of time is not a refutation: the boxes not refuted are named, not counted as failures.
-            reason = ("time limit reached before an answer: "
-                      f"out of time in {', '.join(timed_out) or 'none'}"
-                      + (f"; not tried: {', '.join(not_tried)}" if not_tried else ""))
+            parts = ([f"out of time in {', '.join(timed_out)}"] if timed_out else []) + (
+                [f"not tried: {', '.join(not_tried)}"] if not_tried else [])
+            reason = "time limit reached before an answer: " + "; ".join(parts)
             document = build_attempt(items, attempts, reason, cx)
             document["timed_out"] = timed_out
             document["not_tried"] = not_tried
