@@ -28,12 +28,20 @@ class PlacedBody:
         Kilograms (positive).
     com : (3,) float
         Centre of mass in the container frame.
+    local_mesh : trimesh.Trimesh or None
+        The item's mesh in its own frame when the body was placed from one
+        (``mesh`` is it moved by ``transform``): geometry that depends only on
+        the mesh (collision hierarchies) is built once for it and moved.
+    transform : (4, 4) float or None
+        Local frame -> container frame, with ``local_mesh``.
     """
 
     id: str
     mesh: trimesh.Trimesh
     mass: float
     com: np.ndarray
+    local_mesh: trimesh.Trimesh | None = None
+    transform: np.ndarray | None = None
 
     @property
     def weight(self) -> np.ndarray:

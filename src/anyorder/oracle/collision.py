@@ -9,12 +9,17 @@ two bounding boxes, vertices included) and their distance to the other's
 surface; the largest such distance is the depth.  Touching within the
 tolerance is allowed.
 
+fcl's bounding-volume hierarchy of a mesh is built once (:func:`fcl_object`):
+per item shape in its own frame, moved by the body's transform, or per mesh
+object for meshes given alone (walls, grippers).
+
 The container's floor and walls are thick boxes named ``"floor"``, ``"wall
 x-"``, ``"wall x+"``, ``"wall y-"`` and ``"wall y+"``, rising to the rim.
 """
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import lru_cache
@@ -32,6 +37,8 @@ DEFAULT_TOLERANCE = 0.0005
 WALL_THICKNESS = 0.05
 WALL_NAMES = ("floor", "wall x-", "wall x+", "wall y-", "wall y+")
 _SAMPLE_BUDGET = 2000
+_MODEL_CACHE_SIZE = 512
+_MODELS: OrderedDict[tuple[int, int], tuple[trimesh.Trimesh, fcl.BVHModel]] = OrderedDict()
 
 
 @lru_cache(maxsize=64)
@@ -90,12 +97,47 @@ def contained(mesh: trimesh.Trimesh, container: Container, tolerance: float = DE
     return bool(np.all(lo >= -tolerance) and np.all(hi <= top + tolerance))
 
 
-def _fcl_object(mesh: trimesh.Trimesh) -> fcl.CollisionObject:
-    model = fcl.BVHModel()
-    model.beginModel(len(mesh.vertices), len(mesh.faces))
-    model.addSubModel(np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces, dtype=np.int32))
-    model.endModel()
-    return fcl.CollisionObject(model, fcl.Transform())
+def _bvh_model(mesh: trimesh.Trimesh) -> fcl.BVHModel:
+    """fcl's hierarchy of a mesh, built once per mesh object and data (a mesh changed in place is rebuilt)."""
+    key = (id(mesh), hash(mesh))
+    cached = _MODELS.get(key)
+    if cached is None or cached[0] is not mesh:
+        model = fcl.BVHModel()
+        model.beginModel(len(mesh.vertices), len(mesh.faces))
+        model.addSubModel(np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces, dtype=np.int32))
+        model.endModel()
+        cached = (mesh, model)  # holding the mesh keeps its id from being reused while cached
+        _MODELS[key] = cached
+        while len(_MODELS) > _MODEL_CACHE_SIZE:
+            _MODELS.popitem(last=False)
+    _MODELS.move_to_end(key)
+    return cached[1]
+
+
+def fcl_object(body_or_mesh: PlacedBody | trimesh.Trimesh) -> fcl.CollisionObject:
+    """An fcl object for a placed body (its shape's hierarchy, moved) or a mesh (its own, in place).
+
+    Examples
+    --------
+    >>> box = trimesh.creation.box((0.1, 0.1, 0.1))
+    >>> moved = box.copy()
+    >>> moved.apply_translation((1.0, 0.0, 0.0))
+    <trimesh.Trimesh(vertices.shape=(8, 3), faces.shape=(12, 3))>
+    >>> body = PlacedBody("b", moved, 1.0, np.array([1.0, 0.0, 0.0]), box, trimesh.transformations.translation_matrix((1, 0, 0)))
+    >>> request = fcl.DistanceRequest()
+    >>> round(fcl.distance(fcl_object(body), fcl_object(box), request, fcl.DistanceResult()), 6)
+    0.9
+    """
+    if isinstance(body_or_mesh, PlacedBody):
+        if body_or_mesh.local_mesh is not None and body_or_mesh.transform is not None:
+            matrix = np.asarray(body_or_mesh.transform, dtype=float)
+            return fcl.CollisionObject(_bvh_model(body_or_mesh.local_mesh), fcl.Transform(matrix[:3, :3], matrix[:3, 3]))
+        body_or_mesh = body_or_mesh.mesh
+    return fcl.CollisionObject(_bvh_model(body_or_mesh), fcl.Transform())
+
+
+def _mesh_of(body_or_mesh: PlacedBody | trimesh.Trimesh) -> trimesh.Trimesh:
+    return body_or_mesh.mesh if isinstance(body_or_mesh, PlacedBody) else body_or_mesh
 
 
 def _surface_points(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray, budget: int) -> np.ndarray:
@@ -193,7 +235,7 @@ def penetration_depth(
     hi = np.minimum(a.bounds[1], b.bounds[1])
     if np.any(hi < lo):
         return 0.0
-    objects = {id(a): _fcl_object(a), id(b): _fcl_object(b)} if fcl_objects is None else fcl_objects
+    objects = {id(a): fcl_object(a), id(b): fcl_object(b)} if fcl_objects is None else fcl_objects
     obj_a, obj_b = objects[id(a)], objects[id(b)]
     depth = 0.0
     for inner, outer, outer_obj in ((a, b, obj_b), (b, a, obj_a)):
@@ -274,7 +316,7 @@ class CollisionScene:
             raise InputError("a mesh added to a collision scene needs a name")
         if name in self._entries:
             raise InputError(f"the collision scene already holds {name!r}")
-        self._entries[name] = _Entry(mesh, _fcl_object(mesh))
+        self._entries[name] = _Entry(mesh, fcl_object(body_or_mesh))
 
     def remove(self, name: str) -> None:
         """Remove ``name`` (KeyError if absent)."""
@@ -286,8 +328,10 @@ class CollisionScene:
             n for n, e in self._entries.items() if np.all(e.mesh.bounds[1] >= lo) and np.all(e.mesh.bounds[0] <= hi)
         ]
 
-    def penetrations(self, mesh: trimesh.Trimesh, tolerance: float = DEFAULT_TOLERANCE) -> list[tuple[str, float]]:
-        """The names ``mesh`` interpenetrates by more than ``tolerance``, with the depth (metres).
+    def penetrations(
+        self, body_or_mesh: PlacedBody | trimesh.Trimesh, tolerance: float = DEFAULT_TOLERANCE
+    ) -> list[tuple[str, float]]:
+        """The names a body (or mesh) interpenetrates by more than ``tolerance``, with the depth (metres).
 
         A pair counts when the surfaces cross (fcl) or one lies inside the
         other, and :func:`penetration_depth` exceeds the tolerance.
@@ -297,10 +341,11 @@ class CollisionScene:
         list of (str, float)
             In the scene's order; empty when ``mesh`` only touches or is apart.
         """
+        mesh = _mesh_of(body_or_mesh)
         names = self._overlapping(mesh, 0.0)
         if not names:
             return []
-        probe = _fcl_object(mesh)
+        probe = fcl_object(body_or_mesh)
         out = []
         for name in names:
             entry = self._entries[name]
@@ -322,12 +367,13 @@ class CollisionScene:
                 return True
         return False
 
-    def min_distance(self, mesh: trimesh.Trimesh) -> tuple[str | None, float]:
+    def min_distance(self, body_or_mesh: PlacedBody | trimesh.Trimesh) -> tuple[str | None, float]:
         """The nearest name and the signed distance to it (negative: penetration depth).
 
         Returns ``(None, inf)`` for an empty scene.
         """
-        probe = _fcl_object(mesh)
+        mesh = _mesh_of(body_or_mesh)
+        probe = fcl_object(body_or_mesh)
         best_name: str | None = None
         best = float("inf")
         for name, entry in self._entries.items():
@@ -340,6 +386,6 @@ class CollisionScene:
                 best_name, best = name, float(gap)
         return best_name, best
 
-    def collides(self, mesh: trimesh.Trimesh, tolerance: float = DEFAULT_TOLERANCE) -> bool:
-        """True iff ``mesh`` interpenetrates anything by more than ``tolerance``."""
-        return bool(self.penetrations(mesh, tolerance))
+    def collides(self, body_or_mesh: PlacedBody | trimesh.Trimesh, tolerance: float = DEFAULT_TOLERANCE) -> bool:
+        """True iff the body (or mesh) interpenetrates anything by more than ``tolerance``."""
+        return bool(self.penetrations(body_or_mesh, tolerance))

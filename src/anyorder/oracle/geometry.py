@@ -21,7 +21,8 @@ check sees the same solid:
 4. the mesh is translated so that its centre of mass is the origin.
 
 :func:`surface_heights` gives the upper or lower envelope of a mesh along
-vertical lines (a z-buffer), which the loading check and grasp search use.
+vertical lines (a z-buffer), which the loading check and grasp search use; the
+triangles of each mesh are bucketed once (:mod:`anyorder.oracle.triangle_grid`).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ import trimesh
 from anyorder.errors import InputError
 from anyorder.model import Item, Pose
 from anyorder.oracle.bodies import PlacedBody
+from anyorder.oracle.triangle_grid import TriangleGrid, mesh_grid
 
 MAX_FACES = 3000
 MAX_RESTING_POSES = 4
@@ -450,7 +452,7 @@ def place(shape: ItemShape, pose: Pose | np.ndarray) -> PlacedBody:
     matrix = pose_matrix(pose)
     mesh = shape.mesh.copy()
     mesh.apply_transform(matrix)
-    return PlacedBody(shape.item.id, mesh, shape.mass, matrix[:3, 3].copy())
+    return PlacedBody(shape.item.id, mesh, shape.mass, matrix[:3, 3].copy(), shape.mesh, matrix.copy())
 
 
 def resting_pose(shape: ItemShape, rotation: np.ndarray, x: float, y: float, floor: float = 0.0) -> Pose:
@@ -470,15 +472,6 @@ def resting_pose(shape: ItemShape, rotation: np.ndarray, x: float, y: float, flo
 
 
 # --- vertical envelopes ---------------------------------------------------------
-
-
-def _facing(mesh: trimesh.Trimesh, side: str) -> np.ndarray:
-    normals_z = np.asarray(mesh.face_normals)[:, 2]
-    if side == "top":
-        return np.nonzero(normals_z > 1e-9)[0]
-    if side == "bottom":
-        return np.nonzero(normals_z < -1e-9)[0]
-    raise ValueError(f"side must be 'top' or 'bottom', got {side!r}")
 
 
 def surface_heights(
@@ -516,87 +509,40 @@ def surface_heights(
     >>> surface_heights(box, np.array([[0.0, 0.0]]), side="bottom").round(6).tolist()
     [-0.05]
     """
+    if side not in ("top", "bottom"):
+        raise ValueError(f"side must be 'top' or 'bottom', got {side!r}")
     points = np.asarray(points_xy, dtype=float).reshape(-1, 2)
-    faces = _facing(mesh, side)
-    triangles = np.asarray(mesh.vertices)[np.asarray(mesh.faces)[faces]]
-    heights, hit = _envelope(triangles, points, highest=(side == "top"))
+    grid, faces = mesh_grid(mesh, side)
+    heights, hit = _envelope(grid, points, highest=(side == "top"))
     if return_faces:
         return heights, np.where(hit >= 0, faces[np.maximum(hit, 0)], -1)
     return heights
 
 
-def _covering(triangles: np.ndarray, points: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every (point, triangle) pair whose vertical projection contains the point, with the height there.
+def surface_height_bounds(mesh: trimesh.Trimesh, points_xy: np.ndarray, side: str = "top") -> tuple[np.ndarray, np.ndarray]:
+    """Cheap bounds on :func:`surface_heights` per point: ``low <= height <= high`` wherever it is found.
 
-    Triangles and points are matched through a uniform bucket grid so the work
-    is proportional to the number of (triangle, nearby point) pairs.  ``eps``
-    widens (> 0) or narrows (< 0) each triangle in barycentric terms.
+    From the z range of the triangles bucketed with each point (the only ones
+    :func:`surface_heights` can meet there); ``(inf, -inf)`` where no triangle can.
 
-    Returns
-    -------
-    point_index, triangle_index : (K,) int
-    z : (K,) float
+    Examples
+    --------
+    >>> import trimesh
+    >>> box = trimesh.creation.box((0.2, 0.2, 0.1))
+    >>> low, high = surface_height_bounds(box, np.array([[0.0, 0.0], [0.5, 0.5]]))
+    >>> low.round(6).tolist(), high.round(6).tolist()
+    ([0.05, inf], [0.05, -inf])
     """
-    empty = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
-    if len(points) == 0 or len(triangles) == 0:
-        return empty
-    xy = triangles[:, :, :2]
-    lo = xy.min(axis=1)
-    hi = xy.max(axis=1)
-    p_lo = points.min(axis=0)
-    p_hi = points.max(axis=0)
-    keep = np.all(hi >= p_lo - 1e-12, axis=1) & np.all(lo <= p_hi + 1e-12, axis=1)
-    tri_index = np.nonzero(keep)[0]
-    if len(tri_index) == 0:
-        return empty
-    lo, hi = lo[tri_index], hi[tri_index]
-    span = np.maximum(p_hi - p_lo, 1e-9)
-    cell = max(float(np.median(np.max(hi - lo, axis=1))), float(np.max(span)) / 512.0, 1e-6)
-    shape = np.maximum(np.ceil(span / cell).astype(np.int64), 1)
-    point_cell = np.minimum(((points - p_lo) / cell).astype(np.int64), shape - 1)
-    point_bucket = point_cell[:, 0] * shape[1] + point_cell[:, 1]
-    order = np.argsort(point_bucket, kind="stable")
-    sorted_buckets = point_bucket[order]
-
-    c_lo = np.clip(np.floor((lo - p_lo) / cell).astype(np.int64), 0, shape - 1)
-    c_hi = np.clip(np.floor((hi - p_lo) / cell).astype(np.int64), 0, shape - 1)
-    counts = (c_hi - c_lo + 1).prod(axis=1)
-    pair_tri = np.repeat(np.arange(len(tri_index)), counts)
-    local = np.arange(len(pair_tri)) - np.repeat(np.cumsum(counts) - counts, counts)
-    width_y = (c_hi[:, 1] - c_lo[:, 1] + 1)[pair_tri]
-    bx = c_lo[pair_tri, 0] + local // width_y
-    by = c_lo[pair_tri, 1] + local % width_y
-    bucket = bx * shape[1] + by
-    start = np.searchsorted(sorted_buckets, bucket, side="left")
-    stop = np.searchsorted(sorted_buckets, bucket, side="right")
-    many = stop - start
-    tri_of_pair = np.repeat(pair_tri, many)
-    offsets = np.arange(int(many.sum())) - np.repeat(np.cumsum(many) - many, many)
-    point_of_pair = order[np.repeat(start, many) + offsets]
-    if len(point_of_pair) == 0:
-        return empty
-
-    tri = triangles[tri_index[tri_of_pair]]
-    p = points[point_of_pair]
-    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-    v0 = b[:, :2] - a[:, :2]
-    v1 = c[:, :2] - a[:, :2]
-    v2 = p - a[:, :2]
-    det = v0[:, 0] * v1[:, 1] - v1[:, 0] * v0[:, 1]
-    ok = np.abs(det) > 1e-18
-    safe = np.where(ok, det, 1.0)
-    u = (v2[:, 0] * v1[:, 1] - v1[:, 0] * v2[:, 1]) / safe
-    v = (v0[:, 0] * v2[:, 1] - v2[:, 0] * v0[:, 1]) / safe
-    inside = ok & (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps)
-    z = a[:, 2] + u * (b[:, 2] - a[:, 2]) + v * (c[:, 2] - a[:, 2])
-    return point_of_pair[inside], tri_index[tri_of_pair[inside]], z[inside]
+    if side not in ("top", "bottom"):
+        raise ValueError(f"side must be 'top' or 'bottom', got {side!r}")
+    return mesh_grid(mesh, side)[0].height_bounds(points_xy)
 
 
-def _envelope(triangles: np.ndarray, points: np.ndarray, highest: bool) -> tuple[np.ndarray, np.ndarray]:
+def _envelope(grid: TriangleGrid, points: np.ndarray, highest: bool) -> tuple[np.ndarray, np.ndarray]:
     """Max (or min) over triangles covering each point of the triangle's height there."""
     heights = np.full(len(points), np.nan)
     best_face = np.full(len(points), -1, dtype=np.int64)
-    pts, tris, z = _covering(triangles, points, eps=1e-9)
+    pts, tris, z = grid.covering(points, eps=1e-9)
     if len(pts) == 0:
         return heights, best_face
     # Sort so the winning triangle per point comes first, then keep the first.
@@ -635,8 +581,8 @@ def contains_points(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
     [True, False, False]
     """
     points = np.asarray(points, dtype=float).reshape(-1, 3)
-    triangles = np.asarray(mesh.triangles)
-    pts, _, z = _covering(triangles, points[:, :2] + _RAY_SHIFT, eps=0.0)
+    grid, _ = mesh_grid(mesh, "all")
+    pts, _, z = grid.covering(points[:, :2] + _RAY_SHIFT, eps=0.0)
     above = z > points[pts, 2]
     crossings = np.bincount(pts[above], minlength=len(points))
     return crossings % 2 == 1

@@ -32,7 +32,7 @@ import trimesh
 from anyorder.model import Container
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.collision import DEFAULT_TOLERANCE, cached_walls
-from anyorder.oracle.geometry import surface_heights
+from anyorder.oracle.geometry import surface_height_bounds, surface_heights
 
 DEFAULT_RESOLUTION = 0.002
 SWEEP_MARGIN = 0.05
@@ -126,6 +126,12 @@ def _blocks(
     parts.extend(np.asarray(m.vertices)[:, :2] for m in meshes)
     points = np.concatenate(parts)
     points = points[np.all((points >= lo) & (points <= hi), axis=1)]
+    if len(points) == 0:
+        return False
+    # Bounds first: a point where the obstacle's top cannot rise above the load's bottom cannot block.
+    top_high = surface_height_bounds(obstacle, points, side="top")[1]
+    bottom_low = np.min([surface_height_bounds(m, points, side="bottom")[0] for m in meshes], axis=0)
+    points = points[top_high > np.maximum(bottom_low, low) + tolerance]
     if len(points) == 0:
         return False
     top = surface_heights(obstacle, points, side="top")

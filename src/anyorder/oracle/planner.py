@@ -22,7 +22,7 @@ heightmap is conservative by up to one cell's slope), then checked for
 containment, non-interference (python-fcl, touching within the penetration
 tolerance), a collision-free top-down load of item plus gripper (the first
 grasp that loads; it is recorded in ``plan.grasps``), and static equilibrium
-(osqp) of the bodies the new one touches, directly or through others (the
+(active-set NNLS) of the bodies the new one touches, directly or through others (the
 rest of the pile is unchanged).  Finally the plan's CDG is built from the
 placed bodies and repaired so that every down-set is a stable, loadable pile
 (:func:`anyorder.oracle.cdg.exact_cdg`).
@@ -52,12 +52,15 @@ precedences then.
 
 from __future__ import annotations
 
+import heapq
+import itertools
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import fcl
 import numpy as np
 import trimesh
 from scipy import signal
@@ -69,7 +72,7 @@ from anyorder.model import CDG, Container, Edge, Item, ItemId, Plan, Pose
 from anyorder.oracle.base import PhysicsParams, PlanFailure
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.cdg import exact_cdg
-from anyorder.oracle.collision import CollisionScene, contained
+from anyorder.oracle.collision import CollisionScene, contained, fcl_object
 from anyorder.oracle.contacts import ENVIRONMENT, environment_contacts, pair_contacts
 from anyorder.oracle.geometry import ItemShape, make_pose, place, surface_heights
 from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
@@ -492,10 +495,11 @@ class HeightmapPlanner:
         maps = self._orientations(shape)
         key = self._key(shape)
         candidates = self._candidates(pile, maps)
-        if not candidates:
+        first = next(candidates, None)
+        if first is None:
             return "no free position leaves it inside the container"
         tried: list[_Candidate] = []
-        for cand in candidates:
+        for cand in itertools.chain([first], candidates):
             if len(tried) >= self.max_tries:
                 break
             if (*key, cand.orientation) in self._ungraspable:
@@ -521,8 +525,14 @@ class HeightmapPlanner:
         common = max(set(reasons), key=reasons.count)
         return f"{len(tried)} best placements rejected, most often: {common}"
 
-    def _candidates(self, pile: _Pile, maps: Sequence[OrientedMaps]) -> list[_Candidate]:
-        """Every orientation x position scored; the best few per orientation, best first."""
+    def _candidates(self, pile: _Pile, maps: Sequence[OrientedMaps]) -> Iterator[_Candidate]:
+        """Every orientation x position scored; the best few per orientation, best first.
+
+        The order is that of ``score + penalty`` (the penalty for a position whose centre
+        of mass is not over its support), but the exact resting height and the support
+        test are evaluated lazily, as the caller takes candidates: unsupported ones wait
+        in a heap until every better-scoring one has been given out.
+        """
         hm = pile.heightmap
         height = pile.container.height
         placed = list(pile.cells)
@@ -530,7 +540,7 @@ class HeightmapPlanner:
         for a, u in enumerate(placed):
             for b, w in enumerate(placed):
                 closure[a, b] = 1.0 if (w == u or w in pile.ancestors[u]) else 0.0
-        out: list[_Candidate] = []
+        ranked: list[tuple[float, int, int, int]] = []
         for index, m in enumerate(maps):
             z = hm.resting_heights(m, self.score_pool)
             if z.size == 0:
@@ -564,14 +574,22 @@ class HeightmapPlanner:
             flat = score.ravel()
             keep = min(self.max_tries * 3, int(valid.sum()))
             best = np.argpartition(flat, keep - 1)[:keep]
-            for k in best:
-                i, j = divmod(int(k), count_y)
-                exact = hm.resting_height_at(m, i, j)
-                if np.isfinite(exact):
-                    penalty = 0.0 if self._supported(hm, m, i, j, exact) else _UNSUPPORTED_PENALTY
-                    out.append(_Candidate(float(flat[k]) + penalty, index, i, j, exact))
-        out.sort(key=lambda c: (c.score, c.orientation, c.i, c.j))
-        return out
+            ranked.extend((float(flat[k]), index, *divmod(int(k), count_y)) for k in best)
+        ranked.sort()
+        waiting: list[tuple[float, int, int, int, float]] = []
+        for score, index, i, j in ranked:
+            m = maps[index]
+            exact = hm.resting_height_at(m, i, j)
+            if not np.isfinite(exact):
+                continue
+            if not self._supported(hm, m, i, j, exact):
+                heapq.heappush(waiting, (score + _UNSUPPORTED_PENALTY, index, i, j, exact))
+                continue
+            while waiting and waiting[0][:4] < (score, index, i, j):
+                yield _Candidate(*heapq.heappop(waiting))
+            yield _Candidate(score, index, i, j, exact)
+        while waiting:
+            yield _Candidate(*heapq.heappop(waiting))
 
     def _supported(self, hm: Heightmap, m: OrientedMaps, i: int, j: int, z: float) -> bool:
         """Does the centre of mass lie over the cells where the item touches what is below?
@@ -653,7 +671,7 @@ class HeightmapPlanner:
         tol = self.params.penetration_tolerance
         if not contained(body.mesh, pile.container, tol):
             return self._rejected("containment", "it sticks out of the container")
-        hits = pile.scene.penetrations(body.mesh, tol)
+        hits = pile.scene.penetrations(body, tol)
         if hits:
             depths = ", ".join(f"{name} by {1000 * depth:.1f} mm" for name, depth in hits)
             return self._rejected("collision", f"it interpenetrates {depths}")
@@ -686,7 +704,12 @@ class HeightmapPlanner:
     def _new_contacts(self, pile: _Pile, body: PlacedBody) -> list:
         margin = self.params.contact_margin
         out = list(environment_contacts(body, pile.container, margin))
+        probe = fcl_object(body)
         for other in pile.bodies.values():
+            # fcl's exact mesh distance (hierarchies built once per shape) rules out most
+            # neighbours whose bounding boxes meet but whose surfaces stay beyond the margin
+            if fcl.distance(probe, fcl_object(other), fcl.DistanceRequest(), fcl.DistanceResult()) > margin:
+                continue
             out.extend(pair_contacts(other, body, margin))
         return out
 

@@ -1,0 +1,122 @@
+"""The planner before and after, side by side in one run: offline plans with their exact CDG.
+
+Each side runs in its own Python process with its own ``PYTHONPATH`` (a source
+tree), on the same sets of ``docs/scale/datasets/10.jsonl`` (or ``5.jsonl``),
+in the largest box of the default catalogue.  Item meshes and their rasterised
+orientations are prepared before the clock starts (both sides cache them per
+process); each planner call is then timed in wall-clock and in process CPU
+seconds (CPU time is what other programs on a shared machine do not inflate).
+
+Usage::
+
+    python benchmarks/planner_speed.py --old /tmp/old/src --new src --sets 10:0-9 [--profile OUT]
+
+prints a table per set and the median speed-up; ``--profile`` also writes the
+cProfile top entries of both sides (cumulative time) to OUT.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+DATASETS = Path(__file__).resolve().parent.parent / "docs" / "scale" / "datasets"
+
+
+def worker(category: str, ids: list[int], profile: str | None) -> None:
+    """Plan each set (one JSON line per set on stdout); runs inside the tree under test."""
+    import cProfile
+    import hashlib
+    import io
+    import pstats
+    import time
+    import warnings
+
+    from anyorder.datasets import read_dataset
+    from anyorder.model import Item, Plan
+    from anyorder.oracle.catalogue import default_catalogue
+    from anyorder.oracle.items import load_shape
+    from anyorder.oracle.planner import HeightmapPlanner
+
+    warnings.simplefilter("ignore", UserWarning)
+    box = max(default_catalogue(), key=lambda c: c.cost)
+    records = read_dataset(DATASETS / f"{category}.jsonl")
+    sets = [[Item(f"i{k}", s) for k, s in enumerate(records[i].items["items"])] for i in ids]
+    warm = HeightmapPlanner()
+    for items in sets:
+        for item in items:
+            warm._orientations(load_shape(item))
+    profiler = cProfile.Profile() if profile else None
+    for index, items in zip(ids, sets):
+        planner = HeightmapPlanner()
+        wall, cpu = time.perf_counter(), time.process_time()
+        if profiler:
+            profiler.enable()
+        result = planner.plan(items, box)
+        if profiler:
+            profiler.disable()
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        cdg = planner.stats.get("cdg", {})
+        digest = None
+        if isinstance(result, Plan):
+            text = json.dumps([list(result.order), [[round(x, 6) for x in result.poses[v].translation]
+                                                    for v in result.order], sorted(result.cdg.edges)])
+            digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+        print(json.dumps({"set": records[index].id, "packed": isinstance(result, Plan), "wall": wall, "cpu": cpu,
+                          "plan": digest,
+                          "cdg_seconds": cdg.get("seconds"), "solves": cdg.get("equilibrium_solves"),
+                          "edges": len(result.cdg.edges) if isinstance(result, Plan) else None}), flush=True)
+    if profiler:
+        out = io.StringIO()
+        pstats.Stats(profiler, stream=out).sort_stats("cumulative").print_stats(25)
+        Path(profile).write_text(out.getvalue())
+
+
+def _run(tree: str, category: str, ids: list[int], profile: str | None) -> list[dict]:
+    env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()))
+    cmd = [sys.executable, __file__, "--worker", category, ",".join(map(str, ids))]
+    if profile:
+        cmd += ["--profile", profile]
+    out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+    return [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+
+
+def main(argv: list[str] | None = None) -> int:
+    if argv is None and len(sys.argv) > 1 and sys.argv[1] == "--worker":
+        profile = sys.argv[sys.argv.index("--profile") + 1] if "--profile" in sys.argv else None
+        worker(sys.argv[2], [int(i) for i in sys.argv[3].split(",")], profile)
+        return 0
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--old", required=True, help="source tree (its src/) of the code before")
+    parser.add_argument("--new", required=True, help="source tree of the code now")
+    parser.add_argument("--sets", default="10:0-9", help="CATEGORY:FIRST-LAST (dataset indices)")
+    parser.add_argument("--profile", help="prefix of the cProfile outputs (PREFIX-old.txt, PREFIX-new.txt)")
+    args = parser.parse_args(argv)
+    category, span = args.sets.split(":")
+    first, last = (int(x) for x in span.split("-"))
+    ids = list(range(first, last + 1))
+    old = _run(args.old, category, ids, args.profile and f"{args.profile}-old.txt")
+    new = _run(args.new, category, ids, args.profile and f"{args.profile}-new.txt")
+    print("| set | packed before / now | same plan | CPU s before | CPU s now | speed-up | CDG s before | CDG s now |")
+    print("|---|---|---|---:|---:|---:|---:|---:|")
+    ratios = []
+    for a, b in zip(old, new):
+        ratio = a["cpu"] / max(b["cpu"], 1e-9)
+        ratios.append(ratio)
+        same = "yes" if a["plan"] == b["plan"] else "no"
+        print(f"| {a['set']} | {a['packed']} / {b['packed']} | {same} | {a['cpu']:.2f} | {b['cpu']:.2f} | {ratio:.1f}x "
+              f"| {a['cdg_seconds'] or 0:.2f} | {b['cdg_seconds'] or 0:.2f} |")
+    print(f"median speed-up (CPU) {statistics.median(ratios):.1f}x over {len(ratios)} sets; "
+          f"packed before {sum(r['packed'] for r in old)}, now {sum(r['packed'] for r in new)}; "
+          f"median CPU s before {statistics.median(r['cpu'] for r in old):.2f}, "
+          f"now {statistics.median(r['cpu'] for r in new):.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,173 @@
+"""Geometry built once (fcl hierarchies per shape, triangle grids per mesh, bounds before sampling)
+gives the same collision, contact, height and loading answers as a fresh build."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import trimesh
+
+from anyorder.model import Container, Item
+from anyorder.oracle import collision, loading, triangle_grid
+from anyorder.oracle.collision import CollisionScene
+from anyorder.oracle.contacts import pair_contacts
+from anyorder.oracle.geometry import make_pose, place, surface_height_bounds, surface_heights
+from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
+from anyorder.oracle.items import load_shape
+from anyorder.oracle.planner import HeightmapPlanner, _Pile
+from anyorder.oracle.bodies import PlacedBody
+
+BOX = Container("B", 0.4, 0.3, 0.3)
+SOURCES = ("ycb:025_mug", "ycb:056_tennis_ball", "box:0.08,0.06,0.05", "ycb:003_cracker_box")
+
+
+@pytest.fixture(scope="module")
+def shapes():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return [load_shape(Item(f"s{k}", src)) for k, src in enumerate(SOURCES)]
+
+
+def random_bodies(shapes, rng, count=4):
+    """Shapes at random resting rotations and positions, some overlapping, some apart, some touching."""
+    out = []
+    for k in range(count):
+        shape = shapes[rng.integers(len(shapes))]
+        rotation = shape.orientations(4)[rng.integers(len(shape.orientations(4)))]
+        lowest = (np.asarray(shape.mesh.vertices) @ rotation.T).min(axis=0)
+        xy = rng.uniform(0.05, 0.2, 2)
+        z = -lowest[2] + (0.0 if rng.random() < 0.5 else rng.uniform(0.0, 0.1))
+        body = place(shape, make_pose(rotation, [xy[0], xy[1], z]))
+        out.append(PlacedBody(f"b{k}", body.mesh, body.mass, body.com, body.local_mesh, body.transform))
+    return out
+
+
+def fresh(body: PlacedBody) -> PlacedBody:
+    """The same body as a new mesh object with no shape behind it: everything is built from scratch."""
+    mesh = trimesh.Trimesh(np.array(body.mesh.vertices), np.array(body.mesh.faces), process=False)
+    return PlacedBody(body.id, mesh, body.mass, body.com.copy())
+
+
+def brute_heights(mesh: trimesh.Trimesh, points: np.ndarray, side: str) -> np.ndarray:
+    """Every triangle against every point (the definition, no buckets)."""
+    normals = np.asarray(mesh.face_normals)[:, 2]
+    tris = np.asarray(mesh.triangles)[normals > 1e-9 if side == "top" else normals < -1e-9]
+    out = np.full(len(points), np.nan)
+    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+    v0, v1 = b[:, :2] - a[:, :2], c[:, :2] - a[:, :2]
+    det = v0[:, 0] * v1[:, 1] - v1[:, 0] * v0[:, 1]
+    ok = np.abs(det) > 1e-18
+    for k, p in enumerate(points):
+        v2 = p - a[:, :2]
+        u = (v2[:, 0] * v1[:, 1] - v1[:, 0] * v2[:, 1]) / np.where(ok, det, 1.0)
+        v = (v0[:, 0] * v2[:, 1] - v2[:, 0] * v0[:, 1]) / np.where(ok, det, 1.0)
+        inside = ok & (u >= -1e-9) & (v >= -1e-9) & (u + v <= 1 + 1e-9)
+        if inside.any():
+            z = (a[:, 2] + u * (b[:, 2] - a[:, 2]) + v * (c[:, 2] - a[:, 2]))[inside]
+            out[k] = z.max() if side == "top" else z.min()
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_collisions_and_distances_match_a_fresh_build(shapes, seed):
+    rng = np.random.default_rng(seed)
+    bodies = random_bodies(shapes, rng)
+    cached, rebuilt = CollisionScene(BOX), CollisionScene(BOX)
+    for body in bodies[:-1]:
+        cached.add(body)
+        rebuilt.add(fresh(body))
+    probe = bodies[-1]
+    hits = cached.penetrations(probe)
+    collision._MODELS.clear()
+    again = rebuilt.penetrations(fresh(probe))
+    assert [n for n, _ in hits] == [n for n, _ in again]
+    assert [d for _, d in hits] == pytest.approx([d for _, d in again], abs=1e-9)
+    name, gap = cached.min_distance(probe)
+    name2, gap2 = rebuilt.min_distance(fresh(probe))
+    assert name == name2 and gap == pytest.approx(gap2, abs=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_surface_heights_match_every_triangle_and_bounds_hold(shapes, seed):
+    rng = np.random.default_rng(100 + seed)
+    body = random_bodies(shapes, rng, count=1)[0]
+    lo, hi = body.mesh.bounds[0][:2] - 0.01, body.mesh.bounds[1][:2] + 0.01
+    points = rng.uniform(lo, hi, (300, 2))
+    corners = np.asarray(body.mesh.vertices)[:20, :2]
+    points[: len(corners)] = corners  # on vertices and edges, the hard cases
+    for side in ("top", "bottom"):
+        heights = surface_heights(body.mesh, points, side=side)
+        assert np.array_equal(np.isnan(heights), np.isnan(brute_heights(body.mesh, points, side)))
+        assert heights[~np.isnan(heights)] == pytest.approx(brute_heights(body.mesh, points, side)[~np.isnan(heights)], abs=1e-12)
+        low, high = surface_height_bounds(body.mesh, points, side=side)
+        found = ~np.isnan(heights)
+        assert np.all(low[found] <= heights[found] + 1e-15) and np.all(heights[found] <= high[found] + 1e-15)
+
+
+def test_a_mesh_changed_in_place_gets_a_new_grid_and_hierarchy():
+    box = trimesh.creation.box((0.2, 0.2, 0.1))
+    point = np.array([[0.0, 0.0]])
+    assert surface_heights(box, point)[0] == pytest.approx(0.05)
+    scene = CollisionScene()
+    scene.add(trimesh.creation.box(bounds=[[0.3, -0.1, -0.05], [0.5, 0.1, 0.05]]), "other")
+    assert scene.penetrations(box) == []
+    box.apply_translation((0.0, 0.0, 0.1))
+    assert surface_heights(box, point)[0] == pytest.approx(0.15)
+    box.apply_translation((0.25, 0.0, -0.1))
+    assert [n for n, _ in scene.penetrations(box)] == ["other"]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_loading_and_contacts_match_a_fresh_build_and_no_bounds(shapes, seed, monkeypatch):
+    rng = np.random.default_rng(200 + seed)
+    bodies = random_bodies(shapes, rng)
+    item, others = bodies[0], bodies[1:]
+    gripper = Gripper()
+    grasps = grasp_candidates(gripper, item)
+    tool = gripper_mesh(gripper, item, grasps[0]) if grasps else None
+    blocked = loading.loading_obstructions(item, tool, others, BOX)
+    contacts = [(c.a, c.b, tuple(np.round(c.point, 12))) for o in others for c in pair_contacts(o, item)]
+    # no bounds, no caches: every point sampled, every structure rebuilt
+    monkeypatch.setattr(loading, "surface_height_bounds", lambda m, p, side: (np.full(len(p), -np.inf), np.full(len(p), np.inf)))
+    triangle_grid._GRIDS.clear()
+    fresh_tool = None if tool is None else trimesh.Trimesh(np.array(tool.vertices), np.array(tool.faces), process=False)
+    assert loading.loading_obstructions(fresh(item), fresh_tool, [fresh(o) for o in others], BOX) == blocked
+    again = [(c.a, c.b, tuple(np.round(c.point, 12))) for o in others for c in pair_contacts(fresh(o), fresh(item))]
+    assert again == contacts
+
+
+def test_planner_contacts_skip_only_pairs_beyond_the_margin(shapes):
+    rng = np.random.default_rng(7)
+    planner = HeightmapPlanner(resolution=0.01)
+    for _ in range(4):
+        bodies = random_bodies(shapes, rng)
+        pile = _Pile(BOX, None, CollisionScene())
+        pile.bodies = {b.id: b for b in bodies[1:]}
+        found = planner._new_contacts(pile, bodies[0])
+        margin = planner.params.contact_margin
+        every = [c for b in bodies[1:] for c in pair_contacts(b, bodies[0], margin)]
+        key = lambda c: (c.a, c.b, tuple(np.round(c.point, 12)))  # noqa: E731
+        assert sorted(map(key, (c for c in found if c.b == bodies[0].id))) == sorted(map(key, every))
+
+
+def test_lazy_candidates_come_in_penalised_score_order():
+    planner = HeightmapPlanner(resolution=0.01)
+    shape = load_shape(Item("lid", "box:0.1,0.06,0.02"))
+    brick = load_shape(Item("brick", "box:0.1,0.08,0.04"))
+    from anyorder.oracle.heightmap import Heightmap
+
+    narrow = Container("N", 0.2, 0.08, 0.3)  # half of the floor is the brick's top: half the positions overhang
+    pile = _Pile(narrow, Heightmap(narrow, 0.01), CollisionScene(narrow))
+    pose = make_pose(np.eye(3), [0.05, 0.04, 0.02])
+    planner._accept(pile, "brick", place(brick, pose), pose, None, None)
+    maps = planner._orientations(shape)
+    planner.stats = {"candidates": 0}
+    got = list(planner._candidates(pile, maps))
+    keys = [(c.score, c.orientation, c.i, c.j) for c in got]
+    assert keys == sorted(keys) and len(got) > planner.max_tries
+    for c in got:
+        supported = planner._supported(pile.heightmap, maps[c.orientation], c.i, c.j, c.z)
+        assert (c.score >= 10.0) == (not supported)
+    assert any(c.score >= 10.0 for c in got)  # positions hanging over the brick's edge go last
