@@ -25,7 +25,9 @@ grasp that loads; it is recorded in ``plan.grasps``), and static equilibrium
 (active-set NNLS) of the bodies the new one touches, directly or through others (the
 rest of the pile is unchanged).  Finally the plan's CDG is built from the
 placed bodies and repaired so that every down-set is a stable, loadable pile
-(:func:`anyorder.oracle.cdg.exact_cdg`).
+(:func:`anyorder.oracle.cdg.exact_cdg`).  Before any of this, cheap capacity bounds
+(:mod:`anyorder.oracle.capacity`: extents of every orientation, total volume) refute a request
+the container cannot hold.
 
 Order and buffer
 ----------------
@@ -71,6 +73,7 @@ from anyorder.graphs import connected_components
 from anyorder.model import CDG, Container, Edge, Item, ItemId, Plan, Pose
 from anyorder.oracle.base import PhysicsParams, PlanFailure
 from anyorder.oracle.bodies import PlacedBody
+from anyorder.oracle.capacity import capacity_refutation
 from anyorder.oracle.cdg import exact_cdg
 from anyorder.oracle.collision import CollisionScene, contained, fcl_object
 from anyorder.oracle.contacts import ENVIRONMENT, environment_contacts, pair_contacts
@@ -305,9 +308,12 @@ class HeightmapPlanner:
         shapes = {v: load_shape(by_id[v]) for v in ids}
         self.stats = {"candidates": 0, "verifications": 0, "rejections": {}, "seconds": 0.0}
         try:
-            too_big = self._too_big(shapes, container, fixed)
-            if too_big is not None:
-                return self._fail(too_big[1], too_big[0], start)
+            refuted = capacity_refutation(
+                shapes, container, yaw_steps=self.yaw_steps, tolerance=self.params.penetration_tolerance, fixed=fixed
+            )
+            if refuted is not None:
+                self.stats["refuted_by"] = "capacity bound"
+                return self._fail(refuted[1], refuted[0], start)
             named = {v for e in required.edges for v in e}
             prior_rank = {v: i for i, v in enumerate(prior.order)} if prior is not None else {}
             volume = {v: float(shapes[v].mesh.volume) for v in ids}
@@ -348,23 +354,6 @@ class HeightmapPlanner:
     def _fail(self, reason: str, item: ItemId | None, start: float) -> PlanFailure:
         self.stats["seconds"] = time.perf_counter() - start
         return PlanFailure(reason, item=item, stats=dict(self.stats))
-
-    def _too_big(
-        self, shapes: Mapping[ItemId, ItemShape], container: Container, fixed: Mapping[ItemId, Pose]
-    ) -> tuple[ItemId, str] | None:
-        """The first free item no orientation of which fits the empty container, with the reason."""
-        inner = np.array([container.length, container.width, container.height])
-        for v, shape in shapes.items():
-            if v in fixed:
-                continue
-            maps = self._orientations(shape)
-            if not any(np.all(m.extents <= inner + 1e-9) for m in maps):
-                smallest = min(maps, key=lambda m: float(np.max(m.extents / inner)))
-                size = " x ".join(f"{e:.3f}" for e in smallest.extents)
-                box = " x ".join(f"{e:.3f}" for e in inner)
-                reason = f"even its best orientation ({size} m) exceeds container {container.name} ({box} m)"
-                return v, f"item {v} does not fit: {reason}"
-        return None
 
     def _start_pile(
         self, container: Container, fixed: Mapping[ItemId, Pose], shapes: Mapping[ItemId, ItemShape]

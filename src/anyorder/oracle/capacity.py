@@ -1,0 +1,98 @@
+"""Cheap proofs that a container cannot hold a set of items, checked before any placement search.
+
+Two bounds, both sound for the heightmap planner (they never reject a set it
+could pack) and both computed from the item meshes alone in microseconds:
+
+* **extents**: every free item needs an orientation the planner may use (a
+  resting rotation turned by one of its yaw steps) whose bounding box fits the
+  empty container;
+* **volume**: the items' volumes together cannot exceed the container's, grown
+  by the containment tolerance on every side, plus what the penetration
+  tolerance lets surfaces overlap (at most the tolerance times the surface
+  area of the items, a generous allowance).
+
+A refutation by a bound costs no rasterising, no collision check and no
+equilibrium: a failing offline check in a small box costs milliseconds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+
+from anyorder.model import Container, ItemId
+from anyorder.oracle.geometry import ItemShape
+
+
+def orientation_extents(shape: ItemShape, yaw_steps: int) -> np.ndarray:
+    """(K, 3) float, the bounding-box size of each orientation the planner tries.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> from anyorder.model import Item
+    >>> from anyorder.oracle.geometry import shape_from_mesh
+    >>> shape = shape_from_mesh(Item("b", "box:0.3,0.2,0.1"), trimesh.creation.box((0.3, 0.2, 0.1)))
+    >>> sorted(map(tuple, orientation_extents(shape, 1).round(3).tolist()))
+    [(0.1, 0.2, 0.3), (0.2, 0.1, 0.3), (0.3, 0.1, 0.2), (0.3, 0.2, 0.1)]
+    """
+    vertices = np.asarray(shape.mesh.vertices)
+    return np.array([np.ptp(vertices @ np.asarray(r).T, axis=0) for r in shape.orientations(yaw_steps)])
+
+
+def capacity_refutation(
+    shapes: Mapping[ItemId, ItemShape],
+    container: Container,
+    *,
+    yaw_steps: int,
+    tolerance: float,
+    fixed: Iterable[ItemId] = (),
+) -> tuple[ItemId | None, str] | None:
+    """Why the container cannot hold the items (and the item to blame, if one), or None if no bound says so.
+
+    Parameters
+    ----------
+    shapes : mapping of str to ItemShape
+        Every item of the request, fixed ones included (they take volume too).
+    container : Container
+    yaw_steps : int
+        The planner's yaw steps (its orientations are the ones tried).
+    tolerance : float
+        The planner's containment and penetration tolerance, metres.
+    fixed : iterable of str
+        Items already in place: their orientation is given, not chosen.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> from anyorder.model import Item
+    >>> from anyorder.oracle.geometry import shape_from_mesh
+    >>> brick = shape_from_mesh(Item("b", "box:0.3,0.2,0.1"), trimesh.creation.box((0.3, 0.2, 0.1)))
+    >>> capacity_refutation({"b": brick}, Container("c", 0.4, 0.3, 0.2), yaw_steps=4, tolerance=5e-4) is None
+    True
+    >>> capacity_refutation({"b": brick}, Container("c", 0.25, 0.25, 0.25), yaw_steps=4, tolerance=5e-4)[0]
+    'b'
+    >>> many = {f"b{k}": brick for k in range(5)}
+    >>> capacity_refutation(many, Container("c", 0.4, 0.3, 0.2), yaw_steps=4, tolerance=5e-4)[1][:40]
+    'the items take 0.03000 m^3, more than co'
+    """
+    inner = np.array([container.length, container.width, container.height])
+    fixed = set(fixed)
+    for v, shape in shapes.items():
+        if v in fixed:
+            continue
+        extents = orientation_extents(shape, yaw_steps)
+        if not np.any(np.all(extents <= inner + 1e-9, axis=1)):
+            smallest = extents[int(np.argmin(np.max(extents / inner, axis=1)))]
+            size = " x ".join(f"{e:.3f}" for e in smallest)
+            box = " x ".join(f"{e:.3f}" for e in inner)
+            return v, f"item {v} does not fit: even its best orientation ({size} m) exceeds container {container.name} ({box} m)"
+    volume = sum(float(s.mesh.volume) for s in shapes.values())
+    room = float(np.prod(inner + 2 * tolerance)) + tolerance * sum(float(s.mesh.area) for s in shapes.values())
+    if volume > room:
+        return None, (
+            f"the items take {volume:.5f} m^3, more than container {container.name} holds "
+            f"({float(np.prod(inner)):.5f} m^3)"
+        )
+    return None
