@@ -235,3 +235,23 @@ def test_an_item_that_fails_late_is_retried_first():
     assert isinstance(plan, Plan) and plan.order[0] == "lid" and planner.stats["retries"] == 1
     # a required order is never broken to do so
     assert isinstance(_LidFirst(resolution=0.01).plan(items, box, precedences=[("cube", "lid")]), PlanFailure)
+
+
+class _LidsFirst(HeightmapPlanner):
+    """Each lid fits only while no cube is in the box (a stand-in for large flat items that need the floor)."""
+
+    def _place_item(self, pile, shape, prior_pose):
+        if shape.item.id.startswith("lid") and any(v.startswith("cube") for v in pile.order):
+            return "the lid fits only beside other lids"
+        return super()._place_item(pile, shape, prior_pose)
+
+
+def test_restarts_with_every_failing_item_first_pack_what_one_restart_refutes():
+    items = [Item("cube", "box:0.06,0.06,0.06"), Item("lid1", "box:0.1,0.1,0.01"), Item("lid2", "box:0.1,0.1,0.01")]
+    box = Container("c", 0.3, 0.2, 0.1)
+    one = _LidsFirst(resolution=0.01, retries=1).plan(items, box)
+    assert isinstance(one, PlanFailure) and one.item == "lid1"
+    assert one.reason.endswith("(packed again 1 times: lid1 first; each failed)")  # the refutation says what was tried
+    planner = _LidsFirst(resolution=0.01)
+    plan = planner.plan(items, box)
+    assert isinstance(plan, Plan) and set(plan.order[:2]) == {"lid1", "lid2"} and planner.stats["retries"] == 2

@@ -37,8 +37,10 @@ named in ``precedences``, then the prior plan's order, then the largest volume.
 When the preferred item cannot be placed, the next free-to-go item is tried
 (deferral keeps the order an extension of the precedences); when no free item
 can be placed, packing starts again with the item that failed first among the
-items free to go (``retries`` times at most: a flat lid that fits only on the
-floor must go in before the items that would take the floor).
+items free to go, and the items that failed in earlier attempts before it
+(``retries`` times at most, 3 by default: flat lids that fit only on the floor
+must go in before the items that would take the floor).  A refutation names
+the item that failed in the natural order and lists the restarts tried.
 
 With ``buffer = k > 0`` (Offline-Pack-Buf, Sec. VIII-A) the precedences describe
 an *arrival* order: the arrival order ``a`` is the fixed items, then a linear
@@ -225,7 +227,7 @@ class HeightmapPlanner:
         dc_weight: float = 0.1,
         gap_weight: float = 1.0,
         max_tries: int = 12,
-        retries: int = 1,
+        retries: int = 3,
         score_pool: int = 3,
     ) -> None:
         if not resolution > 0:
@@ -337,7 +339,11 @@ class HeightmapPlanner:
                     break
                 first_failure = failure if attempt == 0 else first_failure
                 if buffer or failure[1] is None or failure[1] in urgent or attempt == self.retries:
-                    return self._fail(*first_failure, start)  # the reason in the natural order
+                    reason = first_failure[0]  # the reason in the natural order, then what else was tried
+                    if urgent:
+                        restarts = "; ".join(f"{', '.join(urgent[: k + 1])} first" for k in range(len(urgent)))
+                        reason += f" (packed again {len(urgent)} times: {restarts}; each failed)"
+                    return self._fail(reason, first_failure[1], start)
                 urgent.append(failure[1])
                 self.stats["retries"] = attempt + 1
             try:
