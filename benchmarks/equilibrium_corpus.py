@@ -23,6 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from anyorder.batch import BatchConfig, make_task, run_one
+from anyorder.options import CertifyOptions
 from anyorder.datasets import read_dataset
 from anyorder.oracle import stability
 from anyorder.oracle.equilibrium_problems import EquilibriumProblem, save_problems
@@ -41,7 +42,7 @@ def record(sets: list[tuple[str, int]], time_limit: float) -> list[EquilibriumPr
         return original(g_mat, target)
 
     stability._solve_nonnegative_least_squares = spy
-    config = BatchConfig(mode="ndop", time_limit=time_limit)
+    config = BatchConfig(CertifyOptions(mode="ndop", time_limit=time_limit))
     try:
         for category, count in sets:
             for record in read_dataset(DATASETS / f"{category}.jsonl")[:count]:

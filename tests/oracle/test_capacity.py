@@ -44,7 +44,8 @@ def test_each_bound_refutes_before_any_placement_is_tried():
     assert planner.stats["verifications"] == 0 and planner.stats["refuted_by"] == "capacity bound"
     bricks = [Item(f"b{k}", "box:0.1,0.1,0.1") for k in range(9)]
     crowded = planner.plan(bricks, Container("cube", 0.2, 0.2, 0.2))  # 9 litres into 8
-    assert not isinstance(crowded, Plan) and crowded.item is None and "more than container cube holds" in crowded.reason
+    assert not isinstance(crowded, Plan) and crowded.item in {b.id for b in bricks}
+    assert "more than container cube holds" in crowded.reason
     assert planner.stats["verifications"] == 0
     # eight fit exactly: no bound may refuse them
     assert refute(bricks[:8], Container("cube", 0.2, 0.2, 0.2), planner) is None

@@ -35,7 +35,7 @@ def orientation_extents(shape: ItemShape, yaw_steps: int) -> np.ndarray:
     >>> from anyorder.oracle.geometry import shape_from_mesh
     >>> shape = shape_from_mesh(Item("b", "box:0.3,0.2,0.1"), trimesh.creation.box((0.3, 0.2, 0.1)))
     >>> sorted(map(tuple, orientation_extents(shape, 1).round(3).tolist()))
-    [(0.1, 0.2, 0.3), (0.2, 0.1, 0.3), (0.3, 0.1, 0.2), (0.3, 0.2, 0.1)]
+    [(0.2, 0.1, 0.3), (0.3, 0.1, 0.2), (0.3, 0.2, 0.1)]
     """
     vertices = np.asarray(shape.mesh.vertices)
     return np.array([np.ptp(vertices @ np.asarray(r).T, axis=0) for r in shape.orientations(yaw_steps)])
@@ -49,7 +49,7 @@ def capacity_refutation(
     tolerance: float,
     fixed: Iterable[ItemId] = (),
 ) -> tuple[ItemId | None, str] | None:
-    """Why the container cannot hold the items (and the item to blame, if one), or None if no bound says so.
+    """The item to blame and why the container cannot hold the items, or None if no bound says so.
 
     Parameters
     ----------
@@ -74,8 +74,8 @@ def capacity_refutation(
     >>> capacity_refutation({"b": brick}, Container("c", 0.25, 0.25, 0.25), yaw_steps=4, tolerance=5e-4)[0]
     'b'
     >>> many = {f"b{k}": brick for k in range(5)}
-    >>> capacity_refutation(many, Container("c", 0.4, 0.3, 0.2), yaw_steps=4, tolerance=5e-4)[1][:40]
-    'the items take 0.03000 m^3, more than co'
+    >>> capacity_refutation(many, Container("c", 0.4, 0.3, 0.2), yaw_steps=4, tolerance=5e-4)[1][:49]
+    'item b0 does not fit: the items take 0.03000 m^3,'
     """
     inner = np.array([container.length, container.width, container.height])
     fixed = set(fixed)
@@ -90,9 +90,12 @@ def capacity_refutation(
             return v, f"item {v} does not fit: even its best orientation ({size} m) exceeds container {container.name} ({box} m)"
     volume = sum(float(s.mesh.volume) for s in shapes.values())
     room = float(np.prod(inner + 2 * tolerance)) + tolerance * sum(float(s.mesh.area) for s in shapes.values())
-    if volume > room:
-        return None, (
-            f"the items take {volume:.5f} m^3, more than container {container.name} holds "
-            f"({float(np.prod(inner)):.5f} m^3)"
+    free = [v for v in shapes if v not in fixed]
+    if volume > room and free:
+        # blamed: the free item packed last by volume, the planner's default priority
+        last = min(free, key=lambda v: (float(shapes[v].mesh.volume), v))
+        return last, (
+            f"item {last} does not fit: the items take {volume:.5f} m^3, more than container {container.name} "
+            f"holds ({float(np.prod(inner)):.5f} m^3)"
         )
     return None

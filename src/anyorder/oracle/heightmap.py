@@ -29,7 +29,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import trimesh
-from scipy import ndimage
 
 from anyorder.errors import InputError
 from anyorder.model import Container
@@ -344,16 +343,13 @@ class Heightmap:
             block_min = padded.reshape(blocks_a, pool, blocks_b, pool).min(axis=(1, 3))
             bottom = np.full((blocks_a * pool - pool + 1, blocks_b * pool - pool + 1), np.inf)
             bottom[::pool, ::pool] = block_min
-        footprint = np.isfinite(bottom)
-        structure = np.where(footprint, -bottom, 0.0)
-        fa, fb = bottom.shape
-        # grey_dilation reflects its structuring element; reflect it back so the result
-        # is the correlation max_{a,b} grid[x + a - ca, y + b - cb] - bottom[a, b].
-        dilated = ndimage.grey_dilation(
-            grid, footprint=footprint[::-1, ::-1], structure=structure[::-1, ::-1], mode="constant", cval=-np.inf
-        )
-        ca, cb = (fa - 1) // 2, (fb - 1) // 2
-        z = dilated[ca : ca + count_x, cb : cb + count_y].copy()
+        # z[i, j] = max over the footprint cells (a, b) of grid[i + a, j + b] - bottom[a, b]: one
+        # shifted maximum per footprint cell (pooled bottoms have one finite cell per block),
+        # cheaper than a masked grey dilation of the whole grid.
+        cells = np.argwhere(np.isfinite(bottom))
+        z = np.full((count_x, count_y), -np.inf)
+        for a, b in cells:
+            np.maximum(z, grid[a : a + count_x, b : b + count_y] - bottom[a, b], out=z)
         np.maximum(z, 0.0, out=z)
         z[z + maps.extents[2] > self.container.height + 1e-9] = np.inf
         return z

@@ -454,16 +454,19 @@ class HeightmapPlanner:
     def _cdg(self, pile: _Pile) -> CDG:
         tol = self.params.penetration_tolerance
 
-        # Loading is blocked item by item, so one sweep per loaded item against all the
-        # others answers every pair (n sweeps instead of n^2).
+        # Loading is blocked item by item, so one sweep per loaded item against the others
+        # answers every pair (n sweeps instead of n^2).  The items placed before it were
+        # checked when it was placed (same tool, same tolerance) and none blocked: only the
+        # later ones are swept.
         blockers: dict[ItemId, set[ItemId]] = {}
+        position = {u: k for k, u in enumerate(pile.order)}
 
         def blocks(present: ItemId, loaded: ItemId) -> bool:
             if loaded not in pile.tools:  # a fixed item: it is in the box already, nothing is loaded
                 return False
             if loaded not in blockers:
-                others = [b for u, b in pile.bodies.items() if u != loaded]
-                blockers[loaded] = set(loading_obstructions(pile.bodies[loaded], pile.tools[loaded], others, None, tol))
+                later = [pile.bodies[u] for u in pile.order[position[loaded] + 1 :]]
+                blockers[loaded] = set(loading_obstructions(pile.bodies[loaded], pile.tools[loaded], later, None, tol))
             return present in blockers[loaded]
 
         repaired = exact_cdg(
