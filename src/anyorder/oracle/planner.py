@@ -22,10 +22,12 @@ heightmap is conservative by up to one cell's slope), then checked for
 containment, non-interference (python-fcl, touching within the penetration
 tolerance), a collision-free top-down load of item plus gripper (the first
 grasp that loads; it is recorded in ``plan.grasps``), and static equilibrium
-(osqp) of the bodies the new one touches, directly or through others (the
+(active-set NNLS) of the bodies the new one touches, directly or through others (the
 rest of the pile is unchanged).  Finally the plan's CDG is built from the
 placed bodies and repaired so that every down-set is a stable, loadable pile
-(:func:`anyorder.oracle.cdg.exact_cdg`).
+(:func:`anyorder.oracle.cdg.exact_cdg`).  Before any of this, cheap capacity bounds
+(:mod:`anyorder.oracle.capacity`: extents of every orientation, total volume) refute a request
+the container cannot hold.
 
 Order and buffer
 ----------------
@@ -35,8 +37,10 @@ named in ``precedences``, then the prior plan's order, then the largest volume.
 When the preferred item cannot be placed, the next free-to-go item is tried
 (deferral keeps the order an extension of the precedences); when no free item
 can be placed, packing starts again with the item that failed first among the
-items free to go (``retries`` times at most: a flat lid that fits only on the
-floor must go in before the items that would take the floor).
+items free to go, and the items that failed in earlier attempts before it
+(``retries`` times at most, 3 by default: flat lids that fit only on the floor
+must go in before the items that would take the floor).  A refutation names
+the item that failed in the natural order and lists the restarts tried.
 
 With ``buffer = k > 0`` (Offline-Pack-Buf, Sec. VIII-A) the precedences describe
 an *arrival* order: the arrival order ``a`` is the fixed items, then a linear
@@ -52,12 +56,15 @@ precedences then.
 
 from __future__ import annotations
 
+import heapq
+import itertools
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import fcl
 import numpy as np
 import trimesh
 from scipy import signal
@@ -68,8 +75,9 @@ from anyorder.graphs import connected_components
 from anyorder.model import CDG, Container, Edge, Item, ItemId, Plan, Pose
 from anyorder.oracle.base import PhysicsParams, PlanFailure
 from anyorder.oracle.bodies import PlacedBody
+from anyorder.oracle.capacity import capacity_refutation
 from anyorder.oracle.cdg import exact_cdg
-from anyorder.oracle.collision import CollisionScene, contained
+from anyorder.oracle.collision import CollisionScene, contained, fcl_object
 from anyorder.oracle.contacts import ENVIRONMENT, environment_contacts, pair_contacts
 from anyorder.oracle.geometry import ItemShape, make_pose, place, surface_heights
 from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
@@ -219,7 +227,7 @@ class HeightmapPlanner:
         dc_weight: float = 0.1,
         gap_weight: float = 1.0,
         max_tries: int = 12,
-        retries: int = 1,
+        retries: int = 3,
         score_pool: int = 3,
     ) -> None:
         if not resolution > 0:
@@ -302,9 +310,12 @@ class HeightmapPlanner:
         shapes = {v: load_shape(by_id[v]) for v in ids}
         self.stats = {"candidates": 0, "verifications": 0, "rejections": {}, "seconds": 0.0}
         try:
-            too_big = self._too_big(shapes, container, fixed)
-            if too_big is not None:
-                return self._fail(too_big[1], too_big[0], start)
+            refuted = capacity_refutation(
+                shapes, container, yaw_steps=self.yaw_steps, tolerance=self.params.penetration_tolerance, fixed=fixed
+            )
+            if refuted is not None:
+                self.stats["refuted_by"] = "capacity bound"
+                return self._fail(refuted[1], refuted[0], start)
             named = {v for e in required.edges for v in e}
             prior_rank = {v: i for i, v in enumerate(prior.order)} if prior is not None else {}
             volume = {v: float(shapes[v].mesh.volume) for v in ids}
@@ -328,7 +339,11 @@ class HeightmapPlanner:
                     break
                 first_failure = failure if attempt == 0 else first_failure
                 if buffer or failure[1] is None or failure[1] in urgent or attempt == self.retries:
-                    return self._fail(*first_failure, start)  # the reason in the natural order
+                    reason = first_failure[0]  # the reason in the natural order, then what else was tried
+                    if urgent:
+                        restarts = "; ".join(f"{', '.join(urgent[: k + 1])} first" for k in range(len(urgent)))
+                        reason += f" (packed again {len(urgent)} times: {restarts}; each failed)"
+                    return self._fail(reason, first_failure[1], start)
                 urgent.append(failure[1])
                 self.stats["retries"] = attempt + 1
             try:
@@ -345,23 +360,6 @@ class HeightmapPlanner:
     def _fail(self, reason: str, item: ItemId | None, start: float) -> PlanFailure:
         self.stats["seconds"] = time.perf_counter() - start
         return PlanFailure(reason, item=item, stats=dict(self.stats))
-
-    def _too_big(
-        self, shapes: Mapping[ItemId, ItemShape], container: Container, fixed: Mapping[ItemId, Pose]
-    ) -> tuple[ItemId, str] | None:
-        """The first free item no orientation of which fits the empty container, with the reason."""
-        inner = np.array([container.length, container.width, container.height])
-        for v, shape in shapes.items():
-            if v in fixed:
-                continue
-            maps = self._orientations(shape)
-            if not any(np.all(m.extents <= inner + 1e-9) for m in maps):
-                smallest = min(maps, key=lambda m: float(np.max(m.extents / inner)))
-                size = " x ".join(f"{e:.3f}" for e in smallest.extents)
-                box = " x ".join(f"{e:.3f}" for e in inner)
-                reason = f"even its best orientation ({size} m) exceeds container {container.name} ({box} m)"
-                return v, f"item {v} does not fit: {reason}"
-        return None
 
     def _start_pile(
         self, container: Container, fixed: Mapping[ItemId, Pose], shapes: Mapping[ItemId, ItemShape]
@@ -456,16 +454,19 @@ class HeightmapPlanner:
     def _cdg(self, pile: _Pile) -> CDG:
         tol = self.params.penetration_tolerance
 
-        # Loading is blocked item by item, so one sweep per loaded item against all the
-        # others answers every pair (n sweeps instead of n^2).
+        # Loading is blocked item by item, so one sweep per loaded item against the others
+        # answers every pair (n sweeps instead of n^2).  The items placed before it were
+        # checked when it was placed (same tool, same tolerance) and none blocked: only the
+        # later ones are swept.
         blockers: dict[ItemId, set[ItemId]] = {}
+        position = {u: k for k, u in enumerate(pile.order)}
 
         def blocks(present: ItemId, loaded: ItemId) -> bool:
             if loaded not in pile.tools:  # a fixed item: it is in the box already, nothing is loaded
                 return False
             if loaded not in blockers:
-                others = [b for u, b in pile.bodies.items() if u != loaded]
-                blockers[loaded] = set(loading_obstructions(pile.bodies[loaded], pile.tools[loaded], others, None, tol))
+                later = [pile.bodies[u] for u in pile.order[position[loaded] + 1 :]]
+                blockers[loaded] = set(loading_obstructions(pile.bodies[loaded], pile.tools[loaded], later, None, tol))
             return present in blockers[loaded]
 
         repaired = exact_cdg(
@@ -492,10 +493,11 @@ class HeightmapPlanner:
         maps = self._orientations(shape)
         key = self._key(shape)
         candidates = self._candidates(pile, maps)
-        if not candidates:
+        first = next(candidates, None)
+        if first is None:
             return "no free position leaves it inside the container"
         tried: list[_Candidate] = []
-        for cand in candidates:
+        for cand in itertools.chain([first], candidates):
             if len(tried) >= self.max_tries:
                 break
             if (*key, cand.orientation) in self._ungraspable:
@@ -521,8 +523,14 @@ class HeightmapPlanner:
         common = max(set(reasons), key=reasons.count)
         return f"{len(tried)} best placements rejected, most often: {common}"
 
-    def _candidates(self, pile: _Pile, maps: Sequence[OrientedMaps]) -> list[_Candidate]:
-        """Every orientation x position scored; the best few per orientation, best first."""
+    def _candidates(self, pile: _Pile, maps: Sequence[OrientedMaps]) -> Iterator[_Candidate]:
+        """Every orientation x position scored; the best few per orientation, best first.
+
+        The order is that of ``score + penalty`` (the penalty for a position whose centre
+        of mass is not over its support), but the exact resting height and the support
+        test are evaluated lazily, as the caller takes candidates: unsupported ones wait
+        in a heap until every better-scoring one has been given out.
+        """
         hm = pile.heightmap
         height = pile.container.height
         placed = list(pile.cells)
@@ -530,7 +538,7 @@ class HeightmapPlanner:
         for a, u in enumerate(placed):
             for b, w in enumerate(placed):
                 closure[a, b] = 1.0 if (w == u or w in pile.ancestors[u]) else 0.0
-        out: list[_Candidate] = []
+        ranked: list[tuple[float, int, int, int]] = []
         for index, m in enumerate(maps):
             z = hm.resting_heights(m, self.score_pool)
             if z.size == 0:
@@ -564,14 +572,22 @@ class HeightmapPlanner:
             flat = score.ravel()
             keep = min(self.max_tries * 3, int(valid.sum()))
             best = np.argpartition(flat, keep - 1)[:keep]
-            for k in best:
-                i, j = divmod(int(k), count_y)
-                exact = hm.resting_height_at(m, i, j)
-                if np.isfinite(exact):
-                    penalty = 0.0 if self._supported(hm, m, i, j, exact) else _UNSUPPORTED_PENALTY
-                    out.append(_Candidate(float(flat[k]) + penalty, index, i, j, exact))
-        out.sort(key=lambda c: (c.score, c.orientation, c.i, c.j))
-        return out
+            ranked.extend((float(flat[k]), index, *divmod(int(k), count_y)) for k in best)
+        ranked.sort()
+        waiting: list[tuple[float, int, int, int, float]] = []
+        for score, index, i, j in ranked:
+            m = maps[index]
+            exact = hm.resting_height_at(m, i, j)
+            if not np.isfinite(exact):
+                continue
+            if not self._supported(hm, m, i, j, exact):
+                heapq.heappush(waiting, (score + _UNSUPPORTED_PENALTY, index, i, j, exact))
+                continue
+            while waiting and waiting[0][:4] < (score, index, i, j):
+                yield _Candidate(*heapq.heappop(waiting))
+            yield _Candidate(score, index, i, j, exact)
+        while waiting:
+            yield _Candidate(*heapq.heappop(waiting))
 
     def _supported(self, hm: Heightmap, m: OrientedMaps, i: int, j: int, z: float) -> bool:
         """Does the centre of mass lie over the cells where the item touches what is below?
@@ -653,7 +669,7 @@ class HeightmapPlanner:
         tol = self.params.penetration_tolerance
         if not contained(body.mesh, pile.container, tol):
             return self._rejected("containment", "it sticks out of the container")
-        hits = pile.scene.penetrations(body.mesh, tol)
+        hits = pile.scene.penetrations(body, tol)
         if hits:
             depths = ", ".join(f"{name} by {1000 * depth:.1f} mm" for name, depth in hits)
             return self._rejected("collision", f"it interpenetrates {depths}")
@@ -686,7 +702,12 @@ class HeightmapPlanner:
     def _new_contacts(self, pile: _Pile, body: PlacedBody) -> list:
         margin = self.params.contact_margin
         out = list(environment_contacts(body, pile.container, margin))
+        probe = fcl_object(body)
         for other in pile.bodies.values():
+            # fcl's exact mesh distance (hierarchies built once per shape) rules out most
+            # neighbours whose bounding boxes meet but whose surfaces stay beyond the margin
+            if fcl.distance(probe, fcl_object(other), fcl.DistanceRequest(), fcl.DistanceResult()) > margin:
+                continue
             out.extend(pair_contacts(other, body, margin))
         return out
 
