@@ -98,26 +98,27 @@ def schema_problems(data: Any, name: str) -> list[str]:
     >>> schema_problems({"items": ["box:0.1,0.1,0.1"], "colour": "red"}, "items")
     ["items file: unknown key 'colour' (allowed: items, units)"]
     """
-    errors = sorted(_validator(name).iter_errors(data), key=lambda e: list(map(str, e.absolute_path)))
+    errors = [leaf for error in _validator(name).iter_errors(data) for leaf in _leaves(error)]
+    errors.sort(key=lambda e: [(0, p) if isinstance(p, int) else (1, str(p)) for p in e.absolute_path])
     out = []
     for error in errors:
-        best = _deepest(error)
-        line = _describe(best, name)
+        line = _describe(error, name)
         if line not in out:
             out.append(line)
     return out
 
 
-def _deepest(error: Any) -> Any:
-    """For a oneOf over an entry's forms, the error of the form the entry has (an object's bad key)."""
-    import jsonschema
-
-    if error.validator == "oneOf" and error.context:
-        if isinstance(error.instance, (dict, list)) and error.instance:
-            typed = [e for e in error.context if e.validator != "type"]
-            if typed:
-                return _deepest(jsonschema.exceptions.best_match(typed))
-    return error
+def _leaves(error: Any) -> list[Any]:
+    """For a oneOf over forms (an items file, an entry), every error of the form the value has."""
+    if error.validator == "oneOf" and error.context and isinstance(error.instance, (dict, list)) and error.instance:
+        branches: dict[Any, list[Any]] = {}
+        for sub in error.context:
+            branches.setdefault(sub.relative_schema_path[0], []).append(sub)
+        fitting = [subs for subs in branches.values()
+                   if not any(e.validator == "type" and not e.relative_path for e in subs)]
+        if len(fitting) == 1:
+            return [leaf for sub in fitting[0] for leaf in _leaves(sub)]
+    return [error]
 
 
 def check_items_shape(data: Any) -> None:

@@ -248,7 +248,7 @@ def check_plausible_size(item_id: str, extents: Any, unit: str, source: str = ""
     >>> check_plausible_size("part", [60.0, 40.0, 30.0], "m")
     Traceback (most recent call last):
     ...
-    anyorder.errors.InputError: item part measures 60 x 40 x 30 m read in m, implausible for an item to pack; its file is likely in mm (set "units": "mm" in the items file, or --units mm)
+    anyorder.errors.InputError: item part measures 60 x 40 x 30 m read in m, past the size limit of 5 m for an item to pack; its file is likely in millimetres (set "units": "mm" in the items file, or --units mm)
     """
     size = float(max(extents))
     if PLAUSIBLE_SIZE[0] <= size <= PLAUSIBLE_SIZE[1]:
@@ -257,9 +257,12 @@ def check_plausible_size(item_id: str, extents: Any, unit: str, source: str = ""
     if source.startswith("ycb:"):
         raise InputError(f"item {item_id} measures {dims} m, implausible for an item to pack")
     guess = _likely_unit(size, unit)
-    hint = (f"; its file is likely in {guess} (set \"units\": \"{guess}\" in the items file, or --units {guess})"
+    words = {"m": "metres", "cm": "centimetres", "mm": "millimetres"}
+    hint = (f"; its file is likely in {words[guess]} (set \"units\": \"{guess}\" in the items file, or --units {guess})"
             if guess and guess != unit else "")
-    raise InputError(f"item {item_id} measures {dims} m read in {unit}, implausible for an item to pack{hint}")
+    bound = (f"past the size limit of {PLAUSIBLE_SIZE[1]:g} m" if size > PLAUSIBLE_SIZE[1]
+             else f"under the size limit of {PLAUSIBLE_SIZE[0]:g} m")
+    raise InputError(f"item {item_id} measures {dims} m read in {unit}, {bound} for an item to pack{hint}")
 
 
 def _stamp(source: str) -> tuple[int, int]:
@@ -415,9 +418,16 @@ def items_from_json(data: Any, base_dir: str | os.PathLike[str] | None = None, u
     >>> s.classes["box#2"]
     'box:0.1,0.1,0.1'
     """
-    from anyorder.schema import check_items_shape
+    from anyorder.schema import schema_problems
 
-    check_items_shape(data)  # the shipped items.schema.json: one line naming the entry and the key
+    # The shipped items.schema.json first: each violation names the entry and the key.
+    shape = schema_problems(data, "items")
+    whole = [p for p in shape if not p.startswith("item entry ")]
+    if whole:
+        raise InputError(whole[0])
+    bad: dict[int, str] = {}
+    for problem in shape:  # the first violation of each entry
+        bad.setdefault(int(problem.split()[2].rstrip(":")), problem)
     default_unit = units or "m"
     entries = data["items"] if isinstance(data, Mapping) else data
     if isinstance(data, Mapping):
@@ -426,6 +436,9 @@ def items_from_json(data: Any, base_dir: str | os.PathLike[str] | None = None, u
 
     parsed, problems = [], []
     for index, raw in enumerate(entries):
+        if index in bad:
+            problems.append(bad[index])
+            continue
         try:
             parsed.append(_parsed_entry(raw, index, base_dir, default_unit))
         except InputError as exc:  # every bad entry is reported, not only the first
