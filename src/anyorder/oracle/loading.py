@@ -126,6 +126,19 @@ def _blocks(
     parts.extend(np.asarray(m.vertices)[:, :2] for m in meshes)
     points = np.concatenate(parts)
     points = points[np.all((points >= lo) & (points <= hi), axis=1)]
+    # A blocked load usually shows on a few points: try every 16th first, then the rest.
+    probe = np.zeros(len(points), dtype=bool)
+    probe[::16] = True
+    return _blocked_at(meshes, obstacle, points[probe], low, tolerance) or _blocked_at(
+        meshes, obstacle, points[~probe], low, tolerance
+    )
+
+
+def _blocked_at(
+    meshes: Sequence[trimesh.Trimesh], obstacle: trimesh.Trimesh, points: np.ndarray, low: float, tolerance: float
+) -> bool:
+    """Does the obstacle rise above the load's bottom by more than ``tolerance`` at one of these points (and all
+    around it)?"""
     if len(points) == 0:
         return False
     # Bounds first: a point where the obstacle's top cannot rise above the load's bottom cannot block.
