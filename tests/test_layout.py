@@ -63,7 +63,8 @@ def test_the_parser_sees_imports_anywhere_in_a_module():
 
 def test_encodings_are_pure_translations():
     """No solver loop: encodings import no solver runner, engine, oracle, checker or front end, and no PySAT solver."""
-    offences = _offences("encodings", ("anyorder.errors", "anyorder.model", "anyorder.graphs", "anyorder.orders"))
+    offences = _offences("encodings", ("anyorder.errors", "anyorder.model", "anyorder.graphs", "anyorder.orders",
+                                       "anyorder.limits"))
     solvers = sorted(f"{mod} imports {name}" for mod, names in _modules("encodings").items() for name in names
                      if _within(name, ("pysat.solvers",)))
     assert offences + solvers == []
@@ -79,7 +80,8 @@ def test_nothing_imports_the_command_line():
 def test_the_oracle_knows_no_solver_side():
     """The planners import neither the certifiers, the checker nor a SAT solver."""
     offences = _offences("oracle", ("anyorder.errors", "anyorder.model", "anyorder.graphs", "anyorder.compat",
-                                    "anyorder.deadline", "anyorder.instance", "anyorder.encodings.instances"))
+                                    "anyorder.deadline", "anyorder.instance", "anyorder.encodings.instances",
+                                    "anyorder.limits"))
     sat = sorted(f"{mod} imports {name}" for mod, names in _modules("oracle").items() for name in names
                  if _within(name, ("pysat", "ortools")))
     assert offences + sat == []
@@ -94,4 +96,5 @@ def test_the_plain_data_modules_stand_alone():
 
 
 def test_the_checker_imports_only_model_and_errors():
-    assert _offences("proofs", ("anyorder.model", "anyorder.errors")) == []
+    # anyorder.instance and anyorder.limits: the one guarded JSON reader and the input limits (errors only).
+    assert _offences("proofs", ("anyorder.model", "anyorder.errors", "anyorder.instance", "anyorder.limits")) == []
