@@ -257,20 +257,9 @@ def _solve_sat(formula: PrecedenceFormula, deadline: float | None, stats: dict[s
 
 
 def _solve_cpsat(formula: PrecedenceFormula, deadline: float | None, stats: dict[str, Any]) -> Any:
-    from ortools.sat.python import cp_model
-
     from anyorder.encodings.depset import CpsatFormula
 
-    model = cp_model.CpModel()
-    variables = [model.NewBoolVar(str(formula.pool.obj(k + 1))) for k in range(formula.pool.top)]
-
-    def lit(x: int) -> Any:
-        return variables[x - 1] if x > 0 else variables[-x - 1].Not()
-
-    for clause in formula.clauses:
-        model.AddBoolOr([lit(x) for x in clause])
-    model.Minimize(sum(lit(x) for x in formula.soft))
-    outcome = solve_cpsat(CpsatFormula(model, variables), deadline=deadline)
+    outcome = solve_cpsat(CpsatFormula.from_clauses(formula.clauses, formula.pool, formula.soft), deadline=deadline)
     stats.update(outcome.stats)
     stats["rounds"] = 1
     if outcome.status == "infeasible":

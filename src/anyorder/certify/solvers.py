@@ -14,15 +14,17 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from anyorder.certify.runner import PROOF_SOLVERS, SatRun, deadline_after, minimise_count, solve_cpsat, write_proof_file
 from anyorder.encodings.depset import DepsetDecoder, encode_depset, encode_depset_cpsat
 from anyorder.encodings.threesat import dimacs_text
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import CDG, CoverageResult, ItemId
+
+F = TypeVar("F")
 
 
 def verify_sat(
@@ -75,14 +77,7 @@ def verify_sat(
     deadline = deadline_after(time_limit)
     if proof is not None and solver not in PROOF_SOLVERS:
         raise InputError(f"SAT solver {solver!r} cannot log proofs (choose from {', '.join(PROOF_SOLVERS)})")
-    start = time.perf_counter()
-    cnf, decoder = encode_depset(items, cdgs, encoding=encoding, objective=minimize)
-    stats: dict[str, Any] = {
-        "encoding": encoding,
-        "objective": minimize,
-        **decoder.sizes,
-        "encode_seconds": round(time.perf_counter() - start, 6),
-    }
+    cnf, decoder, stats = _encoded(encode_depset, items, cdgs, encoding, minimize)
     refine = decoder.cycle_cuts if encoding == "lazy" else None
     with SatRun(cnf.clauses, solver=solver, proof=proof is not None) as run:
         answer = run.solve_refined(refine, deadline=deadline)
@@ -145,14 +140,7 @@ def verify_cpsat(
     import ortools.sat.python.cp_model  # noqa: F401  (the import is not encoding time)
 
     deadline = deadline_after(time_limit)
-    start = time.perf_counter()
-    formula, decoder = encode_depset_cpsat(items, cdgs, encoding=encoding, objective=minimize)
-    stats: dict[str, Any] = {
-        "encoding": encoding,
-        "objective": minimize,
-        **decoder.sizes,
-        "encode_seconds": round(time.perf_counter() - start, 6),
-    }
+    formula, decoder, stats = _encoded(encode_depset_cpsat, items, cdgs, encoding, minimize)
     outcome = solve_cpsat(formula, deadline=deadline, workers=workers)
     stats.update(outcome.stats)
     if outcome.status == "infeasible":
@@ -163,6 +151,25 @@ def verify_cpsat(
     cx = decoder.counterexample(outcome.model)
     stats["cost"] = decoder.cost(outcome.model) if minimize != "none" else len(cx.precedences)
     return CoverageResult(False, cx, "cpsat", stats)
+
+
+def _encoded(
+    encode: Callable[..., tuple[F, DepsetDecoder]],
+    items: Sequence[ItemId],
+    cdgs: Sequence[CDG],
+    encoding: str,
+    minimize: str,
+) -> tuple[F, DepsetDecoder, dict[str, Any]]:
+    """``encode(items, cdgs)`` timed: the formula, its decoder and the statistics the engines start from."""
+    start = time.perf_counter()
+    formula, decoder = encode(items, cdgs, encoding=encoding, objective=minimize)
+    stats: dict[str, Any] = {
+        "encoding": encoding,
+        "objective": minimize,
+        **decoder.sizes,
+        "encode_seconds": round(time.perf_counter() - start, 6),
+    }
+    return formula, decoder, stats
 
 
 def _write_proof(path: str | Path, run: SatRun, decoder: DepsetDecoder) -> Path:

@@ -418,6 +418,34 @@ class CpsatFormula:
     model: cp_model.CpModel
     variables: list[Any]
 
+    @classmethod
+    def from_clauses(cls, clauses: Sequence[Sequence[int]], pool: IDPool, soft: Sequence[int] = ()) -> CpsatFormula:
+        """The CP-SAT model of ``clauses`` over ``pool``'s variables; minimising the true ``soft`` literals, if any.
+
+        Examples
+        --------
+        >>> from ortools.sat.python import cp_model
+        >>> pool = IDPool()
+        >>> a, b = pool.id("a"), pool.id("b")
+        >>> formula = CpsatFormula.from_clauses([[a, b], [-a, b]], pool, soft=[b])
+        >>> solver = cp_model.CpSolver()
+        >>> solver.Solve(formula.model) == cp_model.OPTIMAL, formula.signed_model(solver)[1]
+        (True, 2)
+        """
+        from ortools.sat.python import cp_model
+
+        model = cp_model.CpModel()
+        variables = [model.NewBoolVar(str(pool.obj(k + 1))) for k in range(pool.top)]
+
+        def lit(x: int) -> Any:
+            return variables[x - 1] if x > 0 else variables[-x - 1].Not()
+
+        for clause in clauses:
+            model.AddBoolOr([lit(x) for x in clause])
+        if soft:
+            model.Minimize(sum(lit(x) for x in soft))
+        return cls(model, variables)
+
     def signed_model(self, solver: cp_model.CpSolver) -> list[int]:
         """The solver's assignment in PySAT form (a list of signed ids)."""
         return [k + 1 if solver.BooleanValue(x) else -(k + 1) for k, x in enumerate(self.variables)]
@@ -448,17 +476,5 @@ def encode_depset_cpsat(
     """
     if encoding == "lazy":
         raise InputError("the lazy encoding needs a SAT solver loop; use 'chordal' or 'full' with CP-SAT")
-    from ortools.sat.python import cp_model
-
     cnf, decoder = encode_depset(items, cdgs, encoding=encoding, objective=objective)
-    model = cp_model.CpModel()
-    variables = [model.NewBoolVar(str(decoder.pool.obj(k + 1))) for k in range(decoder.pool.top)]
-
-    def lit(x: int) -> Any:
-        return variables[x - 1] if x > 0 else variables[-x - 1].Not()
-
-    for clause in cnf.clauses:
-        model.AddBoolOr([lit(x) for x in clause])
-    if decoder.soft:
-        model.Minimize(sum(lit(x) for x in decoder.soft))
-    return CpsatFormula(model, variables), decoder
+    return CpsatFormula.from_clauses(cnf.clauses, decoder.pool, decoder.soft), decoder
