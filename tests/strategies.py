@@ -1,15 +1,28 @@
-"""Hypothesis strategies and literal reference rules shared by the test files.
+"""Hypothesis strategies, literal reference rules and hand-built scene pieces shared by the test files.
 
 Importable from any test: pytest puts ``tests/`` on the path for its ``conftest.py``.
 """
 
 from __future__ import annotations
 
+import numpy as np
+import trimesh
 from hypothesis import strategies as st
 
 from anyorder.model import CDG
+from anyorder.oracle.bodies import PlacedBody
 
 NAMES = "abcdefg"
+UP = np.array([0.0, 0.0, 1.0])
+
+
+def box_body(name: str, extents, centre, mass: float = 1.0, yaw: float = 0.0) -> PlacedBody:
+    """A box of ``extents`` turned ``yaw`` radians about the vertical, centred at ``centre``."""
+    mesh = trimesh.creation.box(extents)
+    if yaw:
+        mesh.apply_transform(trimesh.transformations.rotation_matrix(yaw, UP))
+    mesh.apply_translation(centre)
+    return PlacedBody(name, mesh, mass, np.asarray(centre, dtype=float))
 
 
 @st.composite

@@ -8,6 +8,7 @@ import shapely.geometry
 import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from strategies import UP, box_body
 
 from anyorder.model import Container
 from anyorder.oracle.bodies import PlacedBody
@@ -22,15 +23,6 @@ from anyorder.oracle.contacts import (
 )
 
 BOX = Container("B", 0.6, 0.4, 0.4)
-UP = np.array([0.0, 0.0, 1.0])
-
-
-def box_body(name: str, extents, centre, mass: float = 1.0, yaw: float = 0.0) -> PlacedBody:
-    mesh = trimesh.creation.box(extents)
-    if yaw:
-        mesh.apply_transform(trimesh.transformations.rotation_matrix(yaw, UP))
-    mesh.apply_translation(centre)
-    return PlacedBody(name, mesh, mass, np.asarray(centre, dtype=float))
 
 
 def points_of(contacts: list[Contact]) -> np.ndarray:

@@ -9,6 +9,7 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
+from strategies import box_body
 
 from anyorder.errors import InputError
 from anyorder.model import Container
@@ -18,23 +19,15 @@ from anyorder.oracle.contacts import Contact, find_contacts
 from anyorder.oracle.stability import RESIDUAL_TOLERANCE, PileCheck, is_stable, pile_equilibrium
 
 BOX = Container("B", 0.6, 0.4, 0.4)
-UP = np.array([0.0, 0.0, 1.0])
-
-
-def box_body(name: str, extents, centre, mass: float = 1.0, yaw: float = 0.0) -> PlacedBody:
-    mesh = trimesh.creation.box(extents)
-    if yaw:
-        mesh.apply_transform(trimesh.transformations.rotation_matrix(yaw, UP))
-    mesh.apply_translation(centre)
-    return PlacedBody(name, mesh, mass, np.asarray(centre, dtype=float))
 
 
 def solve(bodies, mu: float = 0.5):
     return pile_equilibrium(bodies, find_contacts(bodies, BOX), PhysicsParams(mu=mu))
 
 
-def lp_balances(bodies, contacts: list[Contact], mu: float) -> bool:
-    """Independent check: do nonnegative cone weights balance every body exactly (HiGHS LP)?"""
+def cone_columns(bodies, contacts: list[Contact], mu: float) -> list[np.ndarray]:
+    """The wrench (force, torque about each body's centre of mass) of every friction-cone generator: 8 per
+    contact (just the normal without friction), over the six rows of each body."""
     ids = {b.id: k for k, b in enumerate(bodies)}
     columns = []
     for c in contacts:
@@ -53,6 +46,12 @@ def lp_balances(bodies, contacts: list[Contact], mu: float) -> bool:
                     col[6 * k : 6 * k + 3] += sign * g
                     col[6 * k + 3 : 6 * k + 6] += sign * np.cross(c.point - bodies[k].com, g)
             columns.append(col)
+    return columns
+
+
+def lp_balances(bodies, contacts: list[Contact], mu: float) -> bool:
+    """Independent check: do nonnegative cone weights balance every body exactly (HiGHS LP)?"""
+    columns = cone_columns(bodies, contacts, mu)
     target = np.zeros(6 * len(bodies))
     for k, b in enumerate(bodies):
         target[6 * k + 2] = b.mass * GRAVITY
@@ -259,29 +258,12 @@ def test_ycb_mug_on_a_lying_cracker_box(dx, stable):
 
 def lp_min_scaled_residual(bodies, contacts: list[Contact], mu: float) -> float:
     """Independent bound: the least L1 norm of the scaled imbalance (rows as in the module), by HiGHS."""
-    ids = {b.id: k for k, b in enumerate(bodies)}
     scale = np.ones(6 * len(bodies))
     for k, b in enumerate(bodies):
         w = b.mass * GRAVITY
         scale[6 * k : 6 * k + 3] = 1.0 / w
         scale[6 * k + 3 : 6 * k + 6] = 1.0 / (w * max(b.mesh.extents))
-    columns = []
-    for c in contacts:
-        if c.a not in ids or not (c.b in ids or c.b.startswith(("floor", "wall"))):
-            continue
-        n = c.normal
-        t1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
-        t1 /= np.linalg.norm(t1)
-        t2 = np.cross(n, t1)
-        for a in np.arange(8) * np.pi / 4:
-            g = n + mu * (np.cos(a) * t1 + np.sin(a) * t2)
-            col = np.zeros(6 * len(bodies))
-            for name, sign in ((c.a, 1.0), (c.b, -1.0)):
-                if name in ids:
-                    k = ids[name]
-                    col[6 * k : 6 * k + 3] += sign * g
-                    col[6 * k + 3 : 6 * k + 6] += sign * np.cross(c.point - bodies[k].com, g)
-            columns.append(col * scale)
+    columns = [col * scale for col in cone_columns(bodies, contacts, mu)]
     target = np.zeros(6 * len(bodies))
     for k in range(len(bodies)):
         target[6 * k + 2] = 1.0
