@@ -5,6 +5,8 @@ Importable from any test: pytest puts ``tests/`` on the path for its ``conftest.
 
 from __future__ import annotations
 
+from itertools import combinations
+
 import numpy as np
 import trimesh
 from hypothesis import strategies as st
@@ -36,6 +38,21 @@ def plan_sets(draw, max_n: int = 6, max_m: int = 4):
         pairs = [(perm[i], perm[j]) for i in range(n) for j in range(i + 1, n)]
         mask = draw(st.integers(0, 2 ** len(pairs) - 1))
         cdgs.append(CDG(items, [p for b, p in enumerate(pairs) if mask >> b & 1]))
+    return items, cdgs
+
+
+@st.composite
+def sparse_plan_sets(draw, max_n: int = 6, max_m: int = 4):
+    """Items ``a, b, ...`` and up to ``max_m`` CDGs of at most four pairs each, each pair ordered as in a random
+    full order (so every CDG is acyclic)."""
+    n = draw(st.integers(1, max_n))
+    items = tuple(NAMES[:n])
+    cdgs = []
+    for _ in range(draw(st.integers(0, max_m))):
+        perm = draw(st.permutations(items))
+        pairs = [(perm[i], perm[j]) for i, j in combinations(range(n), 2)]
+        chosen = draw(st.lists(st.sampled_from(pairs), max_size=4, unique=True)) if pairs else []
+        cdgs.append(CDG(items, chosen))
     return items, cdgs
 
 

@@ -19,26 +19,11 @@ from anyorder.proofs.canonical import (
     canonical_cnf_named,
     pair_variable,
 )
-from strategies import accepts
-
-NAMES = "abcdefg"
+from strategies import accepts, sparse_plan_sets
 
 
 def uncovered_orders(items, cdgs, k):
     return {o for o in permutations(items) if not any(accepts(o, g, k) for g in cdgs)}
-
-
-@st.composite
-def dag_sets(draw, max_n: int = 6, max_m: int = 4):
-    n = draw(st.integers(1, max_n))
-    items = tuple(NAMES[:n])
-    cdgs = []
-    for _ in range(draw(st.integers(0, max_m))):
-        perm = draw(st.permutations(items))
-        pairs = [(perm[i], perm[j]) for i, j in combinations(range(n), 2)]
-        chosen = draw(st.lists(st.sampled_from(pairs), max_size=4, unique=True)) if pairs else []
-        cdgs.append(CDG(items, chosen))
-    return items, cdgs
 
 
 def satisfiable(clauses, assumptions=()):
@@ -56,7 +41,7 @@ def order_assumptions(cnf, order):
 
 
 @settings(max_examples=150, deadline=None)
-@given(dag_sets())
+@given(sparse_plan_sets())
 def test_plain_cnf_models_are_exactly_the_uncovered_orders(case):
     items, cdgs = case
     cnf = canonical_cnf(items, cdgs)
@@ -76,7 +61,7 @@ def test_plain_cnf_models_are_exactly_the_uncovered_orders(case):
 
 
 @settings(max_examples=80, deadline=None)
-@given(dag_sets(max_n=5), st.integers(1, 2))
+@given(sparse_plan_sets(max_n=5), st.integers(1, 2))
 def test_buffer_cnf_is_satisfiable_exactly_under_each_uncovered_order(case, k):
     items, cdgs = case
     cnf = canonical_cnf(items, cdgs, buffer=k)

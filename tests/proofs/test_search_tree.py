@@ -14,7 +14,7 @@ from anyorder.errors import Infeasible, InputError
 from anyorder.model import CDG
 from anyorder.proofs.coverage_check import check_coverage_proof
 from anyorder.proofs.search_tree import TREE_FORMAT, ancestor_masks, check_search_tree
-from strategies import accepts
+from strategies import accepts, sparse_plan_sets
 
 NAMES = "abcdefg"
 
@@ -34,17 +34,10 @@ def brute_covered(items, cdgs, k=0, classes=None):
 
 @st.composite
 def instances(draw, max_n: int = 6, max_m: int = 4, with_classes: bool = False):
-    n = draw(st.integers(1, max_n))
-    items = tuple(NAMES[:n])
-    cdgs = []
-    for _ in range(draw(st.integers(0, max_m))):
-        perm = draw(st.permutations(items))
-        pairs = [(perm[i], perm[j]) for i, j in combinations(range(n), 2)]
-        chosen = draw(st.lists(st.sampled_from(pairs), max_size=4, unique=True)) if pairs else []
-        cdgs.append(CDG(items, chosen))
+    items, cdgs = draw(sparse_plan_sets(max_n, max_m))
     classes = None
     if with_classes:
-        labels = draw(st.lists(st.sampled_from("xyz"), min_size=n, max_size=n))
+        labels = draw(st.lists(st.sampled_from("xyz"), min_size=len(items), max_size=len(items)))
         classes = dict(zip(items, labels))
     return items, cdgs, classes
 
