@@ -42,16 +42,16 @@ def plan_sets(draw, max_n: int = 6, max_m: int = 4):
 
 
 @st.composite
-def sparse_plan_sets(draw, max_n: int = 6, max_m: int = 4):
-    """Items ``a, b, ...`` and up to ``max_m`` CDGs of at most four pairs each, each pair ordered as in a random
-    full order (so every CDG is acyclic)."""
+def sparse_plan_sets(draw, max_n: int = 6, max_m: int = 4, max_edges: int = 4):
+    """Items ``a, b, ...`` and up to ``max_m`` CDGs of at most ``max_edges`` pairs each, each pair ordered as in a
+    random full order (so every CDG is acyclic)."""
     n = draw(st.integers(1, max_n))
     items = tuple(NAMES[:n])
     cdgs = []
     for _ in range(draw(st.integers(0, max_m))):
         perm = draw(st.permutations(items))
         pairs = [(perm[i], perm[j]) for i, j in combinations(range(n), 2)]
-        chosen = draw(st.lists(st.sampled_from(pairs), max_size=4, unique=True)) if pairs else []
+        chosen = draw(st.lists(st.sampled_from(pairs), max_size=max_edges, unique=True)) if pairs else []
         cdgs.append(CDG(items, chosen))
     return items, cdgs
 

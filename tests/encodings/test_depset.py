@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pysat.solvers import Solver
+from strategies import sparse_plan_sets
 
 from anyorder.certify.runner import SatRun, solve_cpsat
 from anyorder.encodings.depset import (
@@ -32,15 +33,8 @@ def graphs(draw, max_n: int = 9):
 
 @st.composite
 def instances(draw, max_items: int = 5, max_cdgs: int = 5):
-    """Random DAG sets: each CDG takes forward pairs of a random permutation."""
-    n = draw(st.integers(1, max_items))
-    items = tuple(f"i{k}" for k in range(n))
-    pool = []
-    for _ in range(draw(st.integers(0, max_cdgs))):
-        perm = draw(st.permutations(items))
-        forward = list(combinations(perm, 2))
-        edges = draw(st.lists(st.sampled_from(forward), max_size=3, unique=True)) if forward else []
-        pool.append(CDG(items, edges))
+    """Random DAG sets, sometimes with a CDG repeated."""
+    items, pool = draw(sparse_plan_sets(max_items, max_cdgs, max_edges=3))
     if pool and draw(st.booleans()):
         pool.append(pool[0])  # a repeated CDG
     return items, tuple(pool)

@@ -6,7 +6,7 @@ import itertools
 
 import pytest
 from hypothesis import given, settings
-from hypothesis import strategies as st
+from strategies import sparse_plan_sets
 
 from anyorder.model import CDG, Counterexample
 from anyorder.orders import (
@@ -18,19 +18,6 @@ from anyorder.orders import (
 )
 
 
-@st.composite
-def dag_sets(draw, max_items: int = 6, max_cdgs: int = 5):
-    n = draw(st.integers(1, max_items))
-    items = tuple(f"i{k}" for k in range(n))
-    cdgs = []
-    for _ in range(draw(st.integers(0, max_cdgs))):
-        perm = draw(st.permutations(items))
-        pairs = [(perm[a], perm[b]) for a in range(n) for b in range(a + 1, n)]
-        edges = draw(st.lists(st.sampled_from(pairs), unique=True, max_size=4)) if pairs else []
-        cdgs.append(CDG(items, edges))
-    return items, cdgs
-
-
 def _kills_by_enumeration(cdgs, prefix, items) -> bool:
     rest = [v for v in items if v not in prefix]
     return all(
@@ -38,7 +25,7 @@ def _kills_by_enumeration(cdgs, prefix, items) -> bool:
     )
 
 
-@given(dag_sets())
+@given(sparse_plan_sets(max_m=5))
 @settings(max_examples=120, deadline=None)
 def test_dead_prefix_matches_enumeration_of_completions(data):
     items, cdgs = data
@@ -47,7 +34,7 @@ def test_dead_prefix_matches_enumeration_of_completions(data):
             assert prefix_kills_all(cdgs, order[:t]) == _kills_by_enumeration(cdgs, order[:t], items)
 
 
-@given(dag_sets())
+@given(sparse_plan_sets(max_m=5))
 @settings(max_examples=120, deadline=None)
 def test_counterexample_from_any_uncovered_order_validates(data):
     items, cdgs = data
