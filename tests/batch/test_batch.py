@@ -10,6 +10,7 @@ import sys
 import time
 from collections import Counter
 from pathlib import Path
+from typing import NamedTuple
 
 import psutil
 import pytest
@@ -193,11 +194,24 @@ def _kill_records(n: int) -> list[DatasetRecord]:
                                                         for j in range(5)]}, "s") for k in range(n)]
 
 
-def test_resume_after_killing_the_batch(tmp_path) -> None:
+class RunningBatch(NamedTuple):
+    records: list[DatasetRecord]
+    dataset: Path
+    results: Path
+    proc: subprocess.Popen
+
+
+def _running_batch(tmp_path: Path, workers: int, lines: int) -> RunningBatch:
+    """A CLI batch over 16 records in its own process group, once ``lines`` results are written."""
     records = _kill_records(16)
     dataset, results = _write_dataset(tmp_path, records), tmp_path / "r.jsonl"
-    proc = _start_batch(dataset, results, workers=1)
-    _wait_for_lines(results, 3, proc)
+    proc = _start_batch(dataset, results, workers=workers)
+    _wait_for_lines(results, lines, proc)
+    return RunningBatch(records, dataset, results, proc)
+
+
+def test_resume_after_killing_the_batch(tmp_path) -> None:
+    records, dataset, results, proc = _running_batch(tmp_path, workers=1, lines=3)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     finished = read_results(results)
@@ -213,10 +227,7 @@ def test_resume_after_killing_the_batch(tmp_path) -> None:
 
 
 def test_ctrl_c_stops_promptly_and_keeps_what_finished(tmp_path) -> None:
-    records = _kill_records(16)
-    dataset, results = _write_dataset(tmp_path, records), tmp_path / "r.jsonl"
-    proc = _start_batch(dataset, results, workers=2)
-    _wait_for_lines(results, 2, proc)
+    records, _, results, proc = _running_batch(tmp_path, workers=2, lines=2)
     os.killpg(proc.pid, signal.SIGINT)
     assert proc.wait(timeout=60) == 130
     assert "interrupted" in proc.stderr.read().decode()
@@ -239,10 +250,7 @@ def test_resuming_with_other_settings_is_refused(tmp_path) -> None:
 
 
 def test_killing_a_pool_worker_loses_and_repeats_nothing(tmp_path) -> None:
-    records = _kill_records(16)
-    dataset, results = _write_dataset(tmp_path, records), tmp_path / "r.jsonl"
-    proc = _start_batch(dataset, results, workers=2)
-    _wait_for_lines(results, 2, proc)
+    records, _, results, proc = _running_batch(tmp_path, workers=2, lines=2)
     workers = psutil.Process(proc.pid).children(recursive=True)
     assert workers, "the pool has worker processes"
     workers[0].kill()
