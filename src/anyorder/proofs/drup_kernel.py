@@ -162,30 +162,22 @@ def _explain(conflict, skip, lits, start, length, trail, state, reason, seen, st
         seen[skip] = 1
         order[count] = skip
         count += 1
-    s = start[conflict]
-    for t in range(s, s + length[conflict]):
-        v = lits[t] >> 1
-        if not seen[v]:
-            seen[v] = 1
-            stack[top] = v
-            top += 1
-            order[count] = v
-            count += 1
-    while top > 0:
-        top -= 1
-        v = stack[top]
-        r = reason[v]
-        if r < 0:
-            continue
-        rs = start[r]
-        for t in range(rs, rs + length[r]):
-            u = lits[t] >> 1
-            if not seen[u]:
-                seen[u] = 1
-                stack[top] = u
+    # Mark the variables of the conflict, then of the reason of each marked variable that has one.
+    c = conflict
+    while c >= 0:
+        s = start[c]
+        for t in range(s, s + length[c]):
+            v = lits[t] >> 1
+            if not seen[v]:
+                seen[v] = 1
+                stack[top] = v
                 top += 1
-                order[count] = u
+                order[count] = v
                 count += 1
+        c = -1
+        while top > 0 and c < 0:
+            top -= 1
+            c = reason[stack[top]]
     # Reasons in the order their literals were assigned (positions on the trail).
     n = 0
     for i in range(state[TRAIL]):
