@@ -1,15 +1,30 @@
-"""Hypothesis strategies and literal reference rules shared by the test files.
+"""Hypothesis strategies, literal reference rules and hand-built scene pieces shared by the test files.
 
 Importable from any test: pytest puts ``tests/`` on the path for its ``conftest.py``.
 """
 
 from __future__ import annotations
 
+from itertools import combinations
+
+import numpy as np
+import trimesh
 from hypothesis import strategies as st
 
 from anyorder.model import CDG
+from anyorder.oracle.bodies import PlacedBody
 
 NAMES = "abcdefg"
+UP = np.array([0.0, 0.0, 1.0])
+
+
+def box_body(name: str, extents, centre, mass: float = 1.0, yaw: float = 0.0) -> PlacedBody:
+    """A box of ``extents`` turned ``yaw`` radians about the vertical, centred at ``centre``."""
+    mesh = trimesh.creation.box(extents)
+    if yaw:
+        mesh.apply_transform(trimesh.transformations.rotation_matrix(yaw, UP))
+    mesh.apply_translation(centre)
+    return PlacedBody(name, mesh, mass, np.asarray(centre, dtype=float))
 
 
 @st.composite
@@ -23,6 +38,21 @@ def plan_sets(draw, max_n: int = 6, max_m: int = 4):
         pairs = [(perm[i], perm[j]) for i in range(n) for j in range(i + 1, n)]
         mask = draw(st.integers(0, 2 ** len(pairs) - 1))
         cdgs.append(CDG(items, [p for b, p in enumerate(pairs) if mask >> b & 1]))
+    return items, cdgs
+
+
+@st.composite
+def sparse_plan_sets(draw, max_n: int = 6, max_m: int = 4, max_edges: int = 4):
+    """Items ``a, b, ...`` and up to ``max_m`` CDGs of at most ``max_edges`` pairs each, each pair ordered as in a
+    random full order (so every CDG is acyclic)."""
+    n = draw(st.integers(1, max_n))
+    items = tuple(NAMES[:n])
+    cdgs = []
+    for _ in range(draw(st.integers(0, max_m))):
+        perm = draw(st.permutations(items))
+        pairs = [(perm[i], perm[j]) for i, j in combinations(range(n), 2)]
+        chosen = draw(st.lists(st.sampled_from(pairs), max_size=max_edges, unique=True)) if pairs else []
+        cdgs.append(CDG(items, chosen))
     return items, cdgs
 
 
