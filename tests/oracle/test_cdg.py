@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from anyorder.errors import Infeasible, InputError, TimeLimitReached
 from anyorder.model import CDG, Container
+from anyorder.oracle.base import PhysicsParams
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.cdg import build_cdg, down_sets, exact_cdg, exact_down_set_repair
 from anyorder.oracle.contacts import find_contacts
@@ -283,6 +284,8 @@ def test_scanned_items_mug_needs_the_box_below_it():
     mug = placed("mug", "025_mug", 0.2, 0.25, box.mesh.bounds[1][2])
     can = placed("can", "005_tomato_soup_can", 0.45, 0.25, 0.0)
     bodies = scene(box, mug, can)
+    # The raw scans are set down by their lowest vertex, not settled: their bottoms touch within a few
+    # millimetres, not within the default 0.5 mm, so this test of the CDG logic uses a coarse contact margin.
     result = exact_cdg(["box", "can", "mug"], bodies, Container("C", 0.6, 0.5, 0.4),
-                       blocks_loading=top_down_blocking(bodies))
+                       blocks_loading=top_down_blocking(bodies), params=PhysicsParams(contact_margin=0.0025))
     assert result.cdg.edges == (("box", "mug"),) and result.added == ()

@@ -246,7 +246,9 @@ def ycb_placed(name: str, key: str, x: float, y: float, z_bottom: float, mass: f
 def test_ycb_mug_on_a_lying_cracker_box(dx, stable):
     box = ycb_placed("box", "003_cracker_box", 0.3, 0.25, 0.0, 0.4, lie_down=True)
     mug = ycb_placed("mug", "025_mug", 0.3 + dx, 0.25, box.mesh.bounds[1][2], 0.3)
-    contacts = find_contacts([box, mug], Container("C", 0.6, 0.5, 0.4))
+    # Raw scans set down by their lowest vertex, not settled: they touch within a few millimetres, not the
+    # default 0.5 mm, so this test of the friction-cone balance uses a coarse contact margin.
+    contacts = find_contacts([box, mug], Container("C", 0.6, 0.5, 0.4), margin=0.0025)
     assert {(c.a, c.b) for c in contacts} == {("box", "floor"), ("box", "mug")}
     # Every contact between them pushes the box down and the mug up.
     assert all(c.normal[2] < -0.8 for c in contacts if c.b == "mug")

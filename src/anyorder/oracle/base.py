@@ -15,6 +15,13 @@ from typing import Any, Protocol, runtime_checkable
 from anyorder.model import Container, Edge, Item, ItemId, Plan, Pose
 
 
+CONTACT_TOLERANCE = 0.0005
+"""Metres: two surfaces touch (and can push each other) only where they come within 0.5 mm."""
+FRICTION_SAFETY = 1.25
+"""The planner balances every pile with friction ``mu / FRICTION_SAFETY`` (0.4 for mu = 0.5), a margin
+against rounding and small shocks; certificates record and the checker uses the true ``mu``."""
+
+
 @dataclass(frozen=True)
 class PhysicsParams:
     """The physical tolerances every check uses (and a certificate records).
@@ -24,13 +31,13 @@ class PhysicsParams:
     mu : float
         Coulomb friction coefficient between any two surfaces.
     contact_margin : float
-        Metres; surfaces closer than this are in contact.
+        Metres; surfaces closer than this are in contact (``CONTACT_TOLERANCE``, 0.5 mm).
     penetration_tolerance : float
         Metres; touching is allowed, interpenetration deeper than this is not.
     """
 
     mu: float = 0.5
-    contact_margin: float = 0.0025
+    contact_margin: float = CONTACT_TOLERANCE
     penetration_tolerance: float = 0.0005
 
 

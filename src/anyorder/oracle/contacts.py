@@ -46,6 +46,7 @@ import trimesh
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from anyorder.model import Container
+from anyorder.oracle.base import CONTACT_TOLERANCE
 from anyorder.oracle.bodies import PlacedBody
 
 FLOOR = "floor"
@@ -109,7 +110,7 @@ class Contact:
 
 
 def find_contacts(
-    bodies: Sequence[PlacedBody], container: Container, margin: float = 0.0025, max_points: int = 8
+    bodies: Sequence[PlacedBody], container: Container, margin: float = CONTACT_TOLERANCE, max_points: int = 8
 ) -> list[Contact]:
     """All contacts of a pile: between every pair of bodies and with the container.
 
@@ -153,7 +154,7 @@ def contacts_with(
     body: PlacedBody,
     others: Sequence[PlacedBody],
     container: Container,
-    margin: float = 0.0025,
+    margin: float = CONTACT_TOLERANCE,
     max_points: int = 8,
 ) -> list[Contact]:
     """The contacts a new body adds to a pile whose contacts are known: with the pile and the container.
@@ -196,7 +197,7 @@ def contacts_among(contacts: Iterable[Contact], ids: Iterable[str]) -> list[Cont
 
 
 def environment_contacts(
-    body: PlacedBody, container: Container, margin: float = 0.0025, max_points: int = 8
+    body: PlacedBody, container: Container, margin: float = CONTACT_TOLERANCE, max_points: int = 8
 ) -> list[Contact]:
     """Contacts of one body with the floor (``z = 0``) and the four walls.
 
@@ -237,7 +238,7 @@ def environment_contacts(
     return out
 
 
-def pair_contacts(a: PlacedBody, b: PlacedBody, margin: float = 0.0025, max_points: int = 8) -> list[Contact]:
+def pair_contacts(a: PlacedBody, b: PlacedBody, margin: float = CONTACT_TOLERANCE, max_points: int = 8) -> list[Contact]:
     """Contacts between two bodies; each acts on ``a`` along its normal and on ``b`` against it.
 
     Examples

@@ -41,7 +41,8 @@ from anyorder.oracle.triangle_grid import TriangleGrid, mesh_grid
 
 MAX_FACES = 3000
 MAX_RESTING_POSES = 4
-MAX_SUPPORT_FACES = 400
+# A resting pose's centre of mass must project this far (metres) inside the facet it stands on.
+RESTING_MARGIN = 0.001
 _DECIMATION_TARGETS = (3000, 5000)
 _SNAP = 1e-9
 
@@ -225,20 +226,23 @@ def _yaw_equivalent(a: np.ndarray, b: np.ndarray) -> bool:
     return False
 
 
-def _support_hull(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
-    """The convex hull, coarsened for smooth scans whose hulls have thousands of facets.
+def _resting_margin(vertices: np.ndarray, transform: np.ndarray) -> float:
+    """How far (metres) the centre of mass projects inside the support polygon of a resting pose.
 
-    Resting poses only depend on the hull; on a ball-like scan every facet is a
-    barely stable pose, so a coarser hull gives the same few meaningful ones.
+    ``vertices`` are the hull's, ``transform`` sets the hull on ``z = 0`` with the
+    centre of mass (the origin) at ``transform[:3, 3]``; negative outside.
     """
-    hull = mesh.convex_hull
-    if len(hull.faces) <= MAX_SUPPORT_FACES:
-        return hull
-    try:
-        coarse = hull.simplify_quadric_decimation(face_count=MAX_SUPPORT_FACES)
-    except ImportError:
-        return hull
-    return trimesh.convex.convex_hull(coarse.vertices)
+    import shapely
+
+    turned = vertices @ transform[:3, :3].T + transform[:3, 3]
+    scale = float(np.ptp(turned, axis=0).max())
+    foot = turned[turned[:, 2] <= turned[:, 2].min() + 1e-7 * max(scale, 1e-9), :2]
+    polygon = shapely.MultiPoint([tuple(p) for p in foot]).convex_hull
+    centre = shapely.Point(float(transform[0, 3]), float(transform[1, 3]))
+    if polygon.geom_type != "Polygon":
+        return -float(polygon.distance(centre))
+    inside = polygon.contains(centre)
+    return float(polygon.exterior.distance(centre)) * (1.0 if inside else -1.0)
 
 
 def resting_rotations(
@@ -248,9 +252,12 @@ def resting_rotations(
 
     Poses that differ only by a turn about the vertical axis (a box upside
     down, a cylinder rolled on its side) are merged and their probabilities
-    added.  Hulls of more than ``MAX_SUPPORT_FACES`` facets (smooth scans) are
-    coarsened first, so there the poses are approximate: each still sets a
-    facet of a slightly simplified hull on the plane.
+    added.  The poses come from the solid's exact convex hull (no coarsening:
+    on a ball-like scan the lowest point must lie on the centre of mass's
+    vertical, or the ball rolls), and a pose is kept only if its centre of mass
+    projects at least ``RESTING_MARGIN`` inside the facet it stands on; an item
+    none of whose poses has that margin (a ball) keeps its poses of largest
+    margin, and must then be stopped by what it touches when placed.
 
     Parameters
     ----------
@@ -272,11 +279,11 @@ def resting_rotations(
     >>> len(rots)
     3
     """
-    support = _support_hull(mesh)
+    support = mesh.convex_hull
     transforms, probs = trimesh.poses.compute_stable_poses(support, center_mass=np.zeros(3))
     vertices = np.asarray(mesh.vertices)
     hull_vertices = np.asarray(support.vertices)
-    kept: list[list] = []  # [rotation, turned vertices, probability]
+    kept: list[list] = []  # [rotation, turned vertices, probability, margin]
     by_signature: dict[bytes, list[int]] = {}
     for transform, prob in zip(transforms, probs):
         rotation = _snapped(np.asarray(transform)[:3, :3])
@@ -288,10 +295,14 @@ def resting_rotations(
                 break
         else:
             by_signature.setdefault(signature, []).append(len(kept))
-            kept.append([rotation, turned, float(prob)])
-    kept.sort(key=lambda entry: -entry[2])
-    kept = kept[:limit]
-    return tuple(r for r, _, _ in kept), tuple(p for _, _, p in kept)
+            kept.append([rotation, turned, float(prob), _resting_margin(hull_vertices, np.asarray(transform))])
+    steady = [entry for entry in kept if entry[3] >= RESTING_MARGIN]
+    if steady:
+        steady.sort(key=lambda entry: -entry[2])
+    else:
+        steady = sorted(kept, key=lambda entry: -entry[3])
+    steady = steady[:limit]
+    return tuple(r for r, _, _, _ in steady), tuple(p for _, _, p, _ in steady)
 
 
 # --- shapes and placement -----------------------------------------------------

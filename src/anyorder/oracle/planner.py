@@ -61,7 +61,7 @@ import itertools
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import fcl
@@ -73,7 +73,7 @@ from anyorder.deadline import check_planning_deadline
 from anyorder.errors import Infeasible, InputError
 from anyorder.graphs import connected_components
 from anyorder.model import CDG, Container, Edge, Item, ItemId, Plan, Pose
-from anyorder.oracle.base import PhysicsParams, PlanFailure
+from anyorder.oracle.base import FRICTION_SAFETY, PhysicsParams, PlanFailure
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.capacity import capacity_refutation
 from anyorder.oracle.cdg import exact_cdg
@@ -246,6 +246,8 @@ class HeightmapPlanner:
         self.yaw_steps = int(yaw_steps)
         self.gripper = gripper if gripper is not None else Gripper()
         self.params = params
+        # every equilibrium the planner checks (placements and the CDG's down-sets) has a friction margin
+        self._balance_params = replace(params, mu=params.mu / FRICTION_SAFETY)
         self.dc_weight = float(dc_weight)
         self.gap_weight = float(gap_weight)
         self.max_tries = int(max_tries)
@@ -470,7 +472,7 @@ class HeightmapPlanner:
             return present in blockers[loaded]
 
         repaired = exact_cdg(
-            pile.order, pile.bodies, pile.container, blocks_loading=blocks, params=self.params, contacts=pile.contacts
+            pile.order, pile.bodies, pile.container, blocks_loading=blocks, params=self._balance_params, contacts=pile.contacts
         )
         self.stats["cdg"] = dict(repaired.stats)
         self.stats["cdg_repairs"] = len(repaired.added)
@@ -689,7 +691,7 @@ class HeightmapPlanner:
         # their balance; the rest of the pile stood before and still does.
         group = _touching_group(body.id, pile.contacts + contacts, ENVIRONMENT)
         result = pile_equilibrium(
-            [b for b in others if b.id in group] + [body], pile.contacts + contacts, self.params
+            [b for b in others if b.id in group] + [body], pile.contacts + contacts, self._balance_params
         )
         if not result.stable:
             return self._rejected("equilibrium", f"the pile is not in equilibrium ({result.worst_body} moves)")
