@@ -96,5 +96,4 @@ def test_the_plain_data_modules_stand_alone():
 
 
 def test_the_checker_imports_only_model_and_errors():
-    # anyorder.instance and anyorder.limits: the one guarded JSON reader and the input limits (errors only).
-    assert _offences("proofs", ("anyorder.model", "anyorder.errors", "anyorder.instance", "anyorder.limits")) == []
+    assert _offences("proofs", ("anyorder.model", "anyorder.errors")) == []

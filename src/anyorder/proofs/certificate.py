@@ -36,8 +36,8 @@ from typing import Any
 import numpy as np
 
 from anyorder.errors import InputError
-from anyorder.limits import MAX_MESH_BYTES, MAX_MESH_ELEMENTS
 from anyorder.model import Pose
+from anyorder.proofs.bounds import MAX_MESH_BYTES, MAX_MESH_ELEMENTS, read_bounded_json
 
 FORMAT = "anyorder-certificate/1"
 ATTEMPT_FORMAT = "anyorder-attempt/1"
@@ -70,7 +70,7 @@ def read_ply_bytes(data: bytes) -> tuple[np.ndarray, np.ndarray]:
     """The vertices and faces of :func:`ply_bytes` output; anything else is refused before allocating.
 
     The header must be exactly the one :func:`ply_bytes` writes, with counts within
-    :data:`~anyorder.limits.MAX_MESH_ELEMENTS`, and the body exactly as long as they say.
+    :data:`~anyorder.proofs.bounds.MAX_MESH_ELEMENTS`, and the body exactly as long as they say.
 
     Raises
     ------
@@ -189,7 +189,7 @@ def read_mesh_file(entry: Mapping[str, Any], base_dir: Path | None) -> tuple[np.
 
     The certificate is untrusted, so the file must be a relative path to a regular file inside the
     certificate's folder (no ``..``, no absolute path, no link leading out, no FIFO or device), at most
-    :data:`~anyorder.limits.MAX_MESH_BYTES`, and it is streamed through the hash before it is parsed.
+    :data:`~anyorder.proofs.bounds.MAX_MESH_BYTES`, and it is streamed through the hash before it is parsed.
     A missing file and a file of another hash get the same message, so a certificate cannot probe
     which paths exist.
 
@@ -253,11 +253,9 @@ def load_certificate(path: str | Path) -> dict[str, Any]:
     The check of the top-level shape is deliberately shallow: anything past it is
     the checker's to judge (and reject with reasons).
     """
-    from anyorder.instance import read_json_file
-
     p = Path(path)
     try:
-        data = read_json_file(p, "certificate")
+        data = read_bounded_json(p, "certificate")
     except InputError as exc:
         raise CertificateUnreadable(str(exc)) from None
     if not isinstance(data, dict) or data.get("format") not in (FORMAT, ATTEMPT_FORMAT):

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from anyorder.limits import MAX_LITERAL
+from anyorder.proofs.bounds import MAX_LITERAL
 
 _SLICE = 4096  # proof lines per compiled call (the deadline is polled between two)
 
