@@ -83,8 +83,21 @@ def _refuse_overwrite(path: Path, inputs: Sequence[Path], force: bool = False, *
     parent = path.parent
     if not parent.is_dir():
         raise InputError(f"cannot write {str(path)!r}: folder {str(parent)!r} does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK):
+    if not os.access(parent, os.W_OK | os.X_OK) or not _can_create_in(parent):
         raise InputError(f"cannot write {str(path)!r}: folder {str(parent)!r} is not writable")
+
+
+def _can_create_in(folder: Path) -> bool:
+    """Whether a file can really be made in ``folder`` (``os.access`` says yes to root on a read-only tree)."""
+    import tempfile
+
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".anyorder-probe-")
+    except OSError:
+        return False
+    os.close(fd)
+    os.unlink(probe)
+    return True
 
 
 def _check_output_folder(folder: Path, what: str) -> None:
@@ -98,7 +111,7 @@ def _check_output_folder(folder: Path, what: str) -> None:
         probe = probe.parent
     if not probe.is_dir():
         raise InputError(f"cannot create {what} {str(folder)!r}: {str(probe)!r} is a file")
-    if not os.access(probe, os.W_OK | os.X_OK):
+    if not os.access(probe, os.W_OK | os.X_OK) or not _can_create_in(probe):
         raise InputError(f"{what} {str(folder)!r} cannot be written: {str(probe)!r} is not writable")
 
 
@@ -1297,6 +1310,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return EXIT_OK
+    except OSError as exc:  # a file that became unreadable or unwritable after its checks
+        name = f" {exc.filename!r}" if exc.filename else ""
+        sys.stderr.write(f"anyorder: error: cannot use{name}: {exc.strerror or exc.__class__.__name__}\n")
+        return EXIT_INPUT
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -44,3 +44,35 @@ def test_bad_output_is_refused_first(tmp_path, name) -> None:
     argv, words = CASES[name]
     refused(anyorder(*(a.format(**names) for a in argv)), words)
     assert (tmp_path / "a-file").read_text() == "mine\n"
+
+
+def _read_only_folder(tmp_path):
+    """A folder no file can be made in: mode 0555 for an ordinary user; for root, which that does not stop,
+    ``/proc`` (the kernel refuses new files there whoever asks)."""
+    import os
+
+    if os.geteuid() == 0:
+        return "/proc"
+    folder = tmp_path / "read-only"
+    folder.mkdir()
+    folder.chmod(0o555)
+    return str(folder)
+
+
+READ_ONLY_CASES = {
+    "certify": (["certify", "{nothing}", "-o", "{ro}/o.json"], "not writable"),
+    "reduce": (["reduce", "{cnf}", "-o", "{ro}/i.json"], "not writable"),
+    "plan --png": (["plan", "{nothing}", "--png", "{ro}/p.png"], "not writable"),
+    "batch --certificates": (["batch", "{nothing}", "-o", "{tmp}/r.jsonl", "--certificates", "{ro}/certs"],
+                             "not writable"),
+    "report": (["report", "{nothing}", "-o", "{ro}/report"], "not writable"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(READ_ONLY_CASES))
+def test_read_only_output_is_refused_before_the_work(tmp_path, name) -> None:
+    cnf = tmp_path / "f.cnf"
+    cnf.write_text("p cnf 3 1\n1 2 3 0\n")
+    names = {"ro": _read_only_folder(tmp_path), "tmp": tmp_path, "cnf": cnf, "nothing": tmp_path / "none.json"}
+    argv, words = READ_ONLY_CASES[name]
+    refused(anyorder(*(a.format(**names) for a in argv)), words)
