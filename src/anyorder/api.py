@@ -29,12 +29,13 @@ Poses are given for the user's own mesh files (see :mod:`anyorder.poses`):
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from anyorder.errors import InputError
+from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import Container, Item, ItemSet, Plan
 from anyorder.packing import CertificateRunner, Placement
 
@@ -287,10 +288,15 @@ class CertifyResult:
     certified : bool
     container : Container or None
     certificate : Certificate
-        The certificate, or the record of the refuted attempt.
+        The certificate, or the record of the refuted (or unfinished) attempt.
     summary : str
         The line ``anyorder certify`` prints.
     stats : dict
+    timed_out : bool
+        The time limit ran out before an answer: this is never a refutation.
+        The attempt's ``timed_out`` lists the containers whose search ran out
+        of time, ``not_tried`` those never reached, ``reason`` says so in one
+        line (what ``anyorder certify`` prints before exiting with status 3).
     """
 
     certified: bool
@@ -298,6 +304,13 @@ class CertifyResult:
     certificate: Certificate
     summary: str
     stats: dict[str, Any]
+    timed_out: bool = False
+
+    @property
+    def attempts(self) -> Any:
+        """The per-container attempts recorded in the certificate or attempt file."""
+        doc = self.certificate.document
+        return doc.get("solver", {}).get("attempts") or doc.get("attempts")
 
 
 def certify_items(items: ItemsLike, options: Any = None, *, container: str | Container | None = None,
@@ -321,11 +334,23 @@ def certify_items(items: ItemsLike, options: Any = None, *, container: str | Con
     progress : callable, optional
         Called with progress events (dicts).
 
+    Returns
+    -------
+    CertifyResult
+        A time limit (``time_limit=``, counted from the call, loading the
+        items included) that runs out mid-search gives ``timed_out=True``,
+        never a refutation.
+
+    Raises
+    ------
+    anyorder.errors.TimeLimitReached
+        If the time limit runs out while the items are still being loaded.
+
     Examples
     --------
     >>> r = certify_items(["3 x box:0.1,0.1,0.1"], container="small-mailer", mode="qop", oracle="synthetic")
-    >>> r.certified, r.certificate.kind, r.summary.startswith("QOP guarantee")
-    (True, 'qop', True)
+    >>> r.certified, r.timed_out, r.certificate.kind, r.summary.startswith("QOP guarantee")
+    (True, False, 'qop', True)
     """
     from anyorder.certify.pipeline import certify_item_set
     from anyorder.options import CertifyOptions, OracleOptions
@@ -337,11 +362,18 @@ def certify_items(items: ItemsLike, options: Any = None, *, container: str | Con
     elif isinstance(oracle, OracleOptions):
         settings["oracle"] = oracle
     options = options if options is not None else CertifyOptions(**settings)
-    planner = oracle if oracle is not None and not isinstance(oracle, (str, OracleOptions)) else options.oracle.build()
+    started = time.monotonic()
     item_set = as_item_set(items, units)
-    outcome = certify_item_set(item_set.items, _catalogue(container, containers), planner, options, progress=progress)
+    boxes = _catalogue(container, containers)
+    if options.time_limit is not None:  # the limit covers loading the items too
+        left = options.time_limit - (time.monotonic() - started)
+        if left <= 0:
+            raise TimeLimitReached(options.time_limit)
+        options = options.replace(time_limit=left)
+    planner = oracle if oracle is not None and not isinstance(oracle, (str, OracleOptions)) else options.oracle.build()
+    outcome = certify_item_set(item_set.items, boxes, planner, options, progress=progress)
     return CertifyResult(outcome.certified, outcome.container, Certificate(outcome.document), outcome.summary(),
-                         dict(outcome.stats))
+                         dict(outcome.stats), outcome.timed_out)
 
 
 def check(certificate: Certificate | Mapping[str, Any] | str | os.PathLike, *, limits: Any = None,

@@ -14,7 +14,6 @@ import argparse
 import json
 import os
 import sys
-import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -445,35 +444,25 @@ def _add_certify(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_certify(args: argparse.Namespace) -> int:
-    from anyorder.certify.pipeline import certify_item_set
-    from anyorder.oracle.items import load_items
-    from anyorder.proofs.certificate import save_certificate
+    from anyorder.api import certify_items
 
     inputs = [args.items] + ([args.containers] if args.containers else [])
     _refuse_overwrite(args.output, inputs, args.force)
     options = _certify_options(args, workers=args.workers, dask=args.dask)
-    started = time.monotonic()
-    items = load_items(args.items, args.units).items
-    boxes = _catalogue(args)
-    if options.time_limit is not None:  # the limit covers loading the items too
-        left = options.time_limit - (time.monotonic() - started)
-        if left <= 0:
-            raise TimeLimitReached(options.time_limit)
-        options = options.replace(time_limit=left)
     with _progress(args) as show:
-        outcome = certify_item_set(items, boxes, options.oracle.build(), options, progress=show)
-    save_certificate(outcome.document, args.output)
+        result = certify_items(args.items, options, container=args.container, containers=args.containers,
+                               units=args.units, progress=show)
+    result.certificate.save(args.output)
     if args.json:
-        _print_json({"certified": outcome.certified, "timed_out": outcome.timed_out,
-                     "container": outcome.container.name if outcome.container else None,
-                     "output": str(args.output), "stats": outcome.stats,
-                     "attempts": outcome.document.get("solver", {}).get("attempts") or outcome.document.get("attempts")})
+        _print_json({"certified": result.certified, "timed_out": result.timed_out,
+                     "container": result.container.name if result.container else None,
+                     "output": str(args.output), "stats": result.stats, "attempts": result.attempts})
     else:
-        sys.stdout.write(outcome.summary() + "\n")
-        what = "certificate" if outcome.certified else "unfinished attempt" if outcome.timed_out else "refuted attempt"
+        sys.stdout.write(result.summary + "\n")
+        what = "certificate" if result.certified else "unfinished attempt" if result.timed_out else "refuted attempt"
         sys.stdout.write(f"{what} written to {args.output}\n")
-    if outcome.timed_out:
-        sys.stderr.write(f"anyorder: {outcome.document['reason']}\n")
+    if result.timed_out:
+        sys.stderr.write(f"anyorder: {result.certificate.document['reason']}\n")
         return EXIT_TIMEOUT
     return EXIT_OK
 
