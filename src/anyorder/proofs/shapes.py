@@ -110,6 +110,8 @@ def surface_heights(mesh: trimesh.Trimesh, xy: np.ndarray, side: str = "top",
         eps = -1e-9
         hit = (l1 >= eps) & (l2 >= eps) & (l3 >= eps)
         pi, fi, l1, l2, l3 = pi[hit], fi[hit], l1[hit], l2[hit], l3[hit]
+        if len(pi) == 0:  # bounding boxes met, no triangle hit
+            continue
         z = l1 * a[fi, 2] + l2 * b[fi, 2] + l3 * c[fi, 2]
         # Sort so the last write per point is the extreme one.
         order = np.lexsort((z if side == "top" else -z, pi))
