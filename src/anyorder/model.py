@@ -29,6 +29,16 @@ _INDEX_CACHE: dict[int, tuple[tuple[ItemId, ...], dict[ItemId, int]]] = {}
 _INDEX_CACHE_SIZE = 16
 
 
+def _neighbours(
+    items: Sequence[ItemId], arcs: Iterable[tuple[ItemId, ItemId]]
+) -> dict[ItemId, tuple[ItemId, ...]]:
+    """Each item's heads over ``arcs`` (tail -> head), in arc order; every item has an entry."""
+    out: dict[ItemId, list[ItemId]] = {v: [] for v in items}
+    for u, v in arcs:
+        out[u].append(v)
+    return {v: tuple(h) for v, h in out.items()}
+
+
 def item_index(items: Sequence[ItemId]) -> dict[ItemId, int]:
     """Item -> position in ``items``, shared by every caller that passes the same tuple.
 
@@ -120,18 +130,12 @@ class CDG:
     @cached_property
     def parents(self) -> dict[ItemId, tuple[ItemId, ...]]:
         """Direct predecessors of each item."""
-        out: dict[ItemId, list[ItemId]] = {v: [] for v in self.items}
-        for u, v in self.edges:
-            out[v].append(u)
-        return {v: tuple(p) for v, p in out.items()}
+        return _neighbours(self.items, ((v, u) for u, v in self.edges))
 
     @cached_property
     def children(self) -> dict[ItemId, tuple[ItemId, ...]]:
         """Direct successors of each item."""
-        out: dict[ItemId, list[ItemId]] = {v: [] for v in self.items}
-        for u, v in self.edges:
-            out[u].append(v)
-        return {v: tuple(c) for v, c in out.items()}
+        return _neighbours(self.items, self.edges)
 
     @cached_property
     def roots(self) -> tuple[ItemId, ...]:
