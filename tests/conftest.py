@@ -66,3 +66,21 @@ class PlanChecker:
 def plan_checker():
     """The :class:`PlanChecker` class: every feasibility check of a plan, on any set of placed items."""
     return PlanChecker
+
+
+def check_unreadable_json(load, tmp_path, broken: str) -> None:
+    """``load`` refuses a missing file and a file holding the text ``broken`` (not JSON) with an InputError each."""
+    from anyorder.errors import InputError
+
+    with pytest.raises(InputError, match="does not exist"):
+        load(tmp_path / "missing.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text(broken)
+    with pytest.raises(InputError, match="not valid JSON"):
+        load(bad)
+
+
+@pytest.fixture
+def unreadable_json():
+    """:func:`check_unreadable_json`, for tests of the loaders of each JSON input."""
+    return check_unreadable_json

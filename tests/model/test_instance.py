@@ -44,10 +44,5 @@ def test_bad_instances(data, message):
         instance_from_json(data)
 
 
-def test_unreadable_files(tmp_path):
-    with pytest.raises(InputError, match="does not exist"):
-        load_instance(tmp_path / "missing.json")
-    bad = tmp_path / "bad.json"
-    bad.write_text('{"items": [')
-    with pytest.raises(InputError, match="not valid JSON"):
-        load_instance(bad)
+def test_unreadable_files(tmp_path, unreadable_json):
+    unreadable_json(load_instance, tmp_path, '{"items": [')

@@ -204,13 +204,8 @@ def test_bad_top_level(data):
         items_from_json(data)
 
 
-def test_unreadable_items_files(tmp_path):
-    with pytest.raises(InputError, match="does not exist"):
-        load_items(tmp_path / "none.json")
-    bad = tmp_path / "bad.json"
-    bad.write_text("{items: ")
-    with pytest.raises(InputError, match="not valid JSON"):
-        load_items(bad)
+def test_unreadable_items_files(tmp_path, unreadable_json):
+    unreadable_json(load_items, tmp_path, "{items: ")
 
 
 @settings(max_examples=40, deadline=None)
