@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 import re
 import stat
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -169,3 +169,34 @@ def one_line(problems: Sequence[str], what: str = "problems") -> str:
     shown = "; ".join(problems[:5])
     more = f"; and {len(problems) - 5} more" if len(problems) > 5 else ""
     return f"{len(problems)} {what}: {shown}{more}"
+
+
+def check_unique_positive(entries: Iterable[tuple[str, float]], twice: str, not_positive: str) -> None:
+    """Refuse a repeated id or a mass that is not positive, in the order given.
+
+    Parameters
+    ----------
+    entries : iterable of (id, mass)
+    twice, not_positive : str
+        The messages, as :meth:`str.format` templates over ``id`` (and ``mass``).
+
+    Raises
+    ------
+    InputError
+        At the first repeated id or non-positive (or NaN) mass.
+
+    Examples
+    --------
+    >>> check_unique_positive([("a", 1.0), ("b", 2.0)], "{id!r} twice", "{id!r}: {mass}")
+    >>> check_unique_positive([("a", 1.0), ("a", 2.0)], "{id!r} twice", "{id!r}: {mass}")
+    Traceback (most recent call last):
+    ...
+    anyorder.errors.InputError: 'a' twice
+    """
+    seen: set[str] = set()
+    for key, mass in entries:
+        if key in seen:
+            raise InputError(twice.format(id=key))
+        seen.add(key)
+        if not mass > 0:
+            raise InputError(not_positive.format(id=key, mass=mass))

@@ -43,6 +43,7 @@ import numpy as np
 import trimesh
 
 from anyorder.errors import InputError
+from anyorder.limits import check_unique_positive
 from anyorder.model import Container
 
 HULL_ACCURACY = 0.001
@@ -433,13 +434,8 @@ def simulate_placements(
         raise InputError(f"the friction coefficient must be non-negative, got {mu!r}")
     if not (time_step > 0 and settle >= 0):
         raise InputError("the time step must be positive and the settling time non-negative")
-    seen = set()
-    for pl in placements:
-        if pl.item in seen:
-            raise InputError(f"item {pl.item!r} is placed twice")
-        seen.add(pl.item)
-        if not pl.mass > 0:
-            raise InputError(f"item {pl.item!r} has mass {pl.mass!r}, not a positive number")
+    check_unique_positive(((pl.item, pl.mass) for pl in placements), "item {id!r} is placed twice",
+                          "item {id!r} has mass {mass!r}, not a positive number")
     world = _World(container, mu, time_step)
     first_moved: dict[str, str] = {}
     planned = {pl.item: np.asarray(pl.pose, dtype=np.float64) for pl in placements}

@@ -53,6 +53,7 @@ from scipy.optimize import nnls
 
 from anyorder.errors import InputError
 from anyorder.graphs import connected_components
+from anyorder.limits import check_unique_positive
 from anyorder.model import Container
 from anyorder.oracle.base import PhysicsParams
 from anyorder.oracle.bodies import GRAVITY, PlacedBody
@@ -250,13 +251,8 @@ def body_residuals(scaled: np.ndarray) -> np.ndarray:
 
 def _check_bodies(bodies: Sequence[PlacedBody]) -> None:
     """Reject repeated ids and non-positive masses (the residuals are relative to each weight)."""
-    seen: set[str] = set()
-    for b in bodies:
-        if b.id in seen:
-            raise InputError(f"body {b.id!r} appears twice in the pile")
-        seen.add(b.id)
-        if not b.mass > 0:
-            raise InputError(f"body {b.id!r} has mass {b.mass}, not a positive number")
+    check_unique_positive(((b.id, b.mass) for b in bodies), "body {id!r} appears twice in the pile",
+                          "body {id!r} has mass {mass}, not a positive number")
 
 
 def _solve_nonnegative_least_squares(g_mat: sp.spmatrix, target: np.ndarray) -> np.ndarray:
