@@ -1,18 +1,18 @@
-"""Progress on stderr for long runs: one updating line on a terminal, plain lines elsewhere."""
+"""Progress on stderr for long runs: one updating line on a terminal, plain lines elsewhere (through tqdm)."""
 
 from __future__ import annotations
 
 import sys
-import time
 from typing import Any, TextIO
 
 
 class ProgressLine:
     """A callable that shows the latest progress event.
 
-    On a terminal the line is rewritten in place (at most ten times a second);
-    on a pipe or file each event that changes the text is one line, so logs stay
-    readable.
+    On a terminal the line is a text-only tqdm bar rewritten in place (at most
+    every ``min_interval`` seconds; the last event is shown when it closes); on a
+    pipe or file each event that changes the text is one line (``tqdm.write``),
+    so logs stay readable instead of filling with carriage returns.
 
     Examples
     --------
@@ -20,6 +20,7 @@ class ProgressLine:
     >>> out = io.StringIO()
     >>> show = ProgressLine(out, min_interval=0)
     >>> show({"container": "M", "plans": 2, "planning": "1 counterexample"})
+    >>> show.close()
     >>> out.getvalue()
     'container M | plans 2 | planning 1 counterexample\\n'
     """
@@ -29,7 +30,7 @@ class ProgressLine:
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.min_interval = min_interval
         self.last_text = ""
-        self.last_time = 0.0
+        self.bar: Any = None
 
     @staticmethod
     def format(event: dict[str, Any]) -> str:
@@ -37,19 +38,24 @@ class ProgressLine:
         return " | ".join(f"{k} {v}" for k, v in event.items() if k != "stage")
 
     def __call__(self, event: dict[str, Any]) -> None:
+        from tqdm import tqdm
+
         text = self.format(event)
-        now = time.monotonic()
-        if text == self.last_text or (self.tty and now - self.last_time < self.min_interval):
+        if text == self.last_text:
             return
-        self.last_text, self.last_time = text, now
-        if self.tty:
-            self.stream.write("\r\033[K" + text)
-        else:
-            self.stream.write(text + "\n")
-        self.stream.flush()
+        self.last_text = text
+        if not self.tty:
+            tqdm.write(text, file=self.stream)
+            self.stream.flush()
+            return
+        if self.bar is None:
+            self.bar = tqdm(file=self.stream, bar_format="{desc}", mininterval=self.min_interval, leave=True,
+                            dynamic_ncols=True)
+        self.bar.set_description_str(text, refresh=False)
+        self.bar.update(0)  # redraws only if min_interval has passed since the last redraw
 
     def close(self) -> None:
-        """End the updating line (terminal only)."""
-        if self.tty and self.last_text:
-            self.stream.write("\n")
-            self.stream.flush()
+        """End the updating line (terminal only), showing the last event."""
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
