@@ -86,8 +86,9 @@ def test_cpu_limit_is_a_timeout_recorded_in_each_row(tmp_path) -> None:
     rows = {r["id"]: r for r in map(json.loads, (tmp_path / "r.jsonl").read_text().splitlines())}
     assert rows["slow"]["timed_out"] is True and rows["slow"]["certified"] is False
     assert rows["slow"]["error"] is None
-    assert 0.9 <= rows["slow"]["cpu_seconds"] < 2.0
-    assert rows["quick"]["certified"] is True and rows["quick"]["cpu_seconds"] < 1.0
+    # The limit was reached (an upper bound would time the machine: a C solver call may finish past it).
+    assert rows["slow"]["cpu_seconds"] >= 0.9
+    assert rows["quick"]["certified"] is True and rows["quick"]["timed_out"] is False
     assert all(r["cpu_limit"] == 1.0 for r in rows.values())
 
 
