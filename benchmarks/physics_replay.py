@@ -6,17 +6,27 @@ replayed by the same simulator:
 ``plan``   plan each item set of a dataset (``anyorder dataset`` lines) offline
            with the planner on ``PYTHONPATH``, in the set's offline container or
            the next larger ones of the default catalogue; one plan line per set.
+``certify`` certify each set of a dataset (NDOP, in the container the results file
+           ``--results`` (default ``docs/scale/ndop.jsonl``) certified it in, with its
+           category's time limit there: 120 s for up to 5 items, 45 s for 10) with the
+           planner on ``PYTHONPATH``; certificates go to ``CERTS/ID.json``, one line
+           per set to ``CERTS/certified.jsonl``.
 ``replay`` replay each plan line with :func:`anyorder.simulate.simulate_placements`
            (defaults: friction 0.5, 1 ms steps, 1.5 s settling per placement) and
-           write one result line per plan; ``--table`` prints a summary of result files.
+           write one result line per plan; given a ``certified.jsonl``, replay every
+           plan of each certificate and ``--orders N`` random arrival orders (seeded
+           by the set's id) through it, as ``anyorder pack`` places them.
+``table``  print a summary of result files.
 
 Usage::
 
     PYTHONPATH=/tmp/old/src python benchmarks/physics_replay.py plan docs/scale/datasets/5.jsonl --count 30 -o old5.plans
     python benchmarks/physics_replay.py replay old5.plans -o old5.replay
     python benchmarks/physics_replay.py table old5.replay new5.replay
+    PYTHONPATH=/tmp/old/src python benchmarks/physics_replay.py certify docs/scale/datasets/5.jsonl --count 10 -o old5-certs
+    python benchmarks/physics_replay.py replay old5-certs/certified.jsonl --orders 20 -o old5-certs.replay
 
-Each step appends and skips the sets already done, so it can be resumed.
+Each step appends and skips the work already done (sets, plans, orders), so it can be resumed.
 """
 
 from __future__ import annotations
@@ -30,9 +40,51 @@ from pathlib import Path
 
 
 def _done(path: Path) -> set[str]:
+    """The keys of the lines already written (a line's ``key``, else its ``id``)."""
     if not path.exists():
         return set()
-    return {json.loads(line)["id"] for line in path.read_text().splitlines() if line.strip()}
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return {row.get("key", row["id"]) for row in rows}
+
+
+def _append(out: Path, row: dict) -> None:
+    with out.open("a") as fh:
+        fh.write(json.dumps(row) + "\n")
+
+
+TIME_LIMITS = {"2-5": 120.0, "5": 120.0, "10": 45.0}  # docs/scale's NDOP limits per set
+
+
+def certify_sets(dataset: Path, count: int, results: Path, folder: Path, ids: list[str] | None = None) -> None:
+    """NDOP-certify the first ``count`` sets that ``results`` certified, each in the container it was certified in."""
+    from anyorder import certify_items
+    from anyorder.oracle.items import items_from_json
+
+    folder.mkdir(parents=True, exist_ok=True)
+    index = folder / "certified.jsonl"
+    done = _done(index)
+    certified = {r["id"]: r for r in map(json.loads, results.read_text().splitlines()) if r.get("certified")}
+    lines = [json.loads(line) for line in dataset.read_text().splitlines() if line.strip()]
+    chosen = [e for e in lines if e["id"] in certified and (ids is None or e["id"] in ids)][:count]
+    for entry in chosen:
+        if entry["id"] in done:
+            continue
+        known = certified[entry["id"]]
+        limit = TIME_LIMITS[entry["category"]]
+        items = items_from_json(entry["items"])
+        start = time.process_time()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = certify_items(items, container=known["container"], mode="ndop", time_limit=limit)
+        row = {"id": entry["id"], "container": known["container"], "time_limit": limit,
+               "certified": result.certified, "timed_out": result.timed_out,
+               "cpu_seconds": round(time.process_time() - start, 2)}
+        if result.certified:
+            path = folder / f"{entry['id']}.json"
+            result.certificate.save(path)
+            row.update(certificate=path.name, plans=len(result.certificate.document["plans"]))
+        _append(index, row)
+        print(entry["id"], row["certified"], row.get("plans"), row["cpu_seconds"], flush=True)
 
 
 def plan_sets(dataset: Path, count: int, out: Path) -> None:
@@ -76,56 +128,109 @@ def plan_sets(dataset: Path, count: int, out: Path) -> None:
         print(entry["id"], row["packed"], row.get("container", {}).get("name"), row["seconds"], flush=True)
 
 
-def replay_plans(plans: Path, out: Path) -> None:
+def _replay_one(placements, container, out: Path, row: dict) -> None:
+    from anyorder.simulate import replay_to_json, simulate_placements
+
+    start = time.process_time()
+    doc = replay_to_json(simulate_placements(placements, container), row)
+    doc["cpu_seconds"] = round(time.process_time() - start, 2)
+    _append(out, doc)
+    print(row.get("key", row["id"]), doc["placed"], doc["moved"], doc["cpu_seconds"], flush=True)
+
+
+def _plan_placements(row: dict):
     import numpy as np
 
     from anyorder.model import Container, Item
     from anyorder.oracle.items import load_shape
-    from anyorder.simulate import Placement, replay_to_json, simulate_placements
+    from anyorder.simulate import Placement
+
+    c = row["container"]
+    container = Container(c["name"], c["length"], c["width"], c["height"])
+    items = {e["id"]: Item(e["id"], e["source"], mass=e["mass"]) for e in row["items"]}
+    placements = []
+    for v in row["order"]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            shape = load_shape(items[v])
+        placements.append(Placement(v, shape.mesh.vertices, shape.mesh.faces, shape.mass, np.asarray(row["poses"][v])))
+    return container, placements
+
+
+def arrival_orders(items: list[str], count: int, seed: str) -> list[list[str]]:
+    """``count`` random arrival orders of ``items``, the same for the same seed text."""
+    import hashlib
+    import random
+
+    rng = random.Random(int(hashlib.sha256(seed.encode()).hexdigest()[:16], 16))
+    return [rng.sample(items, len(items)) for _ in range(count)]
+
+
+def replay_plans(plans: Path, out: Path, orders: int = 0) -> None:
+    """Replay a plans file (``plan``) or a certificates index (``certify``), skipping what ``out`` holds."""
+    from anyorder.proofs.certificate import load_certificate
+    from anyorder.simulate import certificate_replays
 
     done = _done(out)
     for line in plans.read_text().splitlines():
         row = json.loads(line)
-        if row["id"] in done or not row["packed"]:
+        if "certificate" not in row and "certified" not in row:  # a plan line
+            if row["id"] not in done and row["packed"]:
+                container, placements = _plan_placements(row)
+                _replay_one(placements, container, out, {"id": row["id"], "container": container.name,
+                                                          "order": row["order"]})
             continue
-        c = row["container"]
-        container = Container(c["name"], c["length"], c["width"], c["height"])
-        items = {e["id"]: Item(e["id"], e["source"], mass=e["mass"]) for e in row["items"]}
-        placements = []
-        for v in row["order"]:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                shape = load_shape(items[v])
-            placements.append(Placement(v, shape.mesh.vertices, shape.mesh.faces, shape.mass, np.asarray(row["poses"][v])))
-        start = time.perf_counter()
-        replay = simulate_placements(placements, container)
-        doc = replay_to_json(replay, {"id": row["id"], "container": c["name"], "order": row["order"]})
-        doc["seconds"] = round(time.perf_counter() - start, 2)
-        with out.open("a") as fh:
-            fh.write(json.dumps(doc) + "\n")
-        print(row["id"], doc["placed"], doc["moved"], doc["seconds"], flush=True)
+        if not row.get("certified"):
+            continue
+        data = load_certificate(plans.parent / row["certificate"])
+        jobs: list[tuple[str, list[str] | None]] = [(f"{row['id']}/plans", None)]
+        items = [str(i["id"]) for i in data["items"]]
+        jobs += [(f"{row['id']}/order/{k}", o) for k, o in enumerate(arrival_orders(items, orders, row["id"]))]
+        for key, order in jobs:
+            if key in done:
+                continue
+            container, replays, _ = certificate_replays(data, plans.parent, order)
+            for label, placements in replays:
+                sub = key if order is not None else f"{key}/{label['plan']}"
+                if sub in done:
+                    continue
+                kind = "order" if order is not None else "plan"
+                _replay_one(placements, container, out, {"id": row["id"], "key": sub, "kind": kind,
+                                                         "container": container.name, **label})
+
+
+def _rows(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
 def table(paths: list[Path]) -> None:
-    print("| run | plans | items placed | items moved (> 1 cm or > 10 deg) | stayed | plans with a moved item |")
-    print("| --- | ---: | ---: | ---: | ---: | ---: |")
+    """Per results file and kind of replay (plans, arrival orders): items placed, moved, and the worst moved items."""
+    print("| run | replays | items placed | moved (> 1 cm or > 10 deg) | of them > 1 cm | follow-on | stayed "
+          "| replays with a moved item |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for path in paths:
-        rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-        placed = sum(r["placed"] for r in rows)
-        moved = sum(r["moved"] for r in rows)
-        bad = sum(1 for r in rows if r["moved"])
-        share = 100.0 * (placed - moved) / placed if placed else float("nan")
-        print(f"| {path.name} | {len(rows)} | {placed} | {moved} | {share:.1f} % | {bad} |")
+        rows = _rows(path)
+        for kind in ("plan", "order"):
+            part = [r for r in rows if r.get("kind", "plan") == kind]
+            if not part:
+                continue
+            moved = [m for r in part for m in r["items"] if m["moved"]]
+            placed = sum(r["placed"] for r in part)
+            far = sum(1 for m in moved if m["displacement"] > 0.01)
+            follow = sum(1 for m in moved if m["moved_at"] != m["item"])
+            share = 100.0 * (placed - len(moved)) / placed if placed else float("nan")
+            name = path.name if kind == "plan" else f"{path.name}, arrival orders"
+            print(f"| {name} | {len(part)} | {placed} | {len(moved)} | {far} | {follow} | {share:.1f} % "
+                  f"| {sum(1 for r in part if r['moved'])} |")
     for path in paths:
-        rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
         worst = sorted(
-            ((m["displacement"], m["rotation_degrees"], r["id"], m["item"], m["moved_at"], m["shape"])
-             for r in rows for m in r["items"] if m["moved"]),
+            ((m["displacement"], m["rotation_degrees"], r.get("key", r["id"]), m["item"], m["moved_at"], m["shape"])
+             for r in _rows(path) for m in r["items"] if m["moved"]),
             reverse=True,
         )
         print(f"\n{path.name}: moved items, largest displacement first")
-        for d, a, set_id, item, at, shape in worst[:20]:
-            print(f"  {set_id} {item}: {1000 * d:.1f} mm, {a:.1f} deg, moved when {at} was placed [{shape}]")
+        for d, a, key, item, at, shape in worst[:20]:
+            print(f"  {key} {item}: {1000 * d:.1f} mm, {a:.1f} deg, moved when {at} was placed [{shape}]")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -135,16 +240,26 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("dataset", type=Path)
     p.add_argument("--count", type=int, default=30)
     p.add_argument("-o", "--output", type=Path, required=True)
+    c = sub.add_parser("certify")
+    c.add_argument("dataset", type=Path)
+    c.add_argument("--count", type=int, default=10)
+    c.add_argument("--ids", default=None, help="comma-separated set ids (default: the first certified ones)")
+    c.add_argument("--results", type=Path, default=Path("docs/scale/ndop.jsonl"))
+    c.add_argument("-o", "--output", type=Path, required=True, help="folder for the certificates")
     r = sub.add_parser("replay")
-    r.add_argument("plans", type=Path)
+    r.add_argument("plans", type=Path, help="plans file (plan) or certified.jsonl (certify)")
+    r.add_argument("--orders", type=int, default=0, help="random arrival orders per certificate")
     r.add_argument("-o", "--output", type=Path, required=True)
     t = sub.add_parser("table")
     t.add_argument("results", type=Path, nargs="+")
     args = parser.parse_args(argv)
     if args.step == "plan":
         plan_sets(args.dataset, args.count, args.output)
+    elif args.step == "certify":
+        ids = None if args.ids is None else args.ids.split(",")
+        certify_sets(args.dataset, args.count, args.results, args.output, ids)
     elif args.step == "replay":
-        replay_plans(args.plans, args.output)
+        replay_plans(args.plans, args.output, args.orders)
     else:
         table(args.results)
     return 0

@@ -874,10 +874,11 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def _simulation_inputs(args: argparse.Namespace) -> tuple[object, list[tuple[dict, list[tuple[str, object]]]], dict, float]:
-    """The container, the replays (label, [(item, pose)]), each item's (vertices, faces, mass) and mu."""
+def _simulation_inputs(args: argparse.Namespace) -> tuple[object, list[tuple[dict, list]], float]:
+    """The container, the replays (label, [simulate.Placement]) and mu."""
     from anyorder.model import Container
-    from anyorder.proofs.certificate import decode_mesh, load_certificate
+    from anyorder.proofs.certificate import load_certificate
+    from anyorder.simulate import certificate_replays
 
     try:
         data = json.loads(args.plan.read_text())
@@ -896,32 +897,20 @@ def _simulation_inputs(args: argparse.Namespace) -> tuple[object, list[tuple[dic
     except (KeyError, TypeError, ValueError, AttributeError):
         raise InputError(f"{str(args.plan)!r} has no readable container") from None
     if kind == "anyorder-plan/1":
-        return container, *_plan_replay(data, order, args), 0.5 if args.mu is None else args.mu
+        return container, _plan_replay(data, order, args), 0.5 if args.mu is None else args.mu
     if kind != "anyorder-certificate/1":
         raise InputError(f"{str(args.plan)!r} is neither a plan (anyorder-plan/1) nor a certificate")
-    data = load_certificate(args.plan)
-    if not data.get("geometry"):
-        raise InputError("the certificate's plans come from an abstract oracle: there is no geometry to simulate")
-    from anyorder.packing import CertificateRunner
-
-    runner = CertificateRunner(data)
-    solids = {}
-    for entry in data["items"]:
-        vertices, faces = decode_mesh(entry["mesh"], args.plan.parent)
-        solids[str(entry["id"])] = (vertices, faces, float(entry["mass"]))
-    if order is None:
-        replays = [({"plan": k, "order": list(plan.order)}, [(v, plan.poses[v]) for v in plan.order])
-                   for k, plan in enumerate(runner.plans)]
-    else:
-        replays = [_certificate_replay(runner, order)]
-    mu = args.mu if args.mu is not None else float((data.get("physics") or {}).get("mu", 0.5))
-    return container, replays, solids, mu
+    container, replays, mu = certificate_replays(load_certificate(args.plan), args.plan.parent, order)
+    return container, replays, mu if args.mu is None else args.mu
 
 
 def _plan_replay(data: dict, order: list[str] | None, args: argparse.Namespace):
+    import numpy as np
+
     from anyorder.model import CDG, Item
     from anyorder.oracle.items import load_items, load_shape
     from anyorder.proofs.certificate import pose_from_json
+    from anyorder.simulate import Placement
 
     try:
         plan_order = [str(v) for v in data["order"]]
@@ -950,45 +939,22 @@ def _plan_replay(data: dict, order: list[str] | None, args: argparse.Namespace):
     for u, w in cdg.edges:
         if rank[u] > rank[w]:
             raise InputError(f"--order puts {w!r} before {u!r}, against the plan's CDG")
-    solids = {}
+    placements = []
     for v in order:
         shape = load_shape(items[v])
-        solids[v] = (shape.mesh.vertices, shape.mesh.faces, shape.mass)
-    return [({"order": order}, [(v, poses[v]) for v in order])], solids
-
-
-def _certificate_replay(runner, order: list[str]) -> tuple[dict, list]:
-    from anyorder.policy import PolicyBroken, ndop_schedule
-
-    unknown = [v for v in order if v not in runner.items]
-    if unknown:
-        raise InputError(f"item {unknown[0]!r} is not in the certificate")
-    if len(set(order)) != len(order) or len(order) != len(runner.items):
-        raise InputError("--order must name every item of the certificate exactly once")
-    try:
-        if runner.kind == "ndop":
-            index, actions = ndop_schedule(runner.plans, order, buffer=runner.buffer, classes=runner.classes or None)
-            label: dict = {"plan": index, "order": order}
-        else:
-            packer = runner.packer()
-            actions = [a for v in order for a in packer.arrive(v)]
-            label = {"order": order}
-    except PolicyBroken as exc:
-        raise InputError(f"the certificate does not handle this order: {exc}") from None
-    return label, [(a.item, a.pose) for a in actions if a.kind == "place"]
+        placements.append(Placement(v, shape.mesh.vertices, shape.mesh.faces, shape.mass,
+                                    np.asarray(poses[v].matrix(), dtype=np.float64)))
+    return [({"order": order}, placements)]
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
-    import numpy as np
+    from anyorder.simulate import replay_to_json, simulate_placements
 
-    from anyorder.simulate import Placement, replay_to_json, simulate_placements
-
-    container, replays, solids, mu = _simulation_inputs(args)
+    container, replays, mu = _simulation_inputs(args)
     if not (mu >= 0):
         raise InputError(f"--mu must be non-negative, got {mu!r}")
     out, placed, moved = [], 0, 0
-    for label, steps in replays:
-        placements = [Placement(v, *solids[v][:2], solids[v][2], np.asarray(pose.matrix())) for v, pose in steps]
+    for label, placements in replays:
         replay = simulate_placements(placements, container, mu=mu, settle=args.settle,
                                      distance_tolerance=args.distance, angle_tolerance=args.degrees)
         doc = replay_to_json(replay, label)

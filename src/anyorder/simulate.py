@@ -18,15 +18,19 @@ no restitution.
 **Collision shapes** (:func:`collision_parts`).  Bullet collides convex
 shapes.  An item whose solid lies within ``HULL_ACCURACY`` (1 mm) of its convex
 hull gets the hull (every hull vertex is a mesh vertex, so the hull never
-leaves the solid's extent; the test measures how far the hull's surface lies
-from the mesh).  Any other item gets an exact convex decomposition of its
-surface: every triangle of the solid, thickened ``SHELL_THICKNESS`` (1 mm)
-inwards along its normal, is a convex triangular prism, and the body is the
-compound of these prisms.  The compound's outer surface *is* the solid's
-surface, so contacts happen where the solid's do; only where the solid is
-thinner than the shell do prisms poke out of the other side, by less than the
-shell thickness.  (A volumetric decomposition such as CoACD or V-HACD would
-give fewer parts, but takes minutes per scan at 1 mm accuracy.)  Collision
+leaves the solid's extent).  Any other item gets convex parts from splitting
+its bounding box: each part is the hull of the solid's surface inside one box
+(the surface clipped to the box exactly: its vertices there, where its edges
+cross the box's faces and where the box's edges pass through its triangles),
+so the parts together hold the whole surface; a box whose part pokes out of
+the solid by more than the accuracy is halved across its longest side, down to
+boxes of ``_MIN_BOX`` (2 mm).  A part is kept only after a check at 1 mm
+sample spacing (the split decision samples every 3 mm, a cheaper pre-test).
+:func:`shape_deviation` measures both ways how far parts and solid differ.
+Parts are computed once per mesh and cached on disk.  (A volumetric
+decomposition was measured and not taken: CoACD had not finished a foam brick
+at 1 mm after two minutes on both cores; pybullet's V-HACD works on voxels, so
+its parts lie within a voxel of the surface, not on it.)  Collision
 margins are set to zero, so a body rests on its surface, not 1 mm above it.
 """
 
@@ -53,9 +57,12 @@ DEFAULT_ANGLE_TOLERANCE = 10.0
 DEFAULT_TIME_STEP = 0.001
 DEFAULT_SETTLE = 1.5
 _WALL = 0.05  # thickness of the fixed floor and wall slabs, metres
-_HULL_SAMPLES = 2000
-_PART_SAMPLES = 300
-_MAX_DEPTH = 8
+_PART_SAMPLES = 3000  # at most, per part
+_SAMPLE_SPACING = 0.003  # metres between samples of a part when deciding to split it
+_CHECK_SPACING = 0.001  # ... and when keeping it (or the hull)
+_CHECK_SAMPLES = 20000
+_MIN_BOX = 0.002  # metres: boxes are not split below this
+_FLAT_THICKNESS = 0.0005  # metres, behind a flat piece of surface
 
 
 @dataclass(frozen=True)
@@ -97,7 +104,11 @@ class ItemMotion:
         The item whose placement (and settling) first took this one beyond the
         tolerance: itself, or an item placed later (follow-on motion).
     shape : str
-        ``"hull"`` or ``"shell"`` (the collision shape used, see the module docstring).
+        ``"hull"`` or ``"parts"`` (the collision shape used, see the module docstring).
+    overlap : float
+        Metres: how deep its collision shape overlapped the container or the
+        items already placed when it was put at its pose (before settling);
+        Bullet pushes a deep overlap apart with a large impulse.
     """
 
     item: str
@@ -106,6 +117,7 @@ class ItemMotion:
     moved: bool
     moved_at: str | None
     shape: str
+    overlap: float = 0.0
 
     def to_json(self) -> dict:
         return {
@@ -115,6 +127,7 @@ class ItemMotion:
             "moved": self.moved,
             "moved_at": self.moved_at,
             "shape": self.shape,
+            "overlap": round(self.overlap, 6),
         }
 
 
@@ -134,16 +147,125 @@ class Replay:
         return not self.moved
 
 
-def _poke_out(hull: trimesh.Trimesh, mesh: trimesh.Trimesh, samples: int) -> float:
-    """How far (metres) the surface of a convex part gets outside the solid ``mesh`` (0 where it is inside)."""
-    points, _ = trimesh.sample.sample_surface(hull, samples, seed=0)
-    points = np.vstack([points, hull.triangles_center])
-    inside = trimesh.proximity.signed_distance(mesh, points)  # positive inside
-    return float(max(0.0, -float(inside.min())))
+def _outside_distance(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    """Metres each point lies outside the solid ``mesh`` (0 inside or on it).
+
+    The distance to the closest point of the surface, signed by the normal of
+    the triangle that point lies on (faster than a ray test; at a convex edge
+    either triangle gives the same sign, at a concave one the point is inside).
+    """
+    closest, distance, triangle = trimesh.proximity.closest_point(mesh, points)
+    side = np.einsum("ij,ij->i", points - closest, np.asarray(mesh.face_normals)[triangle])
+    return np.where(side > 0, distance, 0.0)
 
 
-def _box_points(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """The solid's surface points in the box: its vertices there and where its edges cross the box's faces."""
+def _surface_samples(hull: trimesh.Trimesh, spacing: float, cap: int) -> np.ndarray:
+    """Points on a convex part: its vertices, its face centres and about one sample per ``spacing`` squared."""
+    count = int(min(cap, max(100, hull.area / spacing**2)))
+    points, _ = trimesh.sample.sample_surface(hull, count, seed=0)
+    return np.vstack([points, hull.vertices, hull.triangles_center])
+
+
+def _poke_out(hull: trimesh.Trimesh, mesh: trimesh.Trimesh, spacing: float, cap: int) -> float:
+    """How far (metres) the surface of a convex part gets outside the solid ``mesh`` (0 where it is inside),
+    sampled about every ``spacing`` metres (at most ``cap`` samples)."""
+    distance = _outside_distance(mesh, _surface_samples(hull, spacing, cap))
+    return float(distance.max(initial=0.0))
+
+
+def shape_deviation(vertices: np.ndarray, faces: np.ndarray, parts: Sequence[np.ndarray],
+                    spacing: float = 0.001) -> tuple[float, float]:
+    """How far convex parts deviate from a solid, both ways: (poke-out, uncovered), metres.
+
+    *Poke-out*: the farthest a point of some part's surface lies outside the
+    solid; *uncovered*: the farthest a point of the solid's surface lies
+    outside every part. Both sampled about every ``spacing`` metres.
+
+    Examples
+    --------
+    >>> cup = trimesh.creation.annulus(0.03, 0.05, 0.08)
+    >>> poke, uncovered = shape_deviation(cup.vertices, cup.faces, collision_parts(cup.vertices, cup.faces)[2])
+    >>> poke <= HULL_ACCURACY, uncovered < 1e-6
+    (True, True)
+    """
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    hulls = [trimesh.convex.convex_hull(p) for p in parts]
+    poke = max(_poke_out(h, mesh, spacing, _CHECK_SAMPLES) for h in hulls)
+    count = int(min(50000, max(1000, mesh.area / spacing**2)))
+    points = np.vstack([trimesh.sample.sample_surface(mesh, count, seed=1)[0], mesh.vertices])
+    uncovered = np.full(len(points), np.inf)
+    for h in hulls:
+        # outside a convex part: the largest signed distance to its face planes (a lower bound of the true distance)
+        planes = np.einsum("ij,kj->ik", points, h.face_normals) - np.einsum("ij,ij->i", h.triangles[:, 0], h.face_normals)
+        uncovered = np.minimum(uncovered, np.maximum(planes.max(axis=1), 0.0))
+    return poke, float(uncovered.max(initial=0.0))
+
+
+def _box_edges(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The twelve edges of the box ``[lo, hi]``: start points and direction vectors (full length)."""
+    starts, directions = [], []
+    for axis in range(3):
+        a, b = [k for k in range(3) if k != axis]
+        for ca in (lo[a], hi[a]):
+            for cb in (lo[b], hi[b]):
+                start = lo.copy()
+                start[a], start[b] = ca, cb
+                direction = np.zeros(3)
+                direction[axis] = hi[axis] - lo[axis]
+                starts.append(start)
+                directions.append(direction)
+    return np.array(starts), np.array(directions)
+
+
+def _edge_crossings(triangles: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Where the box's edges pass through the triangles (Moeller-Trumbore, all pairs at once)."""
+    if not len(triangles):
+        return np.empty((0, 3))
+    starts, directions = _box_edges(lo, hi)
+    a = triangles[:, 0][None]
+    e1 = (triangles[:, 1] - triangles[:, 0])[None]
+    e2 = (triangles[:, 2] - triangles[:, 0])[None]
+    d = directions[:, None]
+    h = np.cross(d, e2)
+    det = np.einsum("ijk,ijk->ij", np.broadcast_to(e1, h.shape), h)
+    ok = np.abs(det) > 1e-15
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = starts[:, None] - a
+    u = inv * np.einsum("ijk,ijk->ij", s, h)
+    q = np.cross(s, np.broadcast_to(e1, s.shape))
+    v = inv * np.einsum("ijk,ijk->ij", np.broadcast_to(d, q.shape), q)
+    t = inv * np.einsum("ijk,ijk->ij", np.broadcast_to(e2, q.shape), q)
+    hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t >= 0) & (t <= 1)
+    edge, _ = np.nonzero(hit)
+    return np.vstack([starts[edge] + t[hit][:, None] * directions[edge], _corners_on(triangles, lo, hi)])
+
+
+def _corners_on(triangles: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The box's corners that lie on a triangle (where a box face lies in a flat face of the solid, the
+    edges are in the triangle's plane and cross it nowhere, but the corners are corners of the clipped piece)."""
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    a = triangles[:, 0]
+    e1, e2 = triangles[:, 1] - a, triangles[:, 2] - a
+    normal = np.cross(e1, e2)
+    area2 = np.einsum("ij,ij->i", normal, normal)
+    keep = area2 > 1e-30
+    a, e1, e2, normal, area2 = a[keep], e1[keep], e2[keep], normal[keep], area2[keep]
+    rel = corners[:, None] - a[None]
+    off_plane = np.abs(np.einsum("ijk,jk->ij", rel, normal)) / np.sqrt(area2)[None]
+    u = np.einsum("ijk,jk->ij", np.cross(rel, e2[None]), normal) / area2[None]
+    v = np.einsum("ijk,jk->ij", np.cross(e1[None], rel), normal) / area2[None]
+    on = (off_plane < 1e-9) & (u >= -1e-9) & (v >= -1e-9) & (u + v <= 1 + 1e-9)
+    return corners[on.any(axis=1)]
+
+
+def _box_points(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The solid's surface inside the box, as the corners of its pieces, and its mean outward normal.
+
+    The corners of the pieces of the surface clipped to the box are the mesh
+    vertices inside it, the points where mesh edges cross the box's faces and
+    the points where the box's edges pass through triangles; their hull holds
+    all of the solid's surface in the box.
+    """
     vertices = np.asarray(mesh.vertices)
     inside = np.all((vertices >= lo - 1e-12) & (vertices <= hi + 1e-12), axis=1)
     found = [vertices[inside]]
@@ -159,33 +281,50 @@ def _box_points(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray) -> np.nda
             points[:, axis] = level
             keep = np.all((points >= lo - 1e-9) & (points <= hi + 1e-9), axis=1)
             found.append(points[keep])
-    return np.vstack(found)
+    triangles = np.asarray(mesh.triangles)
+    near = np.all((triangles.min(axis=1) <= hi + 1e-12) & (triangles.max(axis=1) >= lo - 1e-12), axis=1)
+    found.append(_edge_crossings(triangles[near], lo, hi))
+    weighted = (np.asarray(mesh.face_normals)[near] * np.asarray(mesh.area_faces)[near][:, None]).sum(axis=0)
+    return np.vstack(found), weighted / max(float(np.linalg.norm(weighted)), 1e-300)
+
+
+def _part_hull(points: np.ndarray, normal: np.ndarray) -> trimesh.Trimesh | None:
+    """The convex part for one box: the hull of its surface points; a flat (or nearly flat) piece gets a
+    ``_FLAT_THICKNESS`` slab behind it (inwards), so that no stretch of surface is lost."""
+    if len(points) < 3:
+        return None
+    for pts in (points, np.vstack([points, points - _FLAT_THICKNESS * normal])):
+        try:
+            hull = trimesh.convex.convex_hull(pts)
+        except Exception:  # flat or degenerate: try with the slab
+            continue
+        if hull.volume > 1e-12:
+            return hull
+    return None
 
 
 def _decompose(mesh: trimesh.Trimesh) -> tuple[list[np.ndarray], float]:
     """Convex parts within ``HULL_ACCURACY`` of the solid, by splitting boxes in half (longest side first).
 
-    Each part is the hull of the solid's surface points inside one box, so the
-    parts together cover the solid; a box whose hull pokes out of the solid by
-    more than the accuracy is halved, down to ``_MAX_DEPTH`` levels.  Returns
-    the parts and how far the worst one pokes out.
+    Each part is the hull of the solid's surface inside one box, so the parts
+    together hold the whole surface; a box whose hull pokes out of the solid
+    by more than the accuracy is halved, until its longest side is below
+    ``_MIN_BOX`` (where a hull cannot poke out by much more than the accuracy).
+    Returns the parts and how far the worst one pokes out.
     """
     parts: list[np.ndarray] = []
     worst = 0.0
-    todo = [(np.asarray(mesh.bounds[0], dtype=float), np.asarray(mesh.bounds[1], dtype=float), 0)]
+    todo = [(np.asarray(mesh.bounds[0], dtype=float), np.asarray(mesh.bounds[1], dtype=float))]
     while todo:
-        lo, hi, depth = todo.pop()
-        points = _box_points(mesh, lo, hi)
-        if len(points) < 4:
+        lo, hi = todo.pop()
+        points, normal = _box_points(mesh, lo, hi)
+        hull = _part_hull(points, normal)
+        if hull is None:
             continue
-        try:
-            hull = trimesh.convex.convex_hull(points)
-        except Exception:  # flat or degenerate: nothing of volume here
-            continue
-        if not hull.volume > 1e-12:
-            continue
-        poke = _poke_out(hull, mesh, _PART_SAMPLES)
-        if poke <= HULL_ACCURACY or depth >= _MAX_DEPTH:
+        poke = _poke_out(hull, mesh, _SAMPLE_SPACING, _PART_SAMPLES)
+        if poke <= HULL_ACCURACY:  # a part that passes the coarse check is kept only if it passes the fine one
+            poke = _poke_out(hull, mesh, _CHECK_SPACING, _CHECK_SAMPLES)
+        if poke <= HULL_ACCURACY or float(np.max(hi - lo)) <= _MIN_BOX:
             parts.append(np.asarray(hull.vertices, dtype=np.float64))
             worst = max(worst, poke)
             continue
@@ -194,7 +333,7 @@ def _decompose(mesh: trimesh.Trimesh) -> tuple[list[np.ndarray], float]:
         upper_lo, lower_hi = lo.copy(), hi.copy()
         upper_lo[axis] = middle
         lower_hi[axis] = middle
-        todo.extend([(lo, lower_hi, depth + 1), (upper_lo, hi, depth + 1)])
+        todo.extend([(lo, lower_hi), (upper_lo, hi)])
     return parts, worst
 
 
@@ -211,7 +350,7 @@ def _parts_cached(vertices: bytes, faces: bytes, shape: tuple[int, int]) -> tupl
             count = int(data["count"])
             return str(data["kind"]), float(data["deviation"]), tuple(data[f"p{k}"] for k in range(count))
     hull = mesh.convex_hull
-    deviation = _poke_out(hull, mesh, _HULL_SAMPLES)
+    deviation = _poke_out(hull, mesh, _CHECK_SPACING, _CHECK_SAMPLES)
     if deviation <= HULL_ACCURACY:
         kind, parts = "hull", [np.asarray(hull.vertices, dtype=np.float64)]
     else:
@@ -235,7 +374,7 @@ def _disk_cache(key: bytes):
     root = os.environ.get("ANYORDER_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "anyorder")
     if root.lower() == "none":
         return None
-    digest = hashlib.sha256(key + f"{HULL_ACCURACY}/{_MAX_DEPTH}/{_PART_SAMPLES}/1".encode()).hexdigest()
+    digest = hashlib.sha256(key + f"{HULL_ACCURACY}/{_MIN_BOX}/{_FLAT_THICKNESS}/{_PART_SAMPLES}/{_SAMPLE_SPACING}/{_CHECK_SPACING}/6".encode()).hexdigest()
     return Path(root) / "collision" / f"{digest}.npz"
 
 
@@ -337,10 +476,12 @@ class _World:
             ((length / 2, -_WALL / 2, height / 2), (length / 2 + _WALL, _WALL / 2, height / 2)),
             ((length / 2, width + _WALL / 2, height / 2), (length / 2 + _WALL, _WALL / 2, height / 2)),
         ]
+        self.fixed: list[int] = []
         for centre, half in slabs:
             shape = self.p.createCollisionShape(self.p.GEOM_BOX, halfExtents=half, physicsClientId=self.client)
             body = self.p.createMultiBody(0.0, shape, basePosition=centre, physicsClientId=self.client)
             self._surface(body)
+            self.fixed.append(body)
         self.bodies: dict[str, tuple[int, np.ndarray]] = {}  # item -> (body, local frame of the body)
 
     def _surface(self, body: int) -> None:
@@ -366,6 +507,15 @@ class _World:
         self._surface(body)
         self.p.changeDynamics(body, -1, localInertiaDiagonal=moments.tolist(), physicsClientId=self.client)
         self.bodies[placement.item] = (body, frame)
+
+    def overlap(self, item: str) -> float:
+        """Metres: the deepest overlap of ``item``'s collision shape with the container or another item, as placed."""
+        body = self.bodies[item][0]
+        deepest = 0.0
+        for other in self.fixed + [b for v, (b, _) in self.bodies.items() if v != item]:
+            for point in self.p.getClosestPoints(body, other, 0.0, physicsClientId=self.client):
+                deepest = max(deepest, -float(point[8]))
+        return deepest
 
     def settle(self, seconds: float) -> None:
         for _ in range(int(round(seconds / self.time_step))):
@@ -440,12 +590,14 @@ def simulate_placements(
     first_moved: dict[str, str] = {}
     planned = {pl.item: np.asarray(pl.pose, dtype=np.float64) for pl in placements}
     kinds: dict[str, str] = {}
+    overlaps: dict[str, float] = {}
     try:
         with tempfile.TemporaryDirectory(prefix="anyorder-simulate-") as folder:
             for pl in placements:
                 kind, _, parts = collision_parts(pl.vertices, pl.faces)
                 kinds[pl.item] = kind
                 world.add(pl, parts, folder)
+                overlaps[pl.item] = world.overlap(pl.item)
                 world.settle(settle)
                 for done in world.bodies:
                     if done not in first_moved:
@@ -457,7 +609,7 @@ def simulate_placements(
             distance, angle = world.deviation(pl.item, planned[pl.item])
             moved = distance > distance_tolerance or angle > angle_tolerance or pl.item in first_moved
             at = first_moved.get(pl.item, pl.item if moved else None)
-            motions.append(ItemMotion(pl.item, distance, angle, moved, at, kinds[pl.item]))
+            motions.append(ItemMotion(pl.item, distance, angle, moved, at, kinds[pl.item], overlaps[pl.item]))
     finally:
         world.close()
     settings = {
@@ -465,6 +617,71 @@ def simulate_placements(
         "distance_tolerance": distance_tolerance, "angle_tolerance": angle_tolerance,
     }
     return Replay(tuple(motions), settings)
+
+
+def certificate_replays(data: Mapping, base_dir=None, order: Sequence[str] | None = None,
+                        ) -> tuple[Container, list[tuple[dict, list[Placement]]], float]:
+    """The replays of a loaded certificate: every plan in its own packing order, or the placements for one arrival order.
+
+    Parameters
+    ----------
+    data : dict
+        A certificate (``anyorder-certificate/1``) with geometry.
+    base_dir : path, optional
+        Where its mesh files live.
+    order : sequence of str, optional
+        An arrival order: the placements ``anyorder pack`` gives for it (NDOP:
+        the plan that handles it, items in the packing order it gives; QOP:
+        one arrival after another).
+
+    Returns
+    -------
+    container : Container
+    replays : list of (label, placements)
+        ``label`` has ``"plan"`` (NDOP) and ``"order"`` (the packing order).
+    mu : float
+        The certificate's friction coefficient.
+
+    Raises
+    ------
+    InputError
+        An abstract certificate (no geometry), an order that is not a
+        permutation of its items, or one the certificate does not handle.
+    """
+    from anyorder.packing import CertificateRunner
+    from anyorder.policy import PolicyBroken
+    from anyorder.proofs.certificate import decode_mesh
+
+    if not data.get("geometry"):
+        raise InputError("the certificate's plans come from an abstract oracle: there is no geometry to simulate")
+    runner = CertificateRunner(data)
+    solids = {}
+    for entry in data["items"]:
+        vertices, faces = decode_mesh(entry["mesh"], base_dir)
+        solids[str(entry["id"])] = (vertices, faces, float(entry["mass"]))
+
+    def placements(steps) -> list[Placement]:
+        return [Placement(v, *solids[v], np.asarray(pose.matrix(), dtype=np.float64)) for v, pose in steps]
+
+    if order is None:
+        replays = [({"plan": k, "order": list(plan.order)}, placements((v, plan.poses[v]) for v in plan.order))
+                   for k, plan in enumerate(runner.plans)]
+        return runner.container, replays, runner.friction
+    order = [str(v) for v in order]
+    try:
+        if runner.kind == "ndop":
+            index, actions = runner.schedule(order)
+            label: dict = {"plan": index}
+        else:
+            runner.check_order(order)
+            packer = runner.packer()
+            actions = [a for v in order for a in packer.arrive(v)]
+            label = {}
+    except PolicyBroken as exc:
+        raise InputError(f"the certificate does not handle this order: {exc}") from None
+    steps = [(a.item, a.pose) for a in actions if a.kind == "place"]
+    label.update(arrival=order, order=[v for v, _ in steps])
+    return runner.container, [(label, placements(steps))], runner.friction
 
 
 def _engine_name() -> str:

@@ -128,3 +128,75 @@ def test_a_plan_without_items_needs_the_items_file(tmp_path, capsys) -> None:
     items.write_text(json.dumps({"items": [{"id": "low", "source": "box:0.2,0.1,0.05", "mass": 0.5},
                                            {"id": "high", "source": "box:0.2,0.1,0.05", "mass": 0.5}]}))
     assert main(["simulate", str(path), "--items", str(items)]) == 0
+
+
+def test_a_concave_scan_gets_parts_within_a_millimetre_both_ways() -> None:
+    from anyorder.model import Item
+    from anyorder.oracle.items import load_shape
+    from anyorder.simulate import HULL_ACCURACY, shape_deviation
+
+    mesh = load_shape(Item("brick", "ycb:061_foam_brick")).mesh
+    hull_poke, _ = shape_deviation(mesh.vertices, mesh.faces, [mesh.convex_hull.vertices])
+    assert hull_poke > 2 * HULL_ACCURACY  # concave: its hull would not do
+    kind, claimed, parts = collision_parts(mesh.vertices, mesh.faces)
+    poke, uncovered = shape_deviation(mesh.vertices, mesh.faces, parts)
+    assert kind == "parts" and claimed <= HULL_ACCURACY
+    assert poke <= 1.1 * HULL_ACCURACY and uncovered < 1e-4, (poke, uncovered)
+
+
+@pytest.fixture(scope="module")
+def certificate_file(tmp_path_factory):
+    """A real NDOP certificate (heightmap planner) of three boxes, with a second plan: its first in another order."""
+    import anyorder
+
+    r = anyorder.certify_items(["box:0.12,0.1,0.05", "box:0.1,0.08,0.04", "box:0.06,0.06,0.06"],
+                               container="mailer", mode="ndop", classes="none")
+    assert r.certified
+    doc = r.certificate.document
+    first = doc["plans"][0]
+    rank = {v: i for i, v in enumerate(first["order"])}
+    later = [v for v in reversed(first["order"])]
+    if any(rank[u] < rank[w] for u, w in first["cdg"]):  # keep the CDG: only reorder if it allows
+        later = list(first["order"])
+    doc["plans"].append({**first, "order": later})
+    path = tmp_path_factory.mktemp("cert") / "cert.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_a_replayed_certificate_reports_each_plan_and_an_arrival_order(certificate_file, capsys) -> None:
+    assert main(["simulate", str(certificate_file), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [r["plan"] for r in out["replays"]] == [0, 1]
+    doc = json.loads(certificate_file.read_text())
+    assert [r["order"] for r in out["replays"]] == [p["order"] for p in doc["plans"]]
+    assert all(r["placed"] == 3 and r["moved"] == 0 for r in out["replays"]) and out["placed"] == 6
+    arrival = list(reversed(doc["plans"][0]["order"]))
+    assert main(["simulate", str(certificate_file), "--order", ",".join(arrival), "--json"]) == 0
+    (replay,) = json.loads(capsys.readouterr().out)["replays"]
+    assert replay["arrival"] == arrival and sorted(replay["order"]) == sorted(arrival) and replay["placed"] == 3
+
+
+def test_the_benchmark_replays_certificates_and_resumes(certificate_file, tmp_path) -> None:
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "physics_replay", Path(__file__).parents[2] / "benchmarks" / "physics_replay.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    (tmp_path / "S-1.json").write_text(certificate_file.read_text())
+    index = tmp_path / "certified.jsonl"
+    index.write_text(json.dumps({"id": "S-1", "certified": True, "certificate": "S-1.json"}) + "\n")
+    out = tmp_path / "replays.jsonl"
+    bench.replay_plans(index, out, orders=2)
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert sorted(r["key"] for r in rows) == ["S-1/order/0", "S-1/order/1", "S-1/plans/0", "S-1/plans/1"]
+    assert all(r["placed"] == 3 for r in rows)
+    # resumed: nothing done twice; a lost line is done again
+    out.write_text("".join(line + "\n" for line in out.read_text().splitlines() if '"S-1/order/1"' not in line))
+    bench.replay_plans(index, out, orders=2)
+    again = [json.loads(line) for line in out.read_text().splitlines()]
+    assert sorted(r["key"] for r in again) == sorted(r["key"] for r in rows)
+    assert next(r for r in again if r["key"] == "S-1/order/1")["order"] == \
+        next(r for r in rows if r["key"] == "S-1/order/1")["order"]
