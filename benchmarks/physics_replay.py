@@ -8,8 +8,9 @@ replayed by the same simulator:
            the next larger ones of the default catalogue; one plan line per set.
 ``certify`` certify each set of a dataset (NDOP, in the container the results file
            ``--results`` (default ``docs/scale/ndop.jsonl``) certified it in, with its
-           category's time limit there: 120 s for up to 5 items, 45 s for 10) with the
-           planner on ``PYTHONPATH``; certificates go to ``CERTS/ID.json``, one line
+           category's time limit there as CPU seconds of the process, so that the
+           machine's load does not decide: 120 s for up to 5 items, 45 s for 10) with
+           the planner on ``PYTHONPATH``; certificates go to ``CERTS/ID.json``, one line
            per set to ``CERTS/certified.jsonl``.
 ``replay`` replay each plan line with :func:`anyorder.simulate.simulate_placements`
            (defaults: friction 0.5, 1 ms steps, 1.5 s settling per placement) and
@@ -52,12 +53,14 @@ def _append(out: Path, row: dict) -> None:
         fh.write(json.dumps(row) + "\n")
 
 
-TIME_LIMITS = {"2-5": 120.0, "5": 120.0, "10": 45.0}  # docs/scale's NDOP limits per set
+TIME_LIMITS = {"2-5": 120.0, "5": 120.0, "10": 45.0}  # docs/scale's NDOP limits per set (here CPU seconds)
 
 
 def certify_sets(dataset: Path, count: int, results: Path, folder: Path, ids: list[str] | None = None) -> None:
     """NDOP-certify the first ``count`` sets that ``results`` certified, each in the container it was certified in."""
     from anyorder import certify_items
+    from anyorder.batch import cpu_limit
+    from anyorder.errors import TimeLimitReached
     from anyorder.oracle.items import items_from_json
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -73,13 +76,16 @@ def certify_sets(dataset: Path, count: int, results: Path, folder: Path, ids: li
         limit = TIME_LIMITS[entry["category"]]
         items = items_from_json(entry["items"])
         start = time.process_time()
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            result = certify_items(items, container=known["container"], mode="ndop", time_limit=limit)
-        row = {"id": entry["id"], "container": known["container"], "time_limit": limit,
-               "certified": result.certified, "timed_out": result.timed_out,
+        try:
+            with warnings.catch_warnings(), cpu_limit(limit):
+                warnings.simplefilter("ignore")
+                result = certify_items(items, container=known["container"], mode="ndop")
+        except TimeLimitReached:
+            result = None
+        row = {"id": entry["id"], "container": known["container"], "cpu_limit": limit,
+               "certified": bool(result and result.certified), "timed_out": result is None or result.timed_out,
                "cpu_seconds": round(time.process_time() - start, 2)}
-        if result.certified:
+        if result is not None and result.certified:
             path = folder / f"{entry['id']}.json"
             result.certificate.save(path)
             row.update(certificate=path.name, plans=len(result.certificate.document["plans"]))

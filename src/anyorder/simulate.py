@@ -360,7 +360,9 @@ def _parts_cached(vertices: bytes, faces: bytes, shape: tuple[int, int]) -> tupl
         try:
             cached.parent.mkdir(parents=True, exist_ok=True)
             arrays = {f"p{k}": p for k, p in enumerate(parts)}
-            np.savez(cached, kind=kind, deviation=deviation, count=len(parts), **arrays)
+            partial = cached.with_suffix(f".{os.getpid()}.partial.npz")
+            np.savez(partial, kind=kind, deviation=deviation, count=len(parts), **arrays)
+            os.replace(partial, cached)  # whole or not at all, for a replay running beside this one
         except OSError:  # a read-only cache only costs time
             pass
     return kind, deviation, tuple(parts)
