@@ -24,9 +24,8 @@ SETS = {
 
 
 # With contacts only within 0.5 mm, an item set by its resting pose onto a scanned box top touches it at a
-# point or two and is rejected; the planner does not yet turn an item about its contact until it rests on
-# three points, so these stacks in the 8 cm mailer are not found.
-@pytest.mark.xfail(strict=True, reason="stacking scanned items needs settling by rotation about the contact")
+# point or two: these stacks in the 8 cm mailer are found because the planner turns it about its contact
+# until it rests on three points or a face.
 @pytest.mark.parametrize("name", sorted(SETS))
 def test_real_mesh_certificate_holds_on_every_compatible_order(name, plan_checker):
     items = list(items_from_json({"items": SETS[name]}).items)

@@ -36,6 +36,7 @@ import trimesh
 
 from anyorder.errors import InputError
 from anyorder.model import Item, Pose
+from anyorder.oracle.base import CONTACT_TOLERANCE
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.triangle_grid import TriangleGrid, mesh_grid
 
@@ -226,23 +227,85 @@ def _yaw_equivalent(a: np.ndarray, b: np.ndarray) -> bool:
     return False
 
 
+def _hull_ring(points: np.ndarray) -> list[int]:
+    """Indices of the 2-D convex hull, counter-clockwise; two ends for collinear points, one for coincident."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    centred = points - points.mean(axis=0)
+    scale = float(np.abs(centred).max(initial=0.0))
+    if len(points) >= 3 and scale > 0.0:
+        try:
+            return [int(i) for i in ConvexHull(points).vertices]
+        except QhullError:
+            pass  # collinear: the two ends below
+    if scale <= 1e-12:
+        return [0]
+    _, _, axes = np.linalg.svd(centred, full_matrices=False)
+    along = centred @ axes[0]
+    return [int(np.argmin(along)), int(np.argmax(along))]
+
+
+def support_margin(points_xy: np.ndarray, centre: Sequence[float]) -> tuple[float, np.ndarray, tuple[int, ...]]:
+    """How far a point lies inside the convex hull of support points, seen from above.
+
+    Parameters
+    ----------
+    points_xy : (k, 2) float
+        The support points (k >= 1).
+    centre : (2,) float
+        Typically the centre of mass.
+
+    Returns
+    -------
+    margin : float
+        The distance from ``centre`` to the hull's border, positive inside and
+        negative outside (a hull of one point or a segment has no inside).
+    nearest : (2,) float
+        The border point nearest ``centre``.
+    feature : tuple of int
+        Where that point lies: one index (a hull vertex) or two (the ends of a hull edge).
+
+    Examples
+    --------
+    >>> square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    >>> margin, nearest, feature = support_margin(square, [0.5, 0.25])
+    >>> round(margin, 6), nearest.tolist(), sorted(feature)
+    (0.25, [0.5, 0.0], [0, 1])
+    >>> round(support_margin(square, [2.0, 2.0])[0], 6), support_margin(square, [2.0, 2.0])[2]
+    (-1.414214, (2,))
+    """
+    points = np.asarray(points_xy, dtype=float).reshape(-1, 2)
+    c = np.asarray(centre, dtype=float)[:2]
+    ring = _hull_ring(points)
+    if len(ring) == 1:
+        return -float(np.linalg.norm(c - points[ring[0]])), points[ring[0]].copy(), (ring[0],)
+    start = points[ring]
+    end = points[np.roll(ring, -1)]
+    edge = end - start
+    length2 = np.maximum(np.einsum("ij,ij->i", edge, edge), 1e-300)
+    s = np.clip(np.einsum("ij,ij->i", c - start, edge) / length2, 0.0, 1.0)
+    closest = start + s[:, None] * edge
+    distance = np.linalg.norm(c - closest, axis=1)
+    k = int(np.argmin(distance))
+    cross = edge[:, 0] * (c - start)[:, 1] - edge[:, 1] * (c - start)[:, 0]
+    inside = len(ring) >= 3 and bool(np.all(cross >= 0.0))
+    after = ring[(k + 1) % len(ring)]
+    feature = (ring[k],) if s[k] <= 1e-9 else (after,) if s[k] >= 1.0 - 1e-9 else (ring[k], after)
+    return (float(distance[k]) if inside else -float(distance[k])), closest[k], feature
+
+
 def _resting_margin(vertices: np.ndarray, transform: np.ndarray) -> float:
-    """How far (metres) the centre of mass projects inside the support polygon of a resting pose.
+    """How far (metres) the centre of mass projects inside the support face of a resting pose.
 
     ``vertices`` are the hull's, ``transform`` sets the hull on ``z = 0`` with the
-    centre of mass (the origin) at ``transform[:3, 3]``; negative outside.
+    centre of mass (the origin) at ``transform[:3, 3]``; negative outside.  The
+    face is every hull vertex within the contact tolerance of the plane: on a
+    scan, nearly coplanar facets all touch the plane within it, and the item
+    rocks between them without tipping.
     """
-    import shapely
-
     turned = vertices @ transform[:3, :3].T + transform[:3, 3]
-    scale = float(np.ptp(turned, axis=0).max())
-    foot = turned[turned[:, 2] <= turned[:, 2].min() + 1e-7 * max(scale, 1e-9), :2]
-    polygon = shapely.MultiPoint([tuple(p) for p in foot]).convex_hull
-    centre = shapely.Point(float(transform[0, 3]), float(transform[1, 3]))
-    if polygon.geom_type != "Polygon":
-        return -float(polygon.distance(centre))
-    inside = polygon.contains(centre)
-    return float(polygon.exterior.distance(centre)) * (1.0 if inside else -1.0)
+    foot = turned[turned[:, 2] <= turned[:, 2].min() + CONTACT_TOLERANCE, :2]
+    return support_margin(foot, transform[:2, 3])[0]
 
 
 def resting_rotations(
@@ -255,7 +318,9 @@ def resting_rotations(
     added.  The poses come from the solid's exact convex hull (no coarsening:
     on a ball-like scan the lowest point must lie on the centre of mass's
     vertical, or the ball rolls), and a pose is kept only if its centre of mass
-    projects at least ``RESTING_MARGIN`` inside the facet it stands on; an item
+    projects at least ``RESTING_MARGIN`` inside the face it stands on (the hull
+    vertices within the contact tolerance of the plane, so that nearly coplanar
+    facets of a scan count as one face); an item
     none of whose poses has that margin (a ball) keeps its poses of largest
     margin, and must then be stopped by what it touches when placed.
 

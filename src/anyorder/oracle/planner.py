@@ -79,17 +79,15 @@ from anyorder.oracle.capacity import capacity_refutation
 from anyorder.oracle.cdg import exact_cdg
 from anyorder.oracle.collision import CollisionScene, contained, fcl_object
 from anyorder.oracle.contacts import ENVIRONMENT, environment_contacts, pair_contacts
-from anyorder.oracle.geometry import ItemShape, make_pose, place, surface_heights
+from anyorder.oracle.geometry import ItemShape, make_pose, place
 from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
 from anyorder.oracle.heightmap import DEFAULT_RESOLUTION, Heightmap, OrientedMaps, oriented_maps
 from anyorder.oracle.items import load_shape
 from anyorder.oracle.loading import loading_obstructions
 from anyorder.oracle.request import check_request, linear_extension
+from anyorder.oracle.settle import Settled, settle
 from anyorder.oracle.stability import pile_equilibrium
 
-# A settled item is left this far above the surfaces it was lowered onto, well
-# inside the contact margin and far below the penetration tolerance.
-_SETTLE_CLEARANCE = 5e-5
 # Rasterised orientations by (source, mass, density, yaw steps, resolution), least recently used first.
 _MAPS_CACHE: OrderedDict[tuple, tuple[trimesh.Trimesh, list[OrientedMaps]]] = OrderedDict()
 _MAPS_CACHE_SIZE = 256
@@ -509,15 +507,21 @@ class HeightmapPlanner:
             check_planning_deadline(self.stats)
             tried.append(cand)
             m = maps[cand.orientation]
-            z = self._settled(pile, shape, m, cand)
+            settled = self._settle(pile, shape, m, cand)
+            if settled.reason is not None:
+                self._rejected("settling", settled.reason)
+                reasons.append(settled.reason)
+                continue
+            rotation = settled.transform[:3, :3] if settled.turned else m.rotation
             # rounding to a nanometre keeps poses readable (0.15, not 0.15000000000000002)
-            pose = make_pose(m.rotation, np.round(pile.heightmap.translation(m, cand.i, cand.j, z), 9))
+            pose = make_pose(rotation, np.round(settled.transform[:3, 3], 9))
             body = place(shape, pose)
             verdict = self._verify(pile, body, self._grasps(shape, pose, body))
-            if verdict.ungraspable:
+            if verdict.ungraspable and not settled.turned:
                 self._ungraspable.add((*key, cand.orientation))
             if verdict.reason is None:
-                self._accept(pile, v, body, pose, verdict, (m, cand.i, cand.j, z))
+                z = float(pose.translation[2] - m.shift[2])
+                self._accept(pile, v, body, pose, verdict, None if settled.turned else (m, cand.i, cand.j, z))
                 return None
             reasons.append(verdict.reason)
         if not reasons:  # every candidate orientation is one the gripper cannot grasp
@@ -610,45 +614,20 @@ class HeightmapPlanner:
         offset = centre @ _DIRECTIONS.T
         return bool(np.all(reach.max(axis=0) >= offset) and np.all(reach.min(axis=0) <= offset))
 
-    def _settled(self, pile: _Pile, shape: ItemShape, m: OrientedMaps, cand: _Candidate) -> float:
-        """Lower a heightmap position onto the real surfaces beneath (the map over-estimates by a slope x cell).
+    def _settle(self, pile: _Pile, shape: ItemShape, m: OrientedMaps, cand: _Candidate) -> Settled:
+        """Settle a heightmap position onto the real surfaces beneath (:mod:`anyorder.oracle.settle`).
 
-        The drop is the smallest vertical gap between the item and the pile,
-        measured at item vertices over each body and at body vertices under the
-        item.  Only vertices within ``band`` of the other surface can give a gap
-        below ``band``, so the others are skipped and the drop is capped at
-        ``band``; a wrong drop is caught by the collision check anyway.
+        The heightmap over-estimates the resting height by up to a cell's slope, so
+        the item is lowered by at most four cells; on the bare floor its resting
+        orientation already stands on a face.
         """
+        start = np.eye(4)
+        start[:3, :3] = m.rotation
+        start[:3, 3] = pile.heightmap.translation(m, cand.i, cand.j, cand.z)
         if cand.z <= 0.0 or not pile.bodies:
-            return cand.z
-        band = 4.0 * self.resolution
-        translation = pile.heightmap.translation(m, cand.i, cand.j, cand.z)
-        verts = np.asarray(shape.mesh.vertices) @ m.rotation.T + translation
-        lo, hi = verts.min(axis=0), verts.max(axis=0)
-        item_mesh: trimesh.Trimesh | None = None
-        drop = min(cand.z, band)  # never below the floor
-        for body in pile.bodies.values():
-            b_lo, b_hi = body.mesh.bounds
-            if np.any(b_lo[:2] > hi[:2]) or np.any(b_hi[:2] < lo[:2]) or b_hi[2] < lo[2] - band:
-                continue
-            over_body = np.all((verts[:, :2] >= b_lo[:2]) & (verts[:, :2] <= b_hi[:2]), axis=1)
-            own = verts[over_body & (verts[:, 2] <= b_hi[2] + band)]
-            if len(own):
-                below = surface_heights(body.mesh, own[:, :2], side="top")
-                ok = np.isfinite(below)
-                if ok.any():
-                    drop = min(drop, float(np.min(own[ok, 2] - below[ok])))
-            other = np.asarray(body.mesh.vertices)
-            under_item = np.all((other[:, :2] >= lo[:2]) & (other[:, :2] <= hi[:2]), axis=1)
-            other = other[under_item & (other[:, 2] >= lo[2] - band)]
-            if len(other):
-                if item_mesh is None:
-                    item_mesh = trimesh.Trimesh(verts, shape.mesh.faces, process=False)
-                above = surface_heights(item_mesh, other[:, :2], side="bottom")
-                ok = np.isfinite(above)
-                if ok.any():
-                    drop = min(drop, float(np.min(above[ok] - other[ok, 2])))
-        return cand.z - max(drop - _SETTLE_CLEARANCE, 0.0)
+            return Settled(start, None)
+        supports = [body.mesh for body in pile.bodies.values()]
+        return settle(shape.mesh, start, supports, drop_limit=min(cand.z, 4.0 * self.resolution))
 
     def _grasps(self, shape: ItemShape, pose: Pose, body: PlacedBody) -> list[np.ndarray]:
         """Grasp candidates of a placed item, computed once per orientation (they move with the item)."""
