@@ -17,9 +17,10 @@ evaluated exactly.  The prior plan's pose of a free item is tried before
 anything else (Sec. VI-B matching).  Candidates are then verified best first,
 at most ``max_tries`` per item (neighbours of a rejected position are skipped,
 and so is an orientation in which the gripper finds no grasp at all); a
-heightmap position is first lowered onto the real surfaces below it (the
-heightmap is conservative by up to one cell's slope), then checked for
-containment, non-interference (python-fcl, touching within the penetration
+heightmap position (or a prior pose) is first settled onto the real surfaces
+below it (:mod:`anyorder.oracle.settle`: lowered, then turned about its contact
+until it rests on three points or a face, or rejected), and the settled pose is
+checked for containment, non-interference (python-fcl, touching within the penetration
 tolerance), a collision-free top-down load of item plus gripper (the first
 grasp that loads; it is recorded in ``plan.grasps``), and static equilibrium
 (active-set NNLS) of the bodies the new one touches, directly or through others (the
@@ -484,12 +485,21 @@ class HeightmapPlanner:
         reasons: list[str] = []
         check_planning_deadline(self.stats)
         if prior_pose is not None:
-            body = place(shape, prior_pose)
-            verdict = self._verify(pile, body, self._grasps(shape, prior_pose, body))
-            if verdict.reason is None:
-                self._accept(pile, v, body, prior_pose, verdict, None)
-                return None
-            reasons.append(f"prior pose rejected ({verdict.reason})")
+            start = np.asarray(prior_pose.matrix(), dtype=float)
+            settled = self._settle(pile, shape, start, 4.0 * self.resolution)
+            if settled.reason is None:
+                pose = prior_pose
+                if not np.allclose(settled.transform, start, rtol=0.0, atol=1e-9):
+                    pose = make_pose(settled.transform[:3, :3], np.round(settled.transform[:3, 3], 9))
+                body = place(shape, pose)
+                verdict = self._verify(pile, body, self._grasps(shape, pose, body))
+                if verdict.reason is None:
+                    self._accept(pile, v, body, pose, verdict, None)
+                    return None
+                reasons.append(f"prior pose rejected ({verdict.reason})")
+            else:
+                self._rejected("settling", settled.reason)
+                reasons.append(f"prior pose rejected ({settled.reason})")
         maps = self._orientations(shape)
         key = self._key(shape)
         candidates = self._candidates(pile, maps)
@@ -507,7 +517,13 @@ class HeightmapPlanner:
             check_planning_deadline(self.stats)
             tried.append(cand)
             m = maps[cand.orientation]
-            settled = self._settle(pile, shape, m, cand)
+            start = np.eye(4)
+            start[:3, :3] = m.rotation
+            start[:3, 3] = pile.heightmap.translation(m, cand.i, cand.j, cand.z)
+            # the heightmap over-estimates the resting height by up to a cell's slope; on the bare
+            # floor a resting orientation already stands on a face
+            settled = Settled(start, None) if cand.z <= 0.0 else self._settle(
+                pile, shape, start, min(cand.z, 4.0 * self.resolution))
             if settled.reason is not None:
                 self._rejected("settling", settled.reason)
                 reasons.append(settled.reason)
@@ -614,20 +630,9 @@ class HeightmapPlanner:
         offset = centre @ _DIRECTIONS.T
         return bool(np.all(reach.max(axis=0) >= offset) and np.all(reach.min(axis=0) <= offset))
 
-    def _settle(self, pile: _Pile, shape: ItemShape, m: OrientedMaps, cand: _Candidate) -> Settled:
-        """Settle a heightmap position onto the real surfaces beneath (:mod:`anyorder.oracle.settle`).
-
-        The heightmap over-estimates the resting height by up to a cell's slope, so
-        the item is lowered by at most four cells; on the bare floor its resting
-        orientation already stands on a face.
-        """
-        start = np.eye(4)
-        start[:3, :3] = m.rotation
-        start[:3, 3] = pile.heightmap.translation(m, cand.i, cand.j, cand.z)
-        if cand.z <= 0.0 or not pile.bodies:
-            return Settled(start, None)
-        supports = [body.mesh for body in pile.bodies.values()]
-        return settle(shape.mesh, start, supports, drop_limit=min(cand.z, 4.0 * self.resolution))
+    def _settle(self, pile: _Pile, shape: ItemShape, start: np.ndarray, drop_limit: float) -> Settled:
+        """Settle the item from ``start`` onto the floor and the bodies placed (:mod:`anyorder.oracle.settle`)."""
+        return settle(shape.mesh, start, [body.mesh for body in pile.bodies.values()], drop_limit=drop_limit)
 
     def _grasps(self, shape: ItemShape, pose: Pose, body: PlacedBody) -> list[np.ndarray]:
         """Grasp candidates of a placed item, computed once per orientation (they move with the item)."""

@@ -15,7 +15,13 @@ quasi-statically and without sliding:
 A placement is rejected when it would turn more than ``max_tilt_degrees`` in
 all, needs more than ``max_turns`` turns (a ball that keeps rolling), or
 nothing beneath stops it from tipping.  A rolling or tipping item is thus
-accepted only where something stops it.
+accepted only where something stops it.  And a rest on other items (not on the
+bare floor, which is flat and never moves) must have a margin: a tilt of
+``min_tip_degrees`` (3) must not carry the centre of mass over the border of
+the touching points' polygon.  A round item on a round one touches over a
+patch a few millimetres across; that holds its centre of mass only in the
+rigid model, and the first small shock rolls it off (an apple on a toy
+airplane's back rolled 25 mm in the physics replay).
 
 Contacts are found exactly on the meshes: the vertical gaps at the item's
 vertices (and points along its long edges) above the surfaces below
@@ -48,8 +54,12 @@ MAX_TILT_DEGREES = 10.0
 """Settling turns an item at most this far (degrees, in all) from its resting orientation."""
 MAX_TURNS = 8
 """Settling turns an item at most this many times about a new contact."""
+MIN_TIP_DEGREES = 3.0
+"""An item resting on other items must stand a tilt of this many degrees before it would tip: its centre of mass
+lies inside the polygon of the points it touches by at least its height over them times tan(3 degrees)."""
 _EDGE_SPACING = 0.005  # points every 5 mm along edges longer than this (primitives have few vertices)
 _NEWTON_STEPS = 6
+_FACING = 0.5  # a face turned down has a normal z below this (60 degrees from vertical, beyond any tilt)
 _ON_AXIS = 1e-4  # metres from the turning axis: a point this close neither falls nor rises
 _HALVINGS = 8
 _SAMPLES_CACHE: OrderedDict[int, tuple[trimesh.Trimesh, np.ndarray]] = OrderedDict()
@@ -98,26 +108,58 @@ def sample_points(mesh: trimesh.Trimesh, spacing: float = _EDGE_SPACING) -> np.n
     >>> len(sample_points(trimesh.creation.box((0.02, 0.003, 0.003)))) > 8
     True
     """
+    return _samples(mesh, spacing)[0]
+
+
+def _samples(mesh: trimesh.Trimesh, spacing: float = _EDGE_SPACING) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`sample_points` and, for each point, the two vertices of the edge it lies on (a vertex: itself twice)."""
     key = id(mesh)
     cached = _SAMPLES_CACHE.get(key)
     if cached is not None and cached[0] is mesh:
         _SAMPLES_CACHE.move_to_end(key)
-        return cached[1]
+        return cached[1], cached[2]
     vertices = np.asarray(mesh.vertices, dtype=float)
-    ends = vertices[mesh.edges_unique]
-    length = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
+    edges = np.asarray(mesh.edges_unique)
+    ends = vertices[edges]
+    steps = np.ceil(np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1) / spacing).astype(int)
     points = [vertices]
-    for count in np.unique(np.ceil(length[length > spacing] / spacing).astype(int)):
-        pick = ends[np.ceil(length / spacing).astype(int) == count]
-        if count < 2 or not len(pick):
-            continue
+    owners = [np.repeat(np.arange(len(vertices))[:, None], 2, axis=1)]
+    for count in np.unique(steps[steps >= 2]):
+        pick = steps == count
         t = (np.arange(1, count) / count)[None, :, None]
-        points.append((pick[:, :1] + t * (pick[:, 1:] - pick[:, :1])).reshape(-1, 3))
-    out = np.concatenate(points)
-    _SAMPLES_CACHE[key] = (mesh, out)
+        start, end = ends[pick, :1], ends[pick, 1:]
+        points.append((start + t * (end - start)).reshape(-1, 3))
+        owners.append(np.repeat(edges[pick], count - 1, axis=0))
+    out, owner = np.concatenate(points), np.concatenate(owners)
+    _SAMPLES_CACHE[key] = (mesh, out, owner)
     while len(_SAMPLES_CACHE) > _SAMPLES_CACHE_SIZE:
         _SAMPLES_CACHE.popitem(last=False)
-    return out
+    return out, owner
+
+
+def _facing(mesh: trimesh.Trimesh, owner: np.ndarray, normal_z: np.ndarray, down: bool) -> np.ndarray:
+    """Which sample points lie next to a face turned down (``down``) or up, given each face's normal z.
+
+    Only such points can meet a surface below (for the item) or an item above (for a support):
+    a point whose every face looks the other way is never the first to touch.
+    """
+    per_vertex = np.full(len(mesh.vertices), np.inf if down else -np.inf)
+    (np.minimum if down else np.maximum).at(per_vertex, np.asarray(mesh.faces).ravel(), np.repeat(normal_z, 3))
+    if down:
+        return (per_vertex[owner[:, 0]] < _FACING) | (per_vertex[owner[:, 1]] < _FACING)
+    return (per_vertex[owner[:, 0]] > -_FACING) | (per_vertex[owner[:, 1]] > -_FACING)
+
+
+def _upper_points(mesh: trimesh.Trimesh) -> np.ndarray:
+    """The sample points of a support next to a face not turned down (cached with the mesh)."""
+    key = ("upper", id(mesh))
+    cached = _SAMPLES_CACHE.get(key)  # type: ignore[call-overload]
+    if cached is not None and cached[0] is mesh:
+        return cached[1]
+    points, owner = _samples(mesh)
+    upper = points[_facing(mesh, owner, np.asarray(mesh.face_normals)[:, 2], down=False)]
+    _SAMPLES_CACHE[key] = (mesh, upper, owner)  # type: ignore[index]
+    return upper
 
 
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -142,18 +184,21 @@ class _Gaps:
 
     def __init__(self, mesh: trimesh.Trimesh, supports: Sequence[trimesh.Trimesh], band: float) -> None:
         self.mesh = mesh
-        self.local = sample_points(mesh)
+        self.local, self.owner = _samples(mesh)
         self.supports = list(supports)
         self.band = band
 
-    def __call__(self, transform: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(k, 3) sample points and (k,) gaps (negative: below the surface), samples well inside dropped."""
+    def __call__(self, transform: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Sample points (k, 3), their gaps (negative: below the surface) and which are the item's own.
+
+        Samples far below the surface over them (beside or under it, not on it) are left out.
+        """
         rotation, shift = transform[:3, :3], transform[:3, 3]
-        points = self.local @ rotation.T + shift
+        facing = _facing(self.mesh, self.owner, np.asarray(self.mesh.face_normals) @ rotation[2], down=True)
+        points = self.local[facing] @ rotation.T + shift
         lo, hi = points.min(axis=0), points.max(axis=0)
         below = np.zeros(len(points))  # the floor
-        out_points, out_gaps = [points], []
-        moved: trimesh.Trimesh | None = None
+        under = []
         for support in self.supports:
             s_lo, s_hi = support.bounds
             if np.any(s_lo[:2] > hi[:2]) or np.any(s_hi[:2] < lo[:2]) or s_lo[2] > hi[2]:
@@ -164,22 +209,21 @@ class _Gaps:
                 index = np.nonzero(over)[0]
                 found = np.isfinite(heights)
                 below[index[found]] = np.maximum(below[index[found]], heights[found])
-            theirs = sample_points(support)
+            theirs = _upper_points(support)
             theirs = theirs[np.all((theirs[:, :2] >= lo[:2]) & (theirs[:, :2] <= hi[:2]), axis=1)]
-            theirs = theirs[theirs[:, 2] <= hi[2]]
-            if len(theirs):
-                if moved is None:
-                    moved = trimesh.Trimesh(np.asarray(self.mesh.vertices) @ rotation.T + shift, self.mesh.faces,
-                                            process=False)
-                underside = surface_heights(moved, theirs[:, :2], side="bottom")
-                found = np.isfinite(underside)
-                out_points.append(theirs[found])
-                out_gaps.append(underside[found] - theirs[found, 2])
-        gaps = np.concatenate([points[:, 2] - below, *out_gaps])
-        points = np.concatenate(out_points)
-        # a point far below the surface over it is beside or under that surface, not on it
+            under.append(theirs[theirs[:, 2] <= hi[2]])
+        gaps = points[:, 2] - below
+        theirs = np.concatenate(under) if under else np.zeros((0, 3))
+        if len(theirs):
+            moved = trimesh.Trimesh(np.asarray(self.mesh.vertices) @ rotation.T + shift, self.mesh.faces, process=False)
+            underside = surface_heights(moved, theirs[:, :2], side="bottom")
+            found = np.isfinite(underside)
+            gaps = np.concatenate([gaps, underside[found] - theirs[found, 2]])
+            points = np.concatenate([points, theirs[found]])
+        own = np.zeros(len(gaps), dtype=bool)
+        own[: len(below)] = True
         keep = gaps >= -self.band
-        return points[keep], gaps[keep]
+        return points[keep], gaps[keep], own[keep]
 
 
 def _pivot(
@@ -215,6 +259,7 @@ def settle(
     *,
     max_tilt_degrees: float = MAX_TILT_DEGREES,
     max_turns: int = MAX_TURNS,
+    min_tip_degrees: float = MIN_TIP_DEGREES,
     touch: float = TOUCH,
     clearance: float = SETTLE_CLEARANCE,
 ) -> Settled:
@@ -234,6 +279,9 @@ def settle(
         Reject a placement that turns further in all.
     max_turns : int
         Reject a placement that needs more turns.
+    min_tip_degrees : float
+        Reject a rest, other than on the bare floor, that a smaller tilt would tip
+        (the centre of mass too near the border of the touching points' polygon for its height).
     touch : float
         A point within this vertical gap of a surface touches it.
     clearance : float
@@ -274,11 +322,13 @@ def settle(
     band = max(4.0 * touch, 0.002)
     gaps_at = _Gaps(mesh, supports, band)
     current = np.array(transform, dtype=float)
-    points, gaps = gaps_at(current)
+    points, gaps, own = gaps_at(current)
     drop = min(float(gaps.min()) - clearance, drop_limit)
     if drop > 0.0:
         current[2, 3] -= drop
-        points, gaps = _lowered(points, gaps, len(gaps_at.local), drop)
+        points = points.copy()
+        points[own, 2] -= drop  # the item's points move down, the surfaces' stay; every gap closes by ``drop``
+        gaps = gaps - drop
     turns = 0
     while True:
         touching = points[gaps <= touch]
@@ -287,9 +337,13 @@ def settle(
             return Settled(None, "nothing beneath it within reach to rest on", tilt, turns)
         margin, pivot, axis = _pivot(touching, current[:3, 3])
         if axis is None:
+            tip = _tip_degrees(margin, touching, current[:3, 3])
+            if tip < min_tip_degrees and float(touching[:, 2].max()) > touch + clearance:
+                return Settled(None, f"the points it rests on are too close together: a tilt of {tip:.1f} degrees "
+                               f"would tip it (at least {min_tip_degrees:g} needed off the floor)", tilt, turns)
             return Settled(current, None, tilt, turns, touching)
         if turns >= max_turns:
-            return Settled(None, f"it keeps rolling after {max_turns} turns about new contacts", tilt, turns)
+            return Settled(None, f"it does not come to rest within {max_turns} turns about new contacts (it rolls)", tilt, turns)
         turned = _turn_to_contact(gaps_at, current, points, gaps, pivot, axis, touch, clearance,
                                   max_tilt_degrees, transform)
         if isinstance(turned, str):
@@ -298,14 +352,10 @@ def settle(
         turns += 1
 
 
-def _lowered(points: np.ndarray, gaps: np.ndarray, own: int, drop: float) -> tuple[np.ndarray, np.ndarray]:
-    """The samples after lowering the item by ``drop``: its own points move, every gap closes by ``drop``."""
-    points = points.copy()
-    # the item's own sample points come first (the surfaces' vertices stay where they are)
-    mine = np.zeros(len(points), dtype=bool)
-    mine[: min(own, len(points))] = True
-    points[mine, 2] -= drop
-    return points, gaps - drop
+def _tip_degrees(margin: float, touching: np.ndarray, centre: np.ndarray) -> float:
+    """The tilt (degrees) that would carry the centre of mass over the border of the support polygon."""
+    height = max(float(centre[2] - touching[:, 2].mean()), 1e-9)
+    return float(np.degrees(np.arctan2(max(margin, 0.0), height)))
 
 
 def _turn_to_contact(
@@ -336,7 +386,7 @@ def _turn_to_contact(
             candidate = _turn(current, axis, pivot, max(angle, 1e-7))
             if _angle_between(candidate, start) > max_tilt_degrees:
                 return f"it would tilt more than {max_tilt_degrees:g} degrees before resting"
-            new_points, new_gaps = gaps_at(candidate)
+            new_points, new_gaps, _ = gaps_at(candidate)
             if len(new_gaps) and float(new_gaps.min()) >= lowest:
                 break
             angle *= 0.5

@@ -1,0 +1,198 @@
+"""Settling: lowered, turned about the contact until three points or a face hold the item, or rejected."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from anyorder.model import CDG, Container, Item, Plan, Pose
+from anyorder.oracle.base import PhysicsParams
+from anyorder.oracle.bodies import PlacedBody
+from anyorder.oracle.collision import CollisionScene
+from anyorder.oracle.contacts import find_contacts
+from anyorder.oracle.geometry import make_pose, place, support_margin
+from anyorder.oracle.items import items_from_json, load_shape
+from anyorder.oracle.planner import HeightmapPlanner
+from anyorder.oracle.settle import MAX_TILT_DEGREES, settle
+from anyorder.oracle.stability import pile_equilibrium
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+TOL = PhysicsParams().penetration_tolerance
+BOX = Container("c", 0.3, 0.2, 0.2)
+
+
+def _uneven_slab(seed: int = 0, bump: float = 0.001) -> trimesh.Trimesh:
+    """A 16 x 12 x 5 cm slab whose top (a 9 x 9 grid of vertices) is raised by up to ``bump`` at random."""
+    slab = trimesh.creation.box(bounds=[[0.02, 0.02, 0.0], [0.18, 0.14, 0.05]])
+    for _ in range(3):
+        slab = slab.subdivide()
+    vertices = np.array(slab.vertices)
+    top = np.isclose(vertices[:, 2], 0.05)
+    vertices[top, 2] += bump * np.random.default_rng(seed).random(int(top.sum()))
+    return trimesh.Trimesh(vertices, slab.faces)
+
+
+def _start(rotation: np.ndarray, position) -> np.ndarray:
+    transform = np.eye(4)
+    transform[:3, :3] = rotation
+    transform[:3, 3] = position
+    return transform
+
+
+def _body(name: str, mesh: trimesh.Trimesh, transform: np.ndarray, mass: float = 1.0) -> PlacedBody:
+    moved = mesh.copy()
+    moved.apply_transform(transform)
+    return PlacedBody(name, moved, mass, transform[:3, 3].copy(), mesh, transform)
+
+
+def test_a_box_set_onto_an_uneven_top_is_turned_until_it_rests_on_three_points() -> None:
+    slab = _uneven_slab()
+    brick = trimesh.creation.box((0.1, 0.08, 0.03))
+    start = _start(np.eye(3), (0.1, 0.08, 0.05 + 0.001 + 0.015 + 0.002))  # 2 mm above the highest bump
+    rest = settle(brick, start, [slab], drop_limit=0.01)
+    assert rest.reason is None and rest.turns >= 1 and 0.0 < rest.tilt_degrees < 1.0
+    # at rest: at least three touching points, the centre of mass over their polygon
+    assert len(rest.support) >= 3
+    assert support_margin(rest.support[:, :2], rest.transform[:2, 3])[0] > 0.0
+    body = _body("brick", brick, rest.transform)
+    slab_body = PlacedBody("slab", slab, 5.0, slab.center_mass)
+    contacts = find_contacts([slab_body, body], Container("c", 0.3, 0.3, 0.3))
+    assert pile_equilibrium([slab_body, body], contacts, PhysicsParams(mu=0.4), fixed=("floor", "slab")).stable
+    # merely lowered (no turn allowed), the same brick does not rest
+    assert settle(brick, start, [slab], drop_limit=0.01, max_turns=0).reason is not None
+
+
+def test_the_planner_records_the_settled_pose_on_a_scanned_box_top(plan_checker) -> None:
+    items = list(items_from_json({"items": ["ycb:003_cracker_box", "ycb:009_gelatin_box"]}).items)
+    box = Container("snug", 0.17, 0.22, 0.2)  # the cracker box lies flat: the gelatin box must go on top
+    planner = HeightmapPlanner()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        plan = planner.plan(items, box)
+    assert isinstance(plan, Plan), plan
+    top = plan.order[-1]
+    shape = load_shape(next(it for it in items if it.id == top))
+    rotation = np.asarray(plan.poses[top].rotation)
+    discrete = [r for r in shape.orientations(planner.yaw_steps)]
+    assert not any(np.allclose(rotation, r, atol=1e-9) for r in discrete)  # turned about its contact
+    check = plan_checker(plan, items, box)
+    assert check.pairwise_clear() and check.order_feasible(plan.order)
+
+
+def test_an_item_that_would_tilt_past_the_limit_is_rejected() -> None:
+    low = trimesh.creation.box(bounds=[[0.0, 0.0, 0.0], [0.05, 0.1, 0.02]])
+    high = trimesh.creation.box(bounds=[[0.15, 0.0, 0.0], [0.2, 0.1, 0.055]])
+    plank = trimesh.creation.box((0.2, 0.08, 0.01))
+    start = _start(np.eye(3), (0.1, 0.05, 0.0601))
+    rest = settle(plank, start, [low, high], drop_limit=0.01)
+    assert rest.transform is None and f"{MAX_TILT_DEGREES:g} degrees" in rest.reason
+    # allowed 15 degrees, the plank comes to rest on both blocks, its end turned down by asin(3.5 / 15)
+    wider = settle(plank, start, [low, high], drop_limit=0.01, max_tilt_degrees=15.0)
+    assert wider.reason is None and abs(wider.tilt_degrees - np.degrees(np.arcsin(0.035 / 0.15))) < 0.05
+
+
+def test_the_planner_rejects_a_placement_that_would_tilt_past_the_limit() -> None:
+    base = Item("base", "box:0.1,0.2,0.05")
+    plank = Item("plank", "box:0.3,0.2,0.01")
+    fixed = {"base": make_pose(np.eye(3), [0.05, 0.1, 0.025])}
+    # the plank's only room is across the base and the bare floor: it would tip 10+ degrees
+    planner = HeightmapPlanner(resolution=0.01)
+    result = planner.plan([base, plank], Container("c", 0.3, 0.2, 0.06), fixed=fixed)
+    assert not isinstance(result, Plan)
+    assert planner.stats["rejections"].get("settling", 0) >= 1
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    heights=st.lists(st.floats(0.01, 0.04), min_size=2, max_size=4),
+    x=st.floats(0.06, 0.14),
+    y=st.floats(0.05, 0.15),
+    yaw=st.floats(0.0, np.pi),
+    shape=st.sampled_from(["box", "cylinder"]),
+)
+def test_settling_never_leaves_an_interpenetration(heights, x, y, yaw, shape) -> None:
+    # blocks of random heights side by side, an item dropped over them at a random place and yaw
+    blocks = [
+        trimesh.creation.box(bounds=[[0.05 * k, 0.0, 0.0], [0.05 * k + 0.05, 0.2, h]]) for k, h in enumerate(heights)
+    ]
+    if shape == "box":
+        item = trimesh.creation.box((0.09, 0.05, 0.03))
+    else:
+        item = trimesh.creation.cylinder(radius=0.03, height=0.04, sections=24)
+    item.apply_translation(-item.center_mass)
+    rotation = trimesh.transformations.rotation_matrix(yaw, (0, 0, 1))[:3, :3]
+    lowest = float((item.vertices @ rotation.T)[:, 2].min())
+    start = _start(rotation, (x, y, max(heights) - lowest + 0.003))
+    rest = settle(item, start, blocks, drop_limit=0.01)
+    if rest.reason is not None:
+        return
+    body = _body("item", item, rest.transform)
+    scene = CollisionScene(Container("c", 0.3, 0.2, 0.2))
+    for k, block in enumerate(blocks):
+        scene.add(block, f"block {k}")
+    assert scene.penetrations(body, TOL) == []
+    assert float(body.mesh.vertices[:, 2].min()) >= -TOL
+    assert len(rest.support) >= 1 and float(np.min(rest.support[:, 2])) >= -TOL
+    assert rest.tilt_degrees <= MAX_TILT_DEGREES + 1e-9
+
+
+def test_the_toy_airplane_set_packs() -> None:
+    line = json.loads((Path(__file__).resolve().parents[2] / "docs/scale/datasets/5.jsonl").read_text().splitlines()[2])
+    assert line["id"] == "5-0002" and "ycb:072-c_toy_airplane" in line["items"]["items"]
+    from anyorder.oracle.catalogue import default_catalogue
+
+    container = next(c for c in default_catalogue() if c.name == line["offline_container"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        items = items_from_json(line["items"]).items
+        plan = HeightmapPlanner().plan(items, container)
+    assert isinstance(plan, Plan), plan.reason
+
+
+def _apple_case():
+    doc = json.loads((DATA / "apple_on_toy_airplane.json").read_text())
+    c = doc["container"]
+    container = Container(c["name"], c["length"], c["width"], c["height"])
+    items = {e["id"]: Item(e["id"], e["source"], mass=e["mass"]) for e in doc["items"]}
+    poses = {v: Pose.from_matrix(doc["poses"][v]) for v in doc["order"]}
+    return container, items, doc["order"], poses
+
+
+def test_the_apple_that_rolled_off_the_toy_airplane_is_not_accepted() -> None:
+    container, items, order, poses = _apple_case()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        shapes = {v: load_shape(items[v]) for v in order}
+    bodies = [place(shapes[v], poses[v]) for v in order]
+    apple, airplane = bodies[-1], bodies[order.index("toy_airplane")]
+    # why the old check accepted it: within 0.5 mm the apple's curved skin touches the airplane's curved back
+    # over a patch about 1 cm across that holds the centre of mass, but the points that really touch do not
+    contacts = find_contacts(bodies, container)
+    assert pile_equilibrium(bodies, contacts, PhysicsParams(mu=0.4)).stable
+    patch = np.array([c.point for c in contacts if {c.a, c.b} == {"apple", "toy_airplane"}])
+    assert support_margin(patch[:, :2], apple.com[:2])[0] > 0.0
+    start = np.asarray(poses["apple"].matrix())
+    rest = settle(shapes["apple"].mesh, start, [b.mesh for b in bodies[:-1]], drop_limit=0.0)
+    assert rest.reason is not None  # it rolls off: turned about its contact it finds nothing to stop it
+    assert rest.turns >= 1
+    assert airplane.id == "toy_airplane"
+
+
+def test_the_planner_does_not_keep_the_rolling_apple_pose() -> None:
+    container, items, order, poses = _apple_case()
+    pile = order[:-1]
+    prior = Plan(tuple(order), dict(poses), CDG(tuple(order)))
+    planner = HeightmapPlanner()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        result = planner.plan(list(items.values()), container, fixed={v: poses[v] for v in pile}, prior=prior)
+    assert planner.stats["rejections"].get("settling", 0) >= 1  # the prior pose, on the airplane's back
+    if isinstance(result, Plan):
+        moved = np.asarray(result.poses["apple"].translation) - np.asarray(poses["apple"].translation)
+        assert np.linalg.norm(moved) > 0.005
