@@ -29,13 +29,16 @@ def test_a_placement_2_mm_above_its_support_is_rejected_by_the_planner() -> None
     base, top = Item("base", "box:0.2,0.2,0.05"), Item("top", "box:0.1,0.1,0.05")
     fixed = {"base": make_pose(np.eye(3), [0.1, 0.1, 0.025])}
     floating = make_pose(np.eye(3), [0.1, 0.1, 0.075 + 0.002])
+    # a pile in which the top box is held 2 mm above the base is refuted: nothing holds it up
+    refused = HeightmapPlanner(resolution=0.01).plan([base, top], BOX, fixed={**fixed, "top": floating})
+    assert not isinstance(refused, Plan) and "rests on nothing below it" in refused.reason
+    # offered as a prior pose, it is settled onto the base before it is checked: the plan records the pose
+    # resting on the real surface, not the one 2 mm above it
     prior = Plan(("base", "top"), {"base": fixed["base"], "top": floating}, CDG(("base", "top")))
-    planner = HeightmapPlanner(resolution=0.01)
-    plan = planner.plan([base, top], BOX, fixed=fixed, prior=prior)
+    plan = HeightmapPlanner(resolution=0.01).plan([base, top], BOX, fixed=fixed, prior=prior)
     assert isinstance(plan, Plan)
-    assert planner.stats["rejections"].get("equilibrium", 0) >= 1  # the prior pose, resting on air
     z = plan.poses["top"].translation[2]
-    assert abs(z - 0.077) > 0.001 and abs(z - round(z / 0.025) * 0.025) < 0.0005  # rests on a real surface
+    assert abs(z - 0.075) < 1e-4  # on the base (within the 0.05 mm settling clearance)
 
 
 def test_the_planner_balances_with_reduced_friction() -> None:

@@ -101,7 +101,8 @@ def test_a_prior_pose_that_no_longer_holds_is_replaced(plan_checker):
     assert isinstance(again, Plan), again
     assert again.order[0] == "a"
     assert again.poses["a"] != first.poses["a"]  # the old pose would float
-    assert planner.stats["rejections"].get("equilibrium", 0) >= 1
+    rejected = planner.stats["rejections"]
+    assert rejected.get("settling", 0) + rejected.get("equilibrium", 0) >= 1  # nothing under the old pose
     assert plan_checker(again, BOXES, roomy).order_feasible(again.order)
 
 

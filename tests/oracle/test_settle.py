@@ -129,7 +129,7 @@ def test_settling_never_leaves_an_interpenetration(heights, x, y, yaw, shape) ->
     rotation = trimesh.transformations.rotation_matrix(yaw, (0, 0, 1))[:3, :3]
     lowest = float((item.vertices @ rotation.T)[:, 2].min())
     start = _start(rotation, (x, y, max(heights) - lowest + 0.003))
-    rest = settle(item, start, blocks, drop_limit=0.01)
+    rest = settle(item, start, blocks, drop_limit=0.05)
     if rest.reason is not None:
         return
     body = _body("item", item, rest.transform)

@@ -239,7 +239,7 @@ def _pivot(
     margin, nearest, feature = support_margin(touching[:, :2], centre[:2])
     if margin >= 0.0:
         return margin, touching[feature[0]], None
-    if len(feature) == 2:
+    if len(feature) == 2 and np.linalg.norm(touching[feature[1], :2] - touching[feature[0], :2]) > _ON_AXIS:
         pivot, other = touching[feature[0]], touching[feature[1]]
         axis = other - pivot
     else:
