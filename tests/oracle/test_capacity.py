@@ -49,3 +49,19 @@ def test_each_bound_refutes_before_any_placement_is_tried():
     assert planner.stats["verifications"] == 0
     # eight fit exactly: no bound may refuse them
     assert refute(bricks[:8], Container("cube", 0.2, 0.2, 0.2), planner) is None
+
+
+def test_orientation_extents_are_kept_per_solid_and_equal_a_fresh_computation():
+    import dataclasses
+
+    import numpy as np
+
+    from anyorder.oracle import capacity
+
+    shape = load_shape(Item("b", "box:0.3,0.2,0.1"))
+    fresh = np.array([np.ptp(np.asarray(shape.mesh.vertices) @ r.T, axis=0) for r in shape.orientations(4)])
+    first = capacity.orientation_extents(shape, 4)
+    assert np.array_equal(first, fresh) and capacity.orientation_extents(shape, 4) is first
+    # other resting rotations of the same mesh are a different solid to the planner
+    flat = dataclasses.replace(shape, resting=shape.resting[:1])
+    assert len(capacity.orientation_extents(flat, 4)) < len(first)

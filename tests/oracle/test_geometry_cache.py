@@ -10,7 +10,7 @@ import pytest
 import trimesh
 
 from anyorder.model import Container, Item
-from anyorder.oracle import collision, loading, triangle_grid
+from anyorder.oracle import collision, contacts, loading, triangle_grid
 from anyorder.oracle.collision import CollisionScene
 from anyorder.oracle.contacts import pair_contacts
 from anyorder.oracle.geometry import make_pose, place, surface_height_bounds, surface_heights
@@ -136,6 +136,25 @@ def test_loading_and_contacts_match_a_fresh_build_and_no_bounds(shapes, seed, mo
     assert loading.loading_obstructions(fresh(item), fresh_tool, [fresh(o) for o in others], BOX) == blocked
     again = [(c.a, c.b, tuple(np.round(c.point, 12))) for o in others for c in pair_contacts(fresh(o), fresh(item))]
     assert again == contacts
+
+
+def test_contacts_from_cached_surfaces_equal_a_fresh_build_bit_for_bit(shapes):
+    """Surface arrays kept per placed mesh, topology per shape (from the local mesh): the same floats."""
+
+    def features(pairs):
+        return [(c.a, c.b, c.point.tobytes(), c.normal.tobytes()) for a, b in pairs for c in pair_contacts(a, b, 0.002)]
+
+    found = 0
+    for seed in range(6):
+        bodies = random_bodies(shapes, np.random.default_rng(300 + seed), count=5)
+        pairs = [(a, b) for i, a in enumerate(bodies) for b in bodies[i + 1 :]]
+        first = features(pairs)
+        assert features(pairs) == first  # again from the caches
+        contacts._SURFACES.clear()
+        contacts._TOPOLOGY.clear()
+        assert features([(fresh(a), fresh(b)) for a, b in pairs]) == first
+        found += len(first)
+    assert found > 0, "some pair must touch for the comparison to mean something"
 
 
 def test_planner_contacts_skip_only_pairs_beyond_the_margin(shapes):

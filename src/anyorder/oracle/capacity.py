@@ -17,12 +17,18 @@ equilibrium: a failing offline check in a small box costs milliseconds.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Iterable, Mapping
 
 import numpy as np
 
 from anyorder.model import Container, ItemId
 from anyorder.oracle.geometry import ItemShape
+
+# Orientation extents by (mesh, resting rotations, yaw steps): they depend on the solid alone, and
+# finding the distinct orientations of a 16k-face scan takes tens of milliseconds.
+_EXTENTS: OrderedDict[tuple[int, int, int], tuple[object, object, np.ndarray]] = OrderedDict()
+_EXTENTS_CACHE_SIZE = 512
 
 
 def orientation_extents(shape: ItemShape, yaw_steps: int) -> np.ndarray:
@@ -37,8 +43,18 @@ def orientation_extents(shape: ItemShape, yaw_steps: int) -> np.ndarray:
     >>> sorted(map(tuple, orientation_extents(shape, 1).round(3).tolist()))
     [(0.2, 0.1, 0.3), (0.3, 0.1, 0.2), (0.3, 0.2, 0.1)]
     """
-    vertices = np.asarray(shape.mesh.vertices)
-    return np.array([np.ptp(vertices @ np.asarray(r).T, axis=0) for r in shape.orientations(yaw_steps)])
+    key = (id(shape.mesh), id(shape.resting), int(yaw_steps))
+    cached = _EXTENTS.get(key)
+    if cached is None or cached[0] is not shape.mesh or cached[1] is not shape.resting:
+        vertices = np.asarray(shape.mesh.vertices)
+        extents = np.array([np.ptp(vertices @ np.asarray(r).T, axis=0) for r in shape.orientations(yaw_steps)])
+        extents.setflags(write=False)
+        cached = (shape.mesh, shape.resting, extents)  # held so that their ids are not reused while cached
+        _EXTENTS[key] = cached
+        while len(_EXTENTS) > _EXTENTS_CACHE_SIZE:
+            _EXTENTS.popitem(last=False)
+    _EXTENTS.move_to_end(key)
+    return cached[2]
 
 
 def capacity_refutation(

@@ -38,8 +38,10 @@ problem per down-set of its CDG with one contact computation.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections import OrderedDict
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 import trimesh
@@ -77,6 +79,13 @@ _MERGE = 1e-4
 _EDGE_MIN_LENGTH = 4.0
 # Box pairs tested all against all in one go; above this a k-d tree prefilters.
 _DENSE_PAIRS = 200_000
+
+
+# Surface arrays of placed meshes (see _surface), least recently used first.
+_SURFACES: OrderedDict[tuple[int, int], tuple[trimesh.Trimesh, "_Surface"]] = OrderedDict()
+_TOPOLOGY: OrderedDict[tuple[int, int], tuple[trimesh.Trimesh, "_Topology"]] = OrderedDict()
+_SURFACE_CACHE_SIZE = 256
+_T = TypeVar("_T")
 
 
 @dataclass(frozen=True, eq=False)
@@ -252,13 +261,14 @@ def pair_contacts(a: PlacedBody, b: PlacedBody, margin: float = CONTACT_TOLERANC
     >>> len(cs), cs[0].normal.tolist()
     (4, [0.0, 0.0, 1.0])
     """
-    lo = np.maximum(a.mesh.bounds[0], b.mesh.bounds[0]) - margin
-    hi = np.minimum(a.mesh.bounds[1], b.mesh.bounds[1]) + margin
+    sa, sb = _surface(a), _surface(b)
+    lo = np.maximum(sa.lo, sb.lo) - margin
+    hi = np.minimum(sa.hi, sb.hi) + margin
     if np.any(lo > hi):
         return []
-    pa, na = _vertex_face_features(a.mesh, b.mesh, lo, hi, margin)
-    pb, nb = _vertex_face_features(b.mesh, a.mesh, lo, hi, margin)
-    pe, ne = _edge_edge_features(a.mesh, b.mesh, lo, hi, margin)
+    pa, na = _vertex_face_features(sa, sb, lo, hi, margin)
+    pb, nb = _vertex_face_features(sb, sa, lo, hi, margin)
+    pe, ne = _edge_edge_features(sa, sb, lo, hi, margin)
     # Features of b's vertices carry a's face normals: flip them to push a away from b.
     points = np.concatenate([pa, pb, pe])
     normals = np.concatenate([na, -nb, ne])
@@ -267,13 +277,105 @@ def pair_contacts(a: PlacedBody, b: PlacedBody, margin: float = CONTACT_TOLERANC
     return [Contact(a.id, b.id, p, n) for p, n in _reduce_patches(points, normals, max_points)]
 
 
+# --- surfaces ------------------------------------------------------------------
+#
+# A body's mesh is queried against every neighbour and, for the pile's bodies, for every
+# candidate placement of the next item.  trimesh verifies its cache (a hash of the vertex
+# array) on every property access and recomputes the topology of each moved copy, so the
+# arrays are taken once per placed mesh, and the topology (which a rigid move keeps) once
+# per item shape, from the body's local mesh.  The arrays are the ones trimesh computes,
+# so every answer is the same as from the mesh itself.
+
+
+@dataclass(frozen=True, eq=False)
+class _Topology:
+    """What depends only on a mesh's faces: unique edges, their faces, and per-vertex groupings."""
+
+    faces: np.ndarray  # (F, 3) int
+    edges: np.ndarray  # (E, 2) int, trimesh's edges_unique
+    edge_faces: tuple[np.ndarray, np.ndarray]  # two adjacent faces per edge (the same twice on a border)
+    # both directions of every edge, grouped by their first vertex: (2E, 2) int in stable-sorted order
+    half_edges: np.ndarray
+    # the three corners of every face grouped by vertex: face index of each, in stable-sorted order
+    corner_vertex: np.ndarray
+    corner_face: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class _Surface:
+    """A placed mesh's arrays, computed once: vertices, triangles and their boxes, normals, edge ends."""
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    tri_lo: np.ndarray
+    tri_hi: np.ndarray
+    face_normals: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    topology: _Topology
+    edge_ends: np.ndarray  # (E, 2, 3)
+    edge_lo: np.ndarray
+    edge_hi: np.ndarray
+    edge_length: np.ndarray
+
+
+def _cached(cache: OrderedDict[tuple[int, int], tuple[trimesh.Trimesh, _T]], mesh: trimesh.Trimesh,
+            build: Callable[[trimesh.Trimesh], _T]) -> _T:
+    key = (id(mesh), hash(mesh))
+    entry = cache.get(key)
+    if entry is None or entry[0] is not mesh:
+        entry = (mesh, build(mesh))  # the mesh is held so that its id is not reused while cached
+        cache[key] = entry
+        while len(cache) > _SURFACE_CACHE_SIZE:
+            cache.popitem(last=False)
+    cache.move_to_end(key)
+    return entry[1]
+
+
+def _build_topology(mesh: trimesh.Trimesh) -> _Topology:
+    edges = np.asarray(mesh.edges_unique)
+    inverse = mesh.edges_unique_inverse
+    order = np.argsort(inverse, kind="stable")
+    ranked = inverse[order]
+    first = np.searchsorted(ranked, np.arange(len(edges)), side="left")
+    last = np.searchsorted(ranked, np.arange(len(edges)), side="right") - 1
+    edges_face = mesh.edges_face[order]
+    both = np.concatenate([edges, edges[:, ::-1]])
+    faces = np.asarray(mesh.faces)
+    corners = faces.ravel()
+    corner_order = np.argsort(corners, kind="stable")
+    return _Topology(
+        faces, edges, (edges_face[first], edges_face[last]), both[np.argsort(both[:, 0], kind="stable")],
+        corners[corner_order], np.repeat(np.arange(len(faces)), 3)[corner_order],
+    )
+
+
+def _surface(body: PlacedBody) -> _Surface:
+    """The body's surface arrays (its topology from the local mesh when it was placed from one)."""
+
+    def build(mesh: trimesh.Trimesh) -> _Surface:
+        local = body.local_mesh
+        same_faces = local is not None and len(local.faces) == len(mesh.faces) and np.array_equal(local.faces, mesh.faces)
+        topology = _cached(_TOPOLOGY, local if same_faces else mesh, _build_topology)
+        vertices = np.asarray(mesh.vertices)
+        triangles = vertices[topology.faces]
+        ends = vertices[topology.edges]
+        bounds = np.asarray(mesh.bounds)
+        return _Surface(
+            vertices, triangles, triangles.min(axis=1), triangles.max(axis=1), np.asarray(mesh.face_normals),
+            bounds[0], bounds[1], topology, ends, ends.min(axis=1), ends.max(axis=1),
+            np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1),
+        )
+
+    return _cached(_SURFACES, body.mesh, build)
+
+
 # --- features ----------------------------------------------------------------
 
 
-def _faces_in_box(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def _faces_in_box(surface: _Surface, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Indices of the faces whose bounding boxes meet the box ``[lo, hi]``."""
-    tri = mesh.triangles
-    return np.nonzero(np.all(tri.min(axis=1) <= hi, axis=1) & np.all(tri.max(axis=1) >= lo, axis=1))[0]
+    return np.nonzero(np.all(surface.tri_lo <= hi, axis=1) & np.all(surface.tri_hi >= lo, axis=1))[0]
 
 
 def _box_pairs(amin: np.ndarray, amax: np.ndarray, bmin: np.ndarray, bmax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -327,13 +429,13 @@ def _dense_box_pairs(
     return np.concatenate(out_a), np.concatenate(out_b)
 
 
-def _grouped_min_dot(keys: np.ndarray, directions: np.ndarray, vertex: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """For each query ``(vertex[k], normal[k])``, the least ``directions[e] . normal[k]`` with ``keys[e] == vertex[k]``.
+def _grouped_min_dot(
+    keys: np.ndarray, direction: Callable[[np.ndarray], np.ndarray], vertex: np.ndarray, normal: np.ndarray
+) -> np.ndarray:
+    """For each query ``(vertex[k], normal[k])``, the least ``direction(e) . normal[k]`` over ``keys[e] == vertex[k]``.
 
-    ``directions`` are unit vectors; a vertex with no entry gives 1.
+    ``keys`` are sorted; ``direction(e)`` gives the unit vectors of entries ``e``.  A vertex with no entry gives 1.
     """
-    order = np.argsort(keys, kind="stable")
-    keys, directions = keys[order], directions[order]
     start = np.searchsorted(keys, vertex, side="left")
     counts = np.searchsorted(keys, vertex, side="right") - start
     out = np.ones(len(vertex))
@@ -344,14 +446,14 @@ def _grouped_min_dot(keys: np.ndarray, directions: np.ndarray, vertex: np.ndarra
     query = np.repeat(np.nonzero(has)[0], counts_has)
     within = np.arange(len(query)) - np.repeat(np.cumsum(counts_has) - counts_has, counts_has)
     offsets = np.repeat(start[has], counts_has) + within
-    dots = np.einsum("ij,ij->i", directions[offsets], normal[query])
+    dots = np.einsum("ij,ij->i", direction(offsets), normal[query])
     reduced = np.full(len(vertex), np.inf)
     np.minimum.at(reduced, query, dots)
     out[has] = reduced[has]
     return out
 
 
-def _supports_along(mesh: trimesh.Trimesh, vertex: np.ndarray, normal: np.ndarray) -> np.ndarray:
+def _supports_along(surface: _Surface, vertex: np.ndarray, normal: np.ndarray) -> np.ndarray:
     """Whether each vertex can be pushed along its ``normal`` by a surface below it.
 
     The vertex's body must lie locally on the ``+normal`` side (no mesh edge
@@ -360,30 +462,32 @@ def _supports_along(mesh: trimesh.Trimesh, vertex: np.ndarray, normal: np.ndarra
     ``_FACING`` of ``-normal``): the top vertices of a flat face lie flush with
     a surface above them too, but that surface cannot push them up.
     """
-    edges = mesh.edges_unique
-    both = np.concatenate([edges, edges[:, ::-1]])
-    direction = mesh.vertices[both[:, 1]] - mesh.vertices[both[:, 0]]
-    length = np.linalg.norm(direction, axis=1)
-    direction = direction / np.where(length > 0, length, 1.0)[:, None]
-    edge_ok = _grouped_min_dot(both[:, 0], direction, vertex, normal) >= -_EDGE_SLACK
-    corners = mesh.faces.ravel()
-    face_normals = np.repeat(mesh.face_normals, 3, axis=0)
-    facing = _grouped_min_dot(corners, face_normals, vertex, normal) <= -_FACING
+    topology, vertices = surface.topology, surface.vertices
+    half = topology.half_edges
+
+    def edge_direction(entries: np.ndarray) -> np.ndarray:
+        direction = vertices[half[entries, 1]] - vertices[half[entries, 0]]
+        length = np.linalg.norm(direction, axis=1)
+        return direction / np.where(length > 0, length, 1.0)[:, None]
+
+    edge_ok = _grouped_min_dot(half[:, 0], edge_direction, vertex, normal) >= -_EDGE_SLACK
+    facing = _grouped_min_dot(
+        topology.corner_vertex, lambda entries: surface.face_normals[topology.corner_face[entries]], vertex, normal
+    ) <= -_FACING
     return edge_ok & facing
 
 
 def _vertex_face_features(
-    owner: trimesh.Trimesh, other: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray, margin: float
+    owner: _Surface, other: _Surface, lo: np.ndarray, hi: np.ndarray, margin: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Vertices of ``owner`` touching faces of ``other``: midpoints and ``other``'s outward face normals."""
     empty = np.zeros((0, 3)), np.zeros((0, 3))
-    verts = np.asarray(owner.vertices)
+    verts = owner.vertices
     vi = np.nonzero(np.all((verts >= lo) & (verts <= hi), axis=1))[0]
     fi = _faces_in_box(other, lo, hi)
     if len(vi) == 0 or len(fi) == 0:
         return empty
-    tri = other.triangles[fi]
-    pv, pf = _box_pairs(verts[vi] - margin, verts[vi] + margin, tri.min(axis=1), tri.max(axis=1))
+    pv, pf = _box_pairs(verts[vi] - margin, verts[vi] + margin, other.tri_lo[fi], other.tri_hi[fi])
     if len(pv) == 0:
         return empty
     vertex = vi[pv]
@@ -428,27 +532,15 @@ def _segment_closest(
     return p1 + s[:, None] * d1, p2 + t[:, None] * d2, s, t
 
 
-def _edge_faces(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
-    """For each unique edge, two adjacent faces (the same one twice on a border edge)."""
-    inverse = mesh.edges_unique_inverse
-    order = np.argsort(inverse, kind="stable")
-    ranked = inverse[order]
-    n_edges = len(mesh.edges_unique)
-    first = np.searchsorted(ranked, np.arange(n_edges), side="left")
-    last = np.searchsorted(ranked, np.arange(n_edges), side="right") - 1
-    faces = mesh.edges_face[order]
-    return faces[first], faces[last]
-
-
-def _opposite_vertex(mesh: trimesh.Trimesh, face: np.ndarray, edge: np.ndarray) -> np.ndarray:
+def _opposite_vertex(surface: _Surface, face: np.ndarray, edge: np.ndarray) -> np.ndarray:
     """(k, 3) float, the vertex of each face that is not on its edge."""
-    corners = mesh.faces[face]
+    corners = surface.topology.faces[face]
     off = (corners != edge[:, :1]) & (corners != edge[:, 1:])
-    return mesh.vertices[corners[np.arange(len(face)), np.argmax(off, axis=1)]]
+    return surface.vertices[corners[np.arange(len(face)), np.argmax(off, axis=1)]]
 
 
 def _edge_edge_features(
-    ma: trimesh.Trimesh, mb: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray, margin: float
+    ma: _Surface, mb: _Surface, lo: np.ndarray, hi: np.ndarray, margin: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Crossings of an edge of ``ma`` with an edge of ``mb``: midpoints and normals pushing ``ma`` away.
 
@@ -459,18 +551,15 @@ def _edge_edge_features(
     """
     empty = np.zeros((0, 3)), np.zeros((0, 3))
     sides = []
-    for mesh in (ma, mb):
-        edges = mesh.edges_unique
-        ends = mesh.vertices[edges]
-        length = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
+    for surface in (ma, mb):
         pick = np.nonzero(
-            np.all(ends.min(axis=1) <= hi, axis=1)
-            & np.all(ends.max(axis=1) >= lo, axis=1)
-            & (length > _EDGE_MIN_LENGTH * margin)
+            np.all(surface.edge_lo <= hi, axis=1)
+            & np.all(surface.edge_hi >= lo, axis=1)
+            & (surface.edge_length > _EDGE_MIN_LENGTH * margin)
         )[0]
         if len(pick) == 0:
             return empty
-        sides.append((pick, ends[pick]))
+        sides.append((pick, surface.edge_ends[pick]))
     (ea, sa), (eb, sb) = sides
     ia, ib = _box_pairs(sa.min(axis=1) - margin, sa.max(axis=1) + margin, sb.min(axis=1), sb.max(axis=1))
     if len(ia) == 0:
@@ -496,17 +585,17 @@ def _edge_edge_features(
     plus = np.ones(len(mid), dtype=bool)
     minus = np.ones(len(mid), dtype=bool)
     prefer = np.zeros(len(mid))
-    for mesh, edge_ids, side in ((ma, ea, 1.0), (mb, eb, -1.0)):
-        edge = mesh.edges_unique[edge_ids]
-        for faces in _edge_faces(mesh):
+    for surface, edge_ids, side in ((ma, ea, 1.0), (mb, eb, -1.0)):
+        edge = surface.topology.edges[edge_ids]
+        for faces in surface.topology.edge_faces:
             face = faces[edge_ids]
-            opposite = _opposite_vertex(mesh, face, edge)
+            opposite = _opposite_vertex(surface, face, edge)
             height = side * np.einsum("ij,ij->i", opposite - mid, n)
             tol = 1e-9 + 1e-6 * np.linalg.norm(opposite - mid, axis=1)
             # Body a must lie on the +n side near its edge, body b on the -n side.
             plus &= height >= -tol
             minus &= height <= tol
-            prefer -= side * np.einsum("ij,ij->i", mesh.face_normals[face], n)
+            prefer -= side * np.einsum("ij,ij->i", surface.face_normals[face], n)
     # Both signs pass only when every adjacent face lies in one plane: the normals decide.
     sign = np.where(plus & minus, np.sign(prefer), np.where(plus, 1.0, np.where(minus, -1.0, 0.0)))
     keep = sign != 0.0

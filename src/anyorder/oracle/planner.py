@@ -689,7 +689,11 @@ class HeightmapPlanner:
         margin = self.params.contact_margin
         out = list(environment_contacts(body, pile.container, margin))
         probe = fcl_object(body)
+        lo, hi = body.mesh.bounds
         for other in pile.bodies.values():
+            o_lo, o_hi = other.mesh.bounds
+            if np.any(o_lo > hi + margin) or np.any(lo > o_hi + margin):
+                continue  # boxes apart by more than the margin: no contact (pair_contacts says the same)
             # fcl's exact mesh distance (hierarchies built once per shape) rules out most
             # neighbours whose bounding boxes meet but whose surfaces stay beyond the margin
             if fcl.distance(probe, fcl_object(other), fcl.DistanceRequest(), fcl.DistanceResult()) > margin:
