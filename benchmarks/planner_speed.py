@@ -54,6 +54,17 @@ def worker(category: str, ids: list[int], profile: str | None) -> None:
     profiler = cProfile.Profile() if profile else None
     for index, items in zip(ids, sets):
         planner = HeightmapPlanner()
+        cdg_cpu = [0.0]
+        exact = planner._cdg
+
+        def timed_cdg(pile, exact=exact, cdg_cpu=cdg_cpu):  # the whole CDG step in CPU seconds, on both sides
+            began = time.process_time()
+            try:
+                return exact(pile)
+            finally:
+                cdg_cpu[0] += time.process_time() - began
+
+        planner._cdg = timed_cdg
         wall, cpu = time.perf_counter(), time.process_time()
         if profiler:
             profiler.enable()
@@ -68,7 +79,8 @@ def worker(category: str, ids: list[int], profile: str | None) -> None:
                                                     for v in result.order], sorted(result.cdg.edges)])
             digest = hashlib.sha256(text.encode()).hexdigest()[:12]
         print(json.dumps({"set": records[index].id, "packed": isinstance(result, Plan), "wall": wall, "cpu": cpu,
-                          "plan": digest,
+                          "plan": digest, "cdg_cpu": cdg_cpu[0],
+                          "reason": None if isinstance(result, Plan) else result.reason,
                           "cdg_seconds": cdg.get("seconds"), "solves": cdg.get("equilibrium_solves"),
                           "edges": len(result.cdg.edges) if isinstance(result, Plan) else None}), flush=True)
     if profiler:
@@ -95,6 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--old", required=True, help="source tree (its src/) of the code before")
     parser.add_argument("--new", required=True, help="source tree of the code now")
     parser.add_argument("--sets", default="10:0-9", help="CATEGORY:FIRST-LAST (dataset indices)")
+    parser.add_argument("--reference", help="a third source tree whose plans the new ones are compared with "
+                                            "(when the placement rules changed since --old)")
     parser.add_argument("--profile", help="prefix of the cProfile outputs (PREFIX-old.txt, PREFIX-new.txt)")
     args = parser.parse_args(argv)
     category, span = args.sets.split(":")
@@ -102,19 +116,27 @@ def main(argv: list[str] | None = None) -> int:
     ids = list(range(first, last + 1))
     old = _run(args.old, category, ids, args.profile and f"{args.profile}-old.txt")
     new = _run(args.new, category, ids, args.profile and f"{args.profile}-new.txt")
-    print("| set | packed before / now | same plan | CPU s before | CPU s now | speed-up | CDG s before | CDG s now |")
-    print("|---|---|---|---:|---:|---:|---:|---:|")
+    reference = _run(args.reference, category, ids, None) if args.reference else old
+    print(f"| set | packed before / now | same plan as {'reference' if args.reference else 'before'} "
+          "| CPU s before | CPU s now | speed-up | CDG CPU s before | CDG CPU s now | CDG share now |")
+    print("|---|---|---|---:|---:|---:|---:|---:|---:|")
     ratios = []
-    for a, b in zip(old, new):
+    for a, b, r in zip(old, new, reference):
         ratio = a["cpu"] / max(b["cpu"], 1e-9)
         ratios.append(ratio)
-        same = "yes" if a["plan"] == b["plan"] else "no"
+        same = "yes" if r["plan"] == b["plan"] else ("both fail" if not (r["packed"] or b["packed"]) else "no")
         print(f"| {a['set']} | {a['packed']} / {b['packed']} | {same} | {a['cpu']:.2f} | {b['cpu']:.2f} | {ratio:.1f}x "
-              f"| {a['cdg_seconds'] or 0:.2f} | {b['cdg_seconds'] or 0:.2f} |")
+              f"| {a['cdg_cpu']:.2f} | {b['cdg_cpu']:.2f} | {100 * b['cdg_cpu'] / max(b['cpu'], 1e-9):.0f} % |")
     print(f"median speed-up (CPU) {statistics.median(ratios):.1f}x over {len(ratios)} sets; "
           f"packed before {sum(r['packed'] for r in old)}, now {sum(r['packed'] for r in new)}; "
           f"median CPU s before {statistics.median(r['cpu'] for r in old):.2f}, "
-          f"now {statistics.median(r['cpu'] for r in new):.2f}")
+          f"now {statistics.median(r['cpu'] for r in new):.2f}; CDG share of planning CPU: before "
+          f"{100 * sum(r['cdg_cpu'] for r in old) / sum(r['cpu'] for r in old):.0f} %, now "
+          f"{100 * sum(r['cdg_cpu'] for r in new) / sum(r['cpu'] for r in new):.0f} % (all sets), "
+          f"median per set now {statistics.median(100 * r['cdg_cpu'] / max(r['cpu'], 1e-9) for r in new):.0f} %")
+    for b in new:
+        if not b["packed"]:
+            print(f"{b['set']} now: {b['reason']}")
     return 0
 
 

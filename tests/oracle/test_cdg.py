@@ -289,3 +289,28 @@ def test_scanned_items_mug_needs_the_box_below_it():
     result = exact_cdg(["box", "can", "mug"], bodies, Container("C", 0.6, 0.5, 0.4),
                        blocks_loading=top_down_blocking(bodies), params=PhysicsParams(contact_margin=0.0025))
     assert result.cdg.edges == (("box", "mug"),) and result.added == ()
+
+
+@pytest.mark.parametrize("make", [tower, see_saw, counterweights])
+def test_mask_pile_test_gives_the_pile_checks_reason_for_every_subset(make):
+    """Groups found by bit operations and solved once give PileCheck's verdict and reason on every item set."""
+    from anyorder.oracle.cdg import _PileTest
+    from anyorder.oracle.stability import PileCheck
+
+    bodies = make()
+    bodies["apart"] = box_body("apart", (0.05, 0.05, 0.05), (0.05, 0.05, 0.025))  # its own group on the floor
+    box = Container("C", 0.6, 0.4, 0.4)
+    params = PhysicsParams()
+    contacts = find_contacts(list(bodies.values()), box, params.contact_margin)
+    order = list(bodies)
+    fast = _PileTest(bodies, box, params, contacts, None)
+    reference = PileCheck(bodies, contacts, params)
+    failing = 0
+    for mask in range(1 << len(order)):
+        ids = frozenset(order[k] for k in range(len(order)) if mask >> k & 1)
+        expected = reference(ids) if ids else None
+        want = None if expected is None or expected.stable else expected.message
+        assert fast.at_mask(mask, order) == want, sorted(ids)
+        failing += want is not None
+    assert 0 < failing < 1 << len(order)
+    assert fast.stats["equilibrium_solves"] < 1 << len(order)  # groups are solved once, not once per pile

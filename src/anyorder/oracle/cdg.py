@@ -40,36 +40,98 @@ PileTest = Callable[[frozenset[ItemId]], "str | None"]
 LoadingTest = Callable[[ItemId, ItemId], bool]
 
 
+class _PileTest:
+    """The memoised pile test of one plan, on item sets and on bit masks over the plan order.
+
+    With the default equilibrium test a pile stands iff each of its groups of
+    touching bodies does (:class:`~anyorder.oracle.stability.PileCheck`), so on a
+    mask the groups are found by bit operations and each group is solved once
+    for every down-set it appears in; the reason of a failing pile is the one
+    :class:`PileCheck` gives for the whole set.
+    """
+
+    def __init__(
+        self,
+        bodies: Mapping[ItemId, PlacedBody],
+        container: Container | None,
+        params: PhysicsParams,
+        contacts: Sequence[Contact] | None,
+        feasible_set: PileTest | None,
+    ) -> None:
+        self.stats: dict[str, Any] = {"pile_checks": 0}
+        self._memo: dict[frozenset[ItemId], str | None] = {}
+        self._check: PileCheck | None = None
+        self._base = feasible_set
+        if feasible_set is None:
+            if contacts is None:
+                contacts = find_contacts(list(bodies.values()), container, params.contact_margin)
+            self._check = PileCheck(bodies, contacts, params)
+        self._order: tuple[ItemId, ...] = ()
+        self._adjacent: list[int] = []
+        self._groups: dict[int, bool] = {}
+
+    def __call__(self, ids: frozenset[ItemId]) -> str | None:
+        if ids not in self._memo:
+            self.stats["pile_checks"] += 1
+            self._memo[ids] = self._solve(ids) if ids else None
+        return self._memo[ids]
+
+    def _solve(self, ids: frozenset[ItemId]) -> str | None:
+        if self._check is None:
+            assert self._base is not None
+            return self._base(ids)
+        result = self._check(ids)
+        self.stats["equilibrium_solves"] = self._check.solved
+        return None if result.stable else result.message
+
+    def at_mask(self, mask: int, order: Sequence[ItemId]) -> str | None:
+        """The test of the items ``order[k]`` for the bits ``k`` of ``mask``."""
+        if self._check is None or not mask:
+            return self(frozenset(order[k] for k in range(len(order)) if mask >> k & 1))
+        if tuple(order) != self._order:
+            self._order = tuple(order)
+            index = {v: k for k, v in enumerate(order)}
+            self._adjacent = [0] * len(order)
+            for v, others in self._check.touching.items():
+                if v in index:
+                    for w in others:
+                        if w in index:
+                            self._adjacent[index[v]] |= 1 << index[w]
+            self._groups = {}
+        self.stats["pile_checks"] += 1
+        rest = mask
+        while rest:
+            group = frontier = rest & -rest
+            while frontier:
+                low = frontier & -frontier
+                frontier ^= low
+                new = self._adjacent[low.bit_length() - 1] & mask & ~group
+                group |= new
+                frontier |= new
+            rest &= ~group
+            if group not in self._groups:
+                ids = frozenset(order[k] for k in range(len(order)) if group >> k & 1)
+                self._groups[group] = self._check(ids).stable
+                self.stats["equilibrium_solves"] = self._check.solved
+            if not self._groups[group]:
+                # a pile with a falling group: the reason PileCheck gives for the whole pile
+                ids = frozenset(order[k] for k in range(len(order)) if mask >> k & 1)
+                self.stats["pile_checks"] -= 1
+                return self(ids)
+        return None
+
+
 def _pile_test(
     bodies: Mapping[ItemId, PlacedBody],
     container: Container | None,
     params: PhysicsParams,
     contacts: Sequence[Contact] | None,
     feasible_set: PileTest | None,
-) -> tuple[PileTest, dict[str, Any]]:
-    """The pile test to use (memoised) and a stats dict it counts into."""
-    stats: dict[str, Any] = {"pile_checks": 0}
-    memo: dict[frozenset[ItemId], str | None] = {}
-    if feasible_set is None:
-        if contacts is None:
-            contacts = find_contacts(list(bodies.values()), container, params.contact_margin)
-        check = PileCheck(bodies, contacts, params)
-
-        def base(ids: frozenset[ItemId]) -> str | None:
-            result = check(ids)
-            stats["equilibrium_solves"] = check.solved
-            return None if result.stable else result.message
-
-    else:
-        base = feasible_set
-
-    def test(ids: frozenset[ItemId]) -> str | None:
-        if ids not in memo:
-            stats["pile_checks"] += 1
-            memo[ids] = base(ids) if ids else None
-        return memo[ids]
-
-    return test, stats
+) -> _PileTest:
+    """The pile test to use (memoised, counting into its ``stats``); a shared one is passed through."""
+    if isinstance(feasible_set, _PileTest):
+        return feasible_set
+    return _PileTest(bodies, container, params, contacts, feasible_set)
 
 
 def _check_order(order: Sequence[ItemId], bodies: Mapping[ItemId, PlacedBody] | None) -> tuple[ItemId, ...]:
@@ -132,7 +194,7 @@ def build_cdg(
     (('a', 'b'), ('b', 'c'))
     """
     order = _check_order(order, None if feasible_set is not None else bodies)
-    test, _ = _pile_test(bodies, container, params, contacts, feasible_set)
+    test = _pile_test(bodies, container, params, contacts, feasible_set)
     ancestors: dict[ItemId, set[ItemId]] = {}
     descendants: dict[ItemId, set[ItemId]] = {}
     edges: list[Edge] = []
@@ -296,7 +358,8 @@ def exact_down_set_repair(
         raise InputError("the packing order and the CDG name different items")
     if not cdg.is_compatible(order):
         raise InputError(f"the packing order violates CDG edge {cdg.violated_edges(order)[0]}")
-    test, stats = _pile_test(bodies, container, params, contacts, feasible_set)
+    test = _pile_test(bodies, container, params, contacts, feasible_set)
+    stats = test.stats
     pos = {v: k for k, v in enumerate(order)}
     edges = set(cdg.edges)
     loading_added: list[Edge] = []
@@ -325,10 +388,9 @@ def exact_down_set_repair(
         if time_limit is not None and time.perf_counter() - start > time_limit:
             raise TimeLimitReached(time_limit, {**stats, "seconds": time.perf_counter() - start})
         check_planning_deadline(stats)
-        ids = frozenset(order[k] for k in range(n) if mask >> k & 1)
-        reason = test(ids)
+        reason = test.at_mask(mask, order)
         if reason is not None:
-            failing.append((position, ids, reason))
+            failing.append((position, frozenset(order[k] for k in range(n) if mask >> k & 1), reason))
 
     alive = np.ones(len(family), dtype=bool)
     for position, ids, reason in failing:
@@ -398,11 +460,11 @@ def exact_cdg(
     """
     if feasible_set is None and contacts is None:
         contacts = find_contacts([bodies[v] for v in order if v in bodies], container, params.contact_margin)
-    graph = build_cdg(
-        order, bodies, container, blocks_loading=blocks_loading, params=params, contacts=contacts,
-        feasible_set=feasible_set,
-    )
+    _check_order(order, None if feasible_set is not None else bodies)
+    # one memoised test for both steps: the pairwise construction's piles recur among the down-sets
+    test = _PileTest(bodies, container, params, contacts, feasible_set)
+    graph = build_cdg(order, bodies, container, blocks_loading=blocks_loading, params=params, feasible_set=test)
     return exact_down_set_repair(
         graph, bodies, container, blocks_loading=blocks_loading, params=params, order=order,
-        contacts=contacts, feasible_set=feasible_set, time_limit=time_limit,
+        feasible_set=test, time_limit=time_limit,
     )

@@ -453,6 +453,13 @@ class HeightmapPlanner:
         return None
 
     def _cdg(self, pile: _Pile) -> CDG:
+        start = time.perf_counter()
+        try:
+            return self._exact_cdg(pile)
+        finally:
+            self.stats["cdg_seconds"] = time.perf_counter() - start
+
+    def _exact_cdg(self, pile: _Pile) -> CDG:
         tol = self.params.penetration_tolerance
 
         # Loading is blocked item by item, so one sweep per loaded item against the others

@@ -355,6 +355,11 @@ class PileCheck:
                 self._touching[c.a].add(c.b)
                 self._touching[c.b].add(c.a)
 
+    @property
+    def touching(self) -> Mapping[str, set[str]]:
+        """Which bodies touch which (body-body contacts only): the groups of a pile are its components."""
+        return self._touching
+
     def _split(self, ids: frozenset[str]) -> list[frozenset[str]]:
         """The connected groups of the pile ``ids``."""
         return connected_components(ids, self._touching)
