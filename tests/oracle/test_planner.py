@@ -250,9 +250,34 @@ class _LidsFirst(HeightmapPlanner):
 def test_restarts_with_every_failing_item_first_pack_what_one_restart_refutes():
     items = [Item("cube", "box:0.06,0.06,0.06"), Item("lid1", "box:0.1,0.1,0.01"), Item("lid2", "box:0.1,0.1,0.01")]
     box = Container("c", 0.3, 0.2, 0.1)
-    one = _LidsFirst(resolution=0.01, retries=1).plan(items, box)
+    one = _LidsFirst(resolution=0.01, retries=1, backtracks=0).plan(items, box)
     assert isinstance(one, PlanFailure) and one.item == "lid1"
     assert one.reason.endswith("(packed again 1 times: lid1 first; each failed)")  # the refutation says what was tried
     planner = _LidsFirst(resolution=0.01)
     plan = planner.plan(items, box)
     assert isinstance(plan, Plan) and set(plan.order[:2]) == {"lid1", "lid2"} and planner.stats["retries"] == 2
+
+
+def test_backtracking_packs_a_case_the_greedy_pass_refutes():
+    """a must come first; its best position (the corner, lengthwise) leaves no full-length strip for b."""
+    items = [Item("a", "box:0.1,0.12,0.05"), Item("b", "box:0.3,0.1,0.05")]
+    strip = Container("strip", 0.3, 0.2, 0.06)
+    greedy = HeightmapPlanner(resolution=0.01, backtracks=0)
+    assert isinstance(greedy.plan(items, strip, precedences=[("a", "b")]), PlanFailure)
+    planner = HeightmapPlanner(resolution=0.01)
+    plan = planner.plan(items, strip, precedences=[("a", "b")])
+    assert isinstance(plan, Plan) and plan.order == ("a", "b")
+    assert planner.stats["backtracks"] == ["a"]
+    # a was turned: it now spans 0.12 m along x and leaves the strip y in [0.1, 0.2] to b
+    lo, hi = (np.asarray(plan.poses["a"].translation) + s * np.array([0.06, 0.05, 0.025]) for s in (-1, 1))
+    assert lo == pytest.approx([0.0, 0.0, 0.0], abs=1e-6) and hi == pytest.approx([0.12, 0.1, 0.05], abs=1e-6)
+
+
+def test_a_refutation_after_backtracking_says_what_was_undone():
+    items = [Item("a", "box:0.1,0.12,0.05"), Item("b", "box:0.3,0.11,0.05")]  # b fits beside a in no orientation
+    result = HeightmapPlanner(resolution=0.01).plan(items, Container("strip", 0.3, 0.2, 0.06), precedences=[("a", "b")])
+    assert isinstance(result, PlanFailure) and result.item == "b"
+    # a is the only placement to undo; each placement is revisited once
+    assert "(1 placement undone and placed elsewhere (a); packed again 1 times: b first; each failed)" in result.reason
+    with pytest.raises(InputError, match="backtracks"):
+        HeightmapPlanner(backtracks=-1)

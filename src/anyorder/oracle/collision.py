@@ -318,6 +318,13 @@ class CollisionScene:
             raise InputError(f"the collision scene already holds {name!r}")
         self._entries[name] = _Entry(mesh, fcl_object(body_or_mesh))
 
+    def copy(self) -> CollisionScene:
+        """A scene with the same entries (shared meshes and fcl objects): adding to or removing from
+        one leaves the other as it is."""
+        other = CollisionScene()
+        other._entries = dict(self._entries)
+        return other
+
     def remove(self, name: str) -> None:
         """Remove ``name`` (KeyError if absent)."""
         del self._entries[name]

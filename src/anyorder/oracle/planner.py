@@ -40,8 +40,15 @@ When the preferred item cannot be placed, the next free-to-go item is tried
 can be placed, packing starts again with the item that failed first among the
 items free to go, and the items that failed in earlier attempts before it
 (``retries`` times at most, 3 by default: flat lids that fit only on the floor
-must go in before the items that would take the floor).  A refutation names
-the item that failed in the natural order and lists the restarts tried.
+must go in before the items that would take the floor).  When the last attempt
+reaches such a dead end, it is searched further before anything is refuted
+(bounded backtracking): the last placement is undone and that item placed
+elsewhere, away from the undone position (its next-best candidates in other
+cells or orientations), then packing goes on; a dead end again undoes the
+placement one further back (the last few placements are revisited, each once),
+``backtracks`` times per plan call at most (6 by default).
+A refutation names the item that failed in the natural order and lists the
+placements undone and the restarts tried.
 
 With ``buffer = k > 0`` (Offline-Pack-Buf, Sec. VIII-A) the precedences describe
 an *arrival* order: the arrival order ``a`` is the fixed items, then a linear
@@ -169,6 +176,22 @@ class _Pile:
     tools: dict[ItemId, Any] = field(default_factory=dict)
     grasps: dict[ItemId, tuple[float, ...]] = field(default_factory=dict)
     order: list[ItemId] = field(default_factory=list)
+    # heightmap positions (orientation, i, j) an item may not take: a backtracking search undid them
+    banned: dict[ItemId, frozenset[tuple[int, int, int]]] = field(default_factory=dict)
+
+    def snapshot(self) -> _Pile:
+        """A copy that :meth:`restore` can bring back (the bodies and meshes themselves are shared)."""
+        return _Pile(
+            self.container, self.heightmap.copy(), self.scene.copy(), dict(self.bodies), dict(self.poses),
+            list(self.contacts), dict(self.cells), dict(self.ancestors), dict(self.tools), dict(self.grasps),
+            list(self.order), dict(self.banned),
+        )
+
+    def restore(self, saved: _Pile) -> None:
+        """Go back to ``saved`` (a :meth:`snapshot`), in place."""
+        fresh = saved.snapshot()
+        for name in self.__dataclass_fields__:
+            setattr(self, name, getattr(fresh, name))
 
 
 class HeightmapPlanner:
@@ -197,6 +220,11 @@ class HeightmapPlanner:
         Positions are scored on heightmaps pooled over this many cells a side
         (a safe over-estimate of the resting height, much faster); the chosen
         ones are then evaluated exactly.  1 scores exactly.
+    backtracks : int
+        Without a buffer, before a refutation: when no item free to go can be
+        placed in the last attempt, undo the last placement and place that item
+        elsewhere (its next-best candidates, away from the undone position), at
+        most this many times per plan call.
 
     Attributes
     ----------
@@ -228,6 +256,7 @@ class HeightmapPlanner:
         max_tries: int = 12,
         retries: int = 3,
         score_pool: int = 3,
+        backtracks: int = 6,
     ) -> None:
         if not resolution > 0:
             raise InputError(f"the heightmap resolution must be positive, got {resolution!r}")
@@ -241,6 +270,8 @@ class HeightmapPlanner:
             raise InputError(f"score_pool must be at least 1, got {score_pool!r}")
         if retries < 0:
             raise InputError(f"retries must be non-negative, got {retries!r}")
+        if backtracks < 0:
+            raise InputError(f"backtracks must be non-negative, got {backtracks!r}")
         self.resolution = float(resolution)
         self.yaw_steps = int(yaw_steps)
         self.gripper = gripper if gripper is not None else Gripper()
@@ -252,6 +283,9 @@ class HeightmapPlanner:
         self.max_tries = int(max_tries)
         self.retries = int(retries)
         self.score_pool = int(score_pool)
+        self.backtracks = int(backtracks)
+        self._backtracks_left = 0
+        self._banned: frozenset[tuple[int, int, int]] = frozenset()  # of the item being placed
         self.stats: dict[str, Any] = {}
         # orientations found to offer no grasp at all (grasps move with the item, so this holds anywhere)
         self._ungraspable: set[tuple[str, float, float, int, int]] = set()
@@ -309,7 +343,8 @@ class HeightmapPlanner:
         ids, required = check_request(items, fixed, precedences, buffer)
         by_id = {it.id: it for it in items}
         shapes = {v: load_shape(by_id[v]) for v in ids}
-        self.stats = {"candidates": 0, "verifications": 0, "rejections": {}, "seconds": 0.0}
+        self.stats = {"candidates": 0, "verifications": 0, "rejections": {}, "seconds": 0.0, "backtracks": []}
+        self._backtracks_left = self.backtracks
         try:
             refuted = capacity_refutation(
                 shapes, container, yaw_steps=self.yaw_steps, tolerance=self.params.penetration_tolerance, fixed=fixed
@@ -331,7 +366,10 @@ class HeightmapPlanner:
             for attempt in range(self.retries + 1):
                 pile = self._start_pile(container, fixed, shapes)
                 if buffer == 0:
-                    failure = self._pack_unbuffered(pile, required, fixed, shapes, priority, prior_poses)
+                    def last(failure: tuple[str, ItemId], attempt: int = attempt) -> bool:
+                        return failure[1] in urgent or attempt == self.retries
+
+                    failure = self._pack_unbuffered(pile, required, fixed, shapes, priority, prior_poses, last)
                 else:
                     arrival = linear_extension(required, list(fixed), priority)
                     self.stats["arrival"] = list(arrival)
@@ -341,9 +379,16 @@ class HeightmapPlanner:
                 first_failure = failure if attempt == 0 else first_failure
                 if buffer or failure[1] is None or failure[1] in urgent or attempt == self.retries:
                     reason = first_failure[0]  # the reason in the natural order, then what else was tried
+                    tried = []
+                    if self.stats["backtracks"]:
+                        undone = self.stats["backtracks"]
+                        plural = "s" if len(undone) > 1 else ""
+                        tried.append(f"{len(undone)} placement{plural} undone and placed elsewhere ({', '.join(undone)})")
                     if urgent:
                         restarts = "; ".join(f"{', '.join(urgent[: k + 1])} first" for k in range(len(urgent)))
-                        reason += f" (packed again {len(urgent)} times: {restarts}; each failed)"
+                        tried.append(f"packed again {len(urgent)} times: {restarts}")
+                    if tried:
+                        reason += f" ({'; '.join(tried)}; each failed)"
                     return self._fail(reason, first_failure[1], start)
                 urgent.append(failure[1])
                 self.stats["retries"] = attempt + 1
@@ -378,19 +423,35 @@ class HeightmapPlanner:
         shapes: Mapping[ItemId, ItemShape],
         priority: Callable[[ItemId], tuple],
         prior_poses: Mapping[ItemId, Pose],
+        last: Callable[[tuple[str, ItemId]], bool],
     ) -> tuple[str, ItemId] | None:
-        """Place items as the precedences allow, best priority first; None, or (reason, item) on failure."""
+        """Place items as the precedences allow, best priority first; None, or (reason, item) on failure.
+
+        A dead end (no item free to go can be placed) of the last attempt (``last(failure)``)
+        is searched further before it is reported: the last placement is undone and its item
+        placed elsewhere, up to the planner's ``backtracks`` budget.
+        """
         waiting = {v: len(required.parents[v]) for v in required.items}
         for v in fixed:
             for w in required.children[v]:
                 waiting[w] -= 1
         ready = [v for v in required.items if v not in fixed and waiting[v] == 0]
+        # the state before each placement of this attempt, for backtracking
+        trail: list[tuple[_Pile, list[ItemId], dict[ItemId, int], ItemId]] = []
+        dead_end: tuple[str, ItemId] | None = None  # the first failure, reported if backtracking does not help
+        undo_level: int | None = None  # the trail position undone last
         while ready:
             ready.sort(key=priority)
             first_failure: tuple[str, ItemId] | None = None
+            before = pile.snapshot() if self._backtracks_left else None  # cheap: the bodies are shared
             for v in ready:
-                reason = self._place_item(pile, shapes[v], prior_poses.get(v))
+                self._banned = pile.banned.get(v, frozenset())
+                # an item placed again after an undo does not take its prior pose again either
+                reason = self._place_item(pile, shapes[v], None if v in pile.banned else prior_poses.get(v))
+                self._banned = frozenset()
                 if reason is None:
+                    if before is not None:
+                        trail.append((before, list(ready), dict(waiting), v))
                     ready.remove(v)
                     for w in required.children[v]:
                         waiting[w] -= 1
@@ -400,7 +461,40 @@ class HeightmapPlanner:
                 if first_failure is None:
                     first_failure = (f"item {v} does not fit: {reason}", v)
             else:
-                return first_failure
+                dead_end = dead_end or first_failure
+                if not trail or not self._backtracks_left or not last(dead_end):
+                    return dead_end
+                # Undo a placement, one further back at each dead end (the last one first): its item
+                # must take another position (not its cell or the neighbouring ones, which the
+                # candidate loop would skip anyway) or orientation.
+                level = len(trail) - 1 if undo_level is None else min(len(trail), undo_level) - 1
+                if level < 0:
+                    return dead_end
+                self._backtracks_left -= 1
+                saved, ready, waiting, undone = trail[level]
+                del trail[level:]
+                undo_level = level
+                position = self._grid_position(pile, undone, shapes[undone])
+                pile.restore(saved)
+                banned = set(pile.banned.get(undone, frozenset()))
+                if position is not None:
+                    k, i, j = position
+                    banned |= {(k, i + di, j + dj) for di, dj in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1))}
+                pile.banned[undone] = frozenset(banned)
+                self.stats["backtracks"].append(undone)
+        return None
+
+    def _grid_position(self, pile: _Pile, v: ItemId, shape: ItemShape) -> tuple[int, int, int] | None:
+        """The heightmap position (orientation, i, j) of a placed item, or None if it is off the grid."""
+        pose = pile.poses[v]
+        rotation = np.asarray(pose.rotation, dtype=float)
+        translation = np.asarray(pose.translation, dtype=float)
+        for k, m in enumerate(self._orientations(shape)):
+            if np.allclose(m.rotation, rotation, atol=1e-9):
+                cell = (translation[:2] - m.shift[:2]) / self.resolution
+                i, j = (int(round(float(c))) for c in cell)
+                if np.allclose(cell, (i, j), atol=1e-6):
+                    return k, i, j
         return None
 
     def _pack_buffered(
@@ -552,7 +646,7 @@ class HeightmapPlanner:
         common = max(set(reasons), key=reasons.count)
         return f"{len(tried)} best placements rejected, most often: {common}"
 
-    def _candidates(self, pile: _Pile, maps: Sequence[OrientedMaps]) -> Iterator[_Candidate]:
+    def _scored_candidates(self, pile: _Pile, maps: Sequence[OrientedMaps]) -> Iterator[_Candidate]:
         """Every orientation x position scored; the best few per orientation, best first.
 
         The order is that of ``score + penalty`` (the penalty for a position whose centre
@@ -617,6 +711,16 @@ class HeightmapPlanner:
             yield _Candidate(score, index, i, j, exact)
         while waiting:
             yield _Candidate(*heapq.heappop(waiting))
+
+    def _candidates(self, pile: _Pile, maps: Sequence[OrientedMaps]) -> Iterator[_Candidate]:
+        """Every orientation x position scored; the best few per orientation, best first (none banned).
+
+        Positions that a backtracking search took from the item being placed are left out.
+        """
+        banned = self._banned
+        for cand in self._scored_candidates(pile, maps):
+            if (cand.orientation, cand.i, cand.j) not in banned:
+                yield cand
 
     def _supported(self, hm: Heightmap, m: OrientedMaps, i: int, j: int, z: float) -> bool:
         """Does the centre of mass lie over the cells where the item touches what is below?
