@@ -106,14 +106,17 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--old", required=True, help="source tree (its src/) of the code before")
     parser.add_argument("--new", required=True, help="source tree of the code now")
-    parser.add_argument("--sets", default="10:0-9", help="CATEGORY:FIRST-LAST (dataset indices)")
+    parser.add_argument("--sets", default="10:0-9", help="CATEGORY:FIRST-LAST or CATEGORY:I,J,... (dataset indices)")
     parser.add_argument("--reference", help="a third source tree whose plans the new ones are compared with "
                                             "(when the placement rules changed since --old)")
     parser.add_argument("--profile", help="prefix of the cProfile outputs (PREFIX-old.txt, PREFIX-new.txt)")
     args = parser.parse_args(argv)
     category, span = args.sets.split(":")
-    first, last = (int(x) for x in span.split("-"))
-    ids = list(range(first, last + 1))
+    if "-" in span:
+        first, last = (int(x) for x in span.split("-"))
+        ids = list(range(first, last + 1))
+    else:
+        ids = [int(x) for x in span.split(",")]
     old = _run(args.old, category, ids, args.profile and f"{args.profile}-old.txt")
     new = _run(args.new, category, ids, args.profile and f"{args.profile}-new.txt")
     reference = _run(args.reference, category, ids, None) if args.reference else old

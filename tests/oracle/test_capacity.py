@@ -62,6 +62,7 @@ def test_orientation_extents_are_kept_per_solid_and_equal_a_fresh_computation():
     fresh = np.array([np.ptp(np.asarray(shape.mesh.vertices) @ r.T, axis=0) for r in shape.orientations(4)])
     first = capacity.orientation_extents(shape, 4)
     assert np.array_equal(first, fresh) and capacity.orientation_extents(shape, 4) is first
+    assert all(np.array_equal(a, b) for a, b in zip(capacity.shape_orientations(shape, 4), shape.orientations(4)))
     # other resting rotations of the same mesh are a different solid to the planner
     flat = dataclasses.replace(shape, resting=shape.resting[:1])
     assert len(capacity.orientation_extents(flat, 4)) < len(first)

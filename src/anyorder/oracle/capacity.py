@@ -25,14 +25,46 @@ import numpy as np
 from anyorder.model import Container, ItemId
 from anyorder.oracle.geometry import ItemShape
 
-# Orientation extents by (mesh, resting rotations, yaw steps): they depend on the solid alone, and
-# finding the distinct orientations of a 16k-face scan takes tens of milliseconds.
-_EXTENTS: OrderedDict[tuple[int, int, int], tuple[object, object, np.ndarray]] = OrderedDict()
-_EXTENTS_CACHE_SIZE = 512
+# Orientations and their extents by (mesh, resting rotations, yaw steps): they depend on the solid
+# alone, and finding the distinct orientations of a 16k-face scan takes tens of milliseconds.
+_ORIENTATIONS: OrderedDict[tuple[int, int, int], tuple[object, object, tuple[np.ndarray, ...], np.ndarray]] = OrderedDict()
+_CACHE_SIZE = 512
+
+
+def _entry(shape: ItemShape, yaw_steps: int) -> tuple[object, object, tuple[np.ndarray, ...], np.ndarray]:
+    key = (id(shape.mesh), id(shape.resting), int(yaw_steps))
+    cached = _ORIENTATIONS.get(key)
+    if cached is None or cached[0] is not shape.mesh or cached[1] is not shape.resting:
+        rotations = tuple(shape.orientations(yaw_steps))
+        vertices = np.asarray(shape.mesh.vertices)
+        extents = np.array([np.ptp(vertices @ np.asarray(r).T, axis=0) for r in rotations])
+        for array in (*rotations, extents):
+            array.setflags(write=False)
+        cached = (shape.mesh, shape.resting, rotations, extents)  # held so that their ids are not reused
+        _ORIENTATIONS[key] = cached
+        while len(_ORIENTATIONS) > _CACHE_SIZE:
+            _ORIENTATIONS.popitem(last=False)
+    _ORIENTATIONS.move_to_end(key)
+    return cached
+
+
+def shape_orientations(shape: ItemShape, yaw_steps: int) -> tuple[np.ndarray, ...]:
+    """``shape.orientations(yaw_steps)``, computed once per solid (read-only arrays).
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> from anyorder.model import Item
+    >>> from anyorder.oracle.geometry import shape_from_mesh
+    >>> shape = shape_from_mesh(Item("b", "box:0.3,0.2,0.1"), trimesh.creation.box((0.3, 0.2, 0.1)))
+    >>> len(shape_orientations(shape, 4)), shape_orientations(shape, 4) is shape_orientations(shape, 4)
+    (6, True)
+    """
+    return _entry(shape, yaw_steps)[2]
 
 
 def orientation_extents(shape: ItemShape, yaw_steps: int) -> np.ndarray:
-    """(K, 3) float, the bounding-box size of each orientation the planner tries.
+    """(K, 3) float, the bounding-box size of each orientation the planner tries (computed once per solid).
 
     Examples
     --------
@@ -43,18 +75,7 @@ def orientation_extents(shape: ItemShape, yaw_steps: int) -> np.ndarray:
     >>> sorted(map(tuple, orientation_extents(shape, 1).round(3).tolist()))
     [(0.2, 0.1, 0.3), (0.3, 0.1, 0.2), (0.3, 0.2, 0.1)]
     """
-    key = (id(shape.mesh), id(shape.resting), int(yaw_steps))
-    cached = _EXTENTS.get(key)
-    if cached is None or cached[0] is not shape.mesh or cached[1] is not shape.resting:
-        vertices = np.asarray(shape.mesh.vertices)
-        extents = np.array([np.ptp(vertices @ np.asarray(r).T, axis=0) for r in shape.orientations(yaw_steps)])
-        extents.setflags(write=False)
-        cached = (shape.mesh, shape.resting, extents)  # held so that their ids are not reused while cached
-        _EXTENTS[key] = cached
-        while len(_EXTENTS) > _EXTENTS_CACHE_SIZE:
-            _EXTENTS.popitem(last=False)
-    _EXTENTS.move_to_end(key)
-    return cached[2]
+    return _entry(shape, yaw_steps)[3]
 
 
 def capacity_refutation(

@@ -83,7 +83,7 @@ from anyorder.graphs import connected_components
 from anyorder.model import CDG, Container, Edge, Item, ItemId, Plan, Pose
 from anyorder.oracle.base import FRICTION_SAFETY, PhysicsParams, PlanFailure
 from anyorder.oracle.bodies import PlacedBody
-from anyorder.oracle.capacity import capacity_refutation
+from anyorder.oracle.capacity import capacity_refutation, shape_orientations
 from anyorder.oracle.cdg import exact_cdg
 from anyorder.oracle.collision import CollisionScene, contained, fcl_object
 from anyorder.oracle.contacts import ENVIRONMENT, environment_contacts, pair_contacts
@@ -302,7 +302,7 @@ class HeightmapPlanner:
         key = (*self._key(shape), self.resolution)
         cached = _MAPS_CACHE.get(key)
         if cached is None or cached[0] is not shape.mesh:  # a mesh file edited on disk is a new mesh
-            maps = [oriented_maps(shape.mesh, r, self.resolution) for r in shape.orientations(self.yaw_steps)]
+            maps = [oriented_maps(shape.mesh, r, self.resolution) for r in shape_orientations(shape, self.yaw_steps)]
             cached = (shape.mesh, maps)
             _MAPS_CACHE[key] = cached
             while len(_MAPS_CACHE) > _MAPS_CACHE_SIZE:
