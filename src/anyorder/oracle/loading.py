@@ -20,11 +20,17 @@ The test is evaluated at the vertices of both meshes plus a grid over the
 overlap of the bounding boxes, ``resolution`` apart or finer (at least eight
 points across each axis of the overlap); a blocking overlap narrower than the
 grid spacing and containing no vertex can be missed.
+
+The item's heights are asked of its mesh turned by its orientation and shifted
+(:class:`_Part`), so the triangle grid of an orientation is built once for every
+position tried in it; the answers are the placed mesh's up to rounding.
 """
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import trimesh
@@ -85,11 +91,57 @@ def swept_volume(mesh: trimesh.Trimesh, height: float) -> trimesh.Trimesh:
     return trimesh.util.concatenate([lifted, prisms])
 
 
-def _lowest(meshes: Sequence[trimesh.Trimesh], points: np.ndarray) -> np.ndarray:
+@dataclass(frozen=True, eq=False)
+class _Part:
+    """One mesh of the load (the item or its gripper) for vertical-line queries.
+
+    ``mesh`` is in the container frame (bounds and vertices come from it); heights
+    are asked of ``frame``, the same surface before the translation ``offset``: an
+    item's mesh turned by its orientation, shared by every candidate position in
+    that orientation, so that its triangle grid is built once, not per candidate.
+    """
+
+    mesh: trimesh.Trimesh
+    frame: trimesh.Trimesh
+    offset: np.ndarray
+
+    def bottom(self, points: np.ndarray) -> np.ndarray:
+        return surface_heights(self.frame, points - self.offset[:2], side="bottom") + self.offset[2]
+
+    def bottom_low(self, points: np.ndarray) -> np.ndarray:
+        return surface_height_bounds(self.frame, points - self.offset[:2], side="bottom")[0] + self.offset[2]
+
+
+_TURNED: OrderedDict[tuple[int, bytes], tuple[trimesh.Trimesh, trimesh.Trimesh]] = OrderedDict()
+_TURNED_CACHE_SIZE = 256
+
+
+def _part(body_or_mesh: PlacedBody | trimesh.Trimesh) -> _Part:
+    """A plain mesh answers for itself; a body placed from a shape answers through its turned local mesh."""
+    if isinstance(body_or_mesh, trimesh.Trimesh):
+        return _Part(body_or_mesh, body_or_mesh, np.zeros(3))
+    body = body_or_mesh
+    if body.local_mesh is None or body.transform is None:
+        return _Part(body.mesh, body.mesh, np.zeros(3))
+    matrix = np.asarray(body.transform, dtype=float)
+    key = (id(body.local_mesh), matrix[:3, :3].tobytes())
+    cached = _TURNED.get(key)
+    if cached is None or cached[0] is not body.local_mesh:
+        turned = trimesh.Trimesh(np.asarray(body.local_mesh.vertices) @ matrix[:3, :3].T, body.local_mesh.faces,
+                                 process=False)
+        cached = (body.local_mesh, turned)  # the local mesh is held so that its id is not reused while cached
+        _TURNED[key] = cached
+        while len(_TURNED) > _TURNED_CACHE_SIZE:
+            _TURNED.popitem(last=False)
+    _TURNED.move_to_end(key)
+    return _Part(body.mesh, cached[1], matrix[:3, 3].copy())
+
+
+def _lowest(parts: Sequence[_Part], points: np.ndarray) -> np.ndarray:
     """Lowest point of the union above each xy point (``inf`` where none)."""
     low = np.full(len(points), np.inf)
-    for mesh in meshes:
-        h = surface_heights(mesh, points, side="bottom")
+    for part in parts:
+        h = part.bottom(points)
         low = np.fmin(low, np.where(np.isnan(h), np.inf, h))
     return low
 
@@ -97,23 +149,23 @@ def _lowest(meshes: Sequence[trimesh.Trimesh], points: np.ndarray) -> np.ndarray
 _RING = np.array([[np.cos(a), np.sin(a)] for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)])
 
 
-def _bounds_xy(meshes: Sequence[trimesh.Trimesh]) -> tuple[np.ndarray, np.ndarray]:
-    lo = np.min([m.bounds[0][:2] for m in meshes], axis=0)
-    hi = np.max([m.bounds[1][:2] for m in meshes], axis=0)
+def _bounds_xy(parts: Sequence[_Part]) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.min([p.mesh.bounds[0][:2] for p in parts], axis=0)
+    hi = np.max([p.mesh.bounds[1][:2] for p in parts], axis=0)
     return lo, hi
 
 
 def _blocks(
-    meshes: Sequence[trimesh.Trimesh],
+    parts: Sequence[_Part],
     obstacle: trimesh.Trimesh,
     tolerance: float,
     resolution: float,
 ) -> bool:
     o_lo, o_hi = np.asarray(obstacle.bounds)
-    low = min(float(m.bounds[0][2]) for m in meshes)
+    low = min(float(p.mesh.bounds[0][2]) for p in parts)
     if o_hi[2] <= low + tolerance:
         return False
-    m_lo, m_hi = _bounds_xy(meshes)
+    m_lo, m_hi = _bounds_xy(parts)
     lo = np.maximum(m_lo + tolerance, o_lo[:2])
     hi = np.minimum(m_hi - tolerance, o_hi[:2])
     if np.any(hi <= lo):
@@ -121,21 +173,21 @@ def _blocks(
     # At least _MIN_SAMPLES per axis, so narrow overlaps are sampled inside too.
     counts = np.maximum(np.ceil((hi - lo) / resolution).astype(int), _MIN_SAMPLES)
     xs, ys = (lo[k] + (np.arange(counts[k]) + 0.5) * (hi[k] - lo[k]) / counts[k] for k in (0, 1))
-    parts = [np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)]
-    parts.append(np.asarray(obstacle.vertices)[:, :2])
-    parts.extend(np.asarray(m.vertices)[:, :2] for m in meshes)
-    points = np.concatenate(parts)
+    points_list = [np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)]
+    points_list.append(np.asarray(obstacle.vertices)[:, :2])
+    points_list.extend(np.asarray(p.mesh.vertices)[:, :2] for p in parts)
+    points = np.concatenate(points_list)
     points = points[np.all((points >= lo) & (points <= hi), axis=1)]
     # A blocked load usually shows on a few points: try every 16th first, then the rest.
     probe = np.zeros(len(points), dtype=bool)
     probe[::16] = True
-    return _blocked_at(meshes, obstacle, points[probe], low, tolerance) or _blocked_at(
-        meshes, obstacle, points[~probe], low, tolerance
+    return _blocked_at(parts, obstacle, points[probe], low, tolerance) or _blocked_at(
+        parts, obstacle, points[~probe], low, tolerance
     )
 
 
 def _blocked_at(
-    meshes: Sequence[trimesh.Trimesh], obstacle: trimesh.Trimesh, points: np.ndarray, low: float, tolerance: float
+    parts: Sequence[_Part], obstacle: trimesh.Trimesh, points: np.ndarray, low: float, tolerance: float
 ) -> bool:
     """Does the obstacle rise above the load's bottom by more than ``tolerance`` at one of these points (and all
     around it)?"""
@@ -143,7 +195,7 @@ def _blocked_at(
         return False
     # Bounds first: a point where the obstacle's top cannot rise above the load's bottom cannot block.
     top_high = surface_height_bounds(obstacle, points, side="top")[1]
-    bottom_low = np.min([surface_height_bounds(m, points, side="bottom")[0] for m in meshes], axis=0)
+    bottom_low = np.min([p.bottom_low(points) for p in parts], axis=0)
     points = points[top_high > np.maximum(bottom_low, low) + tolerance]
     if len(points) == 0:
         return False
@@ -153,7 +205,7 @@ def _blocked_at(
     points, top = points[candidate], top[candidate]
     if len(points) == 0:
         return False
-    bottom = _lowest(meshes, points)
+    bottom = _lowest(parts, points)
     hit = top > bottom + tolerance
     points = points[hit]
     if len(points) == 0:
@@ -162,7 +214,7 @@ def _blocked_at(
     # radius `tolerance` around the point, not just on a shared edge.
     ring = (points[:, None, :] + tolerance * _RING[None, :, :]).reshape(-1, 2)
     with np.errstate(invalid="ignore"):
-        ring_hit = surface_heights(obstacle, ring, side="top") > _lowest(meshes, ring) + tolerance
+        ring_hit = surface_heights(obstacle, ring, side="top") > _lowest(parts, ring) + tolerance
     return bool(np.any(ring_hit.reshape(len(points), -1).all(axis=1)))
 
 
@@ -212,11 +264,11 @@ def loading_obstructions(
     >>> loading_obstructions(item, None, [], Container("c", 0.3, 0.3, 0.2))
     []
     """
-    meshes = [body.mesh] if gripper_mesh is None else [body.mesh, gripper_mesh]
-    blocked = [o.id for o in others if o.id != body.id and _blocks(meshes, o.mesh, tolerance, resolution)]
+    parts = [_part(body)] if gripper_mesh is None else [_part(body), _part(gripper_mesh)]
+    blocked = [o.id for o in others if o.id != body.id and _blocks(parts, o.mesh, tolerance, resolution)]
     if container is not None:
         for name, wall in cached_walls(container):
-            if _blocks(meshes, wall, tolerance, resolution):
+            if _blocks(parts, wall, tolerance, resolution):
                 blocked.append(name)
     return blocked
 

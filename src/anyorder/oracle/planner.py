@@ -799,7 +799,7 @@ class HeightmapPlanner:
     def _new_contacts(self, pile: _Pile, body: PlacedBody) -> list:
         margin = self.params.contact_margin
         out = list(environment_contacts(body, pile.container, margin))
-        probe = fcl_object(body)
+        probe = None
         lo, hi = body.mesh.bounds
         for other in pile.bodies.values():
             o_lo, o_hi = other.mesh.bounds
@@ -807,6 +807,7 @@ class HeightmapPlanner:
                 continue  # boxes apart by more than the margin: no contact (pair_contacts says the same)
             # fcl's exact mesh distance (hierarchies built once per shape) rules out most
             # neighbours whose bounding boxes meet but whose surfaces stay beyond the margin
+            probe = fcl_object(body) if probe is None else probe
             if fcl.distance(probe, fcl_object(other), fcl.DistanceRequest(), fcl.DistanceResult()) > margin:
                 continue
             out.extend(pair_contacts(other, body, margin))
