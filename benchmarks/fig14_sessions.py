@@ -5,13 +5,15 @@ synthetic oracle in a child process whose ``PYTHONPATH`` is the new source
 (``--new``, default: this checkout's ``src``) or an old checkout (``--old``,
 e.g. a ``git worktree`` of the commit before sessions).  The child reports
 plans, verification calls and seconds, the whole run's seconds and its peak
-resident memory.  A cell stops at ``--cap-seconds`` of the whole run
-(planning included); larger n of a capped (variant, engine, loop) are skipped.
+resident memory.  A cell stops at ``--cap-seconds`` CPU seconds of its child
+process (planning included; the kernel's ``RLIMIT_CPU``, so the load of a
+shared machine does not move the budget), and every time reported is CPU
+seconds of the child; larger n of a capped (variant, engine, loop) are skipped.
 
 Usage::
 
     git worktree add /tmp/old-sessions <commit before sessions>
-    python benchmarks/fig14_sessions.py --old /tmp/old-sessions/src --cap-seconds 60 --markdown --json out.json
+    python benchmarks/fig14_sessions.py --old /tmp/old-sessions/src --cap-seconds 120 --markdown --json out.json
     python benchmarks/fig14_sessions.py --plot docs/fig14.png --from-json out.json
 """
 
@@ -19,39 +21,70 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import resource
+import signal
 import subprocess
 import sys
 from pathlib import Path
 
 CHILD = r"""
 import json, resource, sys, time
-n, keep, buffer, n_classes, engine, cap = json.loads(sys.argv[1])
-from anyorder.certify.ndop import certify_ndop
-from anyorder.errors import TimeLimitReached
+n, keep, buffer, n_classes, engine = json.loads(sys.argv[1])
+import anyorder.certify.ndop as ndop
 from anyorder.model import Container, Item
 from anyorder.oracle.synthetic import SyntheticOracle
+state = {"plans": 0, "verify_calls": 0, "verify_seconds": 0.0}
+start = time.process_time()
+last = [start]
+
+def report(capped=None):
+    out = dict(state, seconds=time.process_time() - start, capped=capped,
+               peak_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    print(json.dumps(out), flush=True)
+
+def timed(call):
+    def run(*args, **kwargs):
+        t = time.process_time()
+        try:
+            return call(*args, **kwargs)
+        finally:
+            state["verify_calls"] += 1
+            state["verify_seconds"] += time.process_time() - t
+            if time.process_time() - last[0] > 0.25:  # the parent keeps the last line when the CPU limit kills us
+                last[0] = time.process_time()
+                report("time")
+    return run
+
+if hasattr(ndop, "open_session"):  # the new loop: time the session's answers
+    opened = ndop.open_session
+    def open_timed(*args, **kwargs):
+        session = opened(*args, **kwargs)
+        session.counterexample = timed(session.counterexample)
+        return session
+    ndop.open_session = open_timed
+else:  # the old loop: time each fresh verify_instance
+    ndop.verify_instance = timed(ndop.verify_instance)
+
+class Counting(SyntheticOracle):
+    def plan(self, *args, **kwargs):
+        answer = super().plan(*args, **kwargs)
+        state["plans"] += hasattr(answer, "cdg")
+        return answer
+
 items = [Item(f"i{j}", "box:0.1,0.1,0.1") for j in range(n)]
 classes = {f"i{j}": f"c{j % n_classes}" for j in range(n)} if n_classes else None
-oracle = SyntheticOracle(keep_probability=keep, seed=n)
+oracle = Counting(keep_probability=keep, seed=n)
 box = Container("abstract", 1.0, 1.0, 1.0)
-start = time.perf_counter()
 try:
-    try:
-        from anyorder.options import CertifyOptions
-    except ImportError:
-        r = certify_ndop(items, box, oracle, engine=engine, buffer=buffer, classes=classes, max_plans=None,
-                         time_limit=cap)
-    else:
-        opts = CertifyOptions(engine=engine, buffer=buffer, max_plans=None, time_limit=cap)
-        r = certify_ndop(items, box, oracle, opts, classes=classes)
-    stats, capped = r.stats, "" if r.certified else "failed"
-except TimeLimitReached as exc:
-    stats, capped = exc.stats, "time"
-out = {"plans": stats.get("plans", 0), "verify_calls": stats.get("verify_calls", 0),
-       "verify_seconds": stats.get("verify_seconds", 0.0), "seconds": time.perf_counter() - start,
-       "capped": capped, "peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
-print(json.dumps(out))
+    from anyorder.options import CertifyOptions
+except ImportError:
+    r = ndop.certify_ndop(items, box, oracle, engine=engine, buffer=buffer, classes=classes, max_plans=None)
+else:
+    r = ndop.certify_ndop(items, box, oracle, CertifyOptions(engine=engine, buffer=buffer, max_plans=None),
+                          classes=classes)
+report("" if r.certified else "failed")
 """
 
 VARIANTS = [("Std", 0, 0), ("Buf 1", 1, 0), ("Buf 2", 2, 0), ("Buf 3", 3, 0),
@@ -59,18 +92,32 @@ VARIANTS = [("Std", 0, 0), ("Buf 1", 1, 0), ("Buf 2", 2, 0), ("Buf 3", 3, 0),
 
 
 def run_cell(src: str, n: int, keep: float, buffer: int, n_classes: int, engine: str, cap: float) -> dict:
-    """One NDOP-Solve run in a child process on the source tree ``src``."""
+    """One NDOP-Solve run in a child process on the source tree ``src``, stopped at ``cap`` CPU seconds.
+
+    The kernel enforces the budget (``RLIMIT_CPU``: SIGXCPU at ``cap``); the
+    child prints its progress (plans, verification calls and CPU seconds) every
+    quarter CPU second, and a stopped cell reports the last of those lines.
+    """
     env = dict(os.environ, PYTHONPATH=src)
-    args = json.dumps([n, keep, buffer, n_classes, engine, cap])
+    args = json.dumps([n, keep, buffer, n_classes, engine])
+    limit = max(1, math.ceil(cap))
+
+    def cpu_limit() -> None:
+        resource.setrlimit(resource.RLIMIT_CPU, (limit, limit + 5))
+
+    empty = {"plans": 0, "verify_calls": 0, "verify_seconds": 0.0, "seconds": cap, "capped": "time",
+             "peak_mib": 0.0}
     try:
         done = subprocess.run([sys.executable, "-c", CHILD, args], env=env, capture_output=True, text=True,
-                              timeout=cap * 3 + 120)
-    except subprocess.TimeoutExpired:
-        return {"plans": 0, "verify_calls": 0, "verify_seconds": 0.0, "seconds": cap, "capped": "time",
-                "peak_mib": 0.0}
-    if done.returncode != 0:
-        raise SystemExit(f"cell {args} on {src} failed:\n{done.stderr}")
-    return json.loads(done.stdout.strip().splitlines()[-1])
+                              timeout=cap * 20 + 120, preexec_fn=cpu_limit)
+    except subprocess.TimeoutExpired:  # wall-clock safety net only (a machine loaded twenty-fold)
+        return empty
+    lines = [json.loads(x) for x in done.stdout.splitlines() if x.startswith("{")]
+    if done.returncode == 0 and lines:
+        return lines[-1]
+    if done.returncode in (-signal.SIGXCPU, -signal.SIGKILL):
+        return dict(lines[-1], seconds=float(limit), capped="time") if lines else empty
+    raise SystemExit(f"cell {args} on {src} failed:\n{done.stderr}")
 
 
 def fmt(cell: dict) -> str:
@@ -92,8 +139,8 @@ def tables(results: dict, markdown: bool) -> str:
             header = ["n"] + [f"{e} {loop}" for e, loop in cols]
             body = [[str(n)] + [fmt(results[keep, label, n, e, loop]) if (keep, label, n, e, loop) in results
                                 else "skipped" for e, loop in cols] for n in rows]
-            title = (f"{label}, p = {keep}: plans / run seconds / verification ms per round "
-                     "(cap: plans and ms per round when the time ran out)")
+            title = (f"{label}, p = {keep}: plans / run CPU seconds / verification CPU ms per round "
+                     "(cap: plans and ms per round when the CPU budget ran out)")
             if markdown:
                 lines = [f"**{title}**", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
                 lines += ["| " + " | ".join(r) + " |" for r in body]
@@ -125,7 +172,7 @@ def plot(results: dict, path: str) -> None:
         ax.set_title(f"Fig. 14{'ab'[col] if len(keeps) == 2 else ''}: p = {keep}, sat engine")
         ax.set_yscale("log")
         ax.set_xlabel("items n")
-        ax.set_ylabel("NDOP-Solve seconds (planning included)")
+        ax.set_ylabel("NDOP-Solve CPU seconds (planning included)")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=6, ncol=2)
@@ -143,7 +190,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--variants", default=None, help="e.g. 'Std,Buf 1'")
     parser.add_argument("--min-n", type=int, default=4)
     parser.add_argument("--max-n", type=int, default=12)
-    parser.add_argument("--cap-seconds", type=float, default=60.0, help="per cell, whole run (paper: 600)")
+    parser.add_argument("--cap-seconds", type=float, default=60.0,
+                        help="CPU seconds per cell, whole run (paper: 600 s of wall time)")
+    parser.add_argument("--loops", default="new,old", help="which of the loops to run (new, old)")
     parser.add_argument("--markdown", action="store_true")
     parser.add_argument("--json", default=None, help="append the cells to this JSON file")
     parser.add_argument("--from-json", default=None, help="only print / plot cells stored earlier")
@@ -154,7 +203,8 @@ def main(argv: list[str] | None = None) -> int:
         for row in json.loads(Path(args.from_json).read_text()):
             results[tuple(row["key"])] = row["cell"]
     else:
-        loops = [("new", args.new)] + ([("old", args.old)] if args.old else [])
+        loops = [(loop, src) for loop, src in (("new", args.new), ("old", args.old))
+                 if src and loop in args.loops.split(",")]
         for keep in (float(p) for p in args.keep.split(",")):
             for label, buffer, n_classes in VARIANTS:
                 if args.variants and label not in args.variants.split(","):
