@@ -3,7 +3,8 @@
 Random 3-CNF at clause ratio ``--ratio`` (seeded, one formula per N) is reduced
 to DEPSET-COMPAT (2N items, one three-edge CDG per clause), written as an
 instance file, read back, and verified with ``--engine sat``; CaDiCaL 1.9.5
-then solves the original formula.  Each source tree (``--new``, and ``--old``
+then solves the original formula.  Every time is CPU seconds of the child
+process (the machine may be shared).  Each source tree (``--new``, and ``--old``
 for a checkout before the sparse CDGs) runs in its own child process, so
 start-up (imports, and a warm-up verification that loads the engine's lazy
 imports) is excluded from every number.
@@ -24,6 +25,7 @@ from pathlib import Path
 
 CHILD = r"""
 import json, random, sys, tempfile, time
+time.perf_counter = time.process_time  # every time below (the engine's solver time too) is CPU seconds
 from pathlib import Path
 N, ratio, seed = json.loads(sys.argv[1])
 from pysat.solvers import Solver
@@ -73,24 +75,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--old", default=None)
     parser.add_argument("--sizes", default="200,400,800,1600")
     parser.add_argument("--ratio", type=float, default=3.5)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", default="0", help="one seed or several, comma-separated")
     parser.add_argument("--timeout", type=float, default=900.0, help="seconds per child")
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args(argv)
     loops = [("new", args.new)] + ([("old", args.old)] if args.old else [])
-    header = ["N", "loop", "reduce s", "read s", "verify s", "of which solver s", "CaDiCaL on formula s",
+    header = ["seed", "N", "loop", "reduce s", "read s", "verify s", "of which solver s", "CaDiCaL on formula s",
               "verify / CaDiCaL"]
     rows = []
-    for n in (int(x) for x in args.sizes.split(",")):
-        for loop, src in loops:
-            r = run(src, n, args.ratio, args.seed, args.timeout)
-            if r is None:
-                rows.append([str(n), loop, "timeout", "", "", "", "", ""])
-            else:
-                rows.append([str(n), loop, f"{r['reduce']:.2f}", f"{r['read']:.2f}", f"{r['verify']:.2f}",
-                             f"{r['solver']:.2f}", f"{r['cadical']:.2f}",
-                             f"{r['verify'] / max(r['cadical'], 1e-3):.1f}x"])
-            print("  " + " | ".join(rows[-1]), file=sys.stderr, flush=True)
+    cells = [(seed, n, loop, src) for seed in (int(x) for x in args.seed.split(","))
+             for n in (int(x) for x in args.sizes.split(",")) for loop, src in loops]
+    for seed, n, loop, src in cells:
+        r = run(src, n, args.ratio, seed, args.timeout)
+        if r is None:
+            rows.append([str(seed), str(n), loop, "timeout", "", "", "", "", ""])
+        else:
+            rows.append([str(seed), str(n), loop, f"{r['reduce']:.2f}", f"{r['read']:.2f}", f"{r['verify']:.2f}",
+                         f"{r['solver']:.2f}", f"{r['cadical']:.2f}",
+                         f"{r['verify'] / max(r['cadical'], 1e-3):.1f}x"])
+        print("  " + " | ".join(rows[-1]), file=sys.stderr, flush=True)
     if args.markdown:
         print("| " + " | ".join(header) + " |\n|" + "---|" * len(header))
         print("\n".join("| " + " | ".join(r) + " |" for r in rows))
