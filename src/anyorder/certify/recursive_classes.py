@@ -62,7 +62,7 @@ class ClassMachine:
 
     def __init__(self, items: Sequence[ItemId], cdgs: Sequence[CDG], classes: Mapping[ItemId, str], k: int) -> None:
         self.items = tuple(items)
-        self.graphs = [BitGraph.of(g, self.items) for g in cdgs]
+        self.graphs = [BitGraph.of(g, self.items) for g in cdgs]  # a list: sessions add plans
         self.k = k
         names: dict[str, int] = {}
         for v in self.items:
@@ -138,6 +138,10 @@ class ClassMachine:
             return rest[0]
         return None
 
+    def add(self, cdg: CDG) -> None:
+        """Append one plan (numbered after the others)."""
+        self.graphs.append(BitGraph.of(cdg, self.items))
+
     def covering_prefix(self, string: Sequence[int], plan: int) -> int | None:
         """Shortest t such that the plan covers every string starting with ``string[:t]``.
 
@@ -152,16 +156,34 @@ class ClassMachine:
         >>> mach.covering_prefix((0, 1, 0), 0), mach.covering_prefix((1, 0, 0), 0)
         (1, None)
         """
+        covered, t = self.trace(string, plan)
+        return t if covered else None
+
+    def trace(self, string: Sequence[int], plan: int, limit: int | None = None) -> tuple[bool, int | None]:
+        """Follow the plan along ``string``: ``(True, t)`` at the first t where it covers every completion,
+        ``(False, t)`` when no assignment survives ``t`` arrivals (the string's failure time for that plan),
+        ``(False, None)`` when neither happens before ``limit`` arrivals.
+
+        Examples
+        --------
+        >>> items = ("m1", "m2", "b")
+        >>> mach = ClassMachine(items, [CDG(items, [("m1", "b")])], {"m1": "mug", "m2": "mug", "b": "box"}, 0)
+        >>> mach.trace((0, 1, 0), 0), mach.trace((1, 0, 0), 0), mach.trace((0, 1, 0), 0, limit=1)
+        ((True, 1), (False, 1), (False, None))
+        """
         states = {(plan, 0, 0)}
+        end = len(string) if limit is None else min(limit, len(string) + 1)
         for t in range(len(string) + 1):
+            if t >= end and limit is not None:
+                return False, None
             if any(self.succeeds(s) for s in states):
-                return t
+                return True, t
             if t == len(string):
-                return None
+                return False, None
             states = {nxt for s in states for nxt in self.step(s, string[t])}
             if not states:
-                return None
-        return None
+                return False, t + 1
+        return False, None
 
 
 class _ClassSearch:

@@ -12,7 +12,8 @@ session keeps what stays valid when a CDG is added:
     use, with cycles cut lazily).  Learnt clauses survive between rounds.
 ``sat``, buffer (:class:`SatBufferSession`)
     The buffered formula of :mod:`anyorder.encodings.buffered` (positions and
-    arrivals once, one block per plan) in a live solver.
+    arrivals once, one block per plan) in a live CaDiCaL; each answer checked
+    against every plan in one numpy pass (:mod:`anyorder.certify.overflow`).
 ``sat`` / ``cpsat``, classes (:class:`ClassStringSession`)
     The outer class-string solver and its blocked prefixes: a prefix covered by
     some plan stays covered when plans are added.
@@ -352,14 +353,21 @@ class CpsatPlainSession(CoverageSession):
 
 
 class SatBufferSession(CoverageSession):
-    """k-buffered coverage (no classes) on one live PySAT solver: one formula block per plan."""
+    """k-buffered coverage (no classes) on one live CaDiCaL solver: one formula block per plan.
 
-    def __init__(self, items: Sequence[ItemId], buffer: int) -> None:
+    Each answer is checked against every plan at once (:class:`OverflowTable`:
+    all must overflow, the prefix is the latest first overflow), so a round
+    costs a few array operations beyond the solver, not a Python pass per plan.
+    """
+
+    def __init__(self, items: Sequence[ItemId], buffer: int, *, solver: str = "cadical195") -> None:
         super().__init__(items, "sat", buffer=buffer)
+        from anyorder.certify.overflow import MAX_ITEMS, OverflowTable
         from anyorder.encodings.buffered import BufferedCnf
 
         self._cnf = BufferedCnf(self.items, buffer)
-        self._run = SatRun(self._cnf.base, solver="glucose4", record=False)
+        self._run = SatRun(self._cnf.base, solver=solver, record=False)
+        self._table = OverflowTable(self.items) if len(self.items) <= MAX_ITEMS else None
         self._guards: list[int] = []
         self._plans = 0
 
@@ -370,24 +378,39 @@ class SatBufferSession(CoverageSession):
             guard = self._cnf.pool.id(("tmp", self._plans))
             self._guards.append(guard)
             selectors = [*selectors, -guard]
+        elif self._table is not None and self.temporary:  # keep the table's rows in cdgs + temporary order
+            self._table.truncate(len(self.cdgs) - 1)
+            for g in [cdg, *self.temporary]:
+                self._table.add(g)
+            self._run.add_clauses([*clauses, selectors])
+            return
+        if self._table is not None:
+            self._table.add(cdg)
         self._run.add_clauses([*clauses, selectors])
 
     def _cleared(self) -> None:
         self._run.add_clauses([[-g] for g in self._guards])
         self._guards.clear()
+        if self._table is not None:
+            self._table.truncate(len(self.cdgs))
 
     def _solve(self, time_limit: float | None) -> Counterexample | None:
-        from anyorder.certify.variants import buffered_counterexample, validate_buffered_counterexample
+        from anyorder.certify.variants import buffered_counterexample
 
         answer = self._run.solve(self._guards, deadline_after(time_limit))
         if answer is None:
             raise TimeLimitReached(float(time_limit or 0.0), dict(self.stats))
         if not answer:
             return None
-        cdgs = self.cdgs + self.temporary
-        cx = buffered_counterexample(self.items, cdgs, self.buffer, self._cnf.decode(self._run.model))  # type: ignore[arg-type]
-        validate_buffered_counterexample(self.items, cdgs, self.buffer, cx)
-        return cx
+        order = self._cnf.decode(self._run.model)  # type: ignore[arg-type]
+        if len(order) != len(self.items) or set(order) != set(self.items):
+            raise InvalidCounterexample("the solver's positions do not form an arrival order")
+        if self._table is None:
+            return buffered_counterexample(self.items, self.cdgs + self.temporary, self.buffer, order)
+        times = self._table.overflow_times(order, self.buffer)
+        if not times.all():
+            raise InvalidCounterexample(f"order is buffer-compatible with CDG {int(times.argmin())}")
+        return Counterexample(order, order[: int(times.max(initial=0))])
 
     def close(self) -> None:
         self._run.close()
@@ -397,30 +420,46 @@ class ClassStringSession(CoverageSession):
     """Classes (with or without a buffer), ``sat`` or ``cpsat``: the outer string solver kept, blocks kept.
 
     A prefix is blocked only when a permanent plan covers every string that
-    starts with it, which stays true as plans are added.  With temporary CDGs
-    present a call answers through a fresh engine run (their blocks would not
-    outlive them).
+    starts with it, which stays true as plans are added.  The plan-state
+    machine grows a plan at a time; a proposal is followed through the newest
+    plans first and each further plan only as far as the shortest covering
+    prefix found so far, and an uncovered proposal's witness prefix is the
+    latest of the plans' failure times read off the same walk.  With temporary
+    CDGs present a call answers through a fresh engine run (their blocks would
+    not outlive them).
     """
 
     def __init__(self, items: Sequence[ItemId], engine: str, buffer: int, classes: Mapping[ItemId, str]) -> None:
         super().__init__(items, engine, buffer=buffer, classes=classes)
-        from anyorder.certify.recursive_classes import ClassMachine
         from anyorder.certify.class_strings import CpsatClassStrings, PysatClassStrings
+        from anyorder.certify.recursive_classes import ClassMachine
 
-        self._machine_type = ClassMachine
-        counts = ClassMachine(self.items, [], self.classes, buffer).start_counts()  # type: ignore[arg-type]
+        self._machine = ClassMachine(self.items, [], self.classes, buffer)  # type: ignore[arg-type]
+        counts = self._machine.start_counts()
         self._outer = PysatClassStrings(counts) if engine == "sat" else CpsatClassStrings(counts)
+        self._covered = False  # some plan covers every string from the start
+        self._fresh: list[CDG] = []
         self.stats["proposals"] = 0
 
+    def _added(self, cdg: CDG, temporary: bool) -> None:
+        if temporary:
+            return
+        machine = self._machine
+        machine.add(cdg)
+        self._fresh.append(cdg)
+        start = machine.clean((len(machine.graphs) - 1, 0, 0))
+        self._covered = self._covered or machine.succeeds(start)
+
     def _solve(self, time_limit: float | None) -> Counterexample | None:
-        from anyorder.certify.variants import class_counterexample, validate_class_counterexample
+        from anyorder.compat import class_compatible, realise_class_string
 
         if self.temporary:
             return super()._solve(time_limit)
         assert self.classes is not None
-        machine = self._machine_type(self.items, self.cdgs, self.classes, self.buffer)
-        if any(machine.succeeds(machine.clean(s)) for s in machine.start_states()):
+        if self._covered:
             return None
+        machine = self._machine
+        plans = range(len(machine.graphs) - 1, -1, -1)
         deadline = deadline_after(time_limit)
         while True:
             left = None if deadline is None else deadline - time.perf_counter()
@@ -430,13 +469,25 @@ class ClassStringSession(CoverageSession):
             if string is None:
                 return None
             self.stats["proposals"] += 1
-            lengths = [t for t in (machine.covering_prefix(string, i) for i in range(len(self.cdgs))) if t is not None]
-            if not lengths:
-                names = tuple(machine.class_names[c] for c in string)
-                cx = class_counterexample(self.items, self.cdgs, self.classes, self.buffer, names)
-                validate_class_counterexample(self.items, self.cdgs, self.classes, self.buffer, cx)
-                return cx
-            self._outer.block(string[: min(lengths)])
+            shortest: int | None = None
+            failed = 0
+            for i in plans:
+                covered, t = machine.trace(string, i, shortest)
+                if covered:
+                    shortest = t
+                elif shortest is None:
+                    failed = max(failed, t or 0)
+            if shortest is not None:
+                self._outer.block(string[:shortest])
+                continue
+            names = tuple(machine.class_names[c] for c in string)
+            order = tuple(realise_class_string(names, self.items, self.classes))
+            fresh, self._fresh = self._fresh, []
+            for g in fresh:  # a cheap guard against slips: the plans added since the last answer fail it
+                check = class_compatible(names, g, self.classes, buffer=self.buffer)
+                if check.compatible or (check.failed_at or 0) > failed:
+                    raise InvalidCounterexample("a plan just added realises the proposed class string")
+            return Counterexample(order, order[:failed], (), names)
 
     def close(self) -> None:
         self._outer.close()
