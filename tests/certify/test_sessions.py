@@ -12,6 +12,7 @@ from anyorder.certify.ndop import certify_ndop
 from anyorder.certify.sessions import (
     ClassStringSession,
     CpsatPlainSession,
+    RecursivePlainSession,
     SatBufferSession,
     SatPlainSession,
     open_session,
@@ -113,6 +114,7 @@ def test_open_session_picks_the_incremental_engine():
     items = ("a", "b", "c")
     assert isinstance(open_session(items, "sat"), SatPlainSession)
     assert isinstance(open_session(items, "cpsat"), CpsatPlainSession)
+    assert isinstance(open_session(items, "recursive"), RecursivePlainSession)
     assert isinstance(open_session(items, "sat", buffer=1), SatBufferSession)
     assert isinstance(open_session(items, "cpsat", classes=dict.fromkeys(items, "x")), ClassStringSession)
     with pytest.raises(InputError):
@@ -137,3 +139,41 @@ def test_ndop_with_sessions_matches_the_combinatorial_count(engine, per_round):
                      CertifyOptions(engine=engine, counterexamples=per_round, max_plans=None))
     assert r.certified and len({p.order for p in r.plans}) == 24  # p = 1: one plan per order (a batch may repeat one)
     assert r.stats["verify_calls"] >= r.stats["rounds"] + 1
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=rounds(max_n=6, max_rounds=10))
+def test_recursive_memo_is_used_and_every_round_agrees_with_a_fresh_search(case):
+    """The kept memo answers like a fresh Alg. 1 run each round; covered prefixes it skips stay covered."""
+    items, steps, _, _ = case
+    with RecursivePlainSession(items) as session:
+        check(session.instance(), session.counterexample(), "recursive")
+        for step in steps:
+            if step == "clear":
+                session.clear_temporary()
+            else:
+                session.add(step[0], temporary=step[1])
+            check(session.instance(), session.counterexample(), "recursive")
+        assert session._search.live_count == len(session.cdgs) + len(session.temporary)
+        assert all(session._search.present)
+
+
+def test_recursive_memo_skips_prefixes_proved_covered_in_earlier_rounds():
+    items = [Item(f"i{k}", "box:0.1,0.1,0.1") for k in range(6)]
+    opened = []
+
+    def spy(*args, **kwargs):
+        opened.append(open_session(*args, **kwargs))
+        return opened[-1]
+
+    import anyorder.certify.ndop as ndop
+
+    real, ndop.open_session = ndop.open_session, spy
+    try:
+        r = certify_ndop(items, Container("box", 1, 1, 1), SyntheticOracle(keep_probability=0.5, seed=6),
+                         CertifyOptions(engine="recursive", max_plans=None))
+    finally:
+        ndop.open_session = real
+    assert r.certified
+    assert verify_instance(CoverageInstance(tuple(i.id for i in items), tuple(p.cdg for p in r.plans)), "sat").covered
+    assert opened[0].stats["memo_hits"] > 0 and opened[0].stats["memo_prefixes"] > 0

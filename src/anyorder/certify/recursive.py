@@ -35,14 +35,41 @@ from anyorder.orders import counterexample_from_prefix
 
 VERTEX_ORDERS = ("fewest-roots", "most-roots", "listed")
 _CHECK_EVERY = 256
+_MEMO_LIMIT = 2_000_000
+
+
+class Memo:
+    """Prefixes (item indices) known covered: every order that starts with one is covered.
+
+    Adding CDGs keeps a covered prefix covered, so a session keeps these across
+    rounds.  Prefixes learnt while temporary CDGs are present go to
+    ``temporary`` and are forgotten with them (:meth:`forget_temporary`).
+    """
+
+    def __init__(self) -> None:
+        self.kept: set[tuple[int, ...]] = set()
+        self.temporary: set[tuple[int, ...]] = set()
+        self.learning_temporary = False
+
+    def covers(self, prefix: Sequence[int]) -> bool:
+        key = tuple(prefix)
+        return key in self.kept or key in self.temporary
+
+    def learn(self, prefix: Sequence[int]) -> None:
+        target = self.temporary if self.learning_temporary else self.kept
+        if len(target) < _MEMO_LIMIT:
+            target.add(tuple(prefix))
+
+    def forget_temporary(self) -> None:
+        self.temporary.clear()
 
 
 class _Search:
     """The mutable state of one Alg. 1 run (all items and graphs as integers)."""
 
     def __init__(self, items: Sequence[ItemId], cdgs: Sequence[CDG]) -> None:
-        index = {v: i for i, v in enumerate(items)}
-        n, m = len(items), len(cdgs)
+        self.index = {v: i for i, v in enumerate(items)}
+        n = len(items)
         self.n = n
         self.succ: list[list[Sequence[int]]] = []
         self.indeg: list[list[int]] = []
@@ -50,41 +77,61 @@ class _Search:
         self.touched: list[list[int]] = []
         self.edge_count: list[int] = []
         self.incident: list[list[int]] = [[] for _ in range(n)]
-        for g, cdg in enumerate(cdgs):
-            for w in cdg.items:
-                if w not in index:
-                    raise InputError(f"unknown item {w!r} in CDG {g}")
-            edges = transitive_reduction(n, [(index[u], index[v]) for u, v in cdg.edges])
-            succ: list = [()] * n  # one shared empty tuple for the many vertices without successors
-            indeg = [0] * n
-            deg = [0] * n
-            for iu, iv in edges:
-                if not succ[iu]:
-                    succ[iu] = []
-                succ[iu].append(iv)
-                indeg[iv] += 1
-                deg[iu] += 1
-                deg[iv] += 1
-            touched = [x for x in range(n) if deg[x]]
-            for x in touched:
-                self.incident[x].append(g)
-            self.succ.append(succ)
-            self.indeg.append(indeg)
-            self.deg.append(deg)
-            self.touched.append(touched)
-            self.edge_count.append(len(edges))
-        self.live = [True] * m
-        self.live_count = m
-        self.empty_live = sum(1 for c in self.edge_count if c == 0)
+        self.live: list[bool] = []
+        self.live_count = 0
+        self.empty_live = 0
         # nonroot[x]: live CDGs in which x has a predecessor; linked[x]: live CDGs in which x has an edge.
         self.nonroot = [0] * n
         self.linked = [0] * n
-        for g in range(m):
-            for x in self.touched[g]:
-                if self.indeg[g][x]:
-                    self.nonroot[x] += 1
-                self.linked[x] += 1
         self.present = [True] * n
+        for cdg in cdgs:
+            self.add(cdg)
+
+    def add(self, cdg: CDG) -> None:
+        """Append one CDG, live (only between searches: every vertex present, every CDG live)."""
+        index, n, g = self.index, self.n, len(self.succ)
+        for w in cdg.items:
+            if w not in index:
+                raise InputError(f"unknown item {w!r} in CDG {g}")
+        edges = transitive_reduction(n, [(index[u], index[v]) for u, v in cdg.edges])
+        succ: list = [()] * n  # one shared empty tuple for the many vertices without successors
+        indeg = [0] * n
+        deg = [0] * n
+        for iu, iv in edges:
+            if not succ[iu]:
+                succ[iu] = []
+            succ[iu].append(iv)
+            indeg[iv] += 1
+            deg[iu] += 1
+            deg[iv] += 1
+        touched = [x for x in range(n) if deg[x]]
+        for x in touched:
+            self.incident[x].append(g)
+            if indeg[x]:
+                self.nonroot[x] += 1
+            self.linked[x] += 1
+        self.succ.append(succ)
+        self.indeg.append(indeg)
+        self.deg.append(deg)
+        self.touched.append(touched)
+        self.edge_count.append(len(edges))
+        self.live.append(True)
+        self.live_count += 1
+        self.empty_live += not edges
+
+    def pop(self) -> None:
+        """Remove the last CDG (only between searches)."""
+        indeg = self.indeg.pop()
+        for x in self.touched.pop():
+            self.incident[x].pop()
+            if indeg[x]:
+                self.nonroot[x] -= 1
+            self.linked[x] -= 1
+        self.succ.pop()
+        self.deg.pop()
+        self.empty_live -= not self.edge_count.pop()
+        self.live.pop()
+        self.live_count -= 1
 
     # assign/undo are the hot path: the per-graph updates are written inline.
 
@@ -227,16 +274,44 @@ def verify_recursive(
 
 
 def _run(
-    search: _Search, stats: dict[str, int], deadline: float | None, time_limit: float | None, vertex_order: str
+    search: _Search,
+    stats: dict[str, int],
+    deadline: float | None,
+    time_limit: float | None,
+    vertex_order: str,
+    memo: Memo | None = None,
 ) -> list[int] | None:
-    """The search loop; returns the killing prefix (item indices) or None when covered."""
+    """The search loop; returns the killing prefix (item indices) or None when covered.
+
+    The search is left as it was found (every assignment undone) however the
+    loop ends, so a session can add CDGs to it afterwards.
+    """
+    frames: list[list] = []
+    try:
+        return _search_loop(search, stats, deadline, time_limit, vertex_order, memo, frames)
+    finally:
+        for frame in reversed(frames):
+            if frame[3] is not None:
+                search.undo(frame[3])
+            for x in frame[2]:
+                search.present[x] = True
+
+
+def _search_loop(
+    search: _Search,
+    stats: dict[str, int],
+    deadline: float | None,
+    time_limit: float | None,
+    vertex_order: str,
+    memo: Memo | None,
+    frames: list[list],
+) -> list[int] | None:
     n = search.n
     present, nonroot, linked = search.present, search.nonroot, search.linked
     listed = vertex_order == "listed"
     descending = vertex_order == "most-roots"
     prefix: list[int] = []
     # A frame: [candidates, next position, pruned singletons, undo record of the running child].
-    frames: list[list] = []
     calls = max_depth = pruned_total = 0
     entering = True
     while True:
@@ -247,6 +322,10 @@ def _run(
             if deadline is not None and calls % _CHECK_EVERY == 0 and time.perf_counter() > deadline:
                 stats.update(calls=calls, max_depth=max_depth, pruned_singletons=pruned_total)
                 raise TimeLimitReached(time_limit, stats)  # type: ignore[arg-type]
+            if memo is not None and memo.covers(prefix):
+                stats["memo_hits"] = stats.get("memo_hits", 0) + 1
+                entering = False
+                continue
             live = search.live_count
             remaining = [x for x in range(n) if present[x]]
             # Base case 1: a vertex that is a root in no live CDG.
@@ -292,4 +371,6 @@ def _run(
             for x in frame[2]:
                 present[x] = True
             frames.pop()
+            if memo is not None:
+                memo.learn(prefix)
             entering = False

@@ -20,9 +20,12 @@ session keeps what stays valid when a CDG is added:
 ``cpsat``, plain (:class:`CpsatPlainSession`)
     One CP-SAT model (canonical variables, transitivity once, one clause per
     CDG), solved each round with the last counterexample as a hint.
+``recursive``, plain (:class:`RecursivePlainSession`)
+    Alg. 1's integer graphs grown a CDG at a time, and a memo of the prefixes
+    its searches proved covered (adding plans keeps them covered).
 everything else (:class:`CoverageSession`)
     Each call answers with a fresh :func:`verify_instance` (the recursive
-    engines rebuild their integer graphs; measured in ``docs/results.md``).
+    buffer and class engines rebuild their machines).
 
 *Temporary* CDGs (the virtual ones NDOP adds to draw several counterexamples
 per round) hold until :meth:`CoverageSession.clear_temporary`.
@@ -352,6 +355,58 @@ class CpsatPlainSession(CoverageSession):
         return Counterexample(order, prefix, precedences_for_prefix(cdgs, prefix))
 
 
+class RecursivePlainSession(CoverageSession):
+    """Plain coverage with Alg. 1 (``recursive``): its integer graphs and its memo kept across rounds.
+
+    The search state (:class:`~anyorder.certify.recursive._Search`) grows a
+    CDG at a time instead of being rebuilt, and every prefix a search proved
+    covered (:class:`~anyorder.certify.recursive.Memo`) is skipped by later
+    searches: adding plans keeps it covered.  Temporary CDGs are appended and
+    popped again; what is learnt while they are present is forgotten with them.
+    """
+
+    def __init__(self, items: Sequence[ItemId]) -> None:
+        super().__init__(items, "recursive")
+        from anyorder.certify.recursive import Memo, _Search
+
+        self._search = _Search(self.items, [])
+        self._memo = Memo()
+        self._temporary = 0
+
+    def _added(self, cdg: CDG, temporary: bool) -> None:
+        if not temporary and self._temporary:  # keep the temporary CDGs last, so they can be popped
+            for _ in range(self._temporary):
+                self._search.pop()
+            self._search.add(cdg)
+            for g in self.temporary:
+                self._search.add(g)
+            self._memo.forget_temporary()  # learnt with the temporaries present; recomputed cheaply
+            return
+        self._search.add(cdg)
+        self._temporary += temporary
+        self._memo.learning_temporary = self._temporary > 0
+
+    def _cleared(self) -> None:
+        for _ in range(self._temporary):
+            self._search.pop()
+        self._temporary = 0
+        self._memo.forget_temporary()
+        self._memo.learning_temporary = False
+
+    def _solve(self, time_limit: float | None) -> Counterexample | None:
+        from anyorder.certify.recursive import _run
+        from anyorder.orders import counterexample_from_prefix
+
+        deadline = None if time_limit is None else time.perf_counter() + time_limit
+        stats: dict[str, int] = {"calls": 0, "max_depth": 0, "pruned_singletons": 0}
+        prefix = _run(self._search, stats, deadline, time_limit, "fewest-roots", self._memo)
+        self.stats["memo_hits"] = self.stats.get("memo_hits", 0) + stats.get("memo_hits", 0)
+        self.stats["memo_prefixes"] = len(self._memo.kept)
+        if prefix is None:
+            return None
+        return counterexample_from_prefix(self.items, self.cdgs + self.temporary, [self.items[i] for i in prefix])
+
+
 class SatBufferSession(CoverageSession):
     """k-buffered coverage (no classes) on one live CaDiCaL solver: one formula block per plan.
 
@@ -523,5 +578,7 @@ def open_session(
         return SatPlainSession(items)
     if engine == "cpsat" and len(items) <= FULL_TRANSITIVITY_ITEMS:
         return CpsatPlainSession(items)
+    if engine == "recursive":
+        return RecursivePlainSession(items)
     return CoverageSession(items, engine)
 
