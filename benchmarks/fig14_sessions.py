@@ -23,6 +23,7 @@ import argparse
 import json
 import math
 import os
+import re
 import resource
 import signal
 import subprocess
@@ -120,6 +121,27 @@ def run_cell(src: str, n: int, keep: float, buffer: int, n_classes: int, engine:
     raise SystemExit(f"cell {args} on {src} failed:\n{done.stderr}")
 
 
+LOG_LINE = re.compile(r"\s*\[(?P<label>.+) p=(?P<keep>[0-9.]+) n=(?P<n>\d+) (?P<engine>\w+) (?P<loop>\w+)\] "
+                      r"(?:cap \((?P<cplans>\d+) plans, (?P<cms>[0-9.]+) ms\)|"
+                      r"(?P<plans>\d+) / (?P<s>[0-9.]+) s / (?P<ms>[0-9.]+) ms) peak (?P<peak>[0-9.]+) MiB")
+
+
+def read_log(text: str) -> dict:
+    """The cells of a run's progress lines (the per-round ms stands for the verification time of one call)."""
+    out = {}
+    for line in text.splitlines():
+        m = LOG_LINE.match(line)
+        if not m:
+            continue
+        capped = m["cplans"] is not None
+        cell = {"plans": int(m["cplans"] or m["plans"]), "verify_calls": 1,
+                "verify_seconds": float(m["cms"] if capped else m["ms"]) / 1000,
+                "seconds": float("nan") if capped else float(m["s"]), "capped": "time" if capped else "",
+                "peak_mib": float(m["peak"])}
+        out[float(m["keep"]), m["label"], int(m["n"]), m["engine"], m["loop"]] = cell
+    return out
+
+
 def fmt(cell: dict) -> str:
     per = 1000 * cell["verify_seconds"] / max(cell["verify_calls"], 1)
     if cell["capped"] == "time":
@@ -148,6 +170,28 @@ def tables(results: dict, markdown: bool) -> str:
                 lines = [title] + ["  ".join(r) for r in [header] + body]
             out.append("\n".join(lines) + "\n")
     return "\n".join(out)
+
+
+def reach(results: dict) -> str:
+    """Markdown: per p and variant, the largest n each loop certified within its budget, and how many further."""
+    lines = ["| p | variant | old loop: largest n | new loop: largest n | further |", "|---|---|---|---|---|"]
+    for keep in sorted({k for k, *_ in results}, reverse=True):
+        for label, *_ in VARIANTS:
+            best = {}
+            for loop in ("old", "new"):
+                done = [(n, c) for (k, lab, n, e, lp), c in results.items()
+                        if k == keep and lab == label and lp == loop and e == "sat" and not c["capped"]]
+                best[loop] = max(done, key=lambda x: x[0]) if done else None
+            if not any(best.values()):
+                continue
+            cells = [f"n = {b[0]} ({b[1]['plans']}, {b[1]['seconds']:.1f} s)" if b else "none" for b in
+                     (best["old"], best["new"])]
+            ends = [k for k in results if k[0] == keep and k[1] == label and results[k]["capped"]]
+            further = (f"+{best['new'][0] - best['old'][0]}" if best["old"] and best["new"] else "")
+            if not ends:
+                further += " (end of sweep)"
+            lines.append(f"| {keep} | {label} | {cells[0]} | {cells[1]} | {further} |")
+    return "\n".join(lines) + "\n"
 
 
 def plot(results: dict, path: str) -> None:
@@ -195,13 +239,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--loops", default="new,old", help="which of the loops to run (new, old)")
     parser.add_argument("--markdown", action="store_true")
     parser.add_argument("--json", default=None, help="append the cells to this JSON file")
-    parser.add_argument("--from-json", default=None, help="only print / plot cells stored earlier")
+    parser.add_argument("--from-json", default=None, help="only print / plot cells stored earlier (files, comma-separated)")
+    parser.add_argument("--from-log", default=None,
+                        help="only print / plot the cells of earlier runs' progress lines (stderr files, comma-separated;"
+                             " for runs stopped before they wrote their JSON)")
     parser.add_argument("--plot", default=None, metavar="PNG")
     args = parser.parse_args(argv)
     results: dict = {}
-    if args.from_json:
-        for row in json.loads(Path(args.from_json).read_text()):
-            results[tuple(row["key"])] = row["cell"]
+    if args.from_json or args.from_log:
+        for name in (args.from_json or "").split(",") if args.from_json else []:
+            for row in json.loads(Path(name).read_text()):
+                results[tuple(row["key"])] = row["cell"]
+        for name in args.from_log.split(",") if args.from_log else []:
+            results.update(read_log(Path(name).read_text()))
     else:
         loops = [(loop, src) for loop, src in (("new", args.new), ("old", args.old))
                  if src and loop in args.loops.split(",")]
@@ -228,6 +278,7 @@ def main(argv: list[str] | None = None) -> int:
             rows = json.loads(path.read_text()) if path.exists() else []
             rows += [{"key": list(k), "cell": c} for k, c in results.items()]
             path.write_text(json.dumps(rows, indent=1) + "\n")
+    print(reach(results))
     print(tables(results, args.markdown))
     if args.plot:
         plot(results, args.plot)
