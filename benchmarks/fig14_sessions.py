@@ -110,8 +110,8 @@ def run_cell(src: str, n: int, keep: float, buffer: int, n_classes: int, engine:
              "peak_mib": 0.0}
     try:
         done = subprocess.run([sys.executable, "-c", CHILD, args], env=env, capture_output=True, text=True,
-                              timeout=cap * 20 + 120, preexec_fn=cpu_limit)
-    except subprocess.TimeoutExpired:  # wall-clock safety net only (a machine loaded twenty-fold)
+                              timeout=cap * 100 + 600, preexec_fn=cpu_limit)
+    except subprocess.TimeoutExpired:  # wall-clock safety net only (a machine loaded a hundredfold)
         return empty
     lines = [json.loads(x) for x in done.stdout.splitlines() if x.startswith("{")]
     if done.returncode == 0 and lines:
@@ -134,6 +134,8 @@ def read_log(text: str) -> dict:
         if not m:
             continue
         capped = m["cplans"] is not None
+        if capped and float(m["peak"]) == 0:  # stopped by the wall-clock safety net before any report: no data
+            continue
         cell = {"plans": int(m["cplans"] or m["plans"]), "verify_calls": 1,
                 "verify_seconds": float(m["cms"] if capped else m["ms"]) / 1000,
                 "seconds": float("nan") if capped else float(m["s"]), "capped": "time" if capped else "",
