@@ -174,8 +174,11 @@ def tables(results: dict, markdown: bool) -> str:
     return "\n".join(out)
 
 
-def reach(results: dict) -> str:
-    """Markdown: per p and variant, the largest n each loop certified within its budget, and how many further."""
+def reach(results: dict, last: int = 12) -> str:
+    """Markdown: per p and variant, the largest n each loop certified within its budget, and how many further.
+
+    ``last``: the sweep's largest n (a curve that certified it may have gone further).
+    """
     lines = ["| p | variant | old loop: largest n | new loop: largest n | further |", "|---|---|---|---|---|"]
     for keep in sorted({k for k, *_ in results}, reverse=True):
         for label, *_ in VARIANTS:
@@ -188,9 +191,8 @@ def reach(results: dict) -> str:
                 continue
             cells = [f"n = {b[0]} ({b[1]['plans']}, {b[1]['seconds']:.1f} s)" if b else "none" for b in
                      (best["old"], best["new"])]
-            ends = [k for k in results if k[0] == keep and k[1] == label and results[k]["capped"]]
             further = (f"+{best['new'][0] - best['old'][0]}" if best["old"] and best["new"] else "")
-            if not ends:
+            if best["new"] and best["new"][0] >= last:
                 further += " (end of sweep)"
             lines.append(f"| {keep} | {label} | {cells[0]} | {cells[1]} | {further} |")
     return "\n".join(lines) + "\n"
@@ -280,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
             rows = json.loads(path.read_text()) if path.exists() else []
             rows += [{"key": list(k), "cell": c} for k, c in results.items()]
             path.write_text(json.dumps(rows, indent=1) + "\n")
-    print(reach(results))
+    print(reach(results, args.max_n))
     print(tables(results, args.markdown))
     if args.plot:
         plot(results, args.plot)
