@@ -74,7 +74,7 @@ def table(out: Path) -> None:
     print("\n| object | faces | parts | poke-out (mm) | uncovered (mm) | CPU s |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")
     for r in sorted(parts, key=lambda r: -r["poke_mm"]):
-        print(f"| {r['source'].removeprefix('ycb:')} | {r['faces']} | {r['parts']} | {r['poke_mm']:.2f} "
+        print(f"| {r['source'].removeprefix('ycb:')} | {r['faces'] or '-'} | {r['parts']} | {r['poke_mm']:.2f} "
               f"| {r['uncovered_mm']:.3f} | {r['cpu_seconds']:.1f} |")
 
 

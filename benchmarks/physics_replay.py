@@ -25,7 +25,7 @@ Usage::
     python benchmarks/physics_replay.py replay old5.plans -o old5.replay
     python benchmarks/physics_replay.py table old5.replay new5.replay
     PYTHONPATH=/tmp/old/src python benchmarks/physics_replay.py certify docs/scale/datasets/5.jsonl --count 10 -o old5-certs
-    python benchmarks/physics_replay.py replay old5-certs/certified.jsonl --orders 20 -o old5-certs.replay
+    python benchmarks/physics_replay.py replay old5-certs/certified.jsonl --orders 20 --order-sets 5 -o old5-certs.replay
 
 Each step appends and skips the work already done (sets, plans, orders), so it can be resumed.
 """
@@ -172,12 +172,17 @@ def arrival_orders(items: list[str], count: int, seed: str) -> list[list[str]]:
     return [rng.sample(items, len(items)) for _ in range(count)]
 
 
-def replay_plans(plans: Path, out: Path, orders: int = 0) -> None:
-    """Replay a plans file (``plan``) or a certificates index (``certify``), skipping what ``out`` holds."""
+def replay_plans(plans: Path, out: Path, orders: int = 0, order_sets: int | None = None) -> None:
+    """Replay a plans file (``plan``) or a certificates index (``certify``), skipping what ``out`` holds.
+
+    Each certificate: every plan, then ``orders`` random arrival orders (only for
+    the first ``order_sets`` certificates, when given).
+    """
     from anyorder.proofs.certificate import load_certificate
     from anyorder.simulate import certificate_replays
 
     done = _done(out)
+    certificates = 0
     for line in plans.read_text().splitlines():
         row = json.loads(line)
         if "certificate" not in row and "certified" not in row:  # a plan line
@@ -188,10 +193,12 @@ def replay_plans(plans: Path, out: Path, orders: int = 0) -> None:
             continue
         if not row.get("certified"):
             continue
+        certificates += 1
         data = load_certificate(plans.parent / row["certificate"])
         jobs: list[tuple[str, list[str] | None]] = [(f"{row['id']}/plans", None)]
         items = [str(i["id"]) for i in data["items"]]
-        jobs += [(f"{row['id']}/order/{k}", o) for k, o in enumerate(arrival_orders(items, orders, row["id"]))]
+        if order_sets is None or certificates <= order_sets:
+            jobs += [(f"{row['id']}/order/{k}", o) for k, o in enumerate(arrival_orders(items, orders, row["id"]))]
         for key, order in jobs:
             if key in done:
                 continue
@@ -230,13 +237,15 @@ def table(paths: list[Path]) -> None:
                   f"| {sum(1 for r in part if r['moved'])} |")
     for path in paths:
         worst = sorted(
-            ((m["displacement"], m["rotation_degrees"], r.get("key", r["id"]), m["item"], m["moved_at"], m["shape"])
+            ((m["displacement"], m["rotation_degrees"], r.get("key", r["id"]), m["item"], m["moved_at"], m["shape"],
+              m.get("overlap", 0.0))
              for r in _rows(path) for m in r["items"] if m["moved"]),
             reverse=True,
         )
         print(f"\n{path.name}: moved items, largest displacement first")
-        for d, a, key, item, at, shape in worst[:20]:
-            print(f"  {key} {item}: {1000 * d:.1f} mm, {a:.1f} deg, moved when {at} was placed [{shape}]")
+        for d, a, key, item, at, shape, overlap in worst[:30]:
+            print(f"  {key} {item}: {1000 * d:.1f} mm, {a:.1f} deg, moved when {at} was placed [{shape}], "
+                  f"overlap when placed {1000 * overlap:.2f} mm")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -255,6 +264,7 @@ def main(argv: list[str] | None = None) -> int:
     r = sub.add_parser("replay")
     r.add_argument("plans", type=Path, help="plans file (plan) or certified.jsonl (certify)")
     r.add_argument("--orders", type=int, default=0, help="random arrival orders per certificate")
+    r.add_argument("--order-sets", type=int, default=None, help="... only for the first this many certificates")
     r.add_argument("-o", "--output", type=Path, required=True)
     t = sub.add_parser("table")
     t.add_argument("results", type=Path, nargs="+")
@@ -265,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
         ids = None if args.ids is None else args.ids.split(",")
         certify_sets(args.dataset, args.count, args.results, args.output, ids)
     elif args.step == "replay":
-        replay_plans(args.plans, args.output, args.orders)
+        replay_plans(args.plans, args.output, args.orders, args.order_sets)
     else:
         table(args.results)
     return 0
