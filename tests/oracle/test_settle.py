@@ -133,7 +133,7 @@ def test_settling_never_leaves_an_interpenetration(heights, x, y, yaw, shape) ->
     if rest.reason is not None:
         return
     body = _body("item", item, rest.transform)
-    scene = CollisionScene(Container("c", 0.3, 0.2, 0.2))
+    scene = CollisionScene()  # the blocks; the floor is checked below (walls are the containment check's)
     for k, block in enumerate(blocks):
         scene.add(block, f"block {k}")
     assert scene.penetrations(body, TOL) == []
@@ -196,3 +196,16 @@ def test_the_planner_does_not_keep_the_rolling_apple_pose() -> None:
     if isinstance(result, Plan):
         moved = np.asarray(result.poses["apple"].translation) - np.asarray(poses["apple"].translation)
         assert np.linalg.norm(moved) > 0.005
+
+
+def test_a_rest_on_another_item_needs_its_centre_of_mass_2_mm_inside_the_points_it_touches() -> None:
+    block = trimesh.creation.box(bounds=[[0.0, 0.0, 0.0], [0.1, 0.1, 0.05]])
+    brick = trimesh.creation.box((0.1, 0.05, 0.01))
+    start = _start(np.eye(3), (0.1 - 0.001, 0.05, 0.0556))  # centre of mass 1 mm inside the block's edge
+    rest = settle(brick, start, [block], drop_limit=0.01)
+    assert rest.reason is not None and "1.0 mm inside" in rest.reason
+    start[0, 3] = 0.1 - 0.003  # 3 mm inside (the tilt margin: atan(3 / 5) is far above 3 degrees)
+    assert settle(brick, start, [block], drop_limit=0.01).reason is None
+    # on the bare floor no margin is asked beyond the resting face's own
+    floor = _start(np.eye(3), (0.1, 0.05, 0.0051))
+    assert settle(brick, floor, [], drop_limit=0.01).reason is None

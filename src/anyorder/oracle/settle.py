@@ -18,7 +18,8 @@ nothing beneath stops it from tipping.  A rolling or tipping item is thus
 accepted only where something stops it.  And a rest on other items (not on the
 bare floor, which is flat and never moves) must have a margin: a tilt of
 ``min_tip_degrees`` (3) must not carry the centre of mass over the border of
-the touching points' polygon.  A round item on a round one touches over a
+the touching points' polygon, and the centre of mass must lie at least
+``min_margin`` (2 mm) inside it.  A round item on a round one touches over a
 patch a few millimetres across; that holds its centre of mass only in the
 rigid model, and the first small shock rolls it off (an apple on a toy
 airplane's back rolled 25 mm in the physics replay).
@@ -57,6 +58,9 @@ MAX_TURNS = 8
 MIN_TIP_DEGREES = 3.0
 """An item resting on other items must stand a tilt of this many degrees before it would tip: its centre of mass
 lies inside the polygon of the points it touches by at least its height over them times tan(3 degrees)."""
+MIN_MARGIN = 0.002
+"""Metres: ... and by at least 2 mm, four contact tolerances (scans and any engine's collision shapes differ by about
+1 mm from the solid)."""
 _EDGE_SPACING = 0.005  # points every 5 mm along edges longer than this (primitives have few vertices)
 _NEWTON_STEPS = 6
 _FACING = 0.5  # a face turned down has a normal z below this (60 degrees from vertical, beyond any tilt)
@@ -260,6 +264,7 @@ def settle(
     max_tilt_degrees: float = MAX_TILT_DEGREES,
     max_turns: int = MAX_TURNS,
     min_tip_degrees: float = MIN_TIP_DEGREES,
+    min_margin: float = MIN_MARGIN,
     touch: float = TOUCH,
     clearance: float = SETTLE_CLEARANCE,
 ) -> Settled:
@@ -282,6 +287,8 @@ def settle(
     min_tip_degrees : float
         Reject a rest, other than on the bare floor, that a smaller tilt would tip
         (the centre of mass too near the border of the touching points' polygon for its height).
+    min_margin : float
+        ... or whose centre of mass lies less than this inside that polygon.
     touch : float
         A point within this vertical gap of a surface touches it.
     clearance : float
@@ -338,12 +345,17 @@ def settle(
         margin, pivot, axis = _pivot(touching, current[:3, 3])
         if axis is None:
             tip = _tip_degrees(margin, touching, current[:3, 3])
-            if tip < min_tip_degrees and float(touching[:, 2].max()) > touch + clearance:
+            off_floor = float(touching[:, 2].max()) > touch + clearance
+            if off_floor and tip < min_tip_degrees:
                 return Settled(None, f"the points it rests on are too close together: a tilt of {tip:.1f} degrees "
                                f"would tip it (at least {min_tip_degrees:g} needed off the floor)", tilt, turns)
+            if off_floor and margin < min_margin:
+                return Settled(None, f"its centre of mass is {1000 * margin:.1f} mm inside the points it rests on "
+                               f"(at least {1000 * min_margin:g} mm needed off the floor)", tilt, turns)
             return Settled(current, None, tilt, turns, touching)
         if turns >= max_turns:
-            return Settled(None, f"it does not come to rest within {max_turns} turns about new contacts (it rolls)", tilt, turns)
+            reason = f"it does not come to rest within {max_turns} turns about new contacts (it rolls)"
+            return Settled(None, reason, tilt, turns)
         turned = _turn_to_contact(gaps_at, current, points, gaps, pivot, axis, touch, clearance,
                                   max_tilt_degrees, transform)
         if isinstance(turned, str):
