@@ -190,8 +190,11 @@ def _wait_for_lines(path: Path, n: int, proc: subprocess.Popen, timeout: float =
 
 
 def _kill_records(n: int) -> list[DatasetRecord]:
+    """Two quick sets, then sets of 30 items (about half a second each), so the batch is still running
+    when a test interrupts it after the first lines, however fast the quick sets are."""
     return [DatasetRecord(f"k-{k:04d}", "5", {"items": [f"box:0.04,0.04,{0.01 + 0.001 * (j + 10 * k):g}"
-                                                        for j in range(5)]}, "s") for k in range(n)]
+                                                        for j in range(5 if k < 2 else 30)]}, "s")
+            for k in range(n)]
 
 
 class RunningBatch(NamedTuple):
