@@ -175,7 +175,13 @@ def _write_dataset(tmp_path: Path, records: list[DatasetRecord]) -> Path:
 def _start_batch(dataset: Path, results: Path, workers: int) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "anyorder.cli", "batch", str(dataset), "-o", str(results), "--oracle", "synthetic",
            "--keep-probability", "0.5", "--seed", "7", "--workers", str(workers), "--quiet"]
-    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
+                            preexec_fn=_interruptible)
+
+
+def _interruptible() -> None:
+    """Ctrl-C as at a terminal: a suite started in the background by a shell inherits SIGINT ignored."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _wait_for_lines(path: Path, n: int, proc: subprocess.Popen, timeout: float = 120.0) -> None:
