@@ -285,7 +285,6 @@ class HeightmapPlanner:
         self.score_pool = int(score_pool)
         self.backtracks = int(backtracks)
         self._backtracks_left = 0
-        self._banned: frozenset[tuple[int, int, int]] = frozenset()  # of the item being placed
         self.stats: dict[str, Any] = {}
         # orientations found to offer no grasp at all (grasps move with the item, so this holds anywhere)
         self._ungraspable: set[tuple[str, float, float, int, int]] = set()
@@ -445,10 +444,8 @@ class HeightmapPlanner:
             first_failure: tuple[str, ItemId] | None = None
             before = pile.snapshot() if self._backtracks_left else None  # cheap: the bodies are shared
             for v in ready:
-                self._banned = pile.banned.get(v, frozenset())
                 # an item placed again after an undo does not take its prior pose again either
                 reason = self._place_item(pile, shapes[v], None if v in pile.banned else prior_poses.get(v))
-                self._banned = frozenset()
                 if reason is None:
                     if before is not None:
                         trail.append((before, list(ready), dict(waiting), v))
@@ -603,7 +600,7 @@ class HeightmapPlanner:
                 reasons.append(f"prior pose rejected ({settled.reason})")
         maps = self._orientations(shape)
         key = self._key(shape)
-        candidates = self._candidates(pile, maps)
+        candidates = self._candidates(pile, maps, pile.banned.get(v, frozenset()))
         first = next(candidates, None)
         if first is None:
             return "no free position leaves it inside the container"
@@ -712,12 +709,13 @@ class HeightmapPlanner:
         while waiting:
             yield _Candidate(*heapq.heappop(waiting))
 
-    def _candidates(self, pile: _Pile, maps: Sequence[OrientedMaps]) -> Iterator[_Candidate]:
+    def _candidates(
+        self, pile: _Pile, maps: Sequence[OrientedMaps], banned: frozenset[tuple[int, int, int]] = frozenset()
+    ) -> Iterator[_Candidate]:
         """Every orientation x position scored; the best few per orientation, best first (none banned).
 
-        Positions that a backtracking search took from the item being placed are left out.
+        ``banned``: the (orientation, i, j) positions a backtracking search took from the item being placed.
         """
-        banned = self._banned
         for cand in self._scored_candidates(pile, maps):
             if (cand.orientation, cand.i, cand.j) not in banned:
                 yield cand
