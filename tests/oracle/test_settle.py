@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from anyorder.model import CDG, Container, Item, Plan, Pose
-from anyorder.oracle.base import PhysicsParams
+from anyorder.oracle.base import FRICTION_SAFETY, TILT_MARGIN_DEGREES, PhysicsParams
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.collision import CollisionScene
 from anyorder.oracle.contacts import find_contacts
@@ -209,3 +209,25 @@ def test_a_rest_on_another_item_needs_its_centre_of_mass_2_mm_inside_the_points_
     # on the bare floor no margin is asked beyond the resting face's own
     floor = _start(np.eye(3), (0.1, 0.05, 0.0051))
     assert settle(brick, floor, [], drop_limit=0.01).reason is None
+
+
+def test_the_bowl_that_rolled_the_mustard_bottle_over_is_not_accepted() -> None:
+    doc = json.loads((DATA / "bowl_on_mustard_bottle.json").read_text())
+    c = doc["container"]
+    container = Container(c["name"], c["length"], c["width"], c["height"])
+    items = {e["id"]: Item(e["id"], e["source"], mass=e["mass"]) for e in doc["items"]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        bodies = [place(load_shape(items[v]), Pose.from_matrix(doc["poses"][v])) for v in doc["order"]]
+    contacts = find_contacts(bodies, container)
+    balanced = PhysicsParams(mu=0.5 / FRICTION_SAFETY)
+    # why the check without a margin accepted it: upright, the pile balances
+    assert pile_equilibrium(bodies, contacts, balanced).stable
+    # the bottle's real contact with the floor (its hull's lowest facet) does not hold the bowl's load over it
+    bottle, bowl = bodies
+    floor = bottle.mesh.vertices[bottle.mesh.vertices[:, 2] <= 1e-5]
+    load = (bottle.mass * bottle.com + bowl.mass * bowl.com) / (bottle.mass + bowl.mass)
+    assert support_margin(floor[:, :2], load[:2])[0] < 0.0
+    # with the planner's margin the bottle rolls
+    tilted = pile_equilibrium(bodies, contacts, balanced, tilt_degrees=TILT_MARGIN_DEGREES)
+    assert not tilted.stable and tilted.worst_body == "mustard_bottle"

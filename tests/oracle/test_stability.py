@@ -311,3 +311,30 @@ def test_a_box_wedged_between_walls_is_not_supported():
     res = pile_equilibrium([body], contacts, PhysicsParams(mu=0.5))
     assert not res.stable and "rests on nothing" in res.message
     assert not solve_equilibrium([body], contacts, 0.5).stable
+
+
+@pytest.mark.parametrize("dx, stable", [(0.0, True), (0.046, True), (0.049, False)])
+def test_a_tilt_margin_rejects_a_load_near_the_border_of_its_support(dx, stable):
+    # upright, the upper box balances until its centre of mass passes the lower box's edge (0.05 off);
+    # tilted 3 degrees, its centre of mass (0.05 above the contact) must stay 0.05 tan(3 deg) = 2.6 mm inside
+    lower = box_body("lower", (0.1, 0.1, 0.1), (0.3, 0.2, 0.05))
+    upper = box_body("upper", (0.1, 0.1, 0.1), (0.3 + dx, 0.2, 0.15))
+    bodies = [lower, upper]
+    contacts = find_contacts(bodies, BOX)
+    assert pile_equilibrium(bodies, contacts, PhysicsParams(mu=0.4)).stable
+    res = pile_equilibrium(bodies, contacts, PhysicsParams(mu=0.4), tilt_degrees=3.0)
+    assert res.stable is stable
+    if not stable:
+        assert res.worst_body == "upper" and "tilted 3 degrees" in res.message
+
+
+def test_a_tilt_margin_takes_no_friction_from_side_contacts():
+    # a narrow slab standing on its edge against the wall x = 0: upright it stands, and friction at the wall
+    # (pressed there by friction at the floor) would hold it tilted away from the wall too; with the margin a side
+    # contact only pushes, so tilted away from the wall it tips, and tilted towards the wall it leans on it
+    slab = box_body("slab", (0.004, 0.2, 0.2), (0.002, 0.2, 0.1))
+    contacts = find_contacts([slab], BOX)
+    assert any(c.b == "wall x-" for c in contacts)
+    assert pile_equilibrium([slab], contacts, PhysicsParams(mu=0.4)).stable
+    away = pile_equilibrium([slab], contacts, PhysicsParams(mu=0.4), tilt_degrees=3.0)
+    assert not away.stable and "towards 0 degrees" in away.message

@@ -20,6 +20,11 @@ CONTACT_TOLERANCE = 0.0005
 FRICTION_SAFETY = 1.25
 """The planner balances every pile with friction ``mu / FRICTION_SAFETY`` (0.4 for mu = 0.5), a margin
 against rounding and small shocks; certificates record and the checker uses the true ``mu``."""
+TILT_MARGIN_DEGREES = 3.0
+"""... and every pile it builds must also stand with gravity tilted 3 degrees towards any of eight directions (a
+sideways push of 5 % of each item's weight): a load that the contacts hold only at the border of a support, where
+the 0.5 mm tolerance widens a curved item's line of contact into a patch, is rejected (a bowl on a lying mustard
+bottle rolled it over in the physics replay)."""
 
 
 @dataclass(frozen=True)

@@ -81,7 +81,7 @@ from anyorder.deadline import check_planning_deadline
 from anyorder.errors import Infeasible, InputError
 from anyorder.graphs import connected_components
 from anyorder.model import CDG, Container, Edge, Item, ItemId, Plan, Pose
-from anyorder.oracle.base import FRICTION_SAFETY, PhysicsParams, PlanFailure
+from anyorder.oracle.base import FRICTION_SAFETY, TILT_MARGIN_DEGREES, PhysicsParams, PlanFailure
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.capacity import capacity_refutation, shape_orientations
 from anyorder.oracle.cdg import exact_cdg
@@ -784,7 +784,8 @@ class HeightmapPlanner:
         # their balance; the rest of the pile stood before and still does.
         group = _touching_group(body.id, pile.contacts + contacts, ENVIRONMENT)
         result = pile_equilibrium(
-            [b for b in others if b.id in group] + [body], pile.contacts + contacts, self._balance_params
+            [b for b in others if b.id in group] + [body], pile.contacts + contacts, self._balance_params,
+            tilt_degrees=TILT_MARGIN_DEGREES,
         )
         if not result.stable:
             return self._rejected("equilibrium", f"the pile is not in equilibrium ({result.worst_body} moves)")

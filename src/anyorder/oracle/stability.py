@@ -65,6 +65,8 @@ RESIDUAL_TOLERANCE = 1e-3
 # wedged between two walls, which an item lowered in from above, unloaded, never is.
 SUPPORT_MIN_NZ = 0.1
 _CONE_EDGES = 8
+TILT_DIRECTIONS = 8
+"""With a tilt margin, gravity is tilted towards this many horizontal directions, 45 degrees apart."""
 _REGULARISER = 1e-9
 FORCE_MODES = ("balance", "minimum-norm")
 
@@ -116,6 +118,7 @@ def pile_equilibrium(
     params: PhysicsParams = PhysicsParams(),
     fixed: Iterable[str] = ENVIRONMENT,
     forces: str = "balance",
+    tilt_degrees: float = 0.0,
 ) -> EquilibriumResult:
     """Can every body of the pile stand still under gravity and friction?
 
@@ -135,6 +138,11 @@ def pile_equilibrium(
         The forces reported: those of the verdict's NNLS solution (one
         balancing vertex, few contacts carry load), or, for a stable pile, the
         minimum-norm distribution (osqp; slower, the same verdict).
+    tilt_degrees : float
+        A margin: the pile must also stand with gravity tilted this far from
+        vertical towards each of ``TILT_DIRECTIONS`` horizontal directions (the
+        container tilted, or a sideways push of ``sin(tilt)`` of every body's
+        weight at its centre of mass).  0 (the default) checks gravity alone.
 
     Returns
     -------
@@ -176,9 +184,10 @@ def pile_equilibrium(
     rows: list[np.ndarray] = []
     cols: list[np.ndarray] = []
     vals: list[np.ndarray] = []
+    margin_entries: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # the tilt margin's matrix
     used: list[tuple[int, int, np.ndarray]] = []  # (contact index, first column, generators)
     supported: set[str] = set()
-    n_cols = 0
+    n_cols = n_margin_cols = 0
     for index, c in enumerate(contacts):
         if c.a not in present or not (c.b in present or c.b in fixed_names):
             continue
@@ -192,31 +201,37 @@ def pile_equilibrium(
         gens = _cone_generators(normal, params.mu) * force_unit
         k = len(gens)
         col = np.arange(n_cols, n_cols + k)
-        for body, sign in ((c.a, 1.0), (c.b, -1.0)):
-            if body not in row_of:
-                continue
-            lever = np.asarray(c.point, dtype=np.float64) - com[body]
-            block = np.hstack((gens / weight[body], np.cross(lever, gens) / (weight[body] * size[body])))
-            r0 = row_of[body]
-            rows.append(np.repeat(np.arange(r0, r0 + 6)[None, :], k, axis=0).ravel())
+        blocks_of = _contact_blocks(c, gens, row_of, com, weight, size)
+        for r, block in blocks_of:
+            rows.append(np.repeat(r[None, :], k, axis=0).ravel())
             cols.append(np.repeat(col, 6))
-            vals.append(sign * block.ravel())
+            vals.append(block.ravel())
+        if tilt_degrees > 0.0:
+            # a side contact (an item beside a wall or another) holds nothing by friction in the margin check:
+            # nothing presses an item lowered in from above against its neighbour
+            side = abs(float(normal[2])) < SUPPORT_MIN_NZ
+            m_gens = normal[None, :] * force_unit if side else gens
+            m_col = np.arange(n_margin_cols, n_margin_cols + len(m_gens))
+            for r, block in (_contact_blocks(c, m_gens, row_of, com, weight, size) if side else blocks_of):
+                margin_entries.append((np.repeat(r[None, :], len(m_gens), axis=0).ravel(), np.repeat(m_col, 6),
+                                       block.ravel()))
+            n_margin_cols += len(m_gens)
         used.append((index, n_cols, gens))
         n_cols += k
 
     n_rows = 6 * len(moving)
-    target = np.zeros(n_rows)
-    for b in moving:
-        target[row_of[b.id] + 2] = 1.0  # the contacts must lift the whole weight
-    if n_cols == 0:
-        lam = np.zeros(0)
-        g_mat = sp.csc_matrix((n_rows, 0))
-    else:
-        g_mat = sp.csc_matrix(
-            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_rows, n_cols)
-        )
-        lam = _solve_nonnegative_least_squares(g_mat, target)
-    blocks = body_residuals(g_mat @ lam - target)
+    g_mat = _matrix(rows, cols, vals, n_rows, n_cols)
+    lam, blocks = _balance(g_mat, _target(n_rows, 0.0, 0.0))
+    tilted_towards = None
+    if tilt_degrees > 0.0 and float(blocks.max(initial=0.0)) <= RESIDUAL_TOLERANCE:
+        m_rows, m_cols, m_vals = (list(x) for x in zip(*margin_entries)) if margin_entries else ([], [], [])
+        m_mat = _matrix(m_rows, m_cols, m_vals, n_rows, n_margin_cols)
+        for k in range(TILT_DIRECTIONS):
+            angle = 2.0 * np.pi * k / TILT_DIRECTIONS
+            _, tilted = _balance(m_mat, _target(n_rows, np.radians(tilt_degrees), angle))
+            if float(tilted.max(initial=0.0)) > RESIDUAL_TOLERANCE:
+                blocks, tilted_towards = tilted, float(np.degrees(angle))
+                break
     residuals = {b.id: float(blocks[k]) for k, b in enumerate(moving)}
     for b in moving:
         if b.id not in supported:
@@ -225,7 +240,7 @@ def pile_equilibrium(
     residual = residuals[worst]
     stable = residual <= RESIDUAL_TOLERANCE
     if stable and forces == "minimum-norm" and n_cols:
-        lam = _minimum_norm_weights(g_mat, target)
+        lam = _minimum_norm_weights(g_mat, _target(n_rows, 0.0, 0.0))
     contact_forces = {index: lam[c0 : c0 + len(gens)] @ gens for index, c0, gens in used}
     if worst not in supported:
         message = f"unstable: body {worst!r} rests on nothing below it (side contacts only)"
@@ -234,7 +249,46 @@ def pile_equilibrium(
         message = f"stable: largest residual {residual:.2e} (tolerance {RESIDUAL_TOLERANCE:.0e})"
         return EquilibriumResult(True, residual, contact_forces, None, message, residuals)
     message = f"unstable: body {worst!r} unbalanced, residual {residual:.3g} (tolerance {RESIDUAL_TOLERANCE:.0e})"
+    if tilted_towards is not None:
+        message += f" with gravity tilted {tilt_degrees:g} degrees towards {tilted_towards:g} degrees from +x"
     return EquilibriumResult(False, residual, contact_forces, worst, message, residuals)
+
+
+def _contact_blocks(c: Contact, gens: np.ndarray, row_of: Mapping[str, int], com: Mapping[str, np.ndarray],
+                    weight: Mapping[str, float], size: Mapping[str, float]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The scaled force and torque rows of a contact's generators on each moving body it acts on:
+    (row indices (6,), block (k, 6)); ``b`` gets the opposite force."""
+    out = []
+    for body, sign in ((c.a, 1.0), (c.b, -1.0)):
+        if body not in row_of:
+            continue
+        lever = np.asarray(c.point, dtype=np.float64) - com[body]
+        block = np.hstack((gens / weight[body], np.cross(lever, gens) / (weight[body] * size[body])))
+        r0 = row_of[body]
+        out.append((np.arange(r0, r0 + 6), sign * block))
+    return out
+
+
+def _matrix(rows: list, cols: list, vals: list, n_rows: int, n_cols: int) -> sp.csc_matrix:
+    if not n_cols:
+        return sp.csc_matrix((n_rows, 0))
+    return sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_rows, n_cols))
+
+
+def _target(n_rows: int, tilt: float, towards: float) -> np.ndarray:
+    """What the contacts must supply on each body, in its scaled rows: minus its weight, gravity tilted ``tilt``
+    radians from vertical towards the horizontal direction ``towards`` (radians from +x); no torque."""
+    target = np.zeros(n_rows)
+    target[0::6] = -np.sin(tilt) * np.cos(towards)
+    target[1::6] = -np.sin(tilt) * np.sin(towards)
+    target[2::6] = np.cos(tilt)  # the contacts must lift the whole weight
+    return target
+
+
+def _balance(g_mat: sp.csc_matrix, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The NNLS generator weights and each body's residual."""
+    lam = _solve_nonnegative_least_squares(g_mat, target) if g_mat.shape[1] else np.zeros(0)
+    return lam, body_residuals(g_mat @ lam - target)
 
 
 def body_residuals(scaled: np.ndarray) -> np.ndarray:
