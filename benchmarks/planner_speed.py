@@ -77,6 +77,8 @@ def worker(category: str, ids: list[int], profile: str | None) -> None:
         if isinstance(result, Plan):
             text = json.dumps([list(result.order), [[round(x, 6) for x in result.poses[v].translation]
                                                     for v in result.order], sorted(result.cdg.edges)])
+            text += json.dumps([[[round(x, 6) for x in row] for row in result.poses[v].rotation]
+                                for v in result.order])  # the whole pose: rotations to 1e-6 too
             digest = hashlib.sha256(text.encode()).hexdigest()[:12]
         print(json.dumps({"set": records[index].id, "packed": isinstance(result, Plan), "wall": wall, "cpu": cpu,
                           "plan": digest, "cdg_cpu": cdg_cpu[0],

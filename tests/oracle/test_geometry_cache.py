@@ -106,6 +106,25 @@ def test_surface_heights_match_every_triangle_and_bounds_hold(shapes, seed):
         assert np.all(low[found] <= heights[found] + 1e-15) and np.all(heights[found] <= high[found] + 1e-15)
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_a_grid_asked_again_answers_as_a_fresh_one_bit_for_bit(shapes, seed):
+    """The split buckets of a grid queried more than once give exactly the pairs and heights of the first query's
+    whole buckets, on random points and on the vertices and edge midpoints of the triangles (the hard cases)."""
+    rng = np.random.default_rng(300 + seed)
+    body = random_bodies(shapes, rng, count=1)[0]
+    triangles = np.asarray(body.mesh.triangles)
+    lo, hi = body.mesh.bounds[0][:2] - 0.01, body.mesh.bounds[1][:2] + 0.01
+    points = np.concatenate([rng.uniform(lo, hi, (2000, 2)), triangles[:, :, :2].reshape(-1, 2),
+                             triangles[:, :2, :2].mean(axis=1)])
+    reused = triangle_grid.TriangleGrid(triangles)
+    reused.covering(triangles[:1, 0, :2], eps=0.0)  # the next queries go through the split buckets
+    for eps in (1e-9, 0.0, -1e-9):
+        first = triangle_grid.TriangleGrid(triangles).covering(points, eps)
+        again = reused.covering(points, eps)
+        assert reused._fine is not None
+        assert all(np.array_equal(a, b) for a, b in zip(first, again))
+
+
 def test_a_mesh_changed_in_place_gets_a_new_grid_and_hierarchy():
     box = trimesh.creation.box((0.2, 0.2, 0.1))
     point = np.array([[0.0, 0.0]])

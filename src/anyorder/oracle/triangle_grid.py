@@ -8,7 +8,10 @@ boxes once; a query then tests each point only against the triangles of its
 bucket.  Grids are kept per mesh (:func:`mesh_grid`), keyed by the mesh object
 and the hash of its data, so a mesh changed in place gets a new grid and one
 queried a thousand times (a placed item checked against every candidate
-placement) is bucketed once.
+placement) is bucketed once.  A grid asked a second time also splits each
+bucket into 3 x 3 sub-cells (triangles listed where their slightly widened boxes
+reach) and keeps each triangle's edge terms, so later queries test fewer pairs
+with less arithmetic and give bit for bit the answers of the whole buckets.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import numpy as np
 import trimesh
 
 _MAX_CELLS_PER_AXIS = 256
+_SUB = 3  # sub-cells per bucket side of the finer index a grid queried more than once builds
 _CACHE_SIZE = 512
 _GRIDS: OrderedDict[tuple[int, int, str], tuple[trimesh.Trimesh, "TriangleGrid", np.ndarray]] = OrderedDict()
 
@@ -45,6 +49,7 @@ class TriangleGrid:
             self.origin, self.cell, self.shape = np.zeros(2), 1.0, np.ones(2, dtype=np.int64)
             self.start, self.members = np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64)
             self.z_low, self.z_high = np.full(1, np.inf), np.full(1, -np.inf)
+            self._terms, self._fine, self._queries = None, None, 0
             return
         xy = self.triangles[:, :, :2]
         lo, hi = xy.min(axis=1), xy.max(axis=1)
@@ -68,6 +73,57 @@ class TriangleGrid:
         self.z_low, self.z_high = np.full(cells, np.inf), np.full(cells, -np.inf)
         np.minimum.at(self.z_low, bucket, z.min(axis=1)[tri])
         np.maximum.at(self.z_high, bucket, z.max(axis=1)[tri])
+        self._entries = (tri, bucket)  # every (triangle, bucket) pair, for the finer index
+        self._fine: tuple[np.ndarray, np.ndarray] | None = None
+        self._terms: np.ndarray | None = None
+        self._queries = 0
+
+    def _triangle_terms(self) -> np.ndarray:
+        """Per triangle, what :meth:`covering` needs of it, computed once (the same floats as per pair).
+
+        Columns: a's x, y, z; the edges b - a and c - a in x, y; their determinant; b's and c's z minus a's.
+        """
+        if self._terms is None:
+            a, b, c = self.triangles[:, 0], self.triangles[:, 1], self.triangles[:, 2]
+            v0 = b[:, :2] - a[:, :2]
+            v1 = c[:, :2] - a[:, :2]
+            det = v0[:, 0] * v1[:, 1] - v1[:, 0] * v0[:, 1]
+            self._terms = np.column_stack([a, v0, v1, det, b[:, 2] - a[:, 2], c[:, 2] - a[:, 2]])
+        return self._terms
+
+    def _sub(self, xy: np.ndarray, cell: np.ndarray) -> np.ndarray:
+        """The sub-cell (0.._SUB - 1 per axis) of points (or box corners) ``xy`` within their buckets ``cell``."""
+        frac = (xy - self.origin) / self.cell - cell
+        return np.clip(np.floor(frac * _SUB).astype(np.int64), 0, _SUB - 1)
+
+    def _fine_index(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each bucket split into _SUB x _SUB sub-cells, listing the triangles of the bucket whose box,
+        widened by far more than ``covering``'s ``eps`` can move an edge, meets the sub-cell.
+
+        A point tested only against the triangles of its sub-cell meets every triangle of its
+        bucket that can contain it (float subtraction and division are monotonic, so a point inside
+        a widened box has a sub-cell inside the box's range), in the same order: the answers of
+        :meth:`covering` are those of the bucket alone, with fewer pairs tested.
+        """
+        if self._fine is None:
+            tri, bucket = self._entries
+            xy = self.triangles[:, :, :2]
+            lo, hi = xy.min(axis=1), xy.max(axis=1)
+            widen = (1e-6 * np.max(hi - lo, axis=1) + 1e-6 * self.cell)[:, None]
+            cell = np.stack([bucket // self.shape[1], bucket % self.shape[1]], axis=1)
+            s_lo = self._sub(lo[tri] - widen[tri], cell)
+            s_hi = self._sub(hi[tri] + widen[tri], cell)
+            counts = (s_hi - s_lo + 1).prod(axis=1)
+            entry = np.repeat(np.arange(len(tri)), counts)
+            local = np.arange(len(entry)) - np.repeat(np.cumsum(counts) - counts, counts)
+            width_y = (s_hi[:, 1] - s_lo[:, 1] + 1)[entry]
+            sub = (s_lo[entry, 0] + local // width_y) * _SUB + s_lo[entry, 1] + local % width_y
+            key = bucket[entry] * (_SUB * _SUB) + sub
+            order = np.argsort(key, kind="stable")
+            members = tri[entry[order]]
+            start = np.concatenate([[0], np.cumsum(np.bincount(key, minlength=len(self.start) * _SUB * _SUB))])
+            self._fine = (start, members)
+        return self._fine
 
     def _cells(self, xy: np.ndarray) -> np.ndarray:
         return np.clip(np.floor((xy - self.origin) / self.cell).astype(np.int64), 0, self.shape - 1)
@@ -115,29 +171,37 @@ class TriangleGrid:
         points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         if len(points) == 0 or len(self.members) == 0:
             return empty
+        if abs(eps) > 1e-7:
+            raise ValueError(f"covering widens triangles by at most 1e-7, got eps={eps!r}")
         near, bucket = self._buckets(points)
         if len(near) == 0:
             return empty
-        first, many = self.start[bucket], self.start[bucket + 1] - self.start[bucket]
+        self._queries += 1
+        start, members = self.start, self.members
+        if self._queries > 1:  # a grid asked again is asked often: split its buckets (the same answers)
+            start, members = self._fine_index()
+            cell = np.stack([bucket // self.shape[1], bucket % self.shape[1]], axis=1)
+            sub = self._sub(points[near], cell)
+            bucket = bucket * (_SUB * _SUB) + sub[:, 0] * _SUB + sub[:, 1]
+        first, many = start[bucket], start[bucket + 1] - start[bucket]
         point_of_pair = np.repeat(near, many)
         offsets = np.arange(int(many.sum())) - np.repeat(np.cumsum(many) - many, many)
-        tri_of_pair = self.members[np.repeat(first, many) + offsets]
+        tri_of_pair = members[np.repeat(first, many) + offsets]
         if len(tri_of_pair) == 0:
             return empty
-        tri = self.triangles[tri_of_pair]
+        # the same floats as computing each pair's edges and determinant afresh
+        t = self._triangle_terms()[tri_of_pair]
         p = points[point_of_pair]
-        a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-        v0 = b[:, :2] - a[:, :2]
-        v1 = c[:, :2] - a[:, :2]
-        v2 = p - a[:, :2]
-        det = v0[:, 0] * v1[:, 1] - v1[:, 0] * v0[:, 1]
+        v2x, v2y = p[:, 0] - t[:, 0], p[:, 1] - t[:, 1]
+        det = t[:, 7]
         ok = np.abs(det) > 1e-18
         safe = np.where(ok, det, 1.0)
-        u = (v2[:, 0] * v1[:, 1] - v1[:, 0] * v2[:, 1]) / safe
-        v = (v0[:, 0] * v2[:, 1] - v2[:, 0] * v0[:, 1]) / safe
+        u = (v2x * t[:, 6] - t[:, 5] * v2y) / safe
+        v = (t[:, 3] * v2y - v2x * t[:, 4]) / safe
         inside = ok & (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps)
-        z = a[:, 2] + u * (b[:, 2] - a[:, 2]) + v * (c[:, 2] - a[:, 2])
-        return point_of_pair[inside], tri_of_pair[inside], z[inside]
+        t, u, v = t[inside], u[inside], v[inside]
+        z = t[:, 2] + u * t[:, 8] + v * t[:, 9]
+        return point_of_pair[inside], tri_of_pair[inside], z
 
 
 def _facing(mesh: trimesh.Trimesh, side: str) -> np.ndarray:
