@@ -15,7 +15,7 @@ from anyorder.model import Container
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.geometry import surface_heights
 from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
-from anyorder.oracle.loading import blocks_loading, loading_obstructions, sweep_height, swept_volume
+from anyorder.oracle.loading import blocks_loading, loading_blocked, loading_obstructions, sweep_height, swept_volume
 
 BOX = Container("box", 0.4, 0.3, 0.2)
 
@@ -116,6 +116,16 @@ def test_box_pairs_match_the_definition(spec_item, spec_other):
     # some point of `other` strictly above some point of the item on a shared vertical line
     expected = footprints_overlap and b_hi[2] > a_lo[2] + 1e-9
     assert blocks_loading(other, item) == expected
+
+
+@settings(max_examples=40, deadline=None)
+@given(LATTICE, st.lists(LATTICE, min_size=0, max_size=4))
+def test_loading_blocked_is_whether_any_obstruction_is_listed(spec_item, specs):
+    item = _lattice("item", spec_item)
+    others = [_lattice(f"o{k}", spec) for k, spec in enumerate(specs)]
+    small = Container("small", 0.12, 0.12, 0.2)  # lattice items may stick out of it, so walls block too
+    for container in (BOX, small, None):
+        assert loading_blocked(item, None, others, container) == bool(loading_obstructions(item, None, others, container))
 
 
 def test_sweep_height_and_swept_volume_of_a_box():

@@ -273,6 +273,34 @@ def loading_obstructions(
     return blocked
 
 
+def loading_blocked(
+    body: PlacedBody,
+    gripper_mesh: trimesh.Trimesh | None,
+    others: Sequence[PlacedBody],
+    container: Container | None,
+    tolerance: float = DEFAULT_TOLERANCE,
+    resolution: float = DEFAULT_RESOLUTION,
+) -> bool:
+    """Whether anything blocks the load: ``bool(loading_obstructions(...))``, stopping at the first obstruction.
+
+    The walls are tried first (a few triangles each), then the items.
+
+    Examples
+    --------
+    >>> def body(name, lo, hi):
+    ...     mesh = trimesh.creation.box(bounds=[lo, hi])
+    ...     return PlacedBody(name, mesh, 1.0, mesh.center_mass)
+    >>> item = body("item", [0.05, 0.05, 0.0], [0.1, 0.1, 0.05])
+    >>> shelf = body("shelf", [0.0, 0.0, 0.08], [0.2, 0.2, 0.09])
+    >>> loading_blocked(item, None, [shelf], Container("c", 0.3, 0.3, 0.2)), loading_blocked(item, None, [], None)
+    (True, False)
+    """
+    parts = [_part(body)] if gripper_mesh is None else [_part(body), _part(gripper_mesh)]
+    if container is not None and any(_blocks(parts, wall, tolerance, resolution) for _, wall in cached_walls(container)):
+        return True
+    return any(o.id != body.id and _blocks(parts, o.mesh, tolerance, resolution) for o in others)
+
+
 def blocks_loading(
     earlier: PlacedBody,
     later: PlacedBody,

@@ -91,7 +91,7 @@ from anyorder.oracle.geometry import ItemShape, make_pose, place
 from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
 from anyorder.oracle.heightmap import DEFAULT_RESOLUTION, Heightmap, OrientedMaps, oriented_maps
 from anyorder.oracle.items import load_shape
-from anyorder.oracle.loading import loading_obstructions
+from anyorder.oracle.loading import loading_blocked, loading_obstructions
 from anyorder.oracle.request import check_request, linear_extension
 from anyorder.oracle.settle import Settled, settle
 from anyorder.oracle.stability import pile_equilibrium
@@ -774,7 +774,7 @@ class HeightmapPlanner:
             return self._rejected("loading", "the gripper finds no grasp on it in this orientation", ungraspable=True)
         for grasp in grasps:
             candidate = gripper_mesh(self.gripper, body, grasp)
-            if not loading_obstructions(body, candidate, others, pile.container, tol):
+            if not loading_blocked(body, candidate, others, pile.container, tol):
                 tool, chosen = candidate, tuple(float(g) for g in grasp)
                 break
         if tool is None:
