@@ -49,7 +49,7 @@ class TriangleGrid:
             self.origin, self.cell, self.shape = np.zeros(2), 1.0, np.ones(2, dtype=np.int64)
             self.start, self.members = np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64)
             self.z_low, self.z_high = np.full(1, np.inf), np.full(1, -np.inf)
-            self._terms, self._fine, self._queries = None, None, 0
+            self._terms, self._box, self._fine, self._queries = None, None, None, 0
             return
         xy = self.triangles[:, :, :2]
         lo, hi = xy.min(axis=1), xy.max(axis=1)
@@ -71,11 +71,13 @@ class TriangleGrid:
         # the z range of each bucket's triangles bounds any height a query in that bucket can find
         z = self.triangles[:, :, 2]
         self.z_low, self.z_high = np.full(cells, np.inf), np.full(cells, -np.inf)
-        np.minimum.at(self.z_low, bucket, z.min(axis=1)[tri])
-        np.maximum.at(self.z_high, bucket, z.max(axis=1)[tri])
+        filled = np.nonzero(self.start[1:] > self.start[:-1])[0]  # buckets in order, each a run of members
+        self.z_low[filled] = np.minimum.reduceat(z.min(axis=1)[self.members], self.start[filled])
+        self.z_high[filled] = np.maximum.reduceat(z.max(axis=1)[self.members], self.start[filled])
         self._entries = (tri, bucket)  # every (triangle, bucket) pair, for the finer index
         self._fine: tuple[np.ndarray, np.ndarray] | None = None
         self._terms: np.ndarray | None = None
+        self._box: np.ndarray | None = None
         self._queries = 0
 
     def _triangle_terms(self) -> np.ndarray:
@@ -93,8 +95,25 @@ class TriangleGrid:
 
     def _sub(self, xy: np.ndarray, cell: np.ndarray) -> np.ndarray:
         """The sub-cell (0.._SUB - 1 per axis) of points (or box corners) ``xy`` within their buckets ``cell``."""
-        frac = (xy - self.origin) / self.cell - cell
+        frac = np.clip((xy - self.origin) / self.cell - cell, -1.0, 2.0)  # monotonic, and finite
         return np.clip(np.floor(frac * _SUB).astype(np.int64), 0, _SUB - 1)
+
+    def _boxes(self) -> np.ndarray:
+        """Per triangle, its xy box widened by far more than ``covering``'s ``eps`` (at most 1e-7) can move an
+        edge, (T, 4): x low, y low, x high, y high; unbounded for a nearly degenerate triangle (determinant
+        below 1e-6 of its extent squared), whose barycentric coordinates rounding could carry anywhere.
+
+        A point outside a triangle's box is never in the triangle for :meth:`covering`.
+        """
+        if self._box is None:
+            xy = self.triangles[:, :, :2]
+            lo, hi = xy.min(axis=1), xy.max(axis=1)
+            extent = np.max(hi - lo, axis=1)
+            widen = (1e-6 * extent + 1e-6 * self.cell)[:, None]
+            box = np.concatenate([lo - widen, hi + widen], axis=1)
+            box[np.abs(self._triangle_terms()[:, 7]) < 1e-6 * extent**2] = (-np.inf, -np.inf, np.inf, np.inf)
+            self._box = box
+        return self._box
 
     def _fine_index(self) -> tuple[np.ndarray, np.ndarray]:
         """Each bucket split into _SUB x _SUB sub-cells, listing the triangles of the bucket whose box,
@@ -107,12 +126,10 @@ class TriangleGrid:
         """
         if self._fine is None:
             tri, bucket = self._entries
-            xy = self.triangles[:, :, :2]
-            lo, hi = xy.min(axis=1), xy.max(axis=1)
-            widen = (1e-6 * np.max(hi - lo, axis=1) + 1e-6 * self.cell)[:, None]
+            boxes = self._boxes()
             cell = np.stack([bucket // self.shape[1], bucket % self.shape[1]], axis=1)
-            s_lo = self._sub(lo[tri] - widen[tri], cell)
-            s_hi = self._sub(hi[tri] + widen[tri], cell)
+            s_lo = self._sub(boxes[tri, :2], cell)
+            s_hi = self._sub(boxes[tri, 2:], cell)
             counts = (s_hi - s_lo + 1).prod(axis=1)
             entry = np.repeat(np.arange(len(tri)), counts)
             local = np.arange(len(entry)) - np.repeat(np.cumsum(counts) - counts, counts)
@@ -189,9 +206,12 @@ class TriangleGrid:
         tri_of_pair = members[np.repeat(first, many) + offsets]
         if len(tri_of_pair) == 0:
             return empty
+        p = points[point_of_pair]
+        box = self._boxes()[tri_of_pair]  # only pairs whose point is in the triangle's box can count
+        near = (p[:, 0] >= box[:, 0]) & (p[:, 0] <= box[:, 2]) & (p[:, 1] >= box[:, 1]) & (p[:, 1] <= box[:, 3])
+        point_of_pair, tri_of_pair, p = point_of_pair[near], tri_of_pair[near], p[near]
         # the same floats as computing each pair's edges and determinant afresh
         t = self._triangle_terms()[tri_of_pair]
-        p = points[point_of_pair]
         v2x, v2y = p[:, 0] - t[:, 0], p[:, 1] - t[:, 1]
         det = t[:, 7]
         ok = np.abs(det) > 1e-18
