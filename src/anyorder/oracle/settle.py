@@ -154,16 +154,27 @@ def _facing(mesh: trimesh.Trimesh, owner: np.ndarray, normal_z: np.ndarray, down
     return (per_vertex[owner[:, 0]] > -_FACING) | (per_vertex[owner[:, 1]] > -_FACING)
 
 
-def _upper_points(mesh: trimesh.Trimesh) -> np.ndarray:
-    """The sample points of a support next to a face not turned down (cached with the mesh)."""
+def _upper(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The sample points of a support next to a face not turned down, their order by x and their x in that
+    order (cached with the mesh)."""
     key = ("upper", id(mesh))
     cached = _SAMPLES_CACHE.get(key)  # type: ignore[call-overload]
     if cached is not None and cached[0] is mesh:
         return cached[1]
     points, owner = _samples(mesh)
     upper = points[_facing(mesh, owner, np.asarray(mesh.face_normals)[:, 2], down=False)]
-    _SAMPLES_CACHE[key] = (mesh, upper, owner)  # type: ignore[index]
-    return upper
+    by_x = np.argsort(upper[:, 0], kind="stable")
+    _SAMPLES_CACHE[key] = (mesh, (upper, by_x, upper[by_x, 0]), owner)  # type: ignore[index]
+    return upper, by_x, upper[by_x, 0]
+
+
+def _upper_within(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The upper sample points of a support (:func:`_upper`) with ``lo <= x, y <= hi`` and ``z <= hi[2]``, in
+    their own order (a slice of the x order, then sorted back)."""
+    upper, by_x, xs = _upper(mesh)
+    pick = np.sort(by_x[np.searchsorted(xs, lo[0], side="left") : np.searchsorted(xs, hi[0], side="right")])
+    theirs = upper[pick]
+    return theirs[(theirs[:, 1] >= lo[1]) & (theirs[:, 1] <= hi[1]) & (theirs[:, 2] <= hi[2])]
 
 
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -213,9 +224,7 @@ class _Gaps:
                 index = np.nonzero(over)[0]
                 found = np.isfinite(heights)
                 below[index[found]] = np.maximum(below[index[found]], heights[found])
-            theirs = _upper_points(support)
-            theirs = theirs[np.all((theirs[:, :2] >= lo[:2]) & (theirs[:, :2] <= hi[:2]), axis=1)]
-            under.append(theirs[theirs[:, 2] <= hi[2]])
+            under.append(_upper_within(support, lo, hi))
         gaps = points[:, 2] - below
         theirs = np.concatenate(under) if under else np.zeros((0, 3))
         if len(theirs):
