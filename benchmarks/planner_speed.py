@@ -9,10 +9,13 @@ seconds (CPU time is what other programs on a shared machine do not inflate).
 
 Usage::
 
-    python benchmarks/planner_speed.py --old /tmp/old/src --new src --sets 10:0-9 [--profile OUT]
+    python benchmarks/planner_speed.py --old /tmp/old/src --new src --sets 10:0-9 [--profile OUT] [--reference TREE]
 
 prints a table per set and the median speed-up; ``--profile`` also writes the
-cProfile top entries of both sides (cumulative time) to OUT.
+cProfile top entries of both sides (cumulative time) to OUT.  A plan's digest
+covers its order, every pose (translation and rotation, to 1e-6) and its CDG
+edges.  ``--reference`` runs a third tree after the two, whose plans the new
+ones are compared with and whose CPU seconds are listed beside them.
 """
 
 from __future__ import annotations
@@ -122,15 +125,17 @@ def main(argv: list[str] | None = None) -> int:
     old = _run(args.old, category, ids, args.profile and f"{args.profile}-old.txt")
     new = _run(args.new, category, ids, args.profile and f"{args.profile}-new.txt")
     reference = _run(args.reference, category, ids, None) if args.reference else old
+    extra = " CPU s reference |" if args.reference else ""
     print(f"| set | packed before / now | same plan as {'reference' if args.reference else 'before'} "
-          "| CPU s before | CPU s now | speed-up | CDG CPU s before | CDG CPU s now | CDG share now |")
-    print("|---|---|---|---:|---:|---:|---:|---:|---:|")
+          f"| CPU s before |{extra} CPU s now | speed-up | CDG CPU s before | CDG CPU s now | CDG share now |")
+    print("|---|---|---|---:|" + ("---:|" if args.reference else "") + "---:|---:|---:|---:|---:|")
     ratios = []
     for a, b, r in zip(old, new, reference):
         ratio = a["cpu"] / max(b["cpu"], 1e-9)
         ratios.append(ratio)
         same = "yes" if r["plan"] == b["plan"] else ("both fail" if not (r["packed"] or b["packed"]) else "no")
-        print(f"| {a['set']} | {a['packed']} / {b['packed']} | {same} | {a['cpu']:.2f} | {b['cpu']:.2f} | {ratio:.1f}x "
+        ref = f" {r['cpu']:.2f} |" if args.reference else ""
+        print(f"| {a['set']} | {a['packed']} / {b['packed']} | {same} | {a['cpu']:.2f} |{ref} {b['cpu']:.2f} | {ratio:.1f}x "
               f"| {a['cdg_cpu']:.2f} | {b['cdg_cpu']:.2f} | {100 * b['cdg_cpu'] / max(b['cpu'], 1e-9):.0f} % |")
     print(f"median speed-up (CPU) {statistics.median(ratios):.1f}x over {len(ratios)} sets; "
           f"packed before {sum(r['packed'] for r in old)}, now {sum(r['packed'] for r in new)}; "
@@ -139,6 +144,10 @@ def main(argv: list[str] | None = None) -> int:
           f"{100 * sum(r['cdg_cpu'] for r in old) / sum(r['cpu'] for r in old):.0f} %, now "
           f"{100 * sum(r['cdg_cpu'] for r in new) / sum(r['cpu'] for r in new):.0f} % (all sets), "
           f"median per set now {statistics.median(100 * r['cdg_cpu'] / max(r['cpu'], 1e-9) for r in new):.0f} %")
+    if args.reference:
+        print(f"reference: packed {sum(r['packed'] for r in reference)}, median CPU s "
+              f"{statistics.median(r['cpu'] for r in reference):.2f}, median speed-up of now over it "
+              f"{statistics.median(r['cpu'] / max(b['cpu'], 1e-9) for r, b in zip(reference, new)):.1f}x")
     for b in new:
         if not b["packed"]:
             print(f"{b['set']} now: {b['reason']}")
