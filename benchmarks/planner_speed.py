@@ -87,6 +87,7 @@ def worker(category: str, ids: list[int], profile: str | None) -> None:
                           "plan": digest, "cdg_cpu": cdg_cpu[0],
                           "reason": None if isinstance(result, Plan) else result.reason,
                           "cdg_seconds": cdg.get("seconds"), "solves": cdg.get("equilibrium_solves"),
+                          "rejections": planner.stats.get("rejections"),
                           "edges": len(result.cdg.edges) if isinstance(result, Plan) else None}), flush=True)
     if profiler:
         out = io.StringIO()
