@@ -211,15 +211,19 @@ def test_a_rest_on_another_item_needs_its_centre_of_mass_2_mm_inside_the_points_
     assert settle(brick, floor, [], drop_limit=0.01).reason is None
 
 
-def test_the_bowl_that_rolled_the_mustard_bottle_over_is_not_accepted() -> None:
-    doc = json.loads((DATA / "bowl_on_mustard_bottle.json").read_text())
+def _recorded_pile(name: str):
+    doc = json.loads((DATA / name).read_text())
     c = doc["container"]
     container = Container(c["name"], c["length"], c["width"], c["height"])
     items = {e["id"]: Item(e["id"], e["source"], mass=e["mass"]) for e in doc["items"]}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         bodies = [place(load_shape(items[v]), Pose.from_matrix(doc["poses"][v])) for v in doc["order"]]
-    contacts = find_contacts(bodies, container)
+    return bodies, find_contacts(bodies, container)
+
+
+def test_the_bowl_that_rolled_the_mustard_bottle_over_is_not_accepted() -> None:
+    bodies, contacts = _recorded_pile("bowl_on_mustard_bottle.json")
     balanced = PhysicsParams(mu=0.5 / FRICTION_SAFETY)
     # why the check without a margin accepted it: upright, the pile balances
     assert pile_equilibrium(bodies, contacts, balanced).stable
@@ -231,3 +235,11 @@ def test_the_bowl_that_rolled_the_mustard_bottle_over_is_not_accepted() -> None:
     # with the planner's margin the bottle rolls
     tilted = pile_equilibrium(bodies, contacts, balanced, tilt_degrees=TILT_MARGIN_DEGREES)
     assert not tilted.stable and tilted.worst_body == "mustard_bottle"
+
+
+def test_the_bleach_bottle_that_rocked_on_the_fork_is_not_accepted() -> None:
+    bodies, contacts = _recorded_pile("bleach_bottle_on_fork.json")
+    balanced = PhysicsParams(mu=0.5 / FRICTION_SAFETY)
+    assert pile_equilibrium(bodies, contacts, balanced).stable  # why it was accepted
+    tilted = pile_equilibrium(bodies, contacts, balanced, tilt_degrees=TILT_MARGIN_DEGREES)
+    assert not tilted.stable and tilted.worst_body == "bleach_cleanser"
