@@ -87,3 +87,57 @@ class OverflowTable:
         waiting = (((masks[None, None, :, :] & ~arrived[:, :, None, None]) != 0)
                    & ((arrived[:, :, None] & bit) != 0)[:, :, None, :])
         return waiting.sum(axis=3) > k
+
+
+class BlockedCountTable:
+    """Per plan, the size of its greedy buffer after every arrival *set*, for a growing list of plans.
+
+    The buffer after some arrivals depends only on the set of items arrived
+    (:mod:`anyorder.encodings.buffered_sets`), so a plan is one column of
+    ``2^n`` counts (:func:`~anyorder.encodings.buffered_sets.blocked_counts`),
+    and an order is checked against every plan by reading the rows of its n
+    prefix sets: one gather of ``n x plans`` bytes.  For small item counts
+    (the set-chain formula's :data:`~anyorder.encodings.buffered_sets.MAX_SET_ITEMS`).
+
+    Parameters
+    ----------
+    items : sequence of str
+        Bit ``i`` of a set stands for ``items[i]``.
+
+    Examples
+    --------
+    >>> from anyorder.encodings.buffered_sets import blocked_counts
+    >>> items = ("a", "b", "c")
+    >>> table = BlockedCountTable(items)
+    >>> table.add(blocked_counts(BitGraph.of(CDG(items, [("a", "b"), ("a", "c")]), items).ancestors, 3))
+    >>> table.add(blocked_counts(BitGraph.of(CDG(items, [("c", "b")]), items).ancestors, 3))
+    >>> table.overflow_times(("b", "c", "a"), 1).tolist()  # plan 0 after 2 arrivals; plan 1 never
+    [2, 0]
+    """
+
+    def __init__(self, items: Sequence[ItemId]) -> None:
+        self.items = tuple(items)
+        self._index = {v: i for i, v in enumerate(self.items)}
+        self._counts = np.zeros((1 << len(self.items), 16), dtype=np.int8)  # [set, plan]
+        self.size = 0
+
+    def add(self, counts: np.ndarray) -> None:
+        """Append one plan's column of counts (indexed by set mask)."""
+        if self.size == self._counts.shape[1]:
+            self._counts = np.concatenate([self._counts, np.zeros_like(self._counts)], axis=1)
+        self._counts[:, self.size] = counts
+        self.size += 1
+
+    def truncate(self, size: int) -> None:
+        """Keep only the first ``size`` plans."""
+        self.size = min(self.size, size)
+
+    def overflow_times(self, order: Sequence[ItemId], k: int) -> np.ndarray:
+        """Per plan: the length of the shortest prefix of ``order`` that overflows its k-buffer, 0 if none does."""
+        sets = []
+        arrived = 0
+        for v in order:
+            arrived |= 1 << self._index[v]
+            sets.append(arrived)
+        over = self._counts[sets, : self.size] > k  # [t - 1, plan]
+        return np.where(over.any(axis=0), over.argmax(axis=0) + 1, 0)

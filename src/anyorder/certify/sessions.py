@@ -11,9 +11,12 @@ session keeps what stays valid when a CDG is added:
     once, then one clause per added CDG (above 64 items: the pairs the CDGs
     use, with cycles cut lazily).  Learnt clauses survive between rounds.
 ``sat``, buffer (:class:`SatBufferSession`)
-    The buffered formula of :mod:`anyorder.encodings.buffered` (positions and
-    arrivals once, one block per plan) in a live CaDiCaL; each answer checked
-    against every plan in one numpy pass (:mod:`anyorder.certify.overflow`).
+    A live CaDiCaL on the chain of arrival sets of
+    :mod:`anyorder.encodings.buffered_sets` (up to 14 items: the sets and
+    positions once, one clause per plan), or on the time-indexed formula of
+    :mod:`anyorder.encodings.buffered` (one block of variables per plan); each
+    answer checked against every plan in one numpy pass
+    (:mod:`anyorder.certify.overflow`).
 ``sat`` / ``cpsat``, classes (:class:`ClassStringSession`)
     The outer class-string solver and its blocked prefixes: a prefix covered by
     some plan stays covered when plans are added.
@@ -67,6 +70,7 @@ from anyorder.orders import InvalidCounterexample, precedences_for_prefix, short
 
 FULL_TRANSITIVITY_ITEMS = 64
 SCAN_EDGES = 1_000
+BUFFER_ENCODINGS = ("sets", "times")
 
 
 class CoverageSession:
@@ -408,60 +412,108 @@ class RecursivePlainSession(CoverageSession):
 
 
 class SatBufferSession(CoverageSession):
-    """k-buffered coverage (no classes) on one live CaDiCaL solver: one formula block per plan.
+    """k-buffered coverage (no classes) on one live CaDiCaL solver.
 
-    Each answer is checked against every plan at once (:class:`OverflowTable`:
-    all must overflow, the prefix is the latest first overflow), so a round
-    costs a few array operations beyond the solver, not a Python pass per plan.
+    Two formulas (``encoding``): ``"sets"`` (the default up to
+    :data:`~anyorder.encodings.buffered_sets.MAX_SET_ITEMS` items), the chain of
+    arrival sets of :mod:`anyorder.encodings.buffered_sets` with one clause per
+    plan; ``"times"``, the time-indexed formula of
+    :mod:`anyorder.encodings.buffered` with one block of variables per plan.
+    Each answer is checked against every plan at once (all must overflow, the
+    prefix is the latest first overflow: :class:`BlockedCountTable` from the
+    same per-set counts with ``"sets"``, :class:`OverflowTable` with
+    ``"times"``), so a round costs a few array operations beyond the solver, not
+    a Python pass per plan; the plans added since the last answer are checked
+    once more on their own with :func:`~anyorder.compat.buffer_compatible`.
     """
 
-    def __init__(self, items: Sequence[ItemId], buffer: int, *, solver: str = "cadical195") -> None:
+    def __init__(
+        self, items: Sequence[ItemId], buffer: int, *, solver: str = "cadical195", encoding: str | None = None
+    ) -> None:
         super().__init__(items, "sat", buffer=buffer)
-        from anyorder.certify.overflow import MAX_ITEMS, OverflowTable
+        from anyorder.certify.overflow import MAX_ITEMS, BlockedCountTable, OverflowTable
         from anyorder.encodings.buffered import BufferedCnf
+        from anyorder.encodings.buffered_sets import MAX_SET_ITEMS, SetChainCnf
 
-        self._cnf = BufferedCnf(self.items, buffer)
+        if encoding is None:
+            encoding = "sets" if len(self.items) <= MAX_SET_ITEMS else "times"
+        if encoding not in BUFFER_ENCODINGS:
+            raise InputError(f"unknown buffer encoding {encoding!r} (choose from {', '.join(BUFFER_ENCODINGS)})")
+        if encoding == "sets" and len(self.items) > MAX_SET_ITEMS:
+            raise InputError(f"the 'sets' buffer encoding holds at most {MAX_SET_ITEMS} items")
+        self.encoding = encoding
+        self._table: BlockedCountTable | OverflowTable | None
+        if encoding == "sets":
+            self._cnf: SetChainCnf | BufferedCnf = SetChainCnf(self.items, buffer)
+            self._table = BlockedCountTable(self.items)
+        else:
+            self._cnf = BufferedCnf(self.items, buffer)
+            self._table = OverflowTable(self.items) if len(self.items) <= MAX_ITEMS else None
         self._run = SatRun(self._cnf.base, solver=solver, record=False)
-        self._table = OverflowTable(self.items) if len(self.items) <= MAX_ITEMS else None
+        self._rows: list[Any] = []  # what the table holds per plan, in cdgs + temporary order
+        self._fresh: list[tuple[CDG, bool]] = []  # added since the last answer: checked against it on their own
         self._guards: list[int] = []
         self._plans = 0
 
-    def _added(self, cdg: CDG, temporary: bool) -> None:
+    def _row(self, cdg: CDG) -> tuple[list[list[int]], list[int], Any]:
+        """The plan's clauses, its selectors and its row of the overflow table."""
+        from anyorder.encodings.buffered_sets import SetChainCnf, ancestor_masks, blocked_counts
+
+        if isinstance(self._cnf, SetChainCnf):
+            counts = blocked_counts(ancestor_masks(self.items, cdg), len(self.items))
+            return [], self._cnf.selectors(counts), counts
         clauses, selectors = self._cnf.plan_block(self._plans, cdg)
+        return clauses, selectors, cdg
+
+    def _added(self, cdg: CDG, temporary: bool) -> None:
+        clauses, selectors, row = self._row(cdg)
         self._plans += 1
+        self._fresh.append((cdg, temporary))
         if temporary:
             guard = self._cnf.pool.id(("tmp", self._plans))
             self._guards.append(guard)
             selectors = [*selectors, -guard]
-        elif self._table is not None and self.temporary:  # keep the table's rows in cdgs + temporary order
-            self._table.truncate(len(self.cdgs) - 1)
-            for g in [cdg, *self.temporary]:
-                self._table.add(g)
-            self._run.add_clauses([*clauses, selectors])
-            return
-        if self._table is not None:
-            self._table.add(cdg)
+            self._rows.append(row)
+        else:
+            self._rows.insert(len(self.cdgs) - 1, row)  # the temporary rows stay last
         self._run.add_clauses([*clauses, selectors])
+        if self._table is not None:
+            if not temporary and self.temporary:
+                self._table.truncate(len(self.cdgs) - 1)
+                for r in self._rows[len(self.cdgs) - 1:]:
+                    self._table.add(r)
+            else:
+                self._table.add(row)
 
     def _cleared(self) -> None:
         self._run.add_clauses([[-g] for g in self._guards])
         self._guards.clear()
+        del self._rows[len(self.cdgs):]
+        self._fresh = [(g, temporary) for g, temporary in self._fresh if not temporary]
         if self._table is not None:
             self._table.truncate(len(self.cdgs))
 
     def _solve(self, time_limit: float | None) -> Counterexample | None:
         from anyorder.certify.variants import buffered_counterexample
+        from anyorder.compat import buffer_compatible
 
         answer = self._run.solve(self._guards, deadline_after(time_limit))
         if answer is None:
             raise TimeLimitReached(float(time_limit or 0.0), dict(self.stats))
         if not answer:
             return None
-        order = self._cnf.decode(self._run.model)  # type: ignore[arg-type]
+        try:
+            order = self._cnf.decode(self._run.model)  # type: ignore[arg-type]
+        except ValueError as exc:
+            raise InvalidCounterexample(str(exc)) from None
         if len(order) != len(self.items) or set(order) != set(self.items):
-            raise InvalidCounterexample("the solver's positions do not form an arrival order")
+            raise InvalidCounterexample("the solver's model does not form an arrival order")
         if self._table is None:
             return buffered_counterexample(self.items, self.cdgs + self.temporary, self.buffer, order)
+        fresh, self._fresh = self._fresh, []
+        for g, _ in fresh:  # a check independent of the table: the plans just added overflow
+            if buffer_compatible(order, g, self.buffer).compatible:
+                raise InvalidCounterexample("the solver's order is buffer-compatible with a CDG just added")
         times = self._table.overflow_times(order, self.buffer)
         if not times.all():
             raise InvalidCounterexample(f"order is buffer-compatible with CDG {int(times.argmin())}")
