@@ -93,10 +93,11 @@ def test_prior_poses_are_matched_first():
 
 def test_a_prior_pose_that_no_longer_holds_is_replaced(plan_checker):
     # frictionless, and a little roomier than the boxes, so that no wall can wedge a box in mid-air
+    # (upright balance only: without friction any tilt of gravity slides every item)
     roomy, frictionless = Container("roomy", 0.21, 0.11, 0.2), PhysicsParams(mu=0.0)
-    first = _planner(params=frictionless).plan(BOXES, roomy)  # c on the floor, a and b on top of it
+    first = _planner(params=frictionless, tilt_margin=0.0).plan(BOXES, roomy)  # c on the floor, a and b on it
     assert isinstance(first, Plan) and first.order[0] == "c"
-    planner = _planner(params=frictionless)
+    planner = _planner(params=frictionless, tilt_margin=0.0)
     again = planner.plan(BOXES, roomy, prior=first, precedences=[("a", "c")])  # now a must go first
     assert isinstance(again, Plan), again
     assert again.order[0] == "a"
@@ -104,6 +105,15 @@ def test_a_prior_pose_that_no_longer_holds_is_replaced(plan_checker):
     rejected = planner.stats["rejections"]
     assert rejected.get("settling", 0) + rejected.get("equilibrium", 0) >= 1  # nothing under the old pose
     assert plan_checker(again, BOXES, roomy).order_feasible(again.order)
+
+
+def test_without_friction_the_tilt_margin_lets_nothing_stand_away_from_the_walls():
+    roomy, frictionless = Container("roomy", 0.21, 0.11, 0.2), PhysicsParams(mu=0.0)
+    planner = _planner(params=frictionless)  # the default 3-degree margin: a tilt slides a frictionless box
+    assert isinstance(planner.plan(BOXES, roomy), PlanFailure)
+    assert planner.stats["rejections"].get("equilibrium", 0) >= 1
+    with pytest.raises(InputError, match="tilt_margin"):
+        _planner(tilt_margin=-1.0)
 
 
 def test_an_item_larger_than_the_container_fails_clearly():
@@ -151,13 +161,13 @@ def test_buffer_holds_an_item_that_does_not_fit_yet(plan_checker):
     # f is already in the box; the plank a tips over f alone and fits only once c stands beside f.
     # Without friction no wall can wedge the plank in place.
     shelf = Container("shelf", 0.21, 0.11, 0.1)
-    frictionless = PhysicsParams(mu=0.0)
+    frictionless = PhysicsParams(mu=0.0)  # upright balance only: without friction any tilt slides every item
     items = [Item("f", "box:0.09,0.1,0.05"), Item("a", "box:0.2,0.1,0.03"), Item("c", "box:0.1,0.1,0.05")]
     fixed = {"f": Pose(Pose.identity().rotation, (0.045, 0.05, 0.025))}
     arrival = [("f", "a"), ("a", "c")]
-    direct = _planner(params=frictionless).plan(items, shelf, fixed=fixed, precedences=arrival)
+    direct = _planner(params=frictionless, tilt_margin=0.0).plan(items, shelf, fixed=fixed, precedences=arrival)
     assert isinstance(direct, PlanFailure) and direct.item == "a"
-    planner = _planner(params=frictionless)
+    planner = _planner(params=frictionless, tilt_margin=0.0)
     plan = planner.plan(items, shelf, fixed=fixed, precedences=arrival, buffer=1)
     assert isinstance(plan, Plan), plan
     assert plan.order == ("f", "c", "a")

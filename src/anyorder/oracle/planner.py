@@ -225,6 +225,10 @@ class HeightmapPlanner:
         placed in the last attempt, undo the last placement and place that item
         elsewhere (its next-best candidates, away from the undone position), at
         most this many times per plan call.
+    tilt_margin : float
+        Degrees; every pile must also balance with gravity tilted this much
+        towards eight directions (``TILT_MARGIN_DEGREES``, 3).  0 checks
+        upright balance only (a frictionless model, where any tilt slides).
 
     Attributes
     ----------
@@ -257,6 +261,7 @@ class HeightmapPlanner:
         retries: int = 3,
         score_pool: int = 3,
         backtracks: int = 6,
+        tilt_margin: float = TILT_MARGIN_DEGREES,
     ) -> None:
         if not resolution > 0:
             raise InputError(f"the heightmap resolution must be positive, got {resolution!r}")
@@ -272,6 +277,8 @@ class HeightmapPlanner:
             raise InputError(f"retries must be non-negative, got {retries!r}")
         if backtracks < 0:
             raise InputError(f"backtracks must be non-negative, got {backtracks!r}")
+        if not 0.0 <= tilt_margin < 45.0:
+            raise InputError(f"tilt_margin must lie in [0, 45) degrees, got {tilt_margin!r}")
         self.resolution = float(resolution)
         self.yaw_steps = int(yaw_steps)
         self.gripper = gripper if gripper is not None else Gripper()
@@ -284,6 +291,7 @@ class HeightmapPlanner:
         self.retries = int(retries)
         self.score_pool = int(score_pool)
         self.backtracks = int(backtracks)
+        self.tilt_margin = float(tilt_margin)
         self._backtracks_left = 0
         self.stats: dict[str, Any] = {}
         # orientations found to offer no grasp at all (grasps move with the item, so this holds anywhere)
@@ -785,7 +793,7 @@ class HeightmapPlanner:
         group = _touching_group(body.id, pile.contacts + contacts, ENVIRONMENT)
         result = pile_equilibrium(
             [b for b in others if b.id in group] + [body], pile.contacts + contacts, self._balance_params,
-            tilt_degrees=TILT_MARGIN_DEGREES,
+            tilt_degrees=self.tilt_margin,
         )
         if not result.stable:
             return self._rejected("equilibrium", f"the pile is not in equilibrium ({result.worst_body} moves)")
