@@ -172,8 +172,15 @@ def draw_candidate(category: str, index: int, attempt: int, seed: int, names: Se
 
 @lru_cache(maxsize=4096)
 def _fits(name: str, dims: tuple[float, float, float], yaw_steps: int) -> bool:
-    from anyorder.oracle.items import load_shape
+    from scipy.spatial.distance import pdist
 
+    from anyorder.oracle.items import load_shape, source_mesh
+
+    # An object whose two farthest points lie further apart than the box's diagonal fits in no rotation;
+    # this costs a mesh read, where the resting orientations below cost about a second per scan.
+    corners = source_mesh(f"ycb:{name}").convex_hull.vertices
+    if float(pdist(corners).max(initial=0.0)) > float(np.linalg.norm(dims)) + 1e-9:
+        return False
     shape = load_shape(Item(name, f"ycb:{name}"))
     vertices = np.asarray(shape.mesh.vertices)
     inner = np.asarray(dims)
