@@ -581,7 +581,15 @@ class HeightmapPlanner:
         )
         self.stats["cdg"] = dict(repaired.stats)
         self.stats["cdg_repairs"] = len(repaired.added)
-        return repaired.cdg
+        fixed = [u for u in pile.order if u not in pile.tools]
+        loaded = [u for u in pile.order if u in pile.tools]
+        if not (fixed and loaded):
+            return repaired.cdg
+        # A fixed item is in the box before anything here is loaded (QOP's placed items, the box so far), and a
+        # later item could block the load it was made with: the CDG says so, or a reader that checks every
+        # item's load under the CDG's orders would find the plan unsound.
+        edges = dict.fromkeys([*repaired.cdg.edges, *((f, u) for f in fixed for u in loaded)])
+        return CDG(repaired.cdg.items, edges)
 
     # --- one item -------------------------------------------------------------
 
