@@ -80,16 +80,17 @@ def test_cpu_limit_is_a_timeout_recorded_in_each_row(tmp_path) -> None:
     items = json.loads((EXAMPLES / "four-items.json").read_text())
     path.write_text(json.dumps({"id": "slow", "category": "5", "items": items}) + "\n"
                     + json.dumps({"id": "quick", "category": "5", "items": {"items": ["box:0.1,0.1,0.1"]}}) + "\n")
-    run = anyorder("batch", path, "-o", tmp_path / "r.jsonl", "--workers", "0", "--cpu-limit", "1", "--quiet",
+    # 2 CPU seconds: the first set a process runs pays about one second of warm-up (imports, first meshes)
+    run = anyorder("batch", path, "-o", tmp_path / "r.jsonl", "--workers", "0", "--cpu-limit", "2", "--quiet",
                    timeout=120)
     assert run.code == 0, run.err
     rows = {r["id"]: r for r in map(json.loads, (tmp_path / "r.jsonl").read_text().splitlines())}
     assert rows["slow"]["timed_out"] is True and rows["slow"]["certified"] is False
     assert rows["slow"]["error"] is None
     # The limit was reached (an upper bound would time the machine: a C solver call may finish past it).
-    assert rows["slow"]["cpu_seconds"] >= 0.9
+    assert rows["slow"]["cpu_seconds"] >= 1.9
     assert rows["quick"]["certified"] is True and rows["quick"]["timed_out"] is False
-    assert all(r["cpu_limit"] == 1.0 for r in rows.values())
+    assert all(r["cpu_limit"] == 2.0 for r in rows.values())
 
 
 def test_cpu_limit_is_refused_with_dask(tmp_path) -> None:

@@ -91,16 +91,6 @@ def test_prior_poses_are_matched_first():
     assert dict(again.poses) == dict(first.poses)
 
 
-def test_a_fixed_item_comes_before_every_loaded_item_in_the_cdg():
-    # the fixed item is in the box already; an item loaded later could block the load it was made with
-    wide = Container("wide", 0.4, 0.2, 0.1)
-    first = _planner().plan(BOXES, wide)
-    head = first.order[0]
-    again = _planner().plan(BOXES, wide, fixed={head: first.poses[head]})
-    assert isinstance(again, Plan) and again.order[0] == head
-    assert all(head in again.cdg.ancestors[u] for u in again.order[1:])
-
-
 def test_a_prior_pose_that_no_longer_holds_is_replaced(plan_checker):
     # frictionless, and a little roomier than the boxes, so that no wall can wedge a box in mid-air
     # (upright balance only: without friction any tilt of gravity slides every item)

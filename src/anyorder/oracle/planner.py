@@ -569,11 +569,12 @@ class HeightmapPlanner:
         position = {u: k for k, u in enumerate(pile.order)}
 
         def blocks(present: ItemId, loaded: ItemId) -> bool:
-            if loaded not in pile.tools:  # a fixed item: it is in the box already, nothing is loaded
-                return False
             if loaded not in blockers:
+                # A fixed item (already in the box: QOP's placed items) is swept without a tool, since the call
+                # loads nothing for it: a later item over it must still come after it in the CDG.
                 later = [pile.bodies[u] for u in pile.order[position[loaded] + 1 :]]
-                blockers[loaded] = set(loading_obstructions(pile.bodies[loaded], pile.tools[loaded], later, None, tol))
+                blockers[loaded] = set(loading_obstructions(pile.bodies[loaded], pile.tools.get(loaded), later, None,
+                                                            tol))
             return present in blockers[loaded]
 
         repaired = exact_cdg(
@@ -581,15 +582,7 @@ class HeightmapPlanner:
         )
         self.stats["cdg"] = dict(repaired.stats)
         self.stats["cdg_repairs"] = len(repaired.added)
-        fixed = [u for u in pile.order if u not in pile.tools]
-        loaded = [u for u in pile.order if u in pile.tools]
-        if not (fixed and loaded):
-            return repaired.cdg
-        # A fixed item is in the box before anything here is loaded (QOP's placed items, the box so far), and a
-        # later item could block the load it was made with: the CDG says so, or a reader that checks every
-        # item's load under the CDG's orders would find the plan unsound.
-        edges = dict.fromkeys([*repaired.cdg.edges, *((f, u) for f in fixed for u in loaded)])
-        return CDG(repaired.cdg.items, edges)
+        return repaired.cdg
 
     # --- one item -------------------------------------------------------------
 
