@@ -28,8 +28,9 @@ position tried in it; the answers are the placed mesh's up to rounding.
 
 from __future__ import annotations
 
+import itertools
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -264,13 +265,7 @@ def loading_obstructions(
     >>> loading_obstructions(item, None, [], Container("c", 0.3, 0.3, 0.2))
     []
     """
-    parts = [_part(body)] if gripper_mesh is None else [_part(body), _part(gripper_mesh)]
-    blocked = [o.id for o in others if o.id != body.id and _blocks(parts, o.mesh, tolerance, resolution)]
-    if container is not None:
-        for name, wall in cached_walls(container):
-            if _blocks(parts, wall, tolerance, resolution):
-                blocked.append(name)
-    return blocked
+    return list(_blockers(body, gripper_mesh, others, container, tolerance, resolution, walls_first=False))
 
 
 def loading_blocked(
@@ -295,10 +290,17 @@ def loading_blocked(
     >>> loading_blocked(item, None, [shelf], Container("c", 0.3, 0.3, 0.2)), loading_blocked(item, None, [], None)
     (True, False)
     """
+    return any(True for _ in _blockers(body, gripper_mesh, others, container, tolerance, resolution, walls_first=True))
+
+
+def _blockers(body: PlacedBody, gripper_mesh: trimesh.Trimesh | None, others: Sequence[PlacedBody],
+              container: Container | None, tolerance: float, resolution: float, walls_first: bool) -> Iterator[str]:
+    """The ids of blocking items and the names of blocking walls, lazily, walls first or last."""
     parts = [_part(body)] if gripper_mesh is None else [_part(body), _part(gripper_mesh)]
-    if container is not None and any(_blocks(parts, wall, tolerance, resolution) for _, wall in cached_walls(container)):
-        return True
-    return any(o.id != body.id and _blocks(parts, o.mesh, tolerance, resolution) for o in others)
+    items = (o.id for o in others if o.id != body.id and _blocks(parts, o.mesh, tolerance, resolution))
+    walls = (name for name, wall in (cached_walls(container) if container is not None else ())
+             if _blocks(parts, wall, tolerance, resolution))
+    return itertools.chain(walls, items) if walls_first else itertools.chain(items, walls)
 
 
 def blocks_loading(
