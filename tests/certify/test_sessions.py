@@ -63,19 +63,24 @@ def check(inst: CoverageInstance, cx, engine: str) -> None:
         validate_counterexample(inst.items, inst.cdgs, cx)
 
 
+def replay(session, steps, engine: str) -> None:
+    """Apply each step (add a CDG, temporary or not, or clear the temporary ones), checking every round."""
+    check(session.instance(), session.counterexample(), engine)
+    for step in steps:
+        if step == "clear":
+            session.clear_temporary()
+        else:
+            session.add(step[0], temporary=step[1])
+        check(session.instance(), session.counterexample(), engine)
+
+
 @pytest.mark.parametrize("engine", ENGINES)
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(case=rounds())
 def test_session_answers_every_round_like_a_fresh_engine(engine, case):
     items, steps, buffer, classes = case
     with open_session(items, engine, buffer=buffer, classes=classes) as session:
-        check(session.instance(), session.counterexample(), engine)
-        for step in steps:
-            if step == "clear":
-                session.clear_temporary()
-            else:
-                session.add(step[0], temporary=step[1])
-            check(session.instance(), session.counterexample(), engine)
+        replay(session, steps, engine)
 
 
 @settings(max_examples=30, deadline=None)
@@ -147,13 +152,7 @@ def test_recursive_memo_is_used_and_every_round_agrees_with_a_fresh_search(case)
     """The kept memo answers like a fresh Alg. 1 run each round; covered prefixes it skips stay covered."""
     items, steps, _, _ = case
     with RecursivePlainSession(items) as session:
-        check(session.instance(), session.counterexample(), "recursive")
-        for step in steps:
-            if step == "clear":
-                session.clear_temporary()
-            else:
-                session.add(step[0], temporary=step[1])
-            check(session.instance(), session.counterexample(), "recursive")
+        replay(session, steps, "recursive")
         assert session._search.live_count == len(session.cdgs) + len(session.temporary)
         assert all(session._search.present)
 
@@ -187,13 +186,7 @@ def test_buffer_session_encodings_answer_every_round_like_a_fresh_engine(encodin
     items, steps, _, _ = case
     with SatBufferSession(items, buffer, encoding=encoding) as session:
         assert session.encoding == encoding
-        check(session.instance(), session.counterexample(), "recursive")
-        for step in steps:
-            if step == "clear":
-                session.clear_temporary()
-            else:
-                session.add(step[0], temporary=step[1])
-            check(session.instance(), session.counterexample(), "recursive")
+        replay(session, steps, "recursive")
 
 
 def test_buffer_session_picks_the_set_chain_formula_for_small_item_counts():
