@@ -450,7 +450,7 @@ class SatBufferSession(CoverageSession):
             self._cnf = BufferedCnf(self.items, buffer)
             self._table = OverflowTable(self.items) if len(self.items) <= MAX_ITEMS else None
         self._run = SatRun(self._cnf.base, solver=solver, record=False)
-        self._rows: list[Any] = []  # what the table holds per plan, in cdgs + temporary order
+        self._temporary_rows: list[Any] = []  # the table's rows of the temporary plans, which stay last
         self._fresh: list[tuple[CDG, bool]] = []  # added since the last answer: checked against it on their own
         self._guards: list[int] = []
         self._plans = 0
@@ -473,14 +473,12 @@ class SatBufferSession(CoverageSession):
             guard = self._cnf.pool.id(("tmp", self._plans))
             self._guards.append(guard)
             selectors = [*selectors, -guard]
-            self._rows.append(row)
-        else:
-            self._rows.insert(len(self.cdgs) - 1, row)  # the temporary rows stay last
+            self._temporary_rows.append(row)
         self._run.add_clauses([*clauses, selectors])
         if self._table is not None:
-            if not temporary and self.temporary:
+            if not temporary and self.temporary:  # the table keeps its rows in cdgs + temporary order
                 self._table.truncate(len(self.cdgs) - 1)
-                for r in self._rows[len(self.cdgs) - 1:]:
+                for r in [row, *self._temporary_rows]:
                     self._table.add(r)
             else:
                 self._table.add(row)
@@ -488,7 +486,7 @@ class SatBufferSession(CoverageSession):
     def _cleared(self) -> None:
         self._run.add_clauses([[-g] for g in self._guards])
         self._guards.clear()
-        del self._rows[len(self.cdgs):]
+        self._temporary_rows.clear()
         self._fresh = [(g, temporary) for g, temporary in self._fresh if not temporary]
         if self._table is not None:
             self._table.truncate(len(self.cdgs))
