@@ -221,7 +221,8 @@ def pile_equilibrium(
 
     n_rows = 6 * len(moving)
     g_mat = _matrix(rows, cols, vals, n_rows, n_cols)
-    lam, blocks = _balance(g_mat, _target(n_rows, 0.0, 0.0))
+    upright = _target(n_rows, 0.0, 0.0)
+    lam, blocks = _balance(g_mat, upright)
     tilted_towards = None
     if tilt_degrees > 0.0 and float(blocks.max(initial=0.0)) <= RESIDUAL_TOLERANCE:
         m_rows, m_cols, m_vals = (list(x) for x in zip(*margin_entries)) if margin_entries else ([], [], [])
@@ -240,7 +241,7 @@ def pile_equilibrium(
     residual = residuals[worst]
     stable = residual <= RESIDUAL_TOLERANCE
     if stable and forces == "minimum-norm" and n_cols:
-        lam = _minimum_norm_weights(g_mat, _target(n_rows, 0.0, 0.0))
+        lam = _minimum_norm_weights(g_mat, upright)
     contact_forces = {index: lam[c0 : c0 + len(gens)] @ gens for index, c0, gens in used}
     if worst not in supported:
         message = f"unstable: body {worst!r} rests on nothing below it (side contacts only)"
