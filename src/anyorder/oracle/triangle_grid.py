@@ -93,6 +93,10 @@ class TriangleGrid:
             self._terms = np.column_stack([a, v0, v1, det, b[:, 2] - a[:, 2], c[:, 2] - a[:, 2]])
         return self._terms
 
+    def _cell_of(self, bucket: np.ndarray) -> np.ndarray:
+        """The (x, y) cell of each flat bucket index."""
+        return np.stack([bucket // self.shape[1], bucket % self.shape[1]], axis=1)
+
     def _sub(self, xy: np.ndarray, cell: np.ndarray) -> np.ndarray:
         """The sub-cell (0.._SUB - 1 per axis) of points (or box corners) ``xy`` within their buckets ``cell``."""
         frac = np.clip((xy - self.origin) / self.cell - cell, -1.0, 2.0)  # monotonic, and finite
@@ -127,7 +131,7 @@ class TriangleGrid:
         if self._fine is None:
             tri, bucket = self._entries
             boxes = self._boxes()
-            cell = np.stack([bucket // self.shape[1], bucket % self.shape[1]], axis=1)
+            cell = self._cell_of(bucket)
             s_lo = self._sub(boxes[tri, :2], cell)
             s_hi = self._sub(boxes[tri, 2:], cell)
             counts = (s_hi - s_lo + 1).prod(axis=1)
@@ -197,8 +201,7 @@ class TriangleGrid:
         start, members = self.start, self.members
         if self._queries > 1:  # a grid asked again is asked often: split its buckets (the same answers)
             start, members = self._fine_index()
-            cell = np.stack([bucket // self.shape[1], bucket % self.shape[1]], axis=1)
-            sub = self._sub(points[near], cell)
+            sub = self._sub(points[near], self._cell_of(bucket))
             bucket = bucket * (_SUB * _SUB) + sub[:, 0] * _SUB + sub[:, 1]
         first, many = start[bucket], start[bucket + 1] - start[bucket]
         point_of_pair = np.repeat(near, many)
