@@ -52,32 +52,27 @@ MAX_SET_ITEMS = 14
 def ancestor_masks(items: Sequence[ItemId], cdg: CDG) -> list[int]:
     """Per item of ``items`` (in that order), the mask of its ancestors in ``cdg`` (bit i = ``items[i]``).
 
-    Kahn's algorithm over the CDG's edges, linear in its size.
+    The CDG's own masks (:attr:`~anyorder.model.CDG.ancestor_masks`, over its item order), renumbered.
 
     Examples
     --------
     >>> ancestor_masks(("a", "b", "c"), CDG(("c", "b", "a"), [("a", "b"), ("b", "c")]))
     [0, 1, 3]
     """
+    own = cdg.ancestor_masks
+    if tuple(items) == tuple(cdg.items):
+        return [own[v] for v in items]
     index = {v: i for i, v in enumerate(items)}
-    n = len(items)
-    parents = [0] * n
-    children: list[list[int]] = [[] for _ in range(n)]
-    for u, v in cdg.edges:
-        i, j = index[u], index[v]
-        parents[j] |= 1 << i
-        children[i].append(j)
-    waiting = [p.bit_count() for p in parents]
-    anc = [0] * n
-    ready = [v for v in range(n) if not waiting[v]]
-    while ready:
-        u = ready.pop()
-        for w in children[u]:
-            anc[w] |= anc[u] | (1 << u)
-            waiting[w] -= 1
-            if not waiting[w]:
-                ready.append(w)
-    return anc
+    bits = [1 << index[u] for u in cdg.items]
+    out = []
+    for v in items:
+        mask, renumbered = own[v], 0
+        while mask:
+            low = mask & -mask
+            renumbered |= bits[low.bit_length() - 1]
+            mask ^= low
+        out.append(renumbered)
+    return out
 
 
 def blocked_counts(ancestors: Sequence[int], n: int) -> np.ndarray:
