@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from anyorder.errors import InputError
 from anyorder.model import Item
 from anyorder.notices import collected
-from anyorder.oracle.items import items_from_json, load_items, load_shape, parse_source, ycb_names
+from anyorder.oracle.items import items_from_json, load_items, load_shape, parse_source, source_mesh, ycb_names
 
 MESHES = Path(__file__).resolve().parents[1] / "data" / "meshes"
 
@@ -231,3 +231,12 @@ def test_expansion_is_unique_and_counts_add_up(entries):
     assert [i.source for i in items.items] == sources
     for item in items.items:
         assert item.class_name == item.source
+
+
+def test_a_ycb_mesh_read_twice_is_an_equal_copy_that_the_caller_may_change():
+    first = source_mesh("ycb:025_mug")
+    extents = first.extents.copy()
+    first.apply_scale(2.0)
+    again = source_mesh("ycb:025_mug")
+    assert again is not first
+    assert np.allclose(again.extents, extents)
