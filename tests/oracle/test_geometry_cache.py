@@ -10,10 +10,10 @@ import pytest
 import trimesh
 
 from anyorder.model import Container, Item
-from anyorder.oracle import collision, contacts, loading, triangle_grid
+from anyorder.oracle import collision, contacts, loading, stability, triangle_grid
 from anyorder.oracle.collision import CollisionScene
 from anyorder.oracle.contacts import pair_contacts
-from anyorder.oracle.geometry import make_pose, place, surface_height_bounds, surface_heights
+from anyorder.oracle.geometry import make_pose, place, pose_surface_heights, surface_height_bounds, surface_heights
 from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
 from anyorder.oracle.items import load_shape
 from anyorder.oracle.planner import HeightmapPlanner, _Pile
@@ -123,6 +123,49 @@ def test_a_grid_asked_again_answers_as_a_fresh_one_bit_for_bit(shapes, seed):
         again = reused.covering(points, eps)
         assert reused._fine is not None
         assert all(np.array_equal(a, b) for a, b in zip(first, again))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_pose_grid_answers_as_the_moved_mesh_bit_for_bit(shapes, seed):
+    """The underside of an item at a pose tried once (a grid built from the moved vertices, without a Trimesh)
+    holds the triangles of the moved mesh's own grid and gives its heights exactly, for both sides, at tilted
+    poses as settling tries them and on the vertices (the hard cases)."""
+    rng = np.random.default_rng(400 + seed)
+    shape = shapes[seed % len(shapes)]
+    turn = trimesh.transformations.rotation_matrix(rng.uniform(0.0, 0.2), rng.normal(size=3))
+    pose = turn @ trimesh.transformations.translation_matrix(rng.uniform(0.0, 0.2, 3))
+    local = np.asarray(shape.mesh.vertices)
+    moved = local @ pose[:3, :3].T + pose[:3, 3]
+    mesh = trimesh.Trimesh(moved, shape.mesh.faces, process=False)
+    lo, hi = mesh.bounds[0][:2] - 0.01, mesh.bounds[1][:2] + 0.01
+    points = np.concatenate([rng.uniform(lo, hi, (1500, 2)), moved[:, :2]])
+    for side in ("top", "bottom"):
+        grid = triangle_grid.side_grid(moved, np.asarray(shape.mesh.faces), side)
+        assert np.array_equal(grid.triangles, triangle_grid.TriangleGrid(
+            np.asarray(mesh.triangles)[triangle_grid._facing(mesh, side)]).triangles)
+        expected = surface_heights(mesh, points, side=side)
+        assert np.array_equal(pose_surface_heights(moved, shape.mesh.faces, points, side), expected, equal_nan=True)
+
+
+def test_triangle_extremes_equal_the_reductions():
+    rng = np.random.default_rng(7)
+    values = rng.normal(size=(500, 3, 2))
+    values[::7, 1] = values[::7, 0]  # ties
+    low, high = triangle_grid._corner_extremes(values)
+    assert np.array_equal(low, values.min(axis=1)) and np.array_equal(high, values.max(axis=1))
+
+
+def test_cached_friction_cones_and_torques_equal_fresh_ones_bit_for_bit():
+    rng = np.random.default_rng(8)
+    for normal in list(rng.normal(size=(20, 3))) + [np.array([0.0, 0.0, 1.0]), np.array([0.95, 0.0, 0.31])]:
+        normal = normal / np.linalg.norm(normal)
+        for mu in (0.0, 0.5 / 1.2, 0.5):
+            first = stability._cone_generators(normal, mu)
+            assert np.array_equal(first, stability._fresh_cone_generators(normal, mu))
+            assert stability._cone_generators(normal.copy(), mu) is first  # the second asks the cache
+            lever = rng.normal(size=3)
+            assert np.array_equal(stability._cross(lever, first), np.cross(lever, first))
+            assert np.array_equal(stability._cross(first, first[::-1]), np.cross(first, first[::-1]))
 
 
 def test_a_mesh_changed_in_place_gets_a_new_grid_and_hierarchy():

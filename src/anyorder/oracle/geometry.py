@@ -38,7 +38,7 @@ from anyorder.errors import InputError
 from anyorder.model import Item, Pose
 from anyorder.oracle.base import CONTACT_TOLERANCE
 from anyorder.oracle.bodies import PlacedBody
-from anyorder.oracle.triangle_grid import TriangleGrid, mesh_grid
+from anyorder.oracle.triangle_grid import TriangleGrid, mesh_grid, side_grid
 
 MAX_FACES = 3000
 MAX_RESTING_POSES = 4
@@ -599,6 +599,22 @@ def surface_heights(
     if return_faces:
         return heights, np.where(hit >= 0, faces[np.maximum(hit, 0)], -1)
     return heights
+
+
+def pose_surface_heights(vertices: np.ndarray, faces: np.ndarray, points_xy: np.ndarray, side: str = "top") -> np.ndarray:
+    """:func:`surface_heights` of the mesh ``(vertices, faces)``, the same floats, for a mesh asked about once
+    (an item at one pose of many tried): its grid is built without a Trimesh and not cached
+    (:func:`~anyorder.oracle.triangle_grid.side_grid`).
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> box = trimesh.creation.box((0.2, 0.2, 0.1))
+    >>> pose_surface_heights(box.vertices, box.faces, np.array([[0.0, 0.0], [0.5, 0.5]]), "bottom").round(6).tolist()
+    [-0.05, nan]
+    """
+    points = np.asarray(points_xy, dtype=float).reshape(-1, 2)
+    return _envelope(side_grid(vertices, faces, side), points, highest=(side == "top"))[0]
 
 
 def surface_height_bounds(mesh: trimesh.Trimesh, points_xy: np.ndarray, side: str = "top") -> tuple[np.ndarray, np.ndarray]:

@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import trimesh
 
-from anyorder.oracle.geometry import support_margin, surface_heights
+from anyorder.oracle.geometry import pose_surface_heights, support_margin, surface_heights
 
 SETTLE_CLEARANCE = 5e-5
 """Metres: a settled item is left this far above the surface it was lowered or turned onto."""
@@ -228,8 +228,8 @@ class _Gaps:
         gaps = points[:, 2] - below
         theirs = np.concatenate(under) if under else np.zeros((0, 3))
         if len(theirs):
-            moved = trimesh.Trimesh(np.asarray(self.mesh.vertices) @ rotation.T + shift, self.mesh.faces, process=False)
-            underside = surface_heights(moved, theirs[:, :2], side="bottom")
+            moved = np.asarray(self.mesh.vertices) @ rotation.T + shift  # this pose is asked about once
+            underside = pose_surface_heights(moved, np.asarray(self.mesh.faces), theirs[:, :2], side="bottom")
             found = np.isfinite(underside)
             gaps = np.concatenate([gaps, underside[found] - theirs[found, 2]])
             points = np.concatenate([points, theirs[found]])
@@ -396,7 +396,8 @@ def _turn_to_contact(
     moved = False
     for _ in range(_NEWTON_STEPS):
         # how fast each gap closes per radian: the downward speed of the item's surface there
-        rate = -np.cross(axis, points - pivot)[:, 2]
+        offset = points - pivot
+        rate = -(axis[0] * offset[:, 1] - axis[1] * offset[:, 0])  # np.cross(axis, offset)[:, 2], the same floats
         closing = rate > _ON_AXIS
         if not closing.any():
             return f"it tips over with nothing beneath to stop it"

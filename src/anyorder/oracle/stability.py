@@ -43,6 +43,7 @@ light item cannot hide in a heavy pile.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -103,13 +104,44 @@ class EquilibriumResult:
         return self.stable
 
 
+_CONE_ANGLES = 2.0 * np.pi * np.arange(_CONE_EDGES) / _CONE_EDGES
+_CONE_COS, _CONE_SIN = np.cos(_CONE_ANGLES)[:, None], np.sin(_CONE_ANGLES)[:, None]
+_CONES: OrderedDict[tuple[bytes, float], np.ndarray] = OrderedDict()
+_CONE_CACHE_SIZE = 4096
+
+
 def _cone_generators(normal: np.ndarray, mu: float) -> np.ndarray:
-    """(k, 3) float, the edges of the inner polyhedral friction cone around ``normal``."""
+    """(k, 3) float, the edges of the inner polyhedral friction cone around ``normal`` (read-only).
+
+    Kept per normal and ``mu``: the contacts of a pile are balanced again at every placement after them.
+    """
+    key = (normal.tobytes(), float(mu))
+    cached = _CONES.get(key)
+    if cached is not None:
+        _CONES.move_to_end(key)
+        return cached
+    cached = _fresh_cone_generators(normal, mu)
+    cached.flags.writeable = False
+    _CONES[key] = cached
+    while len(_CONES) > _CONE_CACHE_SIZE:
+        _CONES.popitem(last=False)
+    return cached
+
+
+def _fresh_cone_generators(normal: np.ndarray, mu: float) -> np.ndarray:
+    """:func:`_cone_generators` computed afresh."""
     if mu <= 0.0:
         return normal[None, :].copy()
     t1, t2 = tangent_basis(normal)
-    angles = 2.0 * np.pi * np.arange(_CONE_EDGES) / _CONE_EDGES
-    return normal[None, :] + mu * (np.cos(angles)[:, None] * t1 + np.sin(angles)[:, None] * t2)
+    return normal[None, :] + mu * (_CONE_COS * t1 + _CONE_SIN * t2)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross(a, b)`` of 3-vectors (broadcast along the last axis), the same floats (the same products and
+    differences), without its per-call axis bookkeeping."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
 
 
 def pile_equilibrium(
@@ -264,7 +296,7 @@ def _contact_blocks(c: Contact, gens: np.ndarray, row_of: Mapping[str, int], com
         if body not in row_of:
             continue
         lever = np.asarray(c.point, dtype=np.float64) - com[body]
-        block = np.hstack((gens / weight[body], np.cross(lever, gens) / (weight[body] * size[body])))
+        block = np.hstack((gens / weight[body], _cross(lever, gens) / (weight[body] * size[body])))
         r0 = row_of[body]
         out.append((np.arange(r0, r0 + 6), sign * block))
     return out

@@ -27,6 +27,14 @@ _CACHE_SIZE = 512
 _GRIDS: OrderedDict[tuple[int, int, str], tuple[trimesh.Trimesh, "TriangleGrid", np.ndarray]] = OrderedDict()
 
 
+def _corner_extremes(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per triangle, the least and the greatest of its three corners' values ((T, 3) or (T, 3, 2) -> (T,) or
+    (T, 2) each): ``values.min(axis=1)`` and ``values.max(axis=1)`` exactly (a minimum is exact in any order),
+    by two elementwise comparisons instead of a reduction along an axis of length 3."""
+    first, second, third = values[:, 0], values[:, 1], values[:, 2]
+    return np.minimum(np.minimum(first, second), third), np.maximum(np.maximum(first, second), third)
+
+
 class TriangleGrid:
     """Triangles bucketed by the xy cells their bounding boxes cover.
 
@@ -51,11 +59,13 @@ class TriangleGrid:
             self.z_low, self.z_high = np.full(1, np.inf), np.full(1, -np.inf)
             self._terms, self._box, self._fine, self._queries = None, None, None, 0
             return
-        xy = self.triangles[:, :, :2]
-        lo, hi = xy.min(axis=1), xy.max(axis=1)
+        lo, hi = _corner_extremes(self.triangles[:, :, :2])
+        self._lo, self._hi = lo, hi
         self.origin = lo.min(axis=0)
         span = np.maximum(hi.max(axis=0) - self.origin, 1e-9)
-        self.cell = max(float(np.median(np.max(hi - lo, axis=1))), float(np.max(span)) / _MAX_CELLS_PER_AXIS, 1e-6)
+        size = hi - lo
+        self._extent = np.maximum(size[:, 0], size[:, 1])  # the larger side of each triangle's xy box
+        self.cell = max(float(np.median(self._extent)), float(np.max(span)) / _MAX_CELLS_PER_AXIS, 1e-6)
         self.shape = np.maximum(np.ceil(span / self.cell).astype(np.int64), 1)
         c_lo = self._cells(lo)
         c_hi = self._cells(hi)
@@ -69,11 +79,11 @@ class TriangleGrid:
         cells = int(self.shape.prod())
         self.start = np.concatenate([[0], np.cumsum(np.bincount(bucket, minlength=cells))])
         # the z range of each bucket's triangles bounds any height a query in that bucket can find
-        z = self.triangles[:, :, 2]
+        z_min, z_max = _corner_extremes(self.triangles[:, :, 2])
         self.z_low, self.z_high = np.full(cells, np.inf), np.full(cells, -np.inf)
         filled = np.nonzero(self.start[1:] > self.start[:-1])[0]  # buckets in order, each a run of members
-        self.z_low[filled] = np.minimum.reduceat(z.min(axis=1)[self.members], self.start[filled])
-        self.z_high[filled] = np.maximum.reduceat(z.max(axis=1)[self.members], self.start[filled])
+        self.z_low[filled] = np.minimum.reduceat(z_min[self.members], self.start[filled])
+        self.z_high[filled] = np.maximum.reduceat(z_max[self.members], self.start[filled])
         self._entries = (tri, bucket)  # every (triangle, bucket) pair, for the finer index
         self._fine: tuple[np.ndarray, np.ndarray] | None = None
         self._terms: np.ndarray | None = None
@@ -110,9 +120,7 @@ class TriangleGrid:
         A point outside a triangle's box is never in the triangle for :meth:`covering`.
         """
         if self._box is None:
-            xy = self.triangles[:, :, :2]
-            lo, hi = xy.min(axis=1), xy.max(axis=1)
-            extent = np.max(hi - lo, axis=1)
+            lo, hi, extent = self._lo, self._hi, self._extent
             widen = (1e-6 * extent + 1e-6 * self.cell)[:, None]
             box = np.concatenate([lo - widen, hi + widen], axis=1)
             box[np.abs(self._triangle_terms()[:, 7]) < 1e-6 * extent**2] = (-np.inf, -np.inf, np.inf, np.inf)
@@ -237,6 +245,30 @@ def _facing(mesh: trimesh.Trimesh, side: str) -> np.ndarray:
     if side == "bottom":
         return np.nonzero(normals_z < -1e-9)[0]
     raise ValueError(f"side must be 'top', 'bottom' or 'all', got {side!r}")
+
+
+def side_grid(vertices: np.ndarray, faces: np.ndarray, side: str) -> TriangleGrid:
+    """The grid :func:`mesh_grid` builds for the mesh ``(vertices, faces)`` (``side`` "top" or "bottom"), built
+    here without a Trimesh, nor a hash of its data, nor a place in the cache: for a pose asked about once.
+
+    The faces are chosen by the unit normals trimesh computes for that mesh (the same functions on the same
+    triangles, a degenerate face's normal zero), so the grid holds the same triangles in the same order.
+
+    Examples
+    --------
+    >>> box = trimesh.creation.box((0.2, 0.2, 0.1))
+    >>> grid = side_grid(np.asarray(box.vertices), np.asarray(box.faces), "top")
+    >>> bool(np.array_equal(grid.triangles, mesh_grid(box, "top")[0].triangles))
+    True
+    """
+    if side not in ("top", "bottom"):
+        raise ValueError(f"side must be 'top' or 'bottom', got {side!r}")
+    triangles = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
+    unit, valid = trimesh.triangles.normals(triangles=triangles)
+    normals_z = np.zeros(len(triangles))
+    normals_z[valid] = unit[:, 2]
+    pick = normals_z > 1e-9 if side == "top" else normals_z < -1e-9
+    return TriangleGrid(triangles[pick])
 
 
 def mesh_grid(mesh: trimesh.Trimesh, side: str) -> tuple[TriangleGrid, np.ndarray]:
