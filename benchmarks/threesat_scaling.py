@@ -3,7 +3,9 @@
 Random 3-CNF at clause ratio ``--ratio`` (seeded, one formula per N) is reduced
 to DEPSET-COMPAT (2N items, one three-edge CDG per clause), written as an
 instance file, read back, and verified with ``--engine sat``; CaDiCaL 1.9.5
-then solves the original formula.  Every time is CPU seconds of the child
+then solves the original formula (the engine hands its solver that formula: same
+clauses, places, literal order and numbering, so the conflict counts of the two
+runs are equal).  Every time is CPU seconds of the child
 process (the machine may be shared).  Each source tree (``--new``, and ``--old``
 for a checkout before the sparse CDGs) runs in its own child process, so
 start-up (imports, and a warm-up verification that loads the engine's lazy
@@ -51,9 +53,11 @@ with Solver(name="cadical195", bootstrap_with=[list(c) for c in clauses]) as s:
     t5 = time.perf_counter()
     sat = s.solve()
     t6 = time.perf_counter()
+    conflicts = s.accum_stats().get("conflicts")
 assert sat == (not result.covered)
 print(json.dumps({"reduce": t1 - t0, "read": t3 - t2, "verify": t4 - t3,
-                  "solver": result.stats.get("solve_seconds", 0.0), "cadical": t6 - t5, "sat": sat}))
+                  "solver": result.stats.get("solve_seconds", 0.0), "cadical": t6 - t5, "sat": sat,
+                  "conflicts": result.stats.get("conflicts"), "cadical_conflicts": conflicts}))
 """
 
 
@@ -81,18 +85,19 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     loops = [("new", args.new)] + ([("old", args.old)] if args.old else [])
     header = ["seed", "N", "loop", "reduce s", "read s", "verify s", "of which solver s", "CaDiCaL on formula s",
-              "verify / CaDiCaL"]
+              "verify / CaDiCaL", "conflicts (engine / CaDiCaL)"]
     rows = []
     cells = [(seed, n, loop, src) for seed in (int(x) for x in args.seed.split(","))
              for n in (int(x) for x in args.sizes.split(",")) for loop, src in loops]
     for seed, n, loop, src in cells:
         r = run(src, n, args.ratio, seed, args.timeout)
         if r is None:
-            rows.append([str(seed), str(n), loop, "timeout", "", "", "", "", ""])
+            rows.append([str(seed), str(n), loop, "timeout", "", "", "", "", "", ""])
         else:
             rows.append([str(seed), str(n), loop, f"{r['reduce']:.2f}", f"{r['read']:.2f}", f"{r['verify']:.2f}",
                          f"{r['solver']:.2f}", f"{r['cadical']:.2f}",
-                         f"{r['verify'] / max(r['cadical'], 1e-3):.1f}x"])
+                         f"{r['verify'] / max(r['cadical'], 1e-3):.1f}x",
+                         f"{r.get('conflicts')} / {r.get('cadical_conflicts')}"])
         print("  " + " | ".join(rows[-1]), file=sys.stderr, flush=True)
     if args.markdown:
         print("| " + " | ".join(header) + " |\n|" + "---|" * len(header))

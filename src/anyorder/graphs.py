@@ -3,8 +3,8 @@
 The package's graphs are small (tens of items) but some questions are asked in
 hot loops: every CDG checks itself for a cycle when built, the lazy encoding
 looks for a short cycle in every model, the equilibrium checks split every pile
-into touching groups.  Those stay as adjacency lists and integer bitsets.  A
-question asked once per graph (a linear extension) uses networkx.
+into touching groups.  Those stay as adjacency lists and integer bitsets; a
+linear extension is Kahn's algorithm with a heap of the free vertices' positions.
 
 A cycle is an algorithmic result here, :class:`CycleError`; whoever reads user
 input turns it into an :class:`~anyorder.errors.InputError`.
@@ -12,10 +12,9 @@ input turns it into an :class:`~anyorder.errors.InputError`.
 
 from __future__ import annotations
 
+import heapq
 from collections.abc import Hashable, Iterable, Mapping, Sequence
 from typing import TypeVar
-
-import networkx as nx
 
 V = TypeVar("V", bound=Hashable)
 
@@ -117,15 +116,25 @@ def topological_order(vertices: Sequence[V], edges: Iterable[tuple[V, V]]) -> li
     anyorder.graphs.CycleError: cycle a -> b -> a
     """
     vertices = list(vertices)
-    edges = list(edges)
+    edges = list(dict.fromkeys(edges))
     index = {v: i for i, v in enumerate(vertices)}
-    graph = nx.DiGraph()
-    graph.add_nodes_from(vertices)
-    graph.add_edges_from(edges)
-    try:
-        return list(nx.lexicographical_topological_sort(graph, key=index.__getitem__))
-    except nx.NetworkXUnfeasible:
-        raise CycleError(find_cycle(vertices, edges) or []) from None
+    succ: list[list[int]] = [[] for _ in vertices]
+    indegree = [0] * len(vertices)
+    for u, v in edges:
+        succ[index[u]].append(index[v])
+        indegree[index[v]] += 1
+    ready = [i for i, d in enumerate(indegree) if not d]  # ascending: already a heap
+    out: list[V] = []
+    while ready:
+        i = heapq.heappop(ready)
+        out.append(vertices[i])
+        for j in succ[i]:
+            indegree[j] -= 1
+            if not indegree[j]:
+                heapq.heappush(ready, j)
+    if len(out) < len(vertices):
+        raise CycleError(find_cycle(vertices, edges) or [])
+    return out
 
 
 def shortest_cycle(vertices: Sequence[V], succ: Mapping[V, Iterable[V]]) -> list[V] | None:

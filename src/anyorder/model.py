@@ -82,6 +82,8 @@ class CDG:
         The vertices (every item of the instance, including isolated ones).
     edges : iterable of (str, str)
         ``(u, v)`` means u must be packed before v.  Duplicates are merged.
+        ``edges`` holds them sorted by item position; :attr:`listed` in the
+        order given.
 
     Raises
     ------
@@ -105,7 +107,7 @@ class CDG:
     def __init__(self, items: Iterable[ItemId], edges: Iterable[Sequence[ItemId]] = ()) -> None:
         items = tuple(items)
         order = item_index(items)
-        clean: set[Edge] = set()
+        clean: dict[Edge, None] = {}
         for e in edges:
             if len(e) != 2:
                 raise InputError(f"an edge must be a pair [before, after], got {list(e)!r}")
@@ -114,10 +116,13 @@ class CDG:
                 raise InputError(f"unknown item {u if u not in order else v!r}")
             if u == v:
                 raise InputError(f"self-loop on item {u!r}")
-            clean.add((u, v))
+            clean[u, v] = None
         sorted_edges = tuple(sorted(clean, key=lambda e: (order[e[0]], order[e[1]])))
         object.__setattr__(self, "items", items)
         object.__setattr__(self, "edges", sorted_edges)
+        listed = tuple(clean)
+        if listed != sorted_edges and not isinstance(edges, (set, frozenset)):  # a set's order is no input order
+            object.__setattr__(self, "_listed", listed)  # not a field: equality and hashing see the sorted edges
         if any(order[u] > order[v] for u, v in sorted_edges):  # all edges forward in the item order: acyclic
             succ: dict[ItemId, list[ItemId]] = {}
             for u, v in sorted_edges:
@@ -126,6 +131,24 @@ class CDG:
             cycle = find_cycle_in(touched, succ)  # only items with an edge can lie on a cycle
             if cycle:
                 raise InputError("cycle " + " -> ".join(cycle))
+
+    @property
+    def listed(self) -> tuple[Edge, ...]:
+        """The edges in the order they were given (duplicates merged at their first place).
+
+        ``edges`` is sorted by item position and defines equality; ``listed``
+        keeps the input's order, so an instance file, and the clause a formula
+        makes of a CDG, list the edges as their source did.
+
+        Examples
+        --------
+        >>> g = CDG(("a", "b", "c"), [("b", "c"), ("a", "c"), ("b", "c")])
+        >>> g.edges, g.listed
+        ((('a', 'c'), ('b', 'c')), (('b', 'c'), ('a', 'c')))
+        >>> g == CDG(("a", "b", "c"), [("a", "c"), ("b", "c")])
+        True
+        """
+        return self.__dict__.get("_listed", self.edges)
 
     @cached_property
     def parents(self) -> dict[ItemId, tuple[ItemId, ...]]:
@@ -207,7 +230,7 @@ class CDG:
         """The CDG induced on ``keep`` (edges between kept items only)."""
         keep_set = set(keep)
         items = tuple(v for v in self.items if v in keep_set)
-        return CDG(items, [(u, v) for u, v in self.edges if u in keep_set and v in keep_set])
+        return CDG(items, [(u, v) for u, v in self.listed if u in keep_set and v in keep_set])
 
     def is_down_set(self, placed: Iterable[ItemId]) -> bool:
         """True iff ``placed`` contains every ancestor of each of its items."""
@@ -215,8 +238,8 @@ class CDG:
         return all(self.ancestors[v] <= placed_set for v in placed_set)
 
     def to_json(self) -> list[list[ItemId]]:
-        """The edge list, as in an instance file."""
-        return [list(e) for e in self.edges]
+        """The edge list, as in an instance file, in the order the edges were given (:attr:`listed`)."""
+        return [list(e) for e in self.listed]
 
 
 def full_cdg(order: Sequence[ItemId]) -> CDG:
@@ -345,7 +368,7 @@ class CoverageInstance:
             seen.add(v)
         graphs = []
         for i, g in enumerate(cdgs):
-            edges = g.edges if isinstance(g, CDG) else g
+            edges = g.listed if isinstance(g, CDG) else g
             try:
                 graphs.append(CDG(items, edges))
             except InputError as exc:

@@ -173,6 +173,8 @@ def validate_counterexample(items: Sequence[ItemId], cdgs: Sequence[CDG], cx: Co
     reach = _reach_masks(cx.order, cx.precedences)
     index = positions(cx.order)
     for i, g in enumerate(cdgs):
+        if any(reach[v] >> index[u] & 1 for u, v in g.edges):
+            continue  # an edge (u, v) with v ->R u: a cycle with one edge of G, the usual case
         touched = {v for e in g.edges for v in e}
         if len(touched) ** 2 <= len(cx.precedences) + len(g.edges):
             # R's paths between G's items, as closure edges: R + G is cyclic iff G + these is.

@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import json
 import random
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pysat.solvers import Minisat22
 
 from anyorder.certify.brute import brute_force_coverage
 from anyorder.certify.coverage import verify_instance
+from anyorder.encodings.depset import encode_depset
 from anyorder.encodings.instances import random_3sat
 from anyorder.encodings.threesat import (
     ThreeSat,
@@ -20,6 +24,7 @@ from anyorder.encodings.threesat import (
     to_dimacs,
 )
 from anyorder.errors import InputError
+from anyorder.instance import instance_from_json, instance_to_json
 from anyorder.orders import validate_counterexample
 
 
@@ -187,3 +192,34 @@ def test_solver_engines_agree_on_reduced_formulas(engine: str) -> None:
         assert result.covered == (model is None)
         if model is not None:
             assert formula.satisfied_by(decode(result.counterexample))
+
+
+@st.composite
+def _formulas(draw: st.DrawFn) -> ThreeSat:
+    """Formulas of widths 1..3 over up to 6 variables: repeated literals, tautologies and repeated clauses allowed."""
+    n = draw(st.integers(1, 6))
+    literal = st.integers(1, n).flatmap(lambda k: st.sampled_from((k, -k)))
+    clauses = draw(st.lists(st.lists(literal, min_size=1, max_size=3).map(tuple), max_size=12))
+    return ThreeSat(n, tuple(clauses))
+
+
+@settings(max_examples=150, deadline=None)
+@given(_formulas(), st.booleans())
+def test_engine_formula_of_a_reduction_is_the_original(formula: ThreeSat, through_file: bool) -> None:
+    """The sat engine's formula of a reduced CNF is the CNF itself: same clauses, places, literal order and
+    (when every variable occurs) numbering; tautologies, repeated literals and repeated clauses are what it drops."""
+    inst, _ = reduce_to_depset(formula)
+    if through_file:
+        inst = instance_from_json(json.loads(json.dumps(instance_to_json(inst))))
+    cnf, decoder = encode_depset(inst.items, inst.cdgs)
+    number = {decoder.pool.obj(v): v for v in range(1, decoder.pool.top + 1)}
+    kept: list[list[int]] = []
+    for clause in formula.clauses:
+        lits = list(dict.fromkeys(clause))
+        if not any(-x in lits for x in lits) and all(set(lits) != set(k) for k in kept):
+            kept.append(lits)
+    var = [number.get(("before", f"x{k}", f"not_x{k}")) for k in range(formula.num_vars + 1)]
+    assert cnf.clauses == [[var[x] if x > 0 else -var[-x] for x in lits] for lits in kept]
+    if {abs(x) for c in kept for x in c} == set(range(1, formula.num_vars + 1)):
+        assert var[1:] == list(range(1, formula.num_vars + 1))
+        assert cnf.clauses == kept

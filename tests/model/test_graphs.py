@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import networkx as nx
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from anyorder.graphs import (
+    CycleError,
     connected_components,
     find_cycle,
     shortest_cycle,
@@ -53,3 +55,23 @@ def test_components_agree_with_networkx(graph):
     expected = {frozenset(c) for c in nx.connected_components(ref.subgraph(keep))}
     assert set(connected_components(keep, links)) == expected
     assert successors(edges) == {u: [b for a, b in edges if a == u] for u, _ in edges}
+
+
+@given(graphs, st.randoms(use_true_random=False))
+@settings(max_examples=150, deadline=None)
+def test_topological_order_is_networkx_lexicographic_order(graph, rng):
+    """The earliest listed free vertex comes first: networkx's lexicographic sort keyed by list position."""
+    n, edges = graph
+    edges = [(u, v) for u, v in edges if u != v]
+    vertices = list(range(n))
+    rng.shuffle(vertices)
+    ref = nx.DiGraph()
+    ref.add_nodes_from(vertices)
+    ref.add_edges_from(edges)
+    if not nx.is_directed_acyclic_graph(ref):
+        with pytest.raises(CycleError):
+            topological_order(vertices, edges)
+        return
+    position = {v: i for i, v in enumerate(vertices)}
+    assert topological_order(vertices, edges + edges[:2]) == list(
+        nx.lexicographical_topological_sort(ref, key=position.__getitem__))

@@ -83,3 +83,28 @@ def test_item_index_is_shared_per_tuple_and_fresh_for_lists():
     first = item_index(listed)
     listed.append("c")
     assert item_index(listed) == {"a": 0, "b": 1, "c": 2} and first == {"a": 0, "b": 1}
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(2, 7).flatmap(
+    lambda n: st.tuples(st.just(n), st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1))
+                                             .filter(lambda e: e[0] < e[1]), max_size=12),
+                        st.permutations(range(n)))))
+def test_listed_edges_keep_the_input_order(case) -> None:
+    """``listed`` is the input's edges at their first place; equality, ``edges`` and the instance file agree."""
+    from anyorder.instance import instance_from_json, instance_to_json
+    from anyorder.model import CoverageInstance
+
+    n, pairs, perm = case
+    items = tuple(f"i{k}" for k in range(n))
+    edges = [(items[perm[a]], items[perm[b]]) for a, b in pairs]  # acyclic: forward in the permuted order
+    g = CDG(items, edges)
+    assert g.listed == tuple(dict.fromkeys(edges))
+    assert sorted(g.listed) == sorted(g.edges)
+    assert g == CDG(items, list(reversed(edges))) == CDG(items, set(edges))
+    assert CDG(items, set(edges)).listed == g.edges  # a set has no order to keep
+    inst = CoverageInstance.build(items, [g])
+    assert inst.cdgs[0].listed == g.listed
+    back = instance_from_json(instance_to_json(inst))
+    assert back.cdgs[0].listed == g.listed and back.cdgs[0] == g
+    assert g.restricted(items[: n - 1]).listed == tuple(e for e in g.listed if items[n - 1] not in e)

@@ -195,9 +195,19 @@ class DepsetDecoder:
 
     def __post_init__(self) -> None:
         self._index = {v: i for i, v in enumerate(self.items)}
+        # "a before b" for both orders of every pair with a variable: one lookup per literal
+        self._literal: dict[Edge, int] = {}
+        for i, j in self.pairs:
+            a, b = self.items[i], self.items[j]
+            var = self.pool.id(("before", a, b))
+            self._literal[a, b] = var
+            self._literal[b, a] = -var
 
     def before(self, a: ItemId, b: ItemId) -> int:
         """The literal "a comes before b" (the pair must carry a variable)."""
+        literal = self._literal.get((a, b))
+        if literal is not None:
+            return literal
         if self._index[a] < self._index[b]:
             return self.pool.id(("before", a, b))
         return -self.pool.id(("before", b, a))
@@ -217,9 +227,11 @@ class DepsetDecoder:
     def orientation(self, model: Sequence[int]) -> list[Edge]:
         """Every pair with an order variable, as ``(before, after)`` in ``model``."""
         out = []
+        items, literal, size = self.items, self._literal, len(model)
         for i, j in self.pairs:
-            a, b = self.items[i], self.items[j]
-            out.append((a, b) if self.is_true(model, self.pool.id(("before", a, b))) else (b, a))
+            a, b = items[i], items[j]
+            k = literal[a, b] - 1
+            out.append((a, b) if k < size and model[k] > 0 else (b, a))
         return out
 
     def order(self, model: Sequence[int]) -> tuple[ItemId, ...]:
@@ -256,8 +268,12 @@ class DepsetDecoder:
         objective it costs at most the model's count of true soft literals.
         """
         if self.objective == "none":
+            # "v before u" holds iff its literal is in the model (variables past its end are false)
+            true = set(model) | {-k for k in range(len(model) + 1, self.pool.top + 1)}
+            literal = self._literal
+
             def candidate(u: ItemId, v: ItemId) -> bool:
-                return self.is_true(model, self.before(v, u))
+                return literal[v, u] in true
         else:
             def candidate(u: ItemId, v: ItemId) -> bool:
                 return self.is_true(model, self.pool.id(("pick", v, u)))
@@ -369,11 +385,15 @@ def encode_depset(
         clauses.append([-ab, -bc, ac])
         clauses.append([ab, bc, -ac])
     decoder = DepsetDecoder(items, cdgs, pool, encoding, objective, pairs)
-    distinct = list(dict.fromkeys(g.edges for g in cdgs))
+    first: dict[tuple[Edge, ...], tuple[Edge, ...]] = {}
+    for g in cdgs:
+        first.setdefault(g.edges, g.listed)  # equal CDGs give one clause, at the first one's place and edge order
+    distinct = list(first.values())
     soft: list[int] = []
     if objective == "none":
+        literal = decoder._literal  # every CDG edge's pair carries a variable
         for edges in distinct:
-            clauses.append([decoder.reversed_literal(e) for e in edges])
+            clauses.append([literal[v, u] for u, v in edges])
     else:
         picks: dict[Edge, int] = {}
         heads: dict[ItemId, int] = {}
