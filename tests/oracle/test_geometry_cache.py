@@ -147,6 +147,51 @@ def test_a_pose_grid_answers_as_the_moved_mesh_bit_for_bit(shapes, seed):
         assert np.array_equal(pose_surface_heights(moved, shape.mesh.faces, points, side), expected, equal_nan=True)
 
 
+def one_rim_at_a_time(gripper: Gripper, body: PlacedBody, limit: int = 8) -> list[np.ndarray]:
+    """Suction grasps as the definition reads: each candidate point's rim asked on its own, in order."""
+    import math
+
+    mesh = body.mesh
+    lo, hi = np.asarray(mesh.bounds)[:, :2]
+    centre = np.asarray(body.com, dtype=float)[:2]
+    step = gripper.cup_radius / 2
+    xs = np.arange(lo[0] + gripper.cup_radius, hi[0] - gripper.cup_radius + 1e-12, step)
+    ys = np.arange(lo[1] + gripper.cup_radius, hi[1] - gripper.cup_radius + 1e-12, step)
+    grid = np.array([[x, y] for x in xs for y in ys] + [list(centre)])
+    grid = grid[np.argsort(np.hypot(*(grid - centre).T), kind="stable")]
+    heights, faces = surface_heights(fresh(body).mesh, grid, side="top", return_faces=True)
+    normals = np.asarray(mesh.face_normals)
+    angles = np.linspace(0, 2 * math.pi, 12, endpoint=False)
+    rim = gripper.cup_radius * np.c_[np.cos(angles), np.sin(angles)]
+    out, seen = [], set()
+    for point, height, face in zip(grid, heights, faces):
+        if face < 0 or normals[face, 2] < math.cos(math.radians(gripper.max_tilt_degrees)):
+            continue
+        key = (round(float(point[0]), 9), round(float(point[1]), 9))
+        if key in seen:
+            continue
+        seen.add(key)
+        under = surface_heights(fresh(body).mesh, point + rim, side="top")  # a new grid: its first, whole buckets
+        band = np.r_[under, height]
+        if np.any(np.isnan(under)) or band.max() - band.min() > gripper.seal_tolerance:
+            continue
+        out.append(np.array([point[0], point[1], float(band.max())]))
+        if len(out) >= limit:
+            break
+    return out
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_suction_grasps_asked_in_chunks_equal_one_rim_at_a_time(shapes, seed):
+    rng = np.random.default_rng(500 + seed)
+    for body in random_bodies(shapes, rng, count=4):
+        for limit in (1, 3, 8):
+            batched = grasp_candidates(Gripper(), body, limit)
+            expected = one_rim_at_a_time(Gripper(), body, limit)
+            assert len(batched) == len(expected)
+            assert all(np.array_equal(a, b) for a, b in zip(batched, expected))
+
+
 def test_triangle_extremes_equal_the_reductions():
     rng = np.random.default_rng(7)
     values = rng.normal(size=(500, 3, 2))

@@ -238,6 +238,9 @@ def gripper_mesh(gripper: Gripper, body: PlacedBody, grasp_point: np.ndarray) ->
 # --- grasps ---------------------------------------------------------------------
 
 
+_RIMS_PER_QUERY = 8  # suction: the rims of this many candidate points are asked in one height query
+
+
 def grasp_candidates(gripper: Gripper, body: PlacedBody, limit: int = 8) -> list[np.ndarray]:
     """Grasps of ``body`` for this gripper, best first.
 
@@ -293,24 +296,29 @@ def _suction_candidates(gripper: Gripper, body: PlacedBody, limit: int) -> list[
     min_nz = math.cos(math.radians(gripper.max_tilt_degrees))
     angles = np.linspace(0, 2 * math.pi, 12, endpoint=False)
     rim = gripper.cup_radius * np.c_[np.cos(angles), np.sin(angles)]
-    out: list[np.ndarray] = []
+    tried: list[tuple[np.ndarray, float]] = []
     seen: set[tuple[float, float]] = set()
     for point, height, face in zip(grid, heights, faces):
         if face < 0 or normals[face, 2] < min_nz:
             continue
         key = (round(float(point[0]), 9), round(float(point[1]), 9))
-        if key in seen:
-            continue
-        seen.add(key)
-        under = surface_heights(mesh, point + rim, side="top")
-        if np.any(np.isnan(under)):
-            continue
-        band = np.r_[under, height]
-        if band.max() - band.min() > gripper.seal_tolerance:
-            continue
-        out.append(np.array([point[0], point[1], float(band.max())]))
-        if len(out) >= limit:
-            break
+        if key not in seen:
+            seen.add(key)
+            tried.append((point, float(height)))
+    out: list[np.ndarray] = []
+    for first in range(0, len(tried), _RIMS_PER_QUERY):
+        # the rims of a few points in one query (each point's heights are its own, whatever is asked with it)
+        chunk = tried[first : first + _RIMS_PER_QUERY]
+        unders = surface_heights(mesh, np.concatenate([point + rim for point, _ in chunk]), side="top")
+        for (point, height), under in zip(chunk, unders.reshape(len(chunk), len(rim))):
+            if np.any(np.isnan(under)):
+                continue
+            band = np.r_[under, height]
+            if band.max() - band.min() > gripper.seal_tolerance:
+                continue
+            out.append(np.array([point[0], point[1], float(band.max())]))
+            if len(out) >= limit:
+                return out
     return out
 
 
