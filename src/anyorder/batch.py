@@ -45,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from anyorder.datasets import DatasetRecord
+from anyorder.deadline import cpu_clock, now
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import Container
 from anyorder.options import CertifyOptions, OracleOptions
@@ -84,6 +85,8 @@ class BatchConfig:
     def __post_init__(self) -> None:
         if self.cpu_limit is not None and (isinstance(self.cpu_limit, bool) or not self.cpu_limit > 0):
             raise InputError(f"the CPU limit must be positive, got {self.cpu_limit!r}")
+        if self.cpu_limit is not None and self.options.time_limit is not None:
+            raise InputError("give --time-limit (wall seconds) or --cpu-limit (CPU seconds), not both")
 
 
 def make_task(record: DatasetRecord, config: BatchConfig, base_dir: str | None = None) -> dict[str, Any]:
@@ -173,10 +176,19 @@ def _run_one(task: Mapping[str, Any]) -> dict[str, Any]:
     start = time.perf_counter()
     import anyorder.certify.pipeline  # noqa: F401  (imported before the clocks start: not the set's work)
     import anyorder.oracle.planner  # noqa: F401
+    from anyorder.proofs.drup import elaborate_lrat
+
+    # The proof kernel is compiled on a machine's first use (seconds, then cached on disk): not the set's work,
+    # and a CPU limit must not interrupt the compiler.
+    elaborate_lrat([[1, 2], [-1, 2], [1, -2], [-1, -2]], ["2 0", "0"])
 
     cpu_start = time.process_time()
+    limit = config.get("cpu_limit")
     try:
-        with cpu_limit(config.get("cpu_limit")):
+        # The search itself stops at the limit on the CPU clock, keeping what it did; the timer is a backstop
+        # for work that does not look at the clock.
+        clock = cpu_clock() if limit is not None else contextlib.nullcontext()
+        with cpu_limit(None if limit is None else limit + _CPU_GRACE), clock:
             return _certify_task(task, row, start)
     except TimeLimitReached:  # out of CPU seconds: not a refutation
         row.update({"seconds": round(time.perf_counter() - start, 6), "timed_out": True})
@@ -187,6 +199,7 @@ def _run_one(task: Mapping[str, Any]) -> dict[str, Any]:
 
 def _certify_task(task: Mapping[str, Any], row: dict[str, Any], start: float) -> dict[str, Any]:
     config = task["config"]
+    limit_start = now() if config.get("cpu_limit") is not None else start
     try:
         from anyorder.certify.pipeline import certify_item_set, resolve_classes
         from anyorder.oracle.items import items_from_json
@@ -194,8 +207,10 @@ def _certify_task(task: Mapping[str, Any], row: dict[str, Any], start: float) ->
         items = items_from_json(task["items"], task.get("base_dir")).items
         row["n_items"] = len(items)
         options = CertifyOptions.from_json(config["options"])
+        if config.get("cpu_limit") is not None:  # measured on the CPU clock of the block around this call
+            options = options.replace(time_limit=config["cpu_limit"])
         if options.time_limit is not None:  # the limit covers loading the items too
-            options = options.replace(time_limit=max(options.time_limit - (time.perf_counter() - start), 1e-3))
+            options = options.replace(time_limit=max(options.time_limit - (now() - limit_start), 1e-3))
         row["classes_used"] = resolve_classes(items, options.classes) is not None
         outcome = certify_item_set(items, _catalogue(config), _oracle(options.oracle, task["id"]), options)
     except TimeLimitReached:
@@ -219,6 +234,10 @@ def _certify_task(task: Mapping[str, Any], row: dict[str, Any], start: float) ->
     if task.get("want_document"):
         row["document"] = outcome.document
     return row
+
+
+# CPU seconds past the limit before the backstop timer interrupts a search that has not stopped by itself.
+_CPU_GRACE = 2.0
 
 
 class _OutOfCpu(BaseException):

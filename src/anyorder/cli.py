@@ -1117,8 +1117,9 @@ def _add_batch(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--certificates", type=Path, default=None, metavar="DIR",
                    help="write DIR/<id>.json (certificate) or DIR/<id>.attempt.json (refuted attempt)")
     p.add_argument("--cpu-limit", type=_positive_float, default=None, metavar="S",
-                   help="CPU seconds per item set, of the process doing the work: the same answers on a busy "
-                        "machine (recorded in each row; not with --dask)")
+                   help="CPU seconds per item set, of the process doing the work, in place of --time-limit: the "
+                        "same answers on a busy machine, and a set out of time keeps what it tried (recorded in "
+                        "each row; not with --time-limit or --dask)")
 
 
 def _run_batch(args: argparse.Namespace) -> int:

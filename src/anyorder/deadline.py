@@ -12,14 +12,83 @@ failure: a planner that runs out of time raises, it does not return a
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
 
 from anyorder.errors import TimeLimitReached
 
-# (absolute perf_counter deadline, the limit in seconds it came from)
+# The clock every time limit is measured on: wall seconds unless a cpu_clock() block says CPU seconds.
+_CLOCK: ContextVar[Callable[[], float]] = ContextVar("anyorder_limit_clock", default=time.perf_counter)
+# (absolute deadline on that clock, the limit in seconds it came from)
 _DEADLINE: ContextVar[tuple[float, float] | None] = ContextVar("anyorder_planning_deadline", default=None)
+
+
+def now() -> float:
+    """The current reading of the clock that time limits are measured on.
+
+    Wall seconds (``time.perf_counter``) by default; CPU seconds of this process inside :func:`cpu_clock`.
+
+    Examples
+    --------
+    >>> from anyorder.deadline import now
+    >>> now() <= now()
+    True
+    """
+    return _CLOCK.get()()
+
+
+@contextmanager
+def cpu_clock() -> Iterator[None]:
+    """Measure every time limit set inside the block in CPU seconds of this process, not wall seconds.
+
+    A search under a CPU limit stops where it would on an idle machine, whatever the load, and
+    still returns what it has (the attempts made, the calls spent).  Only limits set inside the
+    block use it: a deadline is an instant on the clock it was made with.
+
+    Examples
+    --------
+    >>> import time
+    >>> from anyorder.deadline import cpu_clock, now
+    >>> with cpu_clock():
+    ...     before = now()
+    ...     time.sleep(0.2)  # sleeping spends wall time, not CPU time
+    ...     now() - before < 0.1
+    True
+    """
+    token = _CLOCK.set(time.process_time)
+    try:
+        yield
+    finally:
+        _CLOCK.reset(token)
+
+
+def deadline_after(seconds: float | None) -> float | None:
+    """The instant, on the limit clock (:func:`now`), ``seconds`` from now (None: no limit).
+
+    Examples
+    --------
+    >>> from anyorder.deadline import deadline_after, now
+    >>> deadline_after(None) is None
+    True
+    >>> deadline_after(5.0) > now()
+    True
+    """
+    return None if seconds is None else now() + seconds
+
+
+def remaining(deadline: float | None) -> float | None:
+    """Seconds left before ``deadline`` (None: no limit; never negative).
+
+    Examples
+    --------
+    >>> from anyorder.deadline import deadline_after, remaining
+    >>> remaining(None) is None
+    True
+    >>> 0.0 < remaining(deadline_after(5.0)) <= 5.0
+    True
+    """
+    return None if deadline is None else max(0.0, deadline - now())
 
 
 @contextmanager
@@ -48,7 +117,7 @@ def planning_deadline(seconds: float | None) -> Iterator[None]:
     outer = _DEADLINE.get()
     inner = outer
     if seconds is not None:
-        candidate = (time.perf_counter() + seconds, seconds)
+        candidate = (now() + seconds, seconds)
         inner = candidate if outer is None or candidate[0] < outer[0] else outer
     token = _DEADLINE.set(inner)
     try:
@@ -70,7 +139,7 @@ def seconds_left() -> float | None:
     True
     """
     current = _DEADLINE.get()
-    return None if current is None else current[0] - time.perf_counter()
+    return None if current is None else current[0] - now()
 
 
 def check_planning_deadline(stats: dict | None = None) -> None:
@@ -87,5 +156,5 @@ def check_planning_deadline(stats: dict | None = None) -> None:
     >>> check_planning_deadline()  # no deadline set: never raises
     """
     current = _DEADLINE.get()
-    if current is not None and time.perf_counter() >= current[0]:
+    if current is not None and now() >= current[0]:
         raise TimeLimitReached(current[1], stats)

@@ -87,10 +87,18 @@ def test_cpu_limit_is_a_timeout_recorded_in_each_row(tmp_path) -> None:
     rows = {r["id"]: r for r in map(json.loads, (tmp_path / "r.jsonl").read_text().splitlines())}
     assert rows["slow"]["timed_out"] is True and rows["slow"]["certified"] is False
     assert rows["slow"]["error"] is None
+    # The search stopped itself on the CPU clock, so the row keeps what it tried before the limit.
+    assert rows["slow"]["attempts"] and rows["slow"]["attempts"][-1][1] == "timeout"
+    assert rows["slow"]["oracle_calls"] >= 1
     # The limit was reached (an upper bound would time the machine: a C solver call may finish past it).
     assert rows["slow"]["cpu_seconds"] >= 1.9
     assert rows["quick"]["certified"] is True and rows["quick"]["timed_out"] is False
     assert all(r["cpu_limit"] == 2.0 for r in rows.values())
+
+
+def test_cpu_limit_and_time_limit_together_are_refused(tmp_path) -> None:
+    refused(anyorder("batch", _dataset(tmp_path, 1), "-o", tmp_path / "r.jsonl", "--workers", "0",
+                     "--cpu-limit", "5", "--time-limit", "5", "--quiet"), "not both")
 
 
 def test_cpu_limit_is_refused_with_dask(tmp_path) -> None:

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from anyorder.certify.runner import SatRun, deadline_after, run_cpsat
+from anyorder.certify.runner import SatRun, run_cpsat
+from anyorder.deadline import deadline_after
 from anyorder.encodings.classes import block_prefix_clause, class_string_cnf, class_string_cpsat, decode_class_string
 from anyorder.errors import TimeLimitReached
 

@@ -23,7 +23,7 @@ from typing import Any
 
 from anyorder.certify.ndop import NdopResult, certify_ndop
 from anyorder.certify.qop import QopResult, certify_qop
-from anyorder.deadline import planning_deadline
+from anyorder.deadline import deadline_after, now, planning_deadline
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import Container, Item, ItemId, Plan
 from anyorder.options import CertifyOptions
@@ -111,7 +111,7 @@ def optimise_container(
         raise InputError("the container catalogue is empty")
     strategy, time_limit = options.strategy, options.time_limit
     start = time.perf_counter()
-    deadline = None if time_limit is None else start + time_limit
+    deadline = deadline_after(time_limit)
     boxes = sorted(catalogue, key=lambda c: (c.cost, c.name))
     if strategy == "large-to-small":
         boxes = boxes[::-1]
@@ -121,7 +121,7 @@ def optimise_container(
     oracle_calls = 0
 
     def time_left() -> float | None:
-        return None if deadline is None else deadline - time.perf_counter()
+        return None if deadline is None else deadline - now()
 
     for box in boxes:
         if best is not None and strategy == "large-to-small" and box.cost >= best[0].cost:

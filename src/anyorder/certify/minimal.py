@@ -32,7 +32,6 @@ Examples
 
 from __future__ import annotations
 
-import time
 from collections.abc import Mapping, Sequence
 from itertools import combinations
 from typing import Any
@@ -40,6 +39,7 @@ from typing import Any
 from pysat.formula import IDPool
 
 from anyorder.certify.runner import SatRun, minimise_count, solve_cpsat
+from anyorder.deadline import now
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.graphs import find_cycle, topological_order
 from anyorder.model import CDG, Counterexample, CoverageInstance, Edge, ItemId
@@ -188,7 +188,7 @@ def min_precedences(
     backend : {"sat", "cpsat"}
         PySAT (CaDiCaL, SAT-UNSAT linear search over a totalizer bound) or CP-SAT.
     deadline : float, optional
-        A ``time.perf_counter()`` instant.
+        An instant on the limit clock (:func:`anyorder.deadline.now`).
     time_limit : float
         The limit the deadline stands for (reported in :class:`TimeLimitReached`).
 
@@ -300,7 +300,7 @@ def shortest_dead_prefix_search(
     classes : dict, optional
         Item id -> class name; None: every item is its own class.
     deadline : float, optional
-        A ``time.perf_counter()`` instant.
+        An instant on the limit clock (:func:`anyorder.deadline.now`).
     time_limit : float
         The limit the deadline stands for (reported in :class:`TimeLimitReached`).
 
@@ -326,7 +326,7 @@ def shortest_dead_prefix_search(
     names = dict(classes) if classes is not None else {v: v for v in items}
     machine = ClassMachine(items, cdgs, names, buffer)
     stats: dict[str, Any] = {"minimizer": "prefix-bfs", "nodes": 1}
-    if deadline is not None and time.perf_counter() > deadline:
+    if deadline is not None and now() > deadline:
         raise TimeLimitReached(time_limit, {**stats, "depth": 0})
     start = frozenset(machine.clean(s) for s in machine.start_states())
     if not start:
@@ -336,7 +336,7 @@ def shortest_dead_prefix_search(
     layer: dict[tuple[tuple[int, ...], frozenset], tuple[int, ...]] = {(machine.start_counts(), start): ()}
     depth = 0
     while layer:
-        if deadline is not None and time.perf_counter() > deadline:
+        if deadline is not None and now() > deadline:
             raise TimeLimitReached(time_limit, {**stats, "depth": depth})
         depth += 1
         nxt: dict[tuple[tuple[int, ...], frozenset], tuple[int, ...]] = {}

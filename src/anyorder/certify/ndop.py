@@ -22,7 +22,7 @@ from typing import Any
 
 from anyorder.certify.planners import PlanPool
 from anyorder.certify.sessions import open_session
-from anyorder.deadline import planning_deadline
+from anyorder.deadline import deadline_after, now, planning_deadline
 from anyorder.errors import InputError, OracleError, TimeLimitReached
 from anyorder.graphs import find_cycle
 from anyorder.model import CDG, Container, Counterexample, CoverageInstance, Edge, Item, ItemId, Plan
@@ -168,7 +168,7 @@ def certify_ndop(
         raise InputError("item ids must be distinct")
     engine, buffer, max_plans, time_limit = options.engine, options.buffer, options.max_plans, options.time_limit
     start = time.perf_counter()
-    deadline = None if time_limit is None else start + time_limit
+    deadline = deadline_after(time_limit)
     plans: list[Plan] = list(initial_plans)
     stats: dict[str, Any] = {"plans": 0, "rounds": 0, "oracle_calls": 0, "verify_calls": 0,
                              "verify_seconds": 0.0, "oracle_seconds": 0.0}
@@ -181,7 +181,7 @@ def certify_ndop(
     def remaining() -> float | None:
         if deadline is None:
             return None
-        left = deadline - time.perf_counter()
+        left = deadline - now()
         if left <= 0:
             raise out_of_time()
         return left

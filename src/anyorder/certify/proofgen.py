@@ -19,12 +19,12 @@ neither this module nor any engine.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from anyorder.certify.recursive_classes import ClassMachine
-from anyorder.certify.runner import PROOF_SOLVERS, SatRun, deadline_after
+from anyorder.certify.runner import PROOF_SOLVERS, SatRun
+from anyorder.deadline import deadline_after, now
 from anyorder.errors import Infeasible, InputError, TimeLimitReached
 from anyorder.model import CDG, ItemId, validate_classes
 from anyorder.proofs.canonical import canonical_cnf, normalise_cdgs
@@ -140,7 +140,7 @@ class _TreeBuilder:
         self.nodes: list[dict[str, Any]] = []
         self.memo: dict[tuple[tuple[int, ...], frozenset[State]], int] = {}
         self.time_limit = time_limit
-        self.deadline = None if time_limit is None else time.perf_counter() + time_limit
+        self.deadline = deadline_after(time_limit)
         self.calls = 0
 
     def _names(self, mask: int) -> list[ItemId]:
@@ -158,7 +158,7 @@ class _TreeBuilder:
     def build(self, counts: tuple[int, ...], states: frozenset[State], prefix: list[int]) -> int:
         """The index of a node proving every completion covered; Infeasible otherwise."""
         self.calls += 1
-        if self.deadline is not None and self.calls % 256 == 0 and time.perf_counter() > self.deadline:
+        if self.deadline is not None and self.calls % 256 == 0 and now() > self.deadline:
             raise TimeLimitReached(self.time_limit or 0.0, {"nodes": len(self.nodes)})
         first_key = (counts, states)
         if first_key in self.memo:

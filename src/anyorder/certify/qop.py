@@ -32,7 +32,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from anyorder.deadline import planning_deadline
+from anyorder.deadline import deadline_after, now, planning_deadline
 from anyorder.errors import InputError, OracleError, TimeLimitReached
 from anyorder.model import Container, Item, ItemId, Plan, Pose
 from anyorder.options import CertifyOptions
@@ -133,7 +133,7 @@ class _QopSearch:
         self.k = buffer
         self.max_nodes = max_nodes
         self.time_limit = time_limit
-        self.deadline = None if time_limit is None else time.perf_counter() + time_limit
+        self.deadline = deadline_after(time_limit)
         self.progress = progress
         self.plans: list[Plan] = []
         # Grasp of each placement made in the tree, so plans planned around it can record it too.
@@ -161,7 +161,7 @@ class _QopSearch:
     # --- the search -----------------------------------------------------------
 
     def check_budget(self) -> None:
-        if self.deadline is not None and time.perf_counter() > self.deadline:
+        if self.deadline is not None and now() > self.deadline:
             raise TimeLimitReached(self.time_limit or 0.0, dict(self.stats))
         if self.max_nodes is not None and self.stats["nodes"] > self.max_nodes:
             raise _Failed(PlanFailure(f"policy tree cap of {self.max_nodes} nodes reached"), ())

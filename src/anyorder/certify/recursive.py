@@ -28,6 +28,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 
+from anyorder.deadline import deadline_after, now
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.graphs import transitive_reduction
 from anyorder.model import CDG, CoverageResult, ItemId
@@ -262,7 +263,7 @@ def verify_recursive(
     if vertex_order not in VERTEX_ORDERS:
         raise InputError(f"unknown vertex order {vertex_order!r} (choose from {', '.join(VERTEX_ORDERS)})")
     start = time.perf_counter()
-    deadline = None if time_limit is None else start + time_limit
+    deadline = deadline_after(time_limit)
     search = _Search(items, cdgs)
     stats = {"calls": 0, "max_depth": 0, "pruned_singletons": 0}
     prefix = _run(search, stats, deadline, time_limit, vertex_order)
@@ -319,7 +320,7 @@ def _search_loop(
             calls += 1
             if len(prefix) > max_depth:
                 max_depth = len(prefix)
-            if deadline is not None and calls % _CHECK_EVERY == 0 and time.perf_counter() > deadline:
+            if deadline is not None and calls % _CHECK_EVERY == 0 and now() > deadline:
                 stats.update(calls=calls, max_depth=max_depth, pruned_singletons=pruned_total)
                 raise TimeLimitReached(time_limit, stats)  # type: ignore[arg-type]
             if memo is not None and memo.covers(prefix):

@@ -27,10 +27,10 @@ orders of the same items ending in the same plan states) is explored once.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 
 from anyorder.compat import BitGraph, bits
+from anyorder.deadline import deadline_after, now
 from anyorder.errors import TimeLimitReached
 from anyorder.model import CDG, ItemId
 
@@ -69,7 +69,7 @@ class _BufferSearch:
         self.items = tuple(items)
         self.graphs = [BitGraph.of(g, self.items) for g in cdgs]
         self.k = k
-        self.deadline = None if time_limit is None else time.perf_counter() + time_limit
+        self.deadline = deadline_after(time_limit)
         self.time_limit = time_limit
         self.calls = 0
         self.memo_hits = 0
@@ -80,7 +80,7 @@ class _BufferSearch:
 
     def _tick(self) -> None:
         self.calls += 1
-        if self.deadline is not None and self.calls % 512 == 0 and time.perf_counter() > self.deadline:
+        if self.deadline is not None and self.calls % 512 == 0 and now() > self.deadline:
             raise TimeLimitReached(self.time_limit or 0.0, self.stats())
 
     def search(self, unarrived: int, states: list[PlanState]) -> list[int] | None:

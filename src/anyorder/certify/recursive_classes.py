@@ -25,11 +25,11 @@ repeated states are not re-explored.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Mapping, Sequence
 
 from anyorder.certify.recursive_buffer import PlanState, clean_buffer
 from anyorder.compat import BitGraph, bits
+from anyorder.deadline import deadline_after, now
 from anyorder.errors import TimeLimitReached
 from anyorder.model import CDG, ItemId
 
@@ -189,7 +189,7 @@ class ClassMachine:
 class _ClassSearch:
     def __init__(self, machine: ClassMachine, time_limit: float | None) -> None:
         self.m = machine
-        self.deadline = None if time_limit is None else time.perf_counter() + time_limit
+        self.deadline = deadline_after(time_limit)
         self.time_limit = time_limit
         self.calls = 0
         self.memo_hits = 0
@@ -201,7 +201,7 @@ class _ClassSearch:
     def search(self, counts: tuple[int, ...], states: frozenset[PlanState]) -> list[int] | None:
         """A killing class prefix (class indices) from this node, or None if covered."""
         self.calls += 1
-        if self.deadline is not None and self.calls % 512 == 0 and time.perf_counter() > self.deadline:
+        if self.deadline is not None and self.calls % 512 == 0 and now() > self.deadline:
             raise TimeLimitReached(self.time_limit or 0.0, self.stats())
         m = self.m
         # step 4 first when it applies: it only shrinks the node and keeps its answer

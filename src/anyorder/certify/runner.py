@@ -30,21 +30,12 @@ from typing import Any
 from pysat.card import ITotalizer
 from pysat.solvers import Solver
 
+from anyorder.deadline import now, remaining
 from anyorder.errors import InputError
 
 SAT_SOLVERS = ("cadical195", "cadical153", "glucose4", "glucose42", "lingeling", "maplechrono", "minisat22")
 PROOF_SOLVERS = ("cadical195", "cadical153", "glucose4", "glucose42", "lingeling")
 PROOF_FORMAT = "anyorder-drup/1"
-
-
-def deadline_after(seconds: float | None) -> float | None:
-    """The ``time.perf_counter()`` instant ``seconds`` from now (None: no limit)."""
-    return None if seconds is None else time.perf_counter() + seconds
-
-
-def remaining(deadline: float | None) -> float | None:
-    """Seconds left before ``deadline`` (None: no limit; never negative)."""
-    return None if deadline is None else max(0.0, deadline - time.perf_counter())
 
 
 class SatRun:
@@ -168,7 +159,7 @@ class SatRun:
             answer = self._solver.solve_limited(assumptions=list(assumptions))
             if answer is not None:
                 return answer
-            if time.perf_counter() >= deadline:
+            if now() >= deadline:
                 return None
             budget = min(2 * budget, 64000)
 

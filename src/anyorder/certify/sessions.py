@@ -62,7 +62,8 @@ from itertools import combinations
 from typing import Any
 
 from anyorder.certify.coverage import ENGINES, verify_instance
-from anyorder.certify.runner import SatRun, deadline_after, run_cpsat
+from anyorder.certify.runner import SatRun, run_cpsat
+from anyorder.deadline import deadline_after, now
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.graphs import find_cycle, topological_order
 from anyorder.model import CDG, Counterexample, CoverageInstance, ItemId
@@ -401,7 +402,7 @@ class RecursivePlainSession(CoverageSession):
         from anyorder.certify.recursive import _run
         from anyorder.orders import counterexample_from_prefix
 
-        deadline = None if time_limit is None else time.perf_counter() + time_limit
+        deadline = deadline_after(time_limit)
         stats: dict[str, int] = {"calls": 0, "max_depth": 0, "pruned_singletons": 0}
         prefix = _run(self._search, stats, deadline, time_limit, "fewest-roots", self._memo)
         self.stats["memo_hits"] = self.stats.get("memo_hits", 0) + stats.get("memo_hits", 0)
@@ -567,7 +568,7 @@ class ClassStringSession(CoverageSession):
         plans = range(len(machine.graphs) - 1, -1, -1)
         deadline = deadline_after(time_limit)
         while True:
-            left = None if deadline is None else deadline - time.perf_counter()
+            left = None if deadline is None else deadline - now()
             if left is not None and left <= 0:
                 raise TimeLimitReached(float(time_limit or 0.0), dict(self.stats))
             string = self._outer.propose(left)

@@ -18,7 +18,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
-from anyorder.certify.runner import PROOF_SOLVERS, SatRun, deadline_after, minimise_count, solve_cpsat, write_proof_file
+from anyorder.certify.runner import PROOF_SOLVERS, SatRun, minimise_count, solve_cpsat, write_proof_file
+from anyorder.deadline import deadline_after
 from anyorder.encodings.depset import DepsetDecoder, encode_depset, encode_depset_cpsat
 from anyorder.encodings.threesat import dimacs_text
 from anyorder.errors import InputError, TimeLimitReached

@@ -22,8 +22,9 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from anyorder.certify.runner import SatRun, deadline_after, run_cpsat
+from anyorder.certify.runner import SatRun, run_cpsat
 from anyorder.compat import buffer_compatible, class_compatible, class_string_of, realise_class_string
+from anyorder.deadline import deadline_after, now
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import CDG, Counterexample, CoverageInstance, CoverageResult, ItemId
 from anyorder.orders import InvalidCounterexample, complete_prefix
@@ -191,7 +192,7 @@ def _classes_outer(
 
     assert inst.classes is not None
     machine = ClassMachine(inst.items, inst.cdgs, inst.classes, inst.buffer)
-    deadline = None if time_limit is None else time.perf_counter() + time_limit
+    deadline = deadline_after(time_limit)
     stats: dict = {"proposals": 0}
     if any(machine.succeeds(machine.clean(s)) for s in machine.start_states()):
         return None, stats
@@ -199,7 +200,7 @@ def _classes_outer(
     stats.update(outer.size)
     try:
         while True:
-            left = None if deadline is None else deadline - time.perf_counter()
+            left = None if deadline is None else deadline - now()
             if left is not None and left <= 0:
                 raise TimeLimitReached(time_limit or 0.0, stats)
             string = outer.propose(left)
