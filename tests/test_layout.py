@@ -80,7 +80,7 @@ def test_nothing_imports_the_command_line():
 def test_the_oracle_knows_no_solver_side():
     """The planners import neither the certifiers, the checker nor a SAT solver."""
     offences = _offences("oracle", ("anyorder.errors", "anyorder.model", "anyorder.graphs", "anyorder.compat",
-                                    "anyorder.deadline", "anyorder.instance", "anyorder.encodings.instances",
+                                    "anyorder.deadline", "anyorder.disk_cache", "anyorder.instance", "anyorder.encodings.instances",
                                     "anyorder.limits", "anyorder.notices", "anyorder.poses", "anyorder.schema"))
     sat = sorted(f"{mod} imports {name}" for mod, names in _modules("oracle").items() for name in names
                  if _within(name, ("pysat", "ortools")))

@@ -42,10 +42,12 @@ import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import trimesh
 
+from anyorder.disk_cache import cache_file, load_arrays, save_arrays
 from anyorder.errors import InputError
 from anyorder.limits import check_unique_positive
 from anyorder.model import Container
@@ -345,10 +347,10 @@ def _parts_cached(vertices: bytes, faces: bytes, shape: tuple[int, int]) -> tupl
         process=False,
     )
     cached = _disk_cache(vertices + faces)
-    if cached is not None and cached.exists():
-        with np.load(cached) as data:
-            count = int(data["count"])
-            return str(data["kind"]), float(data["deviation"]), tuple(data[f"p{k}"] for k in range(count))
+    data = load_arrays(cached)
+    if data is not None:
+        count = int(data["count"])
+        return str(data["kind"]), float(data["deviation"]), tuple(data[f"p{k}"] for k in range(count))
     hull = mesh.convex_hull
     deviation = _poke_out(hull, mesh, _CHECK_SPACING, _CHECK_SAMPLES)
     if deviation <= HULL_ACCURACY:
@@ -356,28 +358,14 @@ def _parts_cached(vertices: bytes, faces: bytes, shape: tuple[int, int]) -> tupl
     else:
         parts, deviation = _decompose(mesh)
         kind = "parts"
-    if cached is not None:
-        try:
-            cached.parent.mkdir(parents=True, exist_ok=True)
-            arrays = {f"p{k}": p for k, p in enumerate(parts)}
-            partial = cached.with_suffix(f".{os.getpid()}.partial.npz")
-            np.savez(partial, kind=kind, deviation=deviation, count=len(parts), **arrays)
-            os.replace(partial, cached)  # whole or not at all, for a replay running beside this one
-        except OSError:  # a read-only cache only costs time
-            pass
+    save_arrays(cached, kind=kind, deviation=deviation, count=len(parts), **{f"p{k}": p for k, p in enumerate(parts)})
     return kind, deviation, tuple(parts)
 
 
-def _disk_cache(key: bytes):
-    """Where a decomposition is kept between runs (``$ANYORDER_CACHE`` or ``~/.cache/anyorder``), or None."""
-    import hashlib
-    from pathlib import Path
-
-    root = os.environ.get("ANYORDER_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "anyorder")
-    if root.lower() == "none":
-        return None
-    digest = hashlib.sha256(key + f"{HULL_ACCURACY}/{_MIN_BOX}/{_FLAT_THICKNESS}/{_PART_SAMPLES}/{_SAMPLE_SPACING}/{_CHECK_SPACING}/6".encode()).hexdigest()
-    return Path(root) / "collision" / f"{digest}.npz"
+def _disk_cache(key: bytes) -> Path | None:
+    """Where a decomposition is kept between runs (:mod:`anyorder.disk_cache`), or None."""
+    settings = f"{HULL_ACCURACY}/{_MIN_BOX}/{_FLAT_THICKNESS}/{_PART_SAMPLES}/{_SAMPLE_SPACING}/{_CHECK_SPACING}/6"
+    return cache_file("collision", key + settings.encode())
 
 
 def collision_parts(vertices: np.ndarray, faces: np.ndarray) -> tuple[str, float, tuple[np.ndarray, ...]]:

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import trimesh
 
+from anyorder.disk_cache import cache_file, load_arrays, save_arrays
 from anyorder.errors import InputError
 from anyorder.model import Item, Pose
 from anyorder.oracle.base import CONTACT_TOLERANCE
@@ -344,6 +345,21 @@ def resting_rotations(
     >>> len(rots)
     3
     """
+    vertices = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
+    faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+    # Seconds on a scan's exact hull, and a function of the solid and these settings alone: kept on disk.
+    settings = f"resting/1/{limit}/{CONTACT_TOLERANCE!r}/{RESTING_MARGIN!r}/{trimesh.__version__}/{vertices.shape}"
+    cached = cache_file("resting", vertices.tobytes() + faces.tobytes() + settings.encode())
+    data = load_arrays(cached)
+    if data is not None:
+        return tuple(data["rotations"]), tuple(float(p) for p in data["probabilities"])
+    rotations, probabilities = _resting_rotations(mesh, limit)
+    save_arrays(cached, rotations=np.asarray(rotations, dtype=np.float64).reshape(-1, 3, 3),
+                probabilities=np.asarray(probabilities, dtype=np.float64))
+    return rotations, probabilities
+
+
+def _resting_rotations(mesh: trimesh.Trimesh, limit: int) -> tuple[tuple[np.ndarray, ...], tuple[float, ...]]:
     support = mesh.convex_hull
     transforms, probs = trimesh.poses.compute_stable_poses(support, center_mass=np.zeros(3))
     vertices = np.asarray(mesh.vertices)

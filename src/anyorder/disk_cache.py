@@ -1,0 +1,88 @@
+"""Arrays computed from a mesh alone, kept on disk between runs.
+
+Some answers depend only on an item's solid and take seconds to compute: the
+resting poses of a scanned object, the convex decomposition a physics replay
+collides.  They are kept as ``.npz`` files under ``$ANYORDER_CACHE`` (default
+``~/.cache/anyorder``; ``none`` turns the cache off), named by a SHA-256 of
+everything the answer depends on, so a changed mesh or setting never reads an
+old answer.  A file is written whole or not at all (a temporary name, then a
+rename), so runs side by side can share the cache; a file that cannot be read
+is computed again, and a cache that cannot be written only costs time.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def cache_file(kind: str, key: bytes) -> Path | None:
+    """The file that holds the answer of ``kind`` for ``key``, or None when the cache is off.
+
+    Parameters
+    ----------
+    kind : str
+        A folder per kind of answer (``"resting"``, ``"collision"``).
+    key : bytes
+        Everything the answer depends on (mesh arrays, settings, a format version).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> previous = os.environ.get("ANYORDER_CACHE")
+    >>> os.environ["ANYORDER_CACHE"] = "none"
+    >>> cache_file("resting", b"key") is None
+    True
+    >>> os.environ["ANYORDER_CACHE"] = tempfile.mkdtemp()
+    >>> cache_file("resting", b"key").parent.name
+    'resting'
+    >>> _ = os.environ.pop("ANYORDER_CACHE") if previous is None else os.environ.update(ANYORDER_CACHE=previous)
+    """
+    root = os.environ.get("ANYORDER_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "anyorder")
+    if root.lower() == "none":
+        return None
+    return Path(root) / kind / f"{hashlib.sha256(key).hexdigest()}.npz"
+
+
+def load_arrays(path: Path | None) -> dict[str, np.ndarray] | None:
+    """The arrays kept in ``path``, or None when there is no readable file.
+
+    Examples
+    --------
+    >>> load_arrays(None) is None
+    True
+    """
+    if path is None or not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {name: data[name] for name in data.files}
+    except (OSError, ValueError, KeyError, EOFError):  # a damaged file is computed again
+        return None
+
+
+def save_arrays(path: Path | None, **arrays: Any) -> None:
+    """Keep ``arrays`` in ``path``, whole or not at all; a cache that cannot be written is skipped.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> target = Path(tempfile.mkdtemp()) / "kind" / "answer.npz"
+    >>> save_arrays(target, values=np.arange(3))
+    >>> load_arrays(target)["values"].tolist()
+    [0, 1, 2]
+    """
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        partial = path.with_suffix(f".{os.getpid()}.partial.npz")
+        np.savez(partial, **arrays)
+        os.replace(partial, path)
+    except OSError:
+        pass
