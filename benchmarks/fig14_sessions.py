@@ -15,6 +15,7 @@ Usage::
     git worktree add /tmp/old-sessions <commit before sessions>
     python benchmarks/fig14_sessions.py --old /tmp/old-sessions/src --cap-seconds 120 --markdown --json out.json
     python benchmarks/fig14_sessions.py --plot docs/fig14.png --from-json out.json
+    python benchmarks/fig14_sessions.py --plot docs/fig14.png --from-tables docs/results.md   # the tables written there
 """
 
 from __future__ import annotations
@@ -88,6 +89,7 @@ else:
 report("" if r.certified else "failed")
 """
 
+PAPER_STD = {1.0: 6, 0.5: 8}  # the paper's standard NDOP-Solve: largest n within 10 minutes (Sec. IX-C)
 VARIANTS = [("Std", 0, 0), ("Buf 1", 1, 0), ("Buf 2", 2, 0), ("Buf 3", 3, 0),
             ("Equiv 1", 0, 1), ("Equiv 2", 0, 2), ("Equiv 3", 0, 3), ("Equiv 4", 0, 4)]
 
@@ -141,6 +143,51 @@ def read_log(text: str) -> dict:
                 "seconds": float("nan") if capped else float(m["s"]), "capped": "time" if capped else "",
                 "peak_mib": float(m["peak"])}
         out[float(m["keep"]), m["label"], int(m["n"]), m["engine"], m["loop"]] = cell
+    return out
+
+
+TABLE_TITLE = re.compile(r"\*\*(?P<label>.+), p = (?P<keep>[0-9.]+): plans / run CPU seconds")
+TABLE_CELL = re.compile(r"(?:cap \((?P<cplans>\d+) plans, (?P<cms>[0-9.]+) ms\)|"
+                        r"(?P<plans>\d+) / (?P<s>[0-9.]+) s / (?P<ms>[0-9.]+) ms)$")
+
+
+def read_tables(text: str) -> dict:
+    """The cells of the per-variant markdown tables this script prints (``--markdown``), in document order.
+
+    A later table's cell replaces an earlier one of the same (p, variant, n, engine, loop), so a results file
+    whose newer runs come after the older ones gives the current cells.
+    """
+    out = {}
+    title = None
+    columns: list[tuple[str, ...]] | None = None
+    for line in text.splitlines():
+        m = TABLE_TITLE.match(line.strip())
+        if m:
+            title, columns = (float(m["keep"]), m["label"]), None
+            continue
+        if line.startswith("#"):
+            title = None
+        if title is None or not line.startswith("|"):
+            continue
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if columns is None:
+            if cells[0] == "n":
+                columns = [tuple(c.split()) for c in cells[1:]]
+            else:
+                title = None  # another kind of table
+            continue
+        if not cells[0].isdigit():
+            continue
+        for (engine, loop), cell in zip(columns, cells[1:]):
+            c = TABLE_CELL.match(cell)
+            if not c:
+                continue
+            capped = c["cplans"] is not None
+            out[title[0], title[1], int(cells[0]), engine, loop] = {
+                "plans": int(c["cplans"] or c["plans"]), "verify_calls": 1,
+                "verify_seconds": float(c["cms"] if capped else c["ms"]) / 1000,
+                "seconds": float("nan") if capped else float(c["s"]), "capped": "time" if capped else "",
+                "peak_mib": 0.0}
     return out
 
 
@@ -199,7 +246,11 @@ def reach(results: dict, last: int = 12) -> str:
 
 
 def plot(results: dict, path: str) -> None:
-    """Run seconds against n (log scale), one panel per p; new loop solid, old dashed."""
+    """Run seconds against n (log scale), one panel per p; new loop solid, old dashed, the paper's Std limit dotted.
+
+    The paper gives its curves' ends in the text only for Std (n = 6 at p = 1, n = 8 at p = 0.5 within 10
+    minutes), so that is what is drawn of it.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -217,6 +268,10 @@ def plot(results: dict, path: str) -> None:
                 if pts:
                     ax.plot([n for n, _ in pts], [max(s, 1e-3) for _, s in pts], style, color=f"C{li}", marker="o",
                             ms=3, label=f"{label} ({loop})")
+        if keep in PAPER_STD:  # the paper gives its Std curve's end in the text only
+            ax.axvline(PAPER_STD[keep] + 0.5, color="k", ls=":", lw=1)
+            ax.text(PAPER_STD[keep] + 0.55, 0.02, f"paper: Std up to n = {PAPER_STD[keep]} in 10 min",
+                    transform=ax.get_xaxis_transform(), va="bottom", fontsize=7, rotation=90)
         ax.set_title(f"Fig. 14{'ab'[col] if len(keeps) == 2 else ''}: p = {keep}, sat engine")
         ax.set_yscale("log")
         ax.set_xlabel("items n")
@@ -247,10 +302,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--from-log", default=None,
                         help="only print / plot the cells of earlier runs' progress lines (stderr files, comma-separated;"
                              " for runs stopped before they wrote their JSON)")
+    parser.add_argument("--from-tables", default=None, metavar="MD",
+                        help="only print / plot the cells of the markdown tables in these files (later ones win)")
     parser.add_argument("--plot", default=None, metavar="PNG")
     args = parser.parse_args(argv)
     results: dict = {}
-    if args.from_json or args.from_log:
+    if args.from_tables:
+        for name in args.from_tables.split(","):
+            results.update(read_tables(Path(name).read_text()))
+    elif args.from_json or args.from_log:
         for name in (args.from_json or "").split(",") if args.from_json else []:
             for row in json.loads(Path(name).read_text()):
                 results[tuple(row["key"])] = row["cell"]
