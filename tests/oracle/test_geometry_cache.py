@@ -14,7 +14,7 @@ from anyorder.oracle import collision, contacts, loading, stability, triangle_gr
 from anyorder.oracle.collision import CollisionScene
 from anyorder.oracle.contacts import pair_contacts
 from anyorder.oracle.geometry import make_pose, place, pose_surface_heights, surface_height_bounds, surface_heights
-from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
+from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh, suction_points
 from anyorder.oracle.items import load_shape
 from anyorder.oracle.planner import HeightmapPlanner, _Pile
 from anyorder.oracle.bodies import PlacedBody
@@ -152,13 +152,7 @@ def one_rim_at_a_time(gripper: Gripper, body: PlacedBody, limit: int = 8) -> lis
     import math
 
     mesh = body.mesh
-    lo, hi = np.asarray(mesh.bounds)[:, :2]
-    centre = np.asarray(body.com, dtype=float)[:2]
-    step = gripper.cup_radius / 2
-    xs = np.arange(lo[0] + gripper.cup_radius, hi[0] - gripper.cup_radius + 1e-12, step)
-    ys = np.arange(lo[1] + gripper.cup_radius, hi[1] - gripper.cup_radius + 1e-12, step)
-    grid = np.array([[x, y] for x in xs for y in ys] + [list(centre)])
-    grid = grid[np.argsort(np.hypot(*(grid - centre).T), kind="stable")]
+    grid = suction_points(gripper, body)
     heights, faces = surface_heights(fresh(body).mesh, grid, side="top", return_faces=True)
     normals = np.asarray(mesh.face_normals)
     angles = np.linspace(0, 2 * math.pi, 12, endpoint=False)

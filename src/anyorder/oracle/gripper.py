@@ -280,17 +280,29 @@ def grasp_candidates(gripper: Gripper, body: PlacedBody, limit: int = 8) -> list
     return _jaw_candidates(gripper, body, limit)
 
 
-def _suction_candidates(gripper: Gripper, body: PlacedBody, limit: int) -> list[np.ndarray]:
-    mesh = body.mesh
-    lo, hi = np.asarray(mesh.bounds)[:, :2]
+def suction_points(gripper: Gripper, body: PlacedBody) -> np.ndarray:
+    """The (x, y) points a suction cup is tried at on a body: a half-radius grid and the centre of mass, nearest first.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> from anyorder.oracle.bodies import PlacedBody
+    >>> body = PlacedBody("b", trimesh.creation.box((0.1, 0.1, 0.1)), 1.0, np.zeros(3))
+    >>> suction_points(Gripper(), body)[0].tolist()
+    [0.0, 0.0]
+    """
+    lo, hi = np.asarray(body.mesh.bounds)[:, :2]
     centre = np.asarray(body.com, dtype=float)[:2]
     step = gripper.cup_radius / 2
     xs = np.arange(lo[0] + gripper.cup_radius, hi[0] - gripper.cup_radius + 1e-12, step)
     ys = np.arange(lo[1] + gripper.cup_radius, hi[1] - gripper.cup_radius + 1e-12, step)
     grid = np.array([[x, y] for x in xs for y in ys] + [list(centre)])
-    if len(grid) == 0:
-        return []
-    grid = grid[np.argsort(np.hypot(*(grid - centre).T), kind="stable")]
+    return grid[np.argsort(np.hypot(*(grid - centre).T), kind="stable")]
+
+
+def _suction_candidates(gripper: Gripper, body: PlacedBody, limit: int) -> list[np.ndarray]:
+    mesh = body.mesh
+    grid = suction_points(gripper, body)
     heights, faces = surface_heights(mesh, grid, side="top", return_faces=True)
     normals = np.asarray(mesh.face_normals)
     min_nz = math.cos(math.radians(gripper.max_tilt_degrees))
