@@ -23,7 +23,7 @@ from typing import Any
 
 from anyorder.certify.ndop import NdopResult, certify_ndop
 from anyorder.certify.qop import QopResult, certify_qop
-from anyorder.deadline import deadline_after, now, planning_deadline
+from anyorder.deadline import deadline_after, planning_deadline, remaining
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import Container, Item, ItemId, Plan
 from anyorder.options import CertifyOptions
@@ -120,13 +120,10 @@ def optimise_container(
     refuted: NdopResult | QopResult | None = None
     oracle_calls = 0
 
-    def time_left() -> float | None:
-        return None if deadline is None else deadline - now()
-
     for box in boxes:
         if best is not None and strategy == "large-to-small" and box.cost >= best[0].cost:
             continue
-        left = time_left()
+        left = remaining(deadline)
         if left is not None and left <= 0:
             break
         if progress:
@@ -147,7 +144,7 @@ def optimise_container(
             outcome: Any = offline
             ok = True
         else:
-            left = time_left()  # the offline check took its share
+            left = remaining(deadline)  # the offline check took its share
             if left is not None and left <= 0:
                 attempts.append(Attempt(box.name, "timeout", time.perf_counter() - t0))
                 break

@@ -63,7 +63,7 @@ from typing import Any
 
 from anyorder.certify.coverage import ENGINES, verify_instance
 from anyorder.certify.runner import SatRun, run_cpsat
-from anyorder.deadline import deadline_after, now
+from anyorder.deadline import deadline_after, remaining
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.graphs import find_cycle, topological_order
 from anyorder.model import CDG, Counterexample, CoverageInstance, ItemId
@@ -568,7 +568,7 @@ class ClassStringSession(CoverageSession):
         plans = range(len(machine.graphs) - 1, -1, -1)
         deadline = deadline_after(time_limit)
         while True:
-            left = None if deadline is None else deadline - now()
+            left = remaining(deadline)
             if left is not None and left <= 0:
                 raise TimeLimitReached(float(time_limit or 0.0), dict(self.stats))
             string = self._outer.propose(left)

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from anyorder.certify.runner import SatRun, run_cpsat
 from anyorder.compat import buffer_compatible, class_compatible, class_string_of, realise_class_string
-from anyorder.deadline import deadline_after, now
+from anyorder.deadline import deadline_after, remaining
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import CDG, Counterexample, CoverageInstance, CoverageResult, ItemId
 from anyorder.orders import InvalidCounterexample, complete_prefix
@@ -200,7 +200,7 @@ def _classes_outer(
     stats.update(outer.size)
     try:
         while True:
-            left = None if deadline is None else deadline - now()
+            left = remaining(deadline)
             if left is not None and left <= 0:
                 raise TimeLimitReached(time_limit or 0.0, stats)
             string = outer.propose(left)
