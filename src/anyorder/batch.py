@@ -30,6 +30,7 @@ a results file (an exclusive lock), and pool workers die with their parent.
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import multiprocessing
 import os
@@ -176,14 +177,11 @@ def _run_one(task: Mapping[str, Any]) -> dict[str, Any]:
     start = time.perf_counter()
     import anyorder.certify.pipeline  # noqa: F401  (imported before the clocks start: not the set's work)
     import anyorder.oracle.planner  # noqa: F401
-    from anyorder.proofs.drup import elaborate_lrat
 
-    # The proof kernel is compiled on a machine's first use (seconds, then cached on disk): not the set's work,
-    # and a CPU limit must not interrupt the compiler.
-    elaborate_lrat([[1, 2], [-1, 2], [1, -2], [-1, -2]], ["2 0", "0"])
-
-    cpu_start = time.process_time()
     limit = config.get("cpu_limit")
+    if limit is not None:
+        _compile_proof_kernel()
+    cpu_start = time.process_time()
     try:
         # The search itself stops at the limit on the CPU clock, keeping what it did; the timer is a backstop
         # for work that does not look at the clock.
@@ -238,6 +236,15 @@ def _certify_task(task: Mapping[str, Any], row: dict[str, Any], start: float) ->
 
 # CPU seconds past the limit before the backstop timer interrupts a search that has not stopped by itself.
 _CPU_GRACE = 2.0
+
+
+@functools.cache
+def _compile_proof_kernel() -> None:
+    # numba compiles the proof kernel on a machine's first use (seconds, then cached on disk): not a set's work, and
+    # the CPU limit's backstop timer must not interrupt the compiler (its error would end the set, not a timeout).
+    from anyorder.proofs.drup import elaborate_lrat
+
+    elaborate_lrat([[1, 2], [-1, 2], [1, -2], [-1, -2]], ["2 0", "0"])
 
 
 class _OutOfCpu(BaseException):
