@@ -46,11 +46,13 @@ def test_another_solid_or_setting_does_not_read_the_kept_answer(tmp_path, monkey
     assert len(list((tmp_path / "resting").glob("*.npz"))) == 3
 
 
-def test_a_damaged_file_is_computed_again(tmp_path, monkeypatch):
+@pytest.mark.parametrize("damage", ["replaced", "truncated"])
+def test_a_damaged_file_is_computed_again(damage, tmp_path, monkeypatch):
     monkeypatch.setenv("ANYORDER_CACHE", str(tmp_path))
     fresh = resting_rotations(SOLIDS["cylinder"])
     (kept,) = (tmp_path / "resting").glob("*.npz")
-    kept.write_bytes(b"not an npz file")
+    data = kept.read_bytes()
+    kept.write_bytes(b"not an npz file" if damage == "replaced" else data[: len(data) // 2])
     assert same(resting_rotations(SOLIDS["cylinder"]), fresh)
 
 
