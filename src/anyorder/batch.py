@@ -174,13 +174,13 @@ def run_one(task: Mapping[str, Any]) -> dict[str, Any]:
 def _run_one(task: Mapping[str, Any]) -> dict[str, Any]:
     config = task["config"]
     row = _base_row(task)
-    start = time.perf_counter()
     import anyorder.certify.pipeline  # noqa: F401  (imported before the clocks start: not the set's work)
     import anyorder.oracle.planner  # noqa: F401
 
     limit = config.get("cpu_limit")
     if limit is not None:
         _compile_proof_kernel()
+    start = time.perf_counter()
     cpu_start = time.process_time()
     try:
         # The search itself stops at the limit on the CPU clock, keeping what it did; the timer is a backstop
