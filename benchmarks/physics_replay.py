@@ -5,7 +5,10 @@ replayed by the same simulator:
 
 ``plan``   plan each item set of a dataset (``anyorder dataset`` lines) offline
            with the planner on ``PYTHONPATH``, in the set's offline container or
-           the next larger ones of the default catalogue; one plan line per set.
+           the next larger ones of the default catalogue; one plan line per set (with
+           its CPU seconds and rejections by check); ``--before FILE --before-count K``
+           plans the first K sets also without the balance on the points that touch,
+           in the same process, for a side-by-side cost.
 ``certify`` certify each set of a dataset (NDOP, in the container the results file
            ``--results`` (default ``docs/scale/ndop.jsonl``) certified it in, with its
            category's time limit there as CPU seconds of the process, so that the
@@ -93,45 +96,62 @@ def certify_sets(dataset: Path, count: int, results: Path, folder: Path, ids: li
         print(entry["id"], row["certified"], row.get("plans"), row["cpu_seconds"], flush=True)
 
 
-def plan_sets(dataset: Path, count: int, out: Path) -> None:
+def plan_sets(dataset: Path, count: int, out: Path, before: Path | None = None, before_count: int = 0) -> None:
+    """Plan the first ``count`` sets into ``out``; with ``before``, the first ``before_count`` of them are planned
+    first without the balance on the points that touch (``touching_balance=False``, the planner before it) into
+    ``before``, in the same process, so that the CPU seconds of both stand side by side (the one planned second
+    finds the set's shapes and maps in memory, so the two go first in turn: ``before`` first on even sets)."""
+    lines = [json.loads(line) for line in dataset.read_text().splitlines() if line.strip()][:count]
+    for k, entry in enumerate(lines):
+        if before is not None and k < before_count and k % 2 == 0:
+            _plan_set(entry, before, touching_balance=False)
+        _plan_set(entry, out)
+        if before is not None and k < before_count and k % 2 == 1:
+            _plan_set(entry, before, touching_balance=False)
+
+
+def _plan_set(entry: dict, out: Path, touching_balance: bool = True) -> None:
+    """One set: its offline container or the next larger ones of the default catalogue, until one packs."""
     from anyorder.model import Plan
     from anyorder.oracle.catalogue import default_catalogue
     from anyorder.oracle.items import items_from_json, load_shape
     from anyorder.oracle.planner import HeightmapPlanner
 
-    done = _done(out)
+    if entry["id"] in _done(out):
+        return
     boxes = sorted(default_catalogue(), key=lambda c: (c.cost, c.name))
-    lines = [json.loads(line) for line in dataset.read_text().splitlines() if line.strip()][:count]
-    for entry in lines:
-        if entry["id"] in done:
-            continue
-        items = items_from_json(entry["items"]).items
-        first = next(i for i, c in enumerate(boxes) if c.name == entry["offline_container"])
-        row = {"id": entry["id"], "offline_container": entry["offline_container"], "packed": False, "tried": []}
-        start = time.perf_counter()
-        for container in boxes[first:]:
-            planner = HeightmapPlanner()
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                result = planner.plan(items, container)
-            row["tried"].append(container.name)
-            if isinstance(result, Plan):
-                c = container
-                row.update(
-                    packed=True,
-                    container={"name": c.name, "length": c.length, "width": c.width, "height": c.height},
-                    order=list(result.order),
-                    poses={v: result.poses[v].matrix() for v in result.order},
-                    items=[{"id": it.id, "source": it.source, "mass": load_shape(it).mass} for it in items],
-                )
-                break
-            row["reason"] = result.reason
-            if container.name == entry["offline_container"]:
-                row["reason_offline_container"] = result.reason
-        row["seconds"] = round(time.perf_counter() - start, 2)
-        with out.open("a") as fh:
-            fh.write(json.dumps(row) + "\n")
-        print(entry["id"], row["packed"], row.get("container", {}).get("name"), row["seconds"], flush=True)
+    items = items_from_json(entry["items"]).items
+    first = next(i for i, c in enumerate(boxes) if c.name == entry["offline_container"])
+    row = {"id": entry["id"], "offline_container": entry["offline_container"], "packed": False, "tried": []}
+    start, cpu = time.perf_counter(), time.process_time()
+    rejections: dict[str, int] = {}
+    for container in boxes[first:]:
+        # an older planner (another tree on PYTHONPATH) knows no touching_balance: it is asked for only when off
+        planner = HeightmapPlanner() if touching_balance else HeightmapPlanner(touching_balance=False)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = planner.plan(items, container)
+        for check, n in planner.stats.get("rejections", {}).items():
+            rejections[check] = rejections.get(check, 0) + n
+        row["tried"].append(container.name)
+        if isinstance(result, Plan):
+            c = container
+            row.update(
+                packed=True,
+                container={"name": c.name, "length": c.length, "width": c.width, "height": c.height},
+                order=list(result.order),
+                poses={v: result.poses[v].matrix() for v in result.order},
+                items=[{"id": it.id, "source": it.source, "mass": load_shape(it).mass} for it in items],
+            )
+            break
+        row["reason"] = result.reason
+        if container.name == entry["offline_container"]:
+            row["reason_offline_container"] = result.reason
+    row["seconds"] = round(time.perf_counter() - start, 2)
+    row["cpu_seconds"] = round(time.process_time() - cpu, 2)
+    row["rejections"] = rejections
+    _append(out, row)
+    print(entry["id"], row["packed"], row.get("container", {}).get("name"), row["cpu_seconds"], flush=True)
 
 
 def _replay_one(placements, container, out: Path, row: dict) -> None:
@@ -172,11 +192,12 @@ def arrival_orders(items: list[str], count: int, seed: str) -> list[list[str]]:
     return [rng.sample(items, len(items)) for _ in range(count)]
 
 
-def replay_plans(plans: Path, out: Path, orders: int = 0, order_sets: int | None = None) -> None:
+def replay_plans(plans: Path, out: Path, orders: int = 0, order_sets: int | None = None,
+                 ids: list[str] | None = None) -> None:
     """Replay a plans file (``plan``) or a certificates index (``certify``), skipping what ``out`` holds.
 
     Each certificate: every plan, then ``orders`` random arrival orders (only for
-    the first ``order_sets`` certificates, when given).
+    the first ``order_sets`` certificates, when given).  With ``ids``, only those sets.
     """
     from anyorder.proofs.certificate import load_certificate
     from anyorder.simulate import certificate_replays
@@ -185,6 +206,8 @@ def replay_plans(plans: Path, out: Path, orders: int = 0, order_sets: int | None
     certificates = 0
     for line in plans.read_text().splitlines():
         row = json.loads(line)
+        if ids is not None and row["id"] not in ids:
+            continue
         if "certificate" not in row and "certified" not in row:  # a plan line
             if row["id"] not in done and row["packed"]:
                 container, placements = _plan_placements(row)
@@ -255,6 +278,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("dataset", type=Path)
     p.add_argument("--count", type=int, default=30)
     p.add_argument("-o", "--output", type=Path, required=True)
+    p.add_argument("--before", type=Path, default=None,
+                   help="also plan without the balance on the points that touch, into this file, set by set")
+    p.add_argument("--before-count", type=int, default=0, help="... for the first this many sets")
     c = sub.add_parser("certify")
     c.add_argument("dataset", type=Path)
     c.add_argument("--count", type=int, default=10)
@@ -265,17 +291,19 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("plans", type=Path, help="plans file (plan) or certified.jsonl (certify)")
     r.add_argument("--orders", type=int, default=0, help="random arrival orders per certificate")
     r.add_argument("--order-sets", type=int, default=None, help="... only for the first this many certificates")
+    r.add_argument("--ids", default=None, help="comma-separated set ids (default: every line)")
     r.add_argument("-o", "--output", type=Path, required=True)
     t = sub.add_parser("table")
     t.add_argument("results", type=Path, nargs="+")
     args = parser.parse_args(argv)
     if args.step == "plan":
-        plan_sets(args.dataset, args.count, args.output)
+        plan_sets(args.dataset, args.count, args.output, args.before, args.before_count)
     elif args.step == "certify":
         ids = None if args.ids is None else args.ids.split(",")
         certify_sets(args.dataset, args.count, args.results, args.output, ids)
     elif args.step == "replay":
-        replay_plans(args.plans, args.output, args.orders, args.order_sets)
+        replay_plans(args.plans, args.output, args.orders, args.order_sets,
+                     None if args.ids is None else args.ids.split(","))
     else:
         table(args.results)
     return 0

@@ -12,10 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from anyorder.model import CDG, Container, Item, Plan, Pose
-from anyorder.oracle.base import FRICTION_SAFETY, TILT_MARGIN_DEGREES, PhysicsParams
+from anyorder.oracle.base import FRICTION_SAFETY, TILT_MARGIN_DEGREES, TOUCH_TOLERANCE, PhysicsParams
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.collision import CollisionScene
-from anyorder.oracle.contacts import find_contacts
+from anyorder.oracle.contacts import ENVIRONMENT, environment_contacts, find_contacts
 from anyorder.oracle.geometry import make_pose, place, support_margin
 from anyorder.oracle.items import items_from_json, load_shape
 from anyorder.oracle.planner import HeightmapPlanner
@@ -243,3 +243,51 @@ def test_the_bleach_bottle_that_rocked_on_the_fork_is_not_accepted() -> None:
     assert pile_equilibrium(bodies, contacts, balanced).stable  # why it was accepted
     tilted = pile_equilibrium(bodies, contacts, balanced, tilt_degrees=TILT_MARGIN_DEGREES)
     assert not tilted.stable and tilted.worst_body == "bleach_cleanser"
+
+
+def _clamp_case():
+    doc = json.loads((DATA / "clamp_on_fork.json").read_text())
+    c = doc["container"]
+    container = Container(c["name"], c["length"], c["width"], c["height"])
+    items = {e["id"]: Item(e["id"], e["source"], mass=e["mass"]) for e in doc["items"]}
+    poses = {v: Pose.from_matrix(doc["poses"][v]) for v in doc["order"]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        bodies = [place(load_shape(items[v]), poses[v]) for v in doc["order"]]
+    return container, items, doc["order"], poses, bodies
+
+
+def test_the_fork_that_rocked_under_the_clamp_does_not_balance_on_the_points_that_touch() -> None:
+    container, _, _, _, bodies = _clamp_case()
+    balanced = PhysicsParams(mu=0.5 / FRICTION_SAFETY)
+    loose = find_contacts(bodies, container)
+    # why it was accepted: within 0.5 mm the fork touches the floor over a strip that holds the clamp's load
+    assert pile_equilibrium(bodies, loose, balanced).stable
+    assert pile_equilibrium(bodies, loose, balanced, tilt_degrees=TILT_MARGIN_DEGREES).stable
+    # the planner's balance on the points that touch: the floor and walls within 0.1 mm, the rest as found
+    touching = [c for c in loose if c.b not in ENVIRONMENT] + [
+        c for b in bodies for c in environment_contacts(b, container, TOUCH_TOLERANCE)]
+    assert pile_equilibrium(bodies[:2], touching, balanced).stable  # fork and cups alone stand on what touches
+    result = pile_equilibrium(bodies, touching, balanced)
+    assert not result.stable and result.worst_body == "fork"
+    fork_floor = [c for c in touching if c.a == "fork" and c.b == "floor"]
+    assert 3 <= len(fork_floor) < len([c for c in loose if c.a == "fork" and c.b == "floor"])
+
+
+def test_the_planner_does_not_keep_the_clamp_on_the_rocking_fork() -> None:
+    container, items, order, poses, _ = _clamp_case()
+    prior = Plan(tuple(order), dict(poses), CDG(tuple(order)))
+    fixed = {v: poses[v] for v in order[:-1]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        loose = HeightmapPlanner(touching_balance=False)
+        kept = loose.plan([items[v] for v in order], container, fixed=fixed, prior=prior)
+        planner = HeightmapPlanner()
+        result = planner.plan([items[v] for v in order], container, fixed=fixed, prior=prior)
+    assert isinstance(kept, Plan) and np.allclose(kept.poses["extra_large_clamp"].matrix(),
+                                                  poses["extra_large_clamp"].matrix(), atol=1e-9)
+    assert planner.stats["rejections"].get("touching", 0) >= 1  # the prior pose, laid over the fork
+    if isinstance(result, Plan):
+        moved = np.asarray(result.poses["extra_large_clamp"].translation) - np.asarray(
+            poses["extra_large_clamp"].translation)
+        assert np.linalg.norm(moved) > 0.005

@@ -200,3 +200,24 @@ def test_the_benchmark_replays_certificates_and_resumes(certificate_file, tmp_pa
     assert sorted(r["key"] for r in again) == sorted(r["key"] for r in rows)
     assert next(r for r in again if r["key"] == "S-1/order/1")["order"] == \
         next(r for r in rows if r["key"] == "S-1/order/1")["order"]
+
+
+def test_the_replay_benchmark_plans_with_and_without_the_touching_balance_side_by_side(tmp_path) -> None:
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "physics_replay", Path(__file__).parents[2] / "benchmarks" / "physics_replay.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    dataset = tmp_path / "set.jsonl"
+    lines = [{"id": f"P-{k}", "category": "2-5", "offline_container": "mailer",
+              "items": {"items": ["box:0.1,0.08,0.05", "box:0.06,0.06,0.04"]}} for k in range(2)]
+    dataset.write_text("".join(json.dumps(e) + "\n" for e in lines))
+    out, before = tmp_path / "after.plans", tmp_path / "before.plans"
+    bench.plan_sets(dataset, 2, out, before, 1)
+    rows, old = [json.loads(line) for line in out.read_text().splitlines()], before.read_text().splitlines()
+    assert [r["id"] for r in rows] == ["P-0", "P-1"] and [json.loads(line)["id"] for line in old] == ["P-0"]
+    assert all(r["packed"] and r["cpu_seconds"] >= 0.0 and "touching" not in r["rejections"] for r in rows)
+    bench.plan_sets(dataset, 2, out, before, 1)  # resumed: nothing planned twice
+    assert len(out.read_text().splitlines()) == 2 and len(before.read_text().splitlines()) == 1

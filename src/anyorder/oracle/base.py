@@ -25,6 +25,13 @@ TILT_MARGIN_DEGREES = 3.0
 sideways push of 5 % of each item's weight): a load that the contacts hold only at the border of a support, where
 the 0.5 mm tolerance widens a curved item's line of contact into a patch, is rejected (a bowl on a lying mustard
 bottle rolled it over in the physics replay)."""
+TOUCH_TOLERANCE = 0.0001
+"""Metres: ... and every pile it builds must also balance upright (friction ``mu / FRICTION_SAFETY``) with its contacts
+with the floor and walls taken within 0.1 mm only, the points that really touch (settling rests an item on points
+within this gap): the 0.5 mm tolerance widens a thin item's line of contact with the floor into a strip, and a load
+from above can balance on points up to 0.5 mm off it that the tilt margin does not test (a fork lying on the floor
+rocked 10 degrees under a clamp laid on it in the physics replay).  Contacts between two items keep the 0.5 mm
+tolerance in that check (see ``planner._touching_contacts``)."""
 
 
 @dataclass(frozen=True)

@@ -81,7 +81,7 @@ from anyorder.deadline import check_planning_deadline
 from anyorder.errors import Infeasible, InputError
 from anyorder.graphs import connected_components
 from anyorder.model import CDG, Container, Edge, Item, ItemId, Plan, Pose
-from anyorder.oracle.base import FRICTION_SAFETY, TILT_MARGIN_DEGREES, PhysicsParams, PlanFailure
+from anyorder.oracle.base import FRICTION_SAFETY, TILT_MARGIN_DEGREES, TOUCH_TOLERANCE, PhysicsParams, PlanFailure
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.capacity import capacity_refutation, shape_orientations
 from anyorder.oracle.cdg import exact_cdg
@@ -115,6 +115,18 @@ def _touching_group(start: ItemId, contacts: Sequence[Any], environment: Sequenc
             links.setdefault(c.a, set()).add(c.b)
             links.setdefault(c.b, set()).add(c.a)
     return set(next(g for g in connected_components({start, *links}, links) if start in g))
+
+
+def _touching_contacts(contacts: Sequence[Any], environment_touching: Sequence[Any]) -> list:
+    """The contacts of the balance on the points that touch: between bodies as found (within the contact margin),
+    with the floor and walls those within ``TOUCH_TOLERANCE`` (``environment_touching``).
+
+    The floor and walls are planes, so their contacts within 0.1 mm are found exactly (every vertex within 0.1 mm);
+    between two meshes the vertex and edge features found within 0.1 mm miss an edge that lies across a face
+    between its end vertices (a can on the rim of the cups: one point found against settling's 55), so those keep
+    the 0.5 mm tolerance.
+    """
+    return [c for c in contacts if c.b not in ENVIRONMENT] + list(environment_touching)
 
 
 def buffer_load(arrival: Sequence[ItemId], order: Sequence[ItemId]) -> int:
@@ -159,6 +171,7 @@ class _Verdict:
     grasp: tuple[float, ...] = ()
     contacts: list = field(default_factory=list)
     ungraspable: bool = False
+    touching: list = field(default_factory=list)  # the new contacts with the floor and walls within TOUCH_TOLERANCE
 
 
 @dataclass
@@ -171,6 +184,7 @@ class _Pile:
     bodies: dict[ItemId, PlacedBody] = field(default_factory=dict)
     poses: dict[ItemId, Pose] = field(default_factory=dict)
     contacts: list = field(default_factory=list)
+    touching: list = field(default_factory=list)  # the contacts with the floor and walls within TOUCH_TOLERANCE
     cells: dict[ItemId, tuple[int, int, int, int]] = field(default_factory=dict)
     ancestors: dict[ItemId, frozenset[ItemId]] = field(default_factory=dict)
     tools: dict[ItemId, Any] = field(default_factory=dict)
@@ -183,8 +197,8 @@ class _Pile:
         """A copy that :meth:`restore` can bring back (the bodies and meshes themselves are shared)."""
         return _Pile(
             self.container, self.heightmap.copy(), self.scene.copy(), dict(self.bodies), dict(self.poses),
-            list(self.contacts), dict(self.cells), dict(self.ancestors), dict(self.tools), dict(self.grasps),
-            list(self.order), dict(self.banned),
+            list(self.contacts), list(self.touching), dict(self.cells), dict(self.ancestors), dict(self.tools),
+            dict(self.grasps), list(self.order), dict(self.banned),
         )
 
     def restore(self, saved: _Pile) -> None:
@@ -229,6 +243,10 @@ class HeightmapPlanner:
         Degrees; every pile must also balance with gravity tilted this much
         towards eight directions (``TILT_MARGIN_DEGREES``, 3).  0 checks
         upright balance only (a frictionless model, where any tilt slides).
+    touching_balance : bool
+        Every pile must also balance upright with its contacts with the floor
+        and walls within ``TOUCH_TOLERANCE`` (0.1 mm) alone, the points that
+        really touch (default True).
 
     Attributes
     ----------
@@ -262,6 +280,7 @@ class HeightmapPlanner:
         score_pool: int = 3,
         backtracks: int = 6,
         tilt_margin: float = TILT_MARGIN_DEGREES,
+        touching_balance: bool = True,
     ) -> None:
         if not resolution > 0:
             raise InputError(f"the heightmap resolution must be positive, got {resolution!r}")
@@ -292,6 +311,7 @@ class HeightmapPlanner:
         self.score_pool = int(score_pool)
         self.backtracks = int(backtracks)
         self.tilt_margin = float(tilt_margin)
+        self.touching_balance = bool(touching_balance)
         self._backtracks_left = 0
         self.stats: dict[str, Any] = {}
         # orientations found to offer no grasp at all (grasps move with the item, so this holds anywhere)
@@ -798,7 +818,20 @@ class HeightmapPlanner:
         )
         if not result.stable:
             return self._rejected("equilibrium", f"the pile is not in equilibrium ({result.worst_body} moves)")
-        return _Verdict(None, tool, chosen, contacts)
+        touching: list = []
+        if self.touching_balance:
+            # within 0.5 mm a thin item's line of contact with the floor widens into a strip that can hold a load
+            # from above; the same pile must stand on the floor and walls within 0.1 mm
+            touching = environment_contacts(body, pile.container, TOUCH_TOLERANCE)
+            result = pile_equilibrium(
+                [b for b in others if b.id in group] + [body], _touching_contacts(pile.contacts + contacts,
+                                                                                  pile.touching + touching),
+                self._balance_params,
+            )
+            if not result.stable:
+                return self._rejected("touching", f"the pile is not in equilibrium on the floor and walls within "
+                                      f"{1000 * TOUCH_TOLERANCE:g} mm ({result.worst_body} moves)")
+        return _Verdict(None, tool, chosen, contacts, touching=touching)
 
     def _rejected(self, check: str, reason: str, ungraspable: bool = False) -> _Verdict:
         self.stats["rejections"][check] = self.stats["rejections"].get(check, 0) + 1
@@ -833,8 +866,11 @@ class HeightmapPlanner:
         """Put the body in the pile (``verdict`` None for a fixed item: nothing is loaded)."""
         if verdict is None:
             pile.contacts.extend(self._new_contacts(pile, body))
+            if self.touching_balance:
+                pile.touching.extend(environment_contacts(body, pile.container, TOUCH_TOLERANCE))
         else:
             pile.contacts.extend(verdict.contacts)
+            pile.touching.extend(verdict.touching)
             pile.tools[v] = verdict.tool
             pile.grasps[v] = verdict.grasp
         if grid is None:

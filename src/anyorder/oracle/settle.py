@@ -45,12 +45,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import trimesh
 
+from anyorder.oracle.base import TOUCH_TOLERANCE
 from anyorder.oracle.geometry import pose_surface_heights, support_margin, surface_heights
 
 SETTLE_CLEARANCE = 5e-5
 """Metres: a settled item is left this far above the surface it was lowered or turned onto."""
-TOUCH = 1e-4
-"""Metres: a point of the item at most this far above a surface touches it (for the resting rule)."""
+TOUCH = TOUCH_TOLERANCE
+"""Metres: a point of the item at most this far above a surface touches it (for the resting rule; 0.1 mm, the
+tolerance of the planner's balance on the points that touch)."""
 MAX_TILT_DEGREES = 10.0
 """Settling turns an item at most this far (degrees, in all) from its resting orientation."""
 MAX_TURNS = 8
