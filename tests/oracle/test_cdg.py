@@ -314,3 +314,41 @@ def test_mask_pile_test_gives_the_pile_checks_reason_for_every_subset(make):
         failing += want is not None
     assert 0 < failing < 1 << len(order)
     assert fast.stats["equilibrium_solves"] < 1 << len(order)  # groups are solved once, not once per pile
+
+
+def test_down_sets_get_the_planners_tilt_margin_when_asked():
+    # the upper box rests on the block and on a prop under its overhang; without the prop its centre of mass lies
+    # 2 mm inside the block's edge: upright that stands, tilted 3 degrees (2.6 mm needed at its height) it tips
+    bodies = scene(
+        box_body("block", (0.1, 0.1, 0.1), (0.3, 0.2, 0.05)),
+        box_body("prop", (0.04, 0.1, 0.1), (0.38, 0.2, 0.05)),
+        box_body("upper", (0.1, 0.1, 0.1), (0.348, 0.2, 0.15)),
+    )
+    order = ["block", "prop", "upper"]
+    params = PhysicsParams(mu=0.4)
+    upright = exact_cdg(order, bodies, BOX, blocks_loading=never, params=params).cdg
+    assert set(upright.edges) == {("block", "upper")}
+    tilted = exact_cdg(order, bodies, BOX, blocks_loading=never, params=params, tilt_degrees=3.0).cdg
+    assert set(tilted.edges) == {("block", "upper"), ("prop", "upper")}
+
+
+def test_down_sets_balance_on_the_touching_contacts_when_given():
+    # the upper box overhangs the block onto a shim 0.3 mm too low and a prop that touches: within 0.5 mm the shim
+    # holds it without the prop; on a second set of contacts, those within 0.1 mm, only the prop does
+    bodies = scene(
+        box_body("block", (0.1, 0.1, 0.1), (0.3, 0.2, 0.05)),
+        box_body("shim", (0.02, 0.1, 0.0997), (0.37, 0.2, 0.0997 / 2)),
+        box_body("prop", (0.015, 0.1, 0.1), (0.3925, 0.2, 0.05)),
+        box_body("upper", (0.1, 0.1, 0.1), (0.36, 0.2, 0.15)),
+    )
+    order = ["block", "shim", "prop", "upper"]
+    params = PhysicsParams(mu=0.4)
+    contacts = find_contacts([bodies[v] for v in order], BOX)
+    assert any({c.a, c.b} == {"shim", "upper"} for c in contacts)
+    touching = find_contacts([bodies[v] for v in order], BOX, 0.0001)
+    assert not any({c.a, c.b} == {"shim", "upper"} for c in touching)
+    loose = exact_cdg(order, bodies, BOX, blocks_loading=never, params=params, contacts=contacts).cdg
+    assert ("prop", "upper") not in loose.transitive_closure_edges()
+    tight = exact_cdg(order, bodies, BOX, blocks_loading=never, params=params, contacts=contacts,
+                      touching=touching).cdg
+    assert ("prop", "upper") in tight.edges

@@ -57,6 +57,8 @@ class _PileTest:
         params: PhysicsParams,
         contacts: Sequence[Contact] | None,
         feasible_set: PileTest | None,
+        tilt_degrees: float = 0.0,
+        touching: Sequence[Contact] | None = None,
     ) -> None:
         self.stats: dict[str, Any] = {"pile_checks": 0}
         self._memo: dict[frozenset[ItemId], str | None] = {}
@@ -65,7 +67,7 @@ class _PileTest:
         if feasible_set is None:
             if contacts is None:
                 contacts = find_contacts(list(bodies.values()), container, params.contact_margin)
-            self._check = PileCheck(bodies, contacts, params)
+            self._check = PileCheck(bodies, contacts, params, tilt_degrees, touching)
         self._order: tuple[ItemId, ...] = ()
         self._adjacent: list[int] = []
         self._groups: dict[int, bool] = {}
@@ -449,8 +451,15 @@ def exact_cdg(
     contacts: Sequence[Contact] | None = None,
     feasible_set: PileTest | None = None,
     time_limit: float | None = None,
+    tilt_degrees: float = 0.0,
+    touching: Sequence[Contact] | None = None,
 ) -> RepairResult:
     """:func:`build_cdg` then :func:`exact_down_set_repair`, sharing one contact computation.
+
+    With the default pile test, every pile must also stand with gravity tilted ``tilt_degrees`` and, given
+    ``touching`` (a second set of the pile's contacts: the planner's are its floor and wall contacts within 0.1 mm
+    and the rest as found), balance upright on those alone: the planner passes the margins its placements are
+    checked with, so that a down-set meets the same test as a prefix of the plan.
 
     Examples
     --------
@@ -463,7 +472,7 @@ def exact_cdg(
         contacts = find_contacts([bodies[v] for v in order if v in bodies], container, params.contact_margin)
     _check_order(order, None if feasible_set is not None else bodies)
     # one memoised test for both steps: the pairwise construction's piles recur among the down-sets
-    test = _PileTest(bodies, container, params, contacts, feasible_set)
+    test = _PileTest(bodies, container, params, contacts, feasible_set, tilt_degrees, touching)
     graph = build_cdg(order, bodies, container, blocks_loading=blocks_loading, params=params, feasible_set=test)
     return exact_down_set_repair(
         graph, bodies, container, blocks_loading=blocks_loading, params=params, order=order,

@@ -598,7 +598,9 @@ class HeightmapPlanner:
             return present in blockers[loaded]
 
         repaired = exact_cdg(
-            pile.order, pile.bodies, pile.container, blocks_loading=blocks, params=self._balance_params, contacts=pile.contacts
+            pile.order, pile.bodies, pile.container, blocks_loading=blocks, params=self._balance_params,
+            contacts=pile.contacts, tilt_degrees=self.tilt_margin,
+            touching=_touching_contacts(pile.contacts, pile.touching) if self.touching_balance else None,
         )
         self.stats["cdg"] = dict(repaired.stats)
         self.stats["cdg_repairs"] = len(repaired.added)

@@ -417,6 +417,11 @@ class PileCheck:
     contacts : sequence of Contact
         The whole pile's contacts.
     params : PhysicsParams
+    tilt_degrees : float
+        Each group must also stand with gravity tilted this far (see :func:`pile_equilibrium`).
+    touching : sequence of Contact, optional
+        A second set of the whole pile's contacts (the planner's: those with the floor and walls within
+        ``TOUCH_TOLERANCE``, the rest as found): each group must also balance upright on these alone.
 
     Attributes
     ----------
@@ -430,10 +435,13 @@ class PileCheck:
     (True, 0)
     """
 
-    def __init__(self, bodies: Mapping[str, PlacedBody], contacts: Sequence[Contact], params: PhysicsParams) -> None:
+    def __init__(self, bodies: Mapping[str, PlacedBody], contacts: Sequence[Contact], params: PhysicsParams,
+                 tilt_degrees: float = 0.0, touching: Sequence[Contact] | None = None) -> None:
         self.bodies = dict(bodies)
         self.contacts = list(contacts)
         self.params = params
+        self.tilt_degrees = float(tilt_degrees)
+        self.touching_contacts = None if touching is None else list(touching)
         self.solved = 0
         self._groups: dict[frozenset[str], EquilibriumResult] = {}
         self._touching: dict[str, set[str]] = {v: set() for v in self.bodies}
@@ -455,7 +463,11 @@ class PileCheck:
         if group not in self._groups:
             self.solved += 1
             pile = [self.bodies[i] for i in self.bodies if i in group]
-            self._groups[group] = pile_equilibrium(pile, self.contacts, self.params)
+            result = pile_equilibrium(pile, self.contacts, self.params, tilt_degrees=self.tilt_degrees)
+            if result.stable and self.touching_contacts is not None:
+                # the touching contacts' groups are finer; each still stands iff the whole group does
+                result = pile_equilibrium(pile, self.touching_contacts, self.params)
+            self._groups[group] = result
         return self._groups[group]
 
     def __call__(self, ids: frozenset[str]) -> EquilibriumResult:
