@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import pickle
 import time
 import warnings
@@ -11,7 +12,7 @@ import pytest
 from anyorder.certify.containers import optimise_container
 from anyorder.certify.ndop import certify_ndop
 from anyorder.certify.qop import certify_qop
-from anyorder.deadline import check_planning_deadline, planning_deadline, seconds_left
+from anyorder.deadline import check_planning_deadline, cpu_clock, planning_deadline, seconds_left
 from anyorder.errors import TimeLimitReached
 from anyorder.model import Container, Item, Plan
 from anyorder.options import CertifyOptions
@@ -94,6 +95,16 @@ def test_ndop_hands_its_remaining_time_to_every_planner_call(workers):
     assert not result.certified
     left = float(result.failure.reason)
     assert 0.0 < left <= 50.0
+
+
+@pytest.mark.parametrize("clock", ["wall", "cpu"])
+@pytest.mark.parametrize("mode", ["ndop", "qop"])
+def test_every_planner_call_gets_the_time_left_on_the_limit_clock(mode, clock):
+    certify = certify_ndop if mode == "ndop" else certify_qop
+    with cpu_clock() if clock == "cpu" else contextlib.nullcontext():
+        result = certify(ITEMS, BOX, TimeLeftOracle(), UNCAPPED.replace(time_limit=50.0))
+    assert not result.certified
+    assert 0.0 < float(result.failure.reason) <= 50.0
 
 
 def test_without_a_limit_planner_calls_get_no_deadline():

@@ -32,7 +32,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from anyorder.deadline import deadline_after, now, planning_deadline
+from anyorder.deadline import deadline_after, now, planning_deadline, remaining
 from anyorder.errors import InputError, OracleError, TimeLimitReached
 from anyorder.model import Container, Item, ItemId, Plan, Pose
 from anyorder.options import CertifyOptions
@@ -169,9 +169,8 @@ class _QopSearch:
     def call_oracle(self, fixed: list[tuple[ItemId, Pose]], prior: Plan | None, nxt: ItemId,
                     arrivals: tuple[ItemId, ...]) -> Plan:
         t0 = time.perf_counter()
-        left = None if self.deadline is None else self.deadline - t0
         try:
-            with planning_deadline(left):
+            with planning_deadline(remaining(self.deadline)):
                 answer = self.oracle.plan(
                     self.items, self.container, fixed=dict(fixed), prior=prior,
                     precedences=prefix_cover(self.ids, [v for v, _ in fixed] + [nxt]).edges, buffer=0,
