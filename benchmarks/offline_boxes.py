@@ -9,7 +9,12 @@ and of each box's planner call.
 
 Usage::
 
-    python benchmarks/offline_boxes.py --old /tmp/old/src --new src --sets 10:0,4 [--dataset-dir docs/scale/datasets]
+    python benchmarks/offline_boxes.py --old /tmp/old/src --new src --sets 10:0,4 [--reference TREE]
+        [--dataset-dir docs/scale/datasets]
+
+``--reference`` runs a third tree and says, for each box, whether the new tree's answer is the reference's (the
+plan's order, poses to 1e-6 and CDG edges, or the refutation's text).  Each process keeps one planner for all its
+sets and boxes, as a batch worker does.
 """
 
 from __future__ import annotations
@@ -22,7 +27,8 @@ import sys
 from pathlib import Path
 
 _CHILD = r"""
-import json, sys, time, warnings
+import hashlib, json, sys, time, warnings
+import numpy as np
 from anyorder.oracle.catalogue import default_catalogue
 from anyorder.oracle.items import items_from_json, load_shape
 from anyorder.oracle.planner import HeightmapPlanner
@@ -44,8 +50,14 @@ for set_id in ids:
         start = time.process_time()
         result = planner.plan(items, box)
         packed = not hasattr(result, "reason")
-        print(json.dumps({"id": set_id, "box": box.name, "cpu": time.process_time() - start, "packed": packed}),
-              flush=True)
+        if packed:  # order, every pose (to 1e-6), CDG edges
+            answer = json.dumps([list(result.order), [[round(float(x), 6) for x in result.poses[v].translation]
+                                 + [round(float(x), 6) for x in np.ravel(result.poses[v].rotation)]
+                                 for v in result.order], sorted(map(list, result.cdg.edges))])
+        else:
+            answer = result.reason
+        print(json.dumps({"id": set_id, "box": box.name, "cpu": time.process_time() - start, "packed": packed,
+                          "answer": hashlib.sha256(answer.encode()).hexdigest()[:12]}), flush=True)
         if packed:
             break
 """
@@ -63,23 +75,43 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--old", required=True, help="source tree (its src/) of the code before")
     parser.add_argument("--new", required=True, help="source tree of the code now")
+    parser.add_argument("--reference", help="a third tree, run after the two, whose answers the new ones are "
+                                            "compared with (a plan's order, poses to 1e-6 and CDG edges, or the "
+                                            "refutation's text)")
     parser.add_argument("--sets", default="10:0,4", help="CATEGORY:I,J,... (dataset indices)")
     parser.add_argument("--dataset-dir", default="docs/scale/datasets", type=Path)
     args = parser.parse_args()
     category, _, indices = args.sets.partition(":")
     ids = [f"{category}-{int(k):04d}" for k in indices.split(",")]
     dataset = args.dataset_dir / f"{category}.jsonl"
-    old, new = run_side(args.old, dataset, ids), run_side(args.new, dataset, ids)
-    print("| set | step | before: CPU s | now: CPU s | before / now |")
-    print("|---|---|---:|---:|---:|")
+    sides = [run_side(args.old, dataset, ids), run_side(args.new, dataset, ids)]
+    if args.reference:
+        sides.insert(1, run_side(args.reference, dataset, ids))
+    old, new = sides[0], sides[-1]
+    names = ["before", "reference", "now"] if args.reference else ["before", "now"]
+    head = [f"{name}: CPU s" for name in names] + ["before / now"]
+    if args.reference:
+        head += ["reference / now", "same answer as reference"]
+    print("| set | step | " + " | ".join(head) + " |")
+    print("|---|---|" + "---:|" * (len(head) - (1 if args.reference else 0)) + ("---|" if args.reference else ""))
     keys = list(old) + [k for k in new if k not in old]  # each side lists its steps in the order it ran them
+    totals = [0.0] * len(sides)
     for key in sorted(keys, key=lambda k: (k[0], keys.index(k))):
-        a, b = old.get(key), new.get(key)
+        rows = [side.get(key) for side in sides]
         cells = []
-        for side in (a, b):
-            cells.append("-" if side is None else f"{side['cpu']:.2f}" + ("" if side.get("packed", True) else " (refuted)"))
-        ratio = f"{a['cpu'] / b['cpu']:.2f}" if a and b and b["cpu"] > 0.05 else "-"
-        print(f"| {key[0]} | {key[1]} | {cells[0]} | {cells[1]} | {ratio} |")
+        for k, row in enumerate(rows):
+            cells.append("-" if row is None else f"{row['cpu']:.2f}" + ("" if row.get("packed", True) else " (refuted)"))
+            totals[k] += 0.0 if row is None or key[1] == "(shapes)" else row["cpu"]
+        b = rows[-1]
+        for a in [rows[0]] + ([rows[1]] if args.reference else []):
+            cells.append(f"{a['cpu'] / b['cpu']:.2f}" if a and b and b["cpu"] > 0.05 else "-")
+        if args.reference:
+            ref = rows[1]
+            same = "-" if key[1] == "(shapes)" else (
+                "yes" if ref and b and ref.get("answer") == b.get("answer") else "**no**")
+            cells.append(same)
+        print(f"| {key[0]} | {key[1]} | " + " | ".join(cells) + " |")
+    print("planner calls, CPU s in all: " + ", ".join(f"{n} {t:.2f}" for n, t in zip(names, totals)))
 
 
 if __name__ == "__main__":

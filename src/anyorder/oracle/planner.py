@@ -105,6 +105,43 @@ _CORNER_WEIGHT = 1e-3
 _UNSUPPORTED_PENALTY = 10.0
 _UNIT_SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
 _DIRECTIONS = np.array([[np.cos(t), np.sin(t)] for t in np.arange(8) * np.pi / 8])
+# Settled poses a planner keeps, by (item mesh, start pose, drop limit), least recently asked first.
+_SETTLE_MEMO_SIZE = 4096
+_SETTLE_ENTRIES_PER_START = 8
+
+
+def _body_key(body: PlacedBody) -> tuple:
+    """What a placed body's mesh is made from: its item's mesh (by identity) and its pose, or the mesh itself."""
+    if body.local_mesh is not None and body.transform is not None:
+        return (id(body.local_mesh), np.asarray(body.transform, dtype=float).tobytes())
+    return (id(body.mesh),)
+
+
+@dataclass
+class _SettleEntry:
+    """One settling answer and what it depended on (:func:`~anyorder.oracle.settle.settle`'s ``report``)."""
+
+    mesh: trimesh.Trimesh  # the item's mesh (held, so that its id is not reused while kept)
+    consulted: tuple[tuple, ...]  # the keys of the supports asked about, in the order given
+    low: np.ndarray  # the box of the item's points over every pose tried
+    high: np.ndarray
+    settled: Settled
+    held: list  # the meshes the keys name
+
+    def holds_for(self, bodies: Sequence[PlacedBody]) -> bool:
+        """Would settling on ``bodies`` ask about the same supports, in the same order, and no other?"""
+        wanted = set(self.consulted)
+        found = []
+        for body in bodies:
+            key = _body_key(body)
+            if key in wanted:
+                found.append(key)
+                continue
+            s_lo, s_hi = body.mesh.bounds  # the bounds test of settling, against every pose it tried at once
+            if np.any(s_lo[:2] > self.high[:2]) or np.any(s_hi[:2] < self.low[:2]) or s_lo[2] > self.high[2]:
+                continue
+            return False
+        return tuple(found) == self.consulted
 
 
 def _touching_group(start: ItemId, contacts: Sequence[Any], environment: Sequence[str]) -> set[ItemId]:
@@ -317,6 +354,8 @@ class HeightmapPlanner:
         # orientations found to offer no grasp at all (grasps move with the item, so this holds anywhere)
         self._ungraspable: set[tuple[str, float, float, int, int]] = set()
         self._grasp_cache: dict[tuple, list[np.ndarray]] = {}
+        # settling answers by (item mesh, start, drop limit), each with the supports it depended on (exact reuse)
+        self._settled: OrderedDict[tuple, list[_SettleEntry]] = OrderedDict()
 
     # --- shapes -------------------------------------------------------------
 
@@ -771,8 +810,37 @@ class HeightmapPlanner:
         return bool(np.all(reach.max(axis=0) >= offset) and np.all(reach.min(axis=0) <= offset))
 
     def _settle(self, pile: _Pile, shape: ItemShape, start: np.ndarray, drop_limit: float) -> Settled:
-        """Settle the item from ``start`` onto the floor and the bodies placed (:mod:`anyorder.oracle.settle`)."""
-        return settle(shape.mesh, start, [body.mesh for body in pile.bodies.values()], drop_limit=drop_limit)
+        """Settle the item from ``start`` onto the floor and the bodies placed (:mod:`anyorder.oracle.settle`).
+
+        The answer depends on the item's mesh, the start, the drop limit and the supports settling asks
+        about (its ``report``); it is kept with them, and given again where the same item starts from the
+        same pose among supports that hold the same consulted ones in the same order and no other that
+        settling would ask about (restarts, backtracking and the next planner calls in the same box meet
+        the same neighbourhoods again).
+        """
+        bodies = list(pile.bodies.values())
+        start = np.asarray(start, dtype=float)
+        key = (id(shape.mesh), start.tobytes(), float(drop_limit))
+        entries = self._settled.get(key)
+        if entries is not None:
+            self._settled.move_to_end(key)
+            for entry in entries:
+                if entry.mesh is shape.mesh and entry.holds_for(bodies):
+                    self.stats["settles_reused"] = self.stats.get("settles_reused", 0) + 1
+                    return entry.settled
+        report: dict = {}
+        settled = settle(shape.mesh, start, [body.mesh for body in bodies], drop_limit=drop_limit, report=report)
+        chosen = [bodies[k] for k in report["consulted"]]
+        held = [body.local_mesh if body.local_mesh is not None else body.mesh for body in chosen]
+        entry = _SettleEntry(shape.mesh, tuple(_body_key(b) for b in chosen), report["box"][0], report["box"][1],
+                             settled, held)
+        kept = self._settled.setdefault(key, [])
+        kept.append(entry)
+        del kept[:-_SETTLE_ENTRIES_PER_START]  # the latest neighbourhoods of this start
+        self._settled.move_to_end(key)
+        while len(self._settled) > _SETTLE_MEMO_SIZE:
+            self._settled.popitem(last=False)
+        return settled
 
     def _grasps(self, shape: ItemShape, pose: Pose, body: PlacedBody) -> list[np.ndarray]:
         """Grasp candidates of a placed item, computed once per orientation (they move with the item)."""

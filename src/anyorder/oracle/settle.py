@@ -204,6 +204,11 @@ class _Gaps:
         self.local, self.owner = _samples(mesh)
         self.supports = list(supports)
         self.band = band
+        # what the answers depended on: the supports that passed the bounds test at some pose asked, and the box
+        # of the item's points over every pose asked (a support outside it never passes the test)
+        self.consulted: set[int] = set()
+        self.box_low = np.full(3, np.inf)
+        self.box_high = np.full(3, -np.inf)
 
     def __call__(self, transform: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Sample points (k, 3), their gaps (negative: below the surface) and which are the item's own.
@@ -214,12 +219,14 @@ class _Gaps:
         facing = _facing(self.mesh, self.owner, np.asarray(self.mesh.face_normals) @ rotation[2], down=True)
         points = self.local[facing] @ rotation.T + shift
         lo, hi = points.min(axis=0), points.max(axis=0)
+        self.box_low, self.box_high = np.minimum(self.box_low, lo), np.maximum(self.box_high, hi)
         below = np.zeros(len(points))  # the floor
         under = []
-        for support in self.supports:
+        for index, support in enumerate(self.supports):
             s_lo, s_hi = support.bounds
             if np.any(s_lo[:2] > hi[:2]) or np.any(s_hi[:2] < lo[:2]) or s_lo[2] > hi[2]:
                 continue
+            self.consulted.add(index)
             over = np.all((points[:, :2] >= s_lo[:2]) & (points[:, :2] <= s_hi[:2]), axis=1)
             if over.any():
                 heights = surface_heights(support, points[over, :2], side="top")
@@ -278,6 +285,7 @@ def settle(
     min_margin: float = MIN_MARGIN,
     touch: float = TOUCH,
     clearance: float = SETTLE_CLEARANCE,
+    report: dict | None = None,
 ) -> Settled:
     """Lower an item onto the floor and the surfaces ``supports``, then turn it about its contact until it rests.
 
@@ -304,6 +312,14 @@ def settle(
         A point within this vertical gap of a surface touches it.
     clearance : float
         The gap left under the point it was lowered or turned onto.
+    report : dict, optional
+        Filled with what the answer depended on: ``"consulted"``, the sorted indices of the supports
+        that passed the bounds test at some pose tried (the others were never asked about), and
+        ``"box"``, the low and high corners of the box of the item's points over every pose tried (a
+        support whose bounds miss this box, as the test tells, would not have been asked either).
+        So the same item, start and drop limit on supports that hold the consulted ones, in the
+        same relative order, and otherwise only supports the test rejects against the box, settle the
+        same way (:class:`~anyorder.oracle.planner.HeightmapPlanner` keeps such answers).
 
     Returns
     -------
@@ -339,6 +355,20 @@ def settle(
     """
     band = max(4.0 * touch, 0.002)
     gaps_at = _Gaps(mesh, supports, band)
+    try:
+        return _settle(gaps_at, transform, drop_limit, max_tilt_degrees, max_turns, min_tip_degrees, min_margin,
+                       touch, clearance)
+    finally:
+        if report is not None:
+            report["consulted"] = sorted(gaps_at.consulted)
+            report["box"] = (gaps_at.box_low.copy(), gaps_at.box_high.copy())
+
+
+def _settle(
+    gaps_at: _Gaps, transform: np.ndarray, drop_limit: float, max_tilt_degrees: float, max_turns: int,
+    min_tip_degrees: float, min_margin: float, touch: float, clearance: float,
+) -> Settled:
+    """:func:`settle` with its gap function built."""
     current = np.array(transform, dtype=float)
     points, gaps, own = gaps_at(current)
     drop = min(float(gaps.min()) - clearance, drop_limit)
