@@ -291,3 +291,55 @@ def test_lazy_candidates_come_in_penalised_score_order():
         supported = planner._supported(pile.heightmap, maps[c.orientation], c.i, c.j, c.z)
         assert (c.score >= 10.0) == (not supported)
     assert any(c.score >= 10.0 for c in got)  # positions hanging over the brick's edge go last
+
+
+def _covering_as_before(grid: triangle_grid.TriangleGrid, points: np.ndarray, eps: float, fine: bool):
+    """``TriangleGrid.covering`` as it was written before it gathered column by column (whole rows of the boxes
+    and terms per pair), for the whole buckets or the split ones."""
+    empty = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
+    near, bucket = grid._buckets(points)
+    if len(near) == 0:
+        return empty
+    start, members = grid.start, grid.members
+    if fine:
+        start, members = grid._fine_index()
+        sub = grid._sub(points[near], grid._cell_of(bucket))
+        bucket = bucket * 9 + sub[:, 0] * 3 + sub[:, 1]
+    first, many = start[bucket], start[bucket + 1] - start[bucket]
+    point_of_pair = np.repeat(near, many)
+    offsets = np.arange(int(many.sum())) - np.repeat(np.cumsum(many) - many, many)
+    tri_of_pair = members[np.repeat(first, many) + offsets]
+    if len(tri_of_pair) == 0:
+        return empty
+    p = points[point_of_pair]
+    box = grid._boxes()[tri_of_pair]
+    near = (p[:, 0] >= box[:, 0]) & (p[:, 0] <= box[:, 2]) & (p[:, 1] >= box[:, 1]) & (p[:, 1] <= box[:, 3])
+    point_of_pair, tri_of_pair, p = point_of_pair[near], tri_of_pair[near], p[near]
+    t = grid._triangle_terms()[tri_of_pair]
+    v2x, v2y = p[:, 0] - t[:, 0], p[:, 1] - t[:, 1]
+    det = t[:, 7]
+    ok = np.abs(det) > 1e-18
+    safe = np.where(ok, det, 1.0)
+    u = (v2x * t[:, 6] - t[:, 5] * v2y) / safe
+    v = (t[:, 3] * v2y - v2x * t[:, 4]) / safe
+    inside = ok & (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps)
+    t, u, v = t[inside], u[inside], v[inside]
+    return point_of_pair[inside], tri_of_pair[inside], t[:, 2] + u * t[:, 8] + v * t[:, 9]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_covering_column_by_column_equals_whole_rows_bit_for_bit(shapes, seed):
+    """The pairs and heights of a query, first through the whole buckets and then the split ones, are those of
+    the row-by-row computation, on random points and on the triangles' vertices and edge midpoints."""
+    rng = np.random.default_rng(500 + seed)
+    body = random_bodies(shapes, rng, count=1)[0]
+    triangles = np.asarray(body.mesh.triangles)
+    lo, hi = body.mesh.bounds[0][:2] - 0.01, body.mesh.bounds[1][:2] + 0.01
+    points = np.concatenate([rng.uniform(lo, hi, (2000, 2)), triangles[:, :, :2].reshape(-1, 2),
+                             triangles[:, :2, :2].mean(axis=1)])
+    for eps in (1e-9, 0.0, -1e-9):
+        grid = triangle_grid.TriangleGrid(triangles)
+        for fine in (False, True):  # the first query, then the split buckets
+            got = grid.covering(points, eps)
+            want = _covering_as_before(grid, points, eps, fine)
+            assert len(got[0]) > 0 and all(np.array_equal(a, b) for a, b in zip(got, want))

@@ -57,7 +57,7 @@ class TriangleGrid:
             self.origin, self.cell, self.shape = np.zeros(2), 1.0, np.ones(2, dtype=np.int64)
             self.start, self.members = np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64)
             self.z_low, self.z_high = np.full(1, np.inf), np.full(1, -np.inf)
-            self._terms, self._box, self._fine, self._queries = None, None, None, 0
+            self._terms, self._box, self._fine, self._queries, self._cols = None, None, None, 0, None
             return
         lo, hi = _corner_extremes(self.triangles[:, :, :2])
         self._lo, self._hi = lo, hi
@@ -88,6 +88,7 @@ class TriangleGrid:
         self._fine: tuple[np.ndarray, np.ndarray] | None = None
         self._terms: np.ndarray | None = None
         self._box: np.ndarray | None = None
+        self._cols: tuple | None = None
         self._queries = 0
 
     def _triangle_terms(self) -> np.ndarray:
@@ -213,26 +214,39 @@ class TriangleGrid:
             bucket = bucket * (_SUB * _SUB) + sub[:, 0] * _SUB + sub[:, 1]
         first, many = start[bucket], start[bucket + 1] - start[bucket]
         point_of_pair = np.repeat(near, many)
-        offsets = np.arange(int(many.sum())) - np.repeat(np.cumsum(many) - many, many)
-        tri_of_pair = members[np.repeat(first, many) + offsets]
+        # each pair's place in ``members``: its bucket's first plus its rank in the bucket
+        tri_of_pair = members[np.arange(int(many.sum())) + np.repeat(first - (np.cumsum(many) - many), many)]
         if len(tri_of_pair) == 0:
             return empty
-        p = points[point_of_pair]
-        box = self._boxes()[tri_of_pair]  # only pairs whose point is in the triangle's box can count
-        near = (p[:, 0] >= box[:, 0]) & (p[:, 0] <= box[:, 2]) & (p[:, 1] >= box[:, 1]) & (p[:, 1] <= box[:, 3])
-        point_of_pair, tri_of_pair, p = point_of_pair[near], tri_of_pair[near], p[near]
+        # only pairs whose point is in the triangle's box can count: x first, then y on the pairs left
+        x_low, y_low, x_high, y_high, columns = self._columns()
+        px = points[:, 0][point_of_pair]
+        keep = np.nonzero((px >= x_low[tri_of_pair]) & (px <= x_high[tri_of_pair]))[0]
+        point_of_pair, tri_of_pair, px = point_of_pair[keep], tri_of_pair[keep], px[keep]
+        py = points[:, 1][point_of_pair]
+        keep = np.nonzero((py >= y_low[tri_of_pair]) & (py <= y_high[tri_of_pair]))[0]
+        point_of_pair, tri_of_pair, px, py = point_of_pair[keep], tri_of_pair[keep], px[keep], py[keep]
         # the same floats as computing each pair's edges and determinant afresh
-        t = self._triangle_terms()[tri_of_pair]
-        v2x, v2y = p[:, 0] - t[:, 0], p[:, 1] - t[:, 1]
-        det = t[:, 7]
+        a_x, a_y, a_z, v0x, v0y, v1x, v1y, det_all, dz_b, dz_c = columns
+        v2x, v2y = px - a_x[tri_of_pair], py - a_y[tri_of_pair]
+        det = det_all[tri_of_pair]
         ok = np.abs(det) > 1e-18
         safe = np.where(ok, det, 1.0)
-        u = (v2x * t[:, 6] - t[:, 5] * v2y) / safe
-        v = (t[:, 3] * v2y - v2x * t[:, 4]) / safe
+        u = (v2x * v1y[tri_of_pair] - v1x[tri_of_pair] * v2y) / safe
+        v = (v0x[tri_of_pair] * v2y - v2x * v0y[tri_of_pair]) / safe
         inside = ok & (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps)
-        t, u, v = t[inside], u[inside], v[inside]
-        z = t[:, 2] + u * t[:, 8] + v * t[:, 9]
-        return point_of_pair[inside], tri_of_pair[inside], z
+        tri, u, v = tri_of_pair[inside], u[inside], v[inside]
+        z = a_z[tri] + u * dz_b[tri] + v * dz_c[tri]
+        return point_of_pair[inside], tri, z
+
+    def _columns(self) -> tuple[np.ndarray, ...]:
+        """The widened boxes (:meth:`_boxes`) and the triangle terms (:meth:`_triangle_terms`) column by column,
+        each contiguous (the same floats; a pair gathers only the columns it still needs)."""
+        if self._cols is None:
+            box, terms = self._boxes(), self._triangle_terms()
+            self._cols = (*(np.ascontiguousarray(box[:, k]) for k in range(4)),
+                          tuple(np.ascontiguousarray(terms[:, k]) for k in range(10)))
+        return self._cols
 
 
 def _facing(mesh: trimesh.Trimesh, side: str) -> np.ndarray:
