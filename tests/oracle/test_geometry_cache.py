@@ -343,3 +343,14 @@ def test_covering_column_by_column_equals_whole_rows_bit_for_bit(shapes, seed):
             got = grid.covering(points, eps)
             want = _covering_as_before(grid, points, eps, fine)
             assert len(got[0]) > 0 and all(np.array_equal(a, b) for a, b in zip(got, want))
+
+
+def test_a_grid_buckets_its_triangles_as_by_the_general_sort(shapes):
+    """The members of each bucket (sorted on 16-bit bucket indices) are those of a stable sort on 64-bit ones."""
+    for shape in shapes:
+        triangles = np.asarray(shape.mesh.triangles)
+        grid = triangle_grid.TriangleGrid(triangles)
+        tri, bucket = grid._entries
+        assert int(bucket.max()) < 1 << 16
+        assert np.array_equal(grid.members, tri[np.argsort(bucket.astype(np.int64), kind="stable")])
+        assert np.array_equal(np.diff(grid.start), np.bincount(bucket, minlength=len(grid.start) - 1))

@@ -73,8 +73,12 @@ class TriangleGrid:
         tri = np.repeat(np.arange(n), counts)
         local = np.arange(len(tri)) - np.repeat(np.cumsum(counts) - counts, counts)
         width_y = (c_hi[:, 1] - c_lo[:, 1] + 1)[tri]
-        bucket = (c_lo[tri, 0] + local // width_y) * self.shape[1] + c_lo[tri, 1] + local % width_y
-        order = np.argsort(bucket, kind="stable")
+        along_x, along_y = np.divmod(local, width_y)
+        bucket = (c_lo[tri, 0] + along_x) * self.shape[1] + c_lo[tri, 1] + along_y
+        # at most 256 x 256 buckets: their indices fit 16 bits, where a stable sort is a radix sort (a stable
+        # sort's order is the only one, whatever the key's type)
+        narrow = int(self.shape.prod()) <= 1 << 16
+        order = np.argsort(bucket.astype(np.uint16) if narrow else bucket, kind="stable")
         self.members = tri[order]
         cells = int(self.shape.prod())
         self.start = np.concatenate([[0], np.cumsum(np.bincount(bucket, minlength=cells))])
