@@ -44,6 +44,17 @@ def random_bodies(shapes, rng, count=4):
     return out
 
 
+def triangles_and_hard_points(shapes, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A random body's triangles, and query points: random ones over it, its vertices and edge midpoints."""
+    rng = np.random.default_rng(seed)
+    body = random_bodies(shapes, rng, count=1)[0]
+    triangles = np.asarray(body.mesh.triangles)
+    lo, hi = body.mesh.bounds[0][:2] - 0.01, body.mesh.bounds[1][:2] + 0.01
+    points = np.concatenate([rng.uniform(lo, hi, (2000, 2)), triangles[:, :, :2].reshape(-1, 2),
+                             triangles[:, :2, :2].mean(axis=1)])
+    return triangles, points
+
+
 def fresh(body: PlacedBody) -> PlacedBody:
     """The same body as a new mesh object with no shape behind it: everything is built from scratch."""
     mesh = trimesh.Trimesh(np.array(body.mesh.vertices), np.array(body.mesh.faces), process=False)
@@ -110,12 +121,7 @@ def test_surface_heights_match_every_triangle_and_bounds_hold(shapes, seed):
 def test_a_grid_asked_again_answers_as_a_fresh_one_bit_for_bit(shapes, seed):
     """The split buckets of a grid queried more than once give exactly the pairs and heights of the first query's
     whole buckets, on random points and on the vertices and edge midpoints of the triangles (the hard cases)."""
-    rng = np.random.default_rng(300 + seed)
-    body = random_bodies(shapes, rng, count=1)[0]
-    triangles = np.asarray(body.mesh.triangles)
-    lo, hi = body.mesh.bounds[0][:2] - 0.01, body.mesh.bounds[1][:2] + 0.01
-    points = np.concatenate([rng.uniform(lo, hi, (2000, 2)), triangles[:, :, :2].reshape(-1, 2),
-                             triangles[:, :2, :2].mean(axis=1)])
+    triangles, points = triangles_and_hard_points(shapes, 300 + seed)
     reused = triangle_grid.TriangleGrid(triangles)
     reused.covering(triangles[:1, 0, :2], eps=0.0)  # the next queries go through the split buckets
     for eps in (1e-9, 0.0, -1e-9):
@@ -331,12 +337,7 @@ def _covering_as_before(grid: triangle_grid.TriangleGrid, points: np.ndarray, ep
 def test_covering_column_by_column_equals_whole_rows_bit_for_bit(shapes, seed):
     """The pairs and heights of a query, first through the whole buckets and then the split ones, are those of
     the row-by-row computation, on random points and on the triangles' vertices and edge midpoints."""
-    rng = np.random.default_rng(500 + seed)
-    body = random_bodies(shapes, rng, count=1)[0]
-    triangles = np.asarray(body.mesh.triangles)
-    lo, hi = body.mesh.bounds[0][:2] - 0.01, body.mesh.bounds[1][:2] + 0.01
-    points = np.concatenate([rng.uniform(lo, hi, (2000, 2)), triangles[:, :, :2].reshape(-1, 2),
-                             triangles[:, :2, :2].mean(axis=1)])
+    triangles, points = triangles_and_hard_points(shapes, 500 + seed)
     for eps in (1e-9, 0.0, -1e-9):
         grid = triangle_grid.TriangleGrid(triangles)
         for fine in (False, True):  # the first query, then the split buckets

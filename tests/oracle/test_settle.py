@@ -155,13 +155,18 @@ def test_the_toy_airplane_set_packs() -> None:
     assert isinstance(plan, Plan), plan.reason
 
 
-def _apple_case():
-    doc = json.loads((DATA / "apple_on_toy_airplane.json").read_text())
+def _recorded_case(name: str):
+    """A recorded pile of tests/data: its container, items, placing order and poses."""
+    doc = json.loads((DATA / name).read_text())
     c = doc["container"]
     container = Container(c["name"], c["length"], c["width"], c["height"])
     items = {e["id"]: Item(e["id"], e["source"], mass=e["mass"]) for e in doc["items"]}
     poses = {v: Pose.from_matrix(doc["poses"][v]) for v in doc["order"]}
     return container, items, doc["order"], poses
+
+
+def _apple_case():
+    return _recorded_case("apple_on_toy_airplane.json")
 
 
 def test_the_apple_that_rolled_off_the_toy_airplane_is_not_accepted() -> None:
@@ -246,15 +251,11 @@ def test_the_bleach_bottle_that_rocked_on_the_fork_is_not_accepted() -> None:
 
 
 def _clamp_case():
-    doc = json.loads((DATA / "clamp_on_fork.json").read_text())
-    c = doc["container"]
-    container = Container(c["name"], c["length"], c["width"], c["height"])
-    items = {e["id"]: Item(e["id"], e["source"], mass=e["mass"]) for e in doc["items"]}
-    poses = {v: Pose.from_matrix(doc["poses"][v]) for v in doc["order"]}
+    container, items, order, poses = _recorded_case("clamp_on_fork.json")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        bodies = [place(load_shape(items[v]), poses[v]) for v in doc["order"]]
-    return container, items, doc["order"], poses, bodies
+        bodies = [place(load_shape(items[v]), poses[v]) for v in order]
+    return container, items, order, poses, bodies
 
 
 def test_the_fork_that_rocked_under_the_clamp_does_not_balance_on_the_points_that_touch() -> None:
