@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from anyorder.deadline import now
+from anyorder.deadline import deadline_after, remaining
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import Container, Item, ItemSet, Plan
 from anyorder.packing import CertificateRunner, Placement
@@ -362,11 +362,11 @@ def certify_items(items: ItemsLike, options: Any = None, *, container: str | Con
     elif isinstance(oracle, OracleOptions):
         settings["oracle"] = oracle
     options = options if options is not None else CertifyOptions(**settings)
-    started = now()
+    deadline = deadline_after(options.time_limit)  # the limit covers loading the items too
     item_set = as_item_set(items, units)
     boxes = _catalogue(container, containers)
-    if options.time_limit is not None:  # the limit covers loading the items too
-        left = options.time_limit - (now() - started)
+    if deadline is not None:
+        left = remaining(deadline)
         if left <= 0:
             raise TimeLimitReached(options.time_limit)
         options = options.replace(time_limit=left)

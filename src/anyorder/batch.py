@@ -46,7 +46,7 @@ from pathlib import Path
 from typing import Any
 
 from anyorder.datasets import DatasetRecord
-from anyorder.deadline import cpu_clock, now
+from anyorder.deadline import cpu_clock, deadline_after, remaining
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import Container
 from anyorder.options import CertifyOptions, OracleOptions
@@ -197,18 +197,18 @@ def _run_one(task: Mapping[str, Any]) -> dict[str, Any]:
 
 def _certify_task(task: Mapping[str, Any], row: dict[str, Any], start: float) -> dict[str, Any]:
     config = task["config"]
-    limit_start = now() if config.get("cpu_limit") is not None else start
     try:
         from anyorder.certify.pipeline import certify_item_set, resolve_classes
         from anyorder.oracle.items import items_from_json
 
-        items = items_from_json(task["items"], task.get("base_dir")).items
-        row["n_items"] = len(items)
         options = CertifyOptions.from_json(config["options"])
         if config.get("cpu_limit") is not None:  # measured on the CPU clock of the block around this call
             options = options.replace(time_limit=config["cpu_limit"])
-        if options.time_limit is not None:  # the limit covers loading the items too
-            options = options.replace(time_limit=max(options.time_limit - (now() - limit_start), 1e-3))
+        deadline = deadline_after(options.time_limit)  # the limit covers loading the items too
+        items = items_from_json(task["items"], task.get("base_dir")).items
+        row["n_items"] = len(items)
+        if deadline is not None:
+            options = options.replace(time_limit=max(remaining(deadline), 1e-3))
         row["classes_used"] = resolve_classes(items, options.classes) is not None
         outcome = certify_item_set(items, _catalogue(config), _oracle(options.oracle, task["id"]), options)
     except TimeLimitReached:

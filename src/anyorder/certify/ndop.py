@@ -22,7 +22,7 @@ from typing import Any
 
 from anyorder.certify.planners import PlanPool
 from anyorder.certify.sessions import open_session
-from anyorder.deadline import deadline_after, now, planning_deadline
+from anyorder.deadline import deadline_after, planning_deadline, remaining as time_left
 from anyorder.errors import InputError, OracleError, TimeLimitReached
 from anyorder.graphs import find_cycle
 from anyorder.model import CDG, Container, Counterexample, CoverageInstance, Edge, Item, ItemId, Plan
@@ -179,10 +179,8 @@ def certify_ndop(
         return TimeLimitReached(time_limit or 0.0, dict(stats))
 
     def remaining() -> float | None:
-        if deadline is None:
-            return None
-        left = deadline - now()
-        if left <= 0:
+        left = time_left(deadline)
+        if left is not None and left <= 0:
             raise out_of_time()
         return left
 

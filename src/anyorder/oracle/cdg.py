@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from anyorder.deadline import check_planning_deadline, now
+from anyorder.deadline import check_planning_deadline, deadline_after, now
 from anyorder.errors import Infeasible, InputError, TimeLimitReached
 from anyorder.graphs import topological_order
 from anyorder.model import CDG, Container, Edge, ItemId
@@ -352,7 +352,7 @@ def exact_down_set_repair(
     ((('b', 'c'),), (('b', 'c'),))
     """
     start = time.perf_counter()
-    clock_start = now()
+    deadline = deadline_after(time_limit)
     order = _check_order(
         order if order is not None else topological_order(cdg.items, cdg.edges),
         None if feasible_set is not None else bodies,
@@ -388,7 +388,7 @@ def exact_down_set_repair(
     masks = np.array(family, dtype=object if n > 62 else np.int64)
     failing = []
     for position, mask in enumerate(family):
-        if time_limit is not None and now() - clock_start > time_limit:
+        if deadline is not None and now() > deadline:
             raise TimeLimitReached(time_limit, {**stats, "seconds": time.perf_counter() - start})
         check_planning_deadline(stats)
         reason = test.at_mask(mask, order)
