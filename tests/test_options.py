@@ -21,7 +21,6 @@ from anyorder.options import CLASSES, ENGINES, MODES, ORACLES, STRATEGIES, Certi
     ({"counterexamples": 0}, "counterexamples"),
     ({"workers": 0}, "workers"),
     ({"time_limit": 0}, "time limit"),
-    ({"strategy": "large-to-small"}, "needs a time limit"),
     ({"oracle": "synthetic"}, "OracleOptions"),
 ])
 def test_every_bad_field_is_refused_on_construction(bad, message):

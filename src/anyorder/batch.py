@@ -88,6 +88,8 @@ class BatchConfig:
             raise InputError(f"the CPU limit must be positive, got {self.cpu_limit!r}")
         if self.cpu_limit is not None and self.options.time_limit is not None:
             raise InputError("give --time-limit (wall seconds) or --cpu-limit (CPU seconds), not both")
+        if self.options.strategy == "large-to-small" and self.options.time_limit is None and self.cpu_limit is None:
+            raise InputError("the large-to-small strategy needs --time-limit or --cpu-limit")
 
 
 def make_task(record: DatasetRecord, config: BatchConfig, base_dir: str | None = None) -> dict[str, Any]:

@@ -178,7 +178,8 @@ def _certify_parent() -> argparse.ArgumentParser:
                    help="auto: treat items of one class (same source by default) as identical (default)")
     p.add_argument("--engine", choices=ENGINES, default="sat", help="coverage engine")
     p.add_argument("--strategy", choices=STRATEGIES, default="cheapest-first",
-                   help="large-to-small needs --time-limit and returns the best guarantee found in time")
+                   help="large-to-small needs a time limit (batch: --time-limit or --cpu-limit) and returns the "
+                        "cheapest guarantee found in time")
     p.add_argument("--max-plans", type=_non_negative_int, default=50, metavar="N",
                    help="NDOP: give up on a container after N plans (default 50)")
     p.add_argument("--max-nodes", type=_non_negative_int, default=5000, metavar="N",

@@ -114,7 +114,8 @@ class CertifyOptions:
     engine : {"recursive", "sat", "cpsat"}
         Coverage engine (NDOP).
     strategy : {"cheapest-first", "large-to-small"}
-        Container optimisation; ``large-to-small`` needs ``time_limit``.
+        Container optimisation; ``large-to-small`` needs a time limit when it runs
+        (``time_limit``, or a batch's CPU limit, which becomes it in the worker).
     buffer : int
         k-item buffer.
     classes : {"auto", "none"}
@@ -179,8 +180,6 @@ class CertifyOptions:
             check_dask_address(self.dask)
         if self.time_limit is not None and (isinstance(self.time_limit, bool) or not self.time_limit > 0):
             raise InputError(f"the time limit must be positive, got {self.time_limit!r}")
-        if self.strategy == "large-to-small" and self.time_limit is None:
-            raise InputError("the large-to-small strategy needs a time limit")
         if not isinstance(self.oracle, OracleOptions):
             raise InputError(f"oracle settings must be OracleOptions, got {type(self.oracle).__name__}")
 

@@ -104,3 +104,18 @@ def test_cpu_limit_and_time_limit_together_are_refused(tmp_path) -> None:
 def test_cpu_limit_is_refused_with_dask(tmp_path) -> None:
     refused(anyorder("batch", _dataset(tmp_path, 1), "-o", tmp_path / "r.jsonl", "--dask", "local",
                      "--cpu-limit", "5", "--quiet"), "--cpu-limit")
+
+
+def test_large_to_small_takes_its_time_limit_from_the_cpu_limit(tmp_path) -> None:
+    results = tmp_path / "r.jsonl"
+    run = anyorder("batch", _dataset(tmp_path, 1), "-o", results, "--workers", "0", "--strategy", "large-to-small",
+                   "--cpu-limit", "30", "--quiet", timeout=120)
+    assert run.code == 0, run.err
+    row = json.loads(results.read_text().splitlines()[0])
+    # The largest box was tried first: large-to-small ran, on the CPU clock.
+    assert row["attempts"][0][0] == "shipping-box" and row["cpu_limit"] == 30.0
+
+
+def test_large_to_small_without_any_limit_is_refused(tmp_path) -> None:
+    refused(anyorder("batch", _dataset(tmp_path, 1), "-o", tmp_path / "r.jsonl", "--workers", "0",
+                     "--strategy", "large-to-small", "--quiet"), "needs --time-limit or --cpu-limit")

@@ -110,6 +110,8 @@ def optimise_container(
     if not catalogue:
         raise InputError("the container catalogue is empty")
     strategy, time_limit = options.strategy, options.time_limit
+    if strategy == "large-to-small" and time_limit is None:
+        raise InputError("the large-to-small strategy needs a time limit")
     start = time.perf_counter()
     deadline = deadline_after(time_limit)
     boxes = sorted(catalogue, key=lambda c: (c.cost, c.name))
