@@ -13,7 +13,7 @@ session keeps what stays valid when a CDG is added:
 ``sat``, buffer (:class:`SatBufferSession`)
     A live CaDiCaL on the chain of arrival sets of
     :mod:`anyorder.encodings.buffered_sets` (up to 14 items: the sets and
-    positions once, one clause per plan), or on the time-indexed formula of
+    their arrival variables once, one clause per plan), or on the time-indexed formula of
     :mod:`anyorder.encodings.buffered` (one block of variables per plan); each
     answer checked against every plan in one numpy pass
     (:mod:`anyorder.certify.overflow`).

@@ -10,25 +10,33 @@ item may join the buffer; any number may leave it), so a chain that overflows
 passes through a set with ``|B(A)| = k + 1`` exactly.  Hence:
 
 ``set(A)`` for every proper non-empty subset A of the items (variable: the bit mask A)
-    A is a prefix set of the arrival order: exactly one set of each size,
-    ``set(A) -> OR_{v in A} set(A - v)`` (size >= 2) and
-    ``set(A) -> OR_{v not in A} set(A + v)`` (size <= n - 2), which makes the
-    chosen sets a chain; exactly-one per size by a sequential counter.
-``at(v, t)``, the positions (variables ``2^n .. 2^n - 1 + n^2``)
-    v arrives t-th: a permutation (exactly one per item and per position), linked
-    to the chain by ``set(A) and at(v, |A| + 1) <-> set(A) and set(A + v)``
-    (the empty and the full set hold).  Redundant, but with them a choice of
-    positions propagates the whole chain and back, which measured about 1.4
-    times faster on the NDOP runs of ``benchmarks/fig14_sessions.py``.
+    A is a prefix set of the arrival order: at least one set of each size.
+``in(v, t)`` for every item v and ``t = 1 .. n - 1`` (variables ``2^n .. 2^n - 1 + n (n - 1)``)
+    v is among the first t arrivals: ``in(v, t) -> in(v, t + 1)``, and
+    ``set(A) -> in(v, |A|)`` for v in A, ``set(A) -> -in(v, |A|)`` for v not
+    in A.  These binary clauses make the chosen sets a chain of one set per
+    size (two sets of one size disagree on some ``in(v, t)``, and the
+    monotone ``in`` orders the sizes), and they propagate in both directions:
+    choosing one set A falsifies every set that is not a subset or a superset
+    of A, and one ``in`` literal falsifies every set of its size and beyond
+    (or below) that disagrees with it.  With them a plan's clause below
+    becomes unit or false as soon as the chain so far leaves it one set or
+    none it can still pass through.
 plan i
     one clause ``OR set(A)`` over the sets where its buffer can *first*
     overflow: ``|B_i(A)| = k + 1`` and ``|B_i(A - v)| <= k`` for some v in A
     (the chain's set before A); empty when the plan never overflows (then the
     formula is unsatisfiable: the plan covers every order).
 
-Sizes (n items, m plans): ``2^n - 2`` set and ``n^2`` position variables plus
-about as many counter auxiliaries, about ``4 n 2^n`` literals of chain and
-link clauses, and m plan clauses of at most ``2^n`` literals each; no per-plan
+Before the ``in`` variables the chain was kept by exactly-one per size
+(sequential counters), ``set(A) -> OR set(A - v)`` and ``set(A) -> OR set(A +
+v)``, and arrival positions ``at(v, t)`` linked to the sets; choosing a set
+then propagated little beyond its neighbours, and the NDOP runs of
+``benchmarks/fig14_sessions.py`` at Buf 2 and Buf 3 took 4 to 10 times as long
+(``docs/encodings.md``, "Coverage sessions").
+
+Sizes (n items, m plans): ``2^n - 2`` set and ``n (n - 1)`` arrival
+variables, about ``n 2^n`` binary clauses, one clause per size, and m plan clauses of at most ``2^n`` literals each; no per-plan
 variables.  The time-indexed formula of
 :mod:`anyorder.encodings.buffered` needs about ``n^2 (k + 2)`` variables per plan,
 which a solver must assign at every call, so beyond some hundred plans this one
@@ -41,7 +49,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from pysat.card import CardEnc, EncType
 from pysat.formula import IDPool
 
 from anyorder.model import CDG, ItemId
@@ -122,50 +129,25 @@ class SetChainCnf:
         if n > MAX_SET_ITEMS:
             raise ValueError(f"the set-chain formula holds at most {MAX_SET_ITEMS} items")
         full = (1 << n) - 1
-        # the variable of set A is A itself (masks 1 .. 2^n - 2), then the positions, then the counters' auxiliaries
+        # the variable of set A is A itself (masks 1 .. 2^n - 2), then in(v, t)
         self._var = np.zeros(1 << n, dtype=np.int64)
         self._var[1:full] = np.arange(1, full)
 
-        def at(v: int, t: int) -> int:  # item v arrives t-th (1-based)
-            return full + v * n + t - 1
+        def arrived(v: int, t: int) -> int:  # in(v, t): item v among the first t arrivals, 1 <= t <= n - 1
+            return full + v * (n - 1) + t - 1
 
-        top = full - 1 + n * n
-        base: list[list[int]] = []
-
-        def exactly_one(lits: list[int]) -> None:
-            nonlocal top
-            base.append(lits)
-            if len(lits) > 1:
-                amo = CardEnc.atmost(lits, 1, top_id=top, encoding=EncType.seqcounter)
-                top = max(top, amo.nv)
-                base.extend(amo.clauses)
-
+        top = full - 1 + n * (n - 1)
         levels: list[list[int]] = [[] for _ in range(n + 1)]
         for a in range(1, full):
             levels[a.bit_count()].append(a)
-        for size in range(1, n):
-            exactly_one(levels[size])
-            for a in levels[size]:
-                if size >= 2:
-                    base.append([-a] + [a & ~(1 << v) for v in range(n) if a >> v & 1])
-                if size <= n - 2:
-                    base.append([-a] + [a | (1 << v) for v in range(n) if not a >> v & 1])
+        base: list[list[int]] = [levels[size] for size in range(1, n)]
         for v in range(n):
-            exactly_one([at(v, t) for t in range(1, n + 1)])
-        for t in range(1, n + 1):
-            exactly_one([at(v, t) for v in range(n)])
-        for a in range(full):  # set(A) and v arriving next <-> set(A + v); the empty and the full set always hold
-            head = [-a] if a else []
-            t = a.bit_count() + 1
+            for t in range(1, n - 1):
+                base.append([-arrived(v, t), arrived(v, t + 1)])
+        for a in range(1, full):
+            t = a.bit_count()
             for v in range(n):
-                b = a | (1 << v)
-                if b == a:
-                    continue
-                if b != full:
-                    base.append([*head, -at(v, t), b])
-                    base.append([*head, -b, at(v, t)])
-                else:
-                    base.append([*head, at(v, t)])
+                base.append([-a, arrived(v, t) if a >> v & 1 else -arrived(v, t)])
         self.base = base
         self.pool = IDPool(start_from=top + 1)  # further variables (guards) come after these
 
