@@ -92,14 +92,19 @@ def test_class_tree(n, kinds, k):
 
 
 def test_fig5_incompleteness():
-    """QOP-Solve commits to A's first location and fails, although a policy exists."""
+    """The greedy QOP-Solve commits to A's first location and fails, although a policy exists."""
     ids = ("A", "B", "C")
     first = Plan(ids, {"A": _pose(0.0), "B": _pose(0.3), "C": _pose(0.6)}, CDG(ids, [("B", "C")]))
     spread = Plan(ids, {"A": _pose(0.9), "B": _pose(0.3), "C": _pose(0.6)}, CDG(ids, []))
     items = [Item(v, "box:0.1,0.1,0.1") for v in ids]
-    failed = certify_qop(items, BOX, TableOracle([first, spread]), UNCAPPED)
+    failed = certify_qop(items, BOX, TableOracle([first, spread]), UNCAPPED, revisions=0)
     assert not failed.certified
     assert failed.failed_prefix == ("A", "C")
+    # Revising A's placement once its subtree fails: a plan for the failing arrivals A, C moves A.
+    revised = certify_qop(items, BOX, TableOracle([first, spread]), UNCAPPED)
+    assert revised.certified and revised.stats["revisions"] == 1 and revised.stats["revision_plans"] == 1
+    assert revised.root.children["A"].packed == [("A", _pose(0.9))]
+    _run(revised, list(ids), None, 0)
     # The other placement of A is a policy on its own: every order is compatible with it.
     ok = certify_qop(items, BOX, TableOracle([spread, first]), UNCAPPED)
     assert ok.certified and ok.stats["plans"] == 1

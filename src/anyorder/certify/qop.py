@@ -18,6 +18,18 @@ most plan states (line 6 of Alg. 3); when no state can pack the arrival the
 oracle is called with the packed items fixed and the previous plan as prior
 (matching heuristic), and the new plan is shared with every ancestor (line 13).
 
+When the subtree under a placement fails (some arrival finds no placement with
+the items above it fixed), the placement is revised before anything is refuted:
+the oracle is asked for a plan with only the items packed above that node fixed
+and the failing arrival sequence as precedences (so it packs exactly the
+sequence that failed), the item takes its pose from that plan (shared with the
+ancestors like any new plan), the failed subtree is discarded and searched
+again; the other poses the plan states offer are tried next.  The deepest
+placement on the failing path is revised first; once its revisions are spent
+(``revisions_per_node``) the failure goes up to the placement above it, and the
+whole search revises at most ``revisions`` placements.  A node's placement is
+fixed once its subtree is complete, so every path still sees one pose per item.
+
 A leaf is a node where some plan state, after packing every buffered item it
 can (cleaning), has at most ``k`` non-root items left: the greedy rule "pack an
 arrival at the plan's pose of a free root of its class, else hold it" then
@@ -41,6 +53,10 @@ from anyorder.oracle.base import Oracle, PlanFailure
 from anyorder.policy import GreedyRunner, PolicyNode
 
 POSE_DECIMALS = 6
+REVISIONS_PER_NODE = 2
+"""How many times one node's placement may be revised after the subtree under it failed."""
+MAX_REVISIONS = 32
+"""How many placements one search may revise in all (the time limit bounds it too)."""
 
 
 def pose_key(pose: Pose) -> tuple[float, ...]:
@@ -75,7 +91,10 @@ class QopResult:
     failed_prefix : tuple of str
         The arrival sequence (item ids) at which it failed.
     stats : dict
-        ``nodes``, ``leaves``, ``plans``, ``oracle_calls``, ``oracle_seconds``, ``seconds``.
+        ``nodes``, ``leaves``, ``plans``, ``oracle_calls``, ``oracle_seconds``, ``seconds``, and
+        ``revisions`` (placements revised after a failed subtree), ``revision_plans`` (new plans asked
+        for the failing sequence that were used), ``revision_failures`` (such requests the oracle
+        refused), ``discarded_nodes`` (nodes of the failed subtrees thrown away).
     """
 
     certified: bool
@@ -99,10 +118,16 @@ class _State:
 
 
 class _Failed(Exception):
-    def __init__(self, failure: PlanFailure, prefix: tuple[ItemId, ...]) -> None:
+    """A subtree could not be built: the oracle's failure at an arrival sequence, or a cap.
+
+    Only an oracle failure at an arrival (``revisable``) is worth revising a placement for.
+    """
+
+    def __init__(self, failure: PlanFailure, prefix: tuple[ItemId, ...], revisable: bool = True) -> None:
         super().__init__(failure.reason)
         self.failure = failure
         self.prefix = prefix
+        self.revisable = revisable
 
 
 @dataclass
@@ -124,6 +149,8 @@ class _QopSearch:
         max_nodes: int | None,
         time_limit: float | None,
         progress: Callable[[dict[str, Any]], None] | None,
+        revisions: int = MAX_REVISIONS,
+        revisions_per_node: int = REVISIONS_PER_NODE,
     ) -> None:
         self.items = tuple(items)
         self.ids = tuple(i.id for i in items)
@@ -138,7 +165,11 @@ class _QopSearch:
         self.plans: list[Plan] = []
         # Grasp of each placement made in the tree, so plans planned around it can record it too.
         self.grasp_at: dict[tuple[ItemId, tuple[float, ...]], tuple[float, float, float]] = {}
-        self.stats: dict[str, Any] = {"nodes": 1, "leaves": 0, "plans": 0, "oracle_calls": 0, "oracle_seconds": 0.0}
+        self.revisions_left = revisions
+        self.revisions_per_node = revisions_per_node
+        self.stats: dict[str, Any] = {"nodes": 1, "leaves": 0, "plans": 0, "oracle_calls": 0, "oracle_seconds": 0.0,
+                                      "revisions": 0, "revision_plans": 0, "revision_failures": 0, "revision_fruitless": 0,
+                                      "discarded_nodes": 0}
 
     # --- plan-state helpers -------------------------------------------------
 
@@ -164,16 +195,17 @@ class _QopSearch:
         if self.deadline is not None and now() > self.deadline:
             raise TimeLimitReached(self.time_limit or 0.0, dict(self.stats))
         if self.max_nodes is not None and self.stats["nodes"] > self.max_nodes:
-            raise _Failed(PlanFailure(f"policy tree cap of {self.max_nodes} nodes reached"), ())
+            raise _Failed(PlanFailure(f"policy tree cap of {self.max_nodes} nodes reached"), (), revisable=False)
 
     def call_oracle(self, fixed: list[tuple[ItemId, Pose]], prior: Plan | None, nxt: ItemId,
-                    arrivals: tuple[ItemId, ...]) -> Plan:
+                    arrivals: tuple[ItemId, ...], then: Sequence[ItemId] = ()) -> Plan:
+        """A plan with ``fixed`` first at their poses, then ``nxt``, then the items ``then`` in that order."""
         t0 = time.perf_counter()
         try:
             with planning_deadline(remaining(self.deadline)):
                 answer = self.oracle.plan(
                     self.items, self.container, fixed=dict(fixed), prior=prior,
-                    precedences=prefix_cover(self.ids, [v for v, _ in fixed] + [nxt]).edges, buffer=0,
+                    precedences=prefix_cover(self.ids, [v for v, _ in fixed] + [nxt, *then]).edges, buffer=0,
                 )
         finally:  # a call stopped at the deadline counts too
             self.stats["oracle_calls"] += 1
@@ -224,22 +256,85 @@ class _QopSearch:
             if len(held) < self.k:
                 child.buffer = held + (sigma,)
                 path.append(_Frame(list(states), len(packed)))
-                self.recurse(child, path, packed, new_arrived, child.buffer)
-                path.pop()
+                try:
+                    self.recurse(child, path, packed, new_arrived, child.buffer)
+                finally:
+                    path.pop()
                 continue
             candidates = (sigma,) + held  # the arrival first: prefer packing it
             choice = self.best_match(states, candidates)
             if choice is None:
                 choice = self.plan_new(states, path, packed, candidates, new_arrived)
+            self.place(node, c, sigma, choice, path, packed, new_arrived, held, candidates)
+
+    def place(self, node: PolicyNode, c: str, sigma: ItemId, choice, path: list[_Frame],
+              packed: list[tuple[ItemId, Pose]], arrived: tuple[ItemId, ...], held: tuple[ItemId, ...],
+              candidates: tuple[ItemId, ...]) -> None:
+        """Build the subtree of arrival ``c`` with the chosen placement, revising it while its subtree fails."""
+        states = path[-1].states
+        tried = set()
+        revised = 0
+        while True:
             x, pose, child_states = choice
-            child.packed = [(x, pose)]
-            child.buffer = tuple(v for v in held + (sigma,) if v != x)
+            tried.add((x, pose_key(pose)))
+            child = PolicyNode(arrival=c, item=sigma, packed=[(x, pose)],
+                               buffer=tuple(v for v in held + (sigma,) if v != x))
+            node.children[c] = child
+            nodes, leaves = self.stats["nodes"], self.stats["leaves"]
             path.append(_Frame(child_states, len(packed) + 1))
-            self.recurse(child, path, packed + [(x, pose)], new_arrived, child.buffer)
-            path.pop()
+            try:
+                self.recurse(child, path, packed + [(x, pose)], arrived, child.buffer)
+                return
+            except _Failed as exc:
+                if not exc.revisable or revised >= self.revisions_per_node or self.revisions_left <= 0:
+                    raise
+                failed = exc
+            finally:
+                path.pop()
+            # Discard the failed subtree: its nodes and leaves.  The plans it added to the ancestors'
+            # states stay: each has the ancestors' packed items first, at their poses.
+            self.stats["discarded_nodes"] += self.stats["nodes"] - nodes
+            self.stats["nodes"], self.stats["leaves"] = nodes, leaves
+            self.revisions_left -= 1  # spent even when no other placement is found
+            revised += 1
+            self.stats["revisions"] += 1
+            choice = self.revise(states, path, packed, candidates, failed, tried)
+            if choice is None:
+                self.stats["revision_fruitless"] += 1
+                raise failed
+
+    def revise(self, states: list[_State], path: list[_Frame], packed: list[tuple[ItemId, Pose]],
+               candidates: tuple[ItemId, ...], failed: _Failed, tried: set):
+        """Another placement for one of ``candidates``: one that packs the failed sequence, else another match.
+
+        First a new plan with only ``packed`` fixed, the candidate next and the rest of the failing
+        arrival sequence after it in arrival order (shared with the ancestors); then the other
+        (item, pose) groups of :meth:`best_match`, best first.  Placements in ``tried`` are skipped.
+        """
+        placed = {v for v, _ in packed}
+        prior = self.plans[states[0].plan] if states else None
+        for x in candidates:
+            then = [v for v in failed.prefix if v not in placed and v != x]
+            try:
+                plan = self.call_oracle(packed, prior, x, failed.prefix, then)
+            except _Failed:
+                self.stats["revision_failures"] += 1
+                continue
+            child_states = self.share(plan, path, packed, x)
+            if (x, pose_key(plan.poses[x])) not in tried:
+                self.stats["revision_plans"] += 1
+                return x, plan.poses[x], child_states
+        return next(self.matches(states, candidates, tried), None)
 
     def best_match(self, states: list[_State], candidates: tuple[ItemId, ...]):
         """The (item, pose) packable by the most plan states, with those states advanced."""
+        return next(self.matches(states, candidates), None)
+
+    def matches(self, states: list[_State], candidates: tuple[ItemId, ...], skip: set | frozenset = frozenset()):
+        """Every (item, pose) some plan state can pack next, with those states advanced, most states first.
+
+        Groups whose (item, pose key) is in ``skip`` are left out.
+        """
         groups: dict[tuple[ItemId, tuple[float, ...]], list[tuple[_State, ItemId]]] = {}
         for s in states:
             plan = self.plans[s.plan]
@@ -247,17 +342,32 @@ class _QopSearch:
                 for x in candidates:
                     if self.cls[r] == self.cls[x]:
                         groups.setdefault((x, pose_key(plan.poses[r])), []).append((s, r))
-        if not groups:
-            return None
         rank = {x: i for i, x in enumerate(candidates)}
-        (x, _), members = max(groups.items(), key=lambda kv: (len(kv[1]), -rank[kv[0][0]]))
-        first_state, first_root = members[0]
-        plan = self.plans[first_state.plan]
-        pose = plan.poses[first_root]
-        if first_root in plan.grasps:
-            self.grasp_at[(x, pose_key(pose))] = plan.grasps[first_root]
-        advanced = [_State(s.plan, s.packed | {r}, {**s.assignment, x: r}) for s, r in members]
-        return x, pose, advanced
+        # max() of the greedy search: the first of the largest groups, the arrival preferred
+        ranked = sorted(groups.items(), key=lambda kv: (-len(kv[1]), rank[kv[0][0]]))
+        for (x, key), members in ranked:
+            if (x, key) in skip:
+                continue
+            first_state, first_root = members[0]
+            plan = self.plans[first_state.plan]
+            pose = plan.poses[first_root]
+            if first_root in plan.grasps:
+                self.grasp_at[(x, pose_key(pose))] = plan.grasps[first_root]
+            advanced = [_State(s.plan, s.packed | {r}, {**s.assignment, x: r}) for s, r in members]
+            yield x, pose, advanced
+
+    def share(self, plan: Plan, path: list[_Frame], packed: list[tuple[ItemId, Pose]], x: ItemId) -> list[_State]:
+        """Keep a new plan (``packed`` first, then ``x``) as a state of every node on the path; its child's state."""
+        self.plans.append(plan)
+        idx = len(self.plans) - 1
+        # Its first items are the path's packed items, so every ancestor can use it (line 13).
+        for frame in path:
+            done = [v for v, _ in packed[: frame.packed_count]]
+            frame.states.append(_State(idx, frozenset(done), {v: v for v in done}))
+        placed = [v for v, _ in packed] + [x]
+        if x in plan.grasps:
+            self.grasp_at[(x, pose_key(plan.poses[x]))] = plan.grasps[x]
+        return [_State(idx, frozenset(placed), {v: v for v in placed})]
 
     def plan_new(self, states, path, packed, candidates, arrived):
         """Ask the oracle for a plan packing one of ``candidates`` next; share it with the ancestors."""
@@ -269,16 +379,7 @@ class _QopSearch:
             except _Failed as exc:
                 last = exc
                 continue
-            self.plans.append(plan)
-            idx = len(self.plans) - 1
-            # Its first items are the path's packed items, so every ancestor can use it (line 13).
-            for frame in path:
-                done = [v for v, _ in packed[: frame.packed_count]]
-                frame.states.append(_State(idx, frozenset(done), {v: v for v in done}))
-            placed = [v for v, _ in packed] + [x]
-            if x in plan.grasps:
-                self.grasp_at[(x, pose_key(plan.poses[x]))] = plan.grasps[x]
-            return x, plan.poses[x], [_State(idx, frozenset(placed), {v: v for v in placed})]
+            return x, plan.poses[x], self.share(plan, path, packed, x)
         if last is None:
             raise OracleError("no item to pack")
         raise last
@@ -292,6 +393,8 @@ def certify_qop(
     *,
     classes: Mapping[ItemId, str] | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    revisions: int = MAX_REVISIONS,
+    revisions_per_node: int = REVISIONS_PER_NODE,
 ) -> QopResult:
     """QOP-Solve: a policy tree whose placements never change once made.
 
@@ -309,6 +412,11 @@ def certify_qop(
         Item id -> class name (Alg. 6): the tree branches on classes.
     progress : callable, optional
         Called now and then with ``nodes``, ``plans``, ``container``.
+    revisions : int
+        When the subtree under a placement fails, revise placements before refuting: at most this
+        many in all (0: the greedy tree of Alg. 3, which commits to every first placement).
+    revisions_per_node : int
+        ... and at most this many at one node.
 
     Returns
     -------
@@ -326,17 +434,38 @@ def certify_qop(
     ids = tuple(i.id for i in items)
     if len(set(ids)) != len(ids):
         raise InputError("item ids must be distinct")
+    for what, value in (("number of revisions", revisions), ("number of revisions per node", revisions_per_node)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise InputError(f"the {what} must be a non-negative integer, got {value!r}")
     time_limit = options.time_limit
     start = time.perf_counter()
-    search = _QopSearch(items, container, oracle, options.buffer, classes, options.max_nodes, time_limit, progress)
+    search = _QopSearch(items, container, oracle, options.buffer, classes, options.max_nodes, time_limit, progress,
+                        revisions, revisions_per_node)
     root = PolicyNode()
     try:
         search.recurse(root, [_Frame([], 0)], [], (), ())
     except _Failed as exc:
-        return _result(search, start, False, None, exc.failure, exc.prefix)
+        return _result(search, start, False, None, _what_was_tried(exc.failure, search.stats), exc.prefix)
     except TimeLimitReached:  # from the search or a planner call: carry the search's counts
         raise TimeLimitReached(time_limit or 0.0, dict(search.stats)) from None
     return _result(search, start, True, root, None, ())
+
+
+def _what_was_tried(failure: PlanFailure, stats: Mapping[str, Any]) -> PlanFailure:
+    """The failure, its reason saying which placements the search revised before giving up."""
+    n = stats["revisions"]
+    if not n:
+        return failure
+    fruitless = stats["revision_fruitless"]
+    parts = [f"{stats['revision_plans']} placed as a new plan for the failing arrivals put it",
+             f"{n - fruitless - stats['revision_plans']} as another plan state did",
+             f"{fruitless} found no other placement"]
+    refused = stats["revision_failures"]
+    tried = (f"{n} revision{'s' if n > 1 else ''} of a placement tried before this refutation: "
+             + ", ".join(parts)
+             + (f" ({refused} planner call{'s' if refused > 1 else ''} for a failing sequence refused)" if refused else "")
+             + "; each failed")
+    return replace(failure, reason=f"{failure.reason} ({tried})")
 
 
 def _result(search: _QopSearch, start: float, ok: bool, root, failure, prefix) -> QopResult:
