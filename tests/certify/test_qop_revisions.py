@@ -193,6 +193,38 @@ def test_the_greedy_tree_refutes_what_revising_a_placement_certifies():
     assert result.stats["nodes"] == sum(1 for _ in result.root.walk())
 
 
+# Cases found by enumerating small slices, each refuted by the greedy tree: (columns, rows, sizes, buffer, classes).
+_SLABS = {"i0": (1, 1), "i1": (1, 1), "i2": (2, 1), "i3": (2, 1), "i4": (2, 1)}
+REFUTED_BY_THE_GREEDY_TREE = [
+    (4, 2, _SLABS, 1, False),  # a 1-item buffer
+    (4, 2, _SLABS, 1, True),  # ... with classes: two cubes, three slabs
+    (5, 2, {"i0": (1, 1), "i1": (1, 1), "i2": (3, 1), "i3": (2, 1)}, 0, True),
+    (4, 3, {"i0": (1, 2), "i1": (3, 1), "i2": (3, 2), "i3": (1, 1)}, 0, False),  # revised to another state's pose
+]
+
+
+@pytest.mark.parametrize("columns, rows, sizes, k, with_classes", REFUTED_BY_THE_GREEDY_TREE)
+def test_buffered_and_class_trees_are_revised_too(columns, rows, sizes, k, with_classes):
+    classes = {v: f"{w}x{h}" for v, (w, h) in sizes.items()} if with_classes else None
+    oracle = SkylineOracle(sizes, columns, rows)
+    options = UNCAPPED.replace(buffer=k)
+    greedy = certify_qop(oracle.items(), oracle.container(), oracle, options, classes=classes, revisions=0)
+    assert not greedy.certified and "does not fit" in greedy.failure.reason
+    result = certify_qop(oracle.items(), oracle.container(), oracle, options, classes=classes)
+    assert result.certified and result.stats["revisions"] >= 1
+    assert _tree_reasons(result, list(sizes), classes) == []
+    _replays(result, oracle, classes)
+
+
+def test_a_revision_can_take_another_plan_states_pose():
+    columns, rows, sizes, _, _ = REFUTED_BY_THE_GREEDY_TREE[3]
+    oracle = SkylineOracle(sizes, columns, rows)
+    result = certify_qop(oracle.items(), oracle.container(), oracle, UNCAPPED)
+    # the plan asked for the failing arrivals was refused; a pose of an earlier plan did it
+    assert result.certified and result.stats["revision_plans"] == 0 and result.stats["revision_failures"] == 1
+    assert result.stats["revisions"] == 1
+
+
 def test_a_refutation_after_revisions_says_what_was_tried():
     # A 3 x 3 slice, a cube, a 2 x 1 slab and a 3 x 1 slab: once the cube stands anywhere on the floor,
     # the long slab finds no three level columns, so "cube, long slab" defeats every pose of the cube.

@@ -40,7 +40,7 @@ the paper's base case "the remaining CDG has no edges".
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -115,6 +115,10 @@ class _State:
     plan: int
     packed: frozenset[ItemId]
     assignment: dict[ItemId, ItemId]  # tree id -> plan id
+
+
+_Placement = tuple[ItemId, tuple[float, ...]]  # an item and its pose key
+_Choice = tuple[ItemId, Pose, list[_State]]  # what to pack, where, and the child's plan states
 
 
 class _Failed(Exception):
@@ -267,12 +271,12 @@ class _QopSearch:
                 choice = self.plan_new(states, path, packed, candidates, new_arrived)
             self.place(node, c, sigma, choice, path, packed, new_arrived, held, candidates)
 
-    def place(self, node: PolicyNode, c: str, sigma: ItemId, choice, path: list[_Frame],
+    def place(self, node: PolicyNode, c: str, sigma: ItemId, choice: _Choice, path: list[_Frame],
               packed: list[tuple[ItemId, Pose]], arrived: tuple[ItemId, ...], held: tuple[ItemId, ...],
               candidates: tuple[ItemId, ...]) -> None:
         """Build the subtree of arrival ``c`` with the chosen placement, revising it while its subtree fails."""
         states = path[-1].states
-        tried = set()
+        tried: set[_Placement] = set()
         revised = 0
         while True:
             x, pose, child_states = choice
@@ -304,7 +308,7 @@ class _QopSearch:
                 raise failed
 
     def revise(self, states: list[_State], path: list[_Frame], packed: list[tuple[ItemId, Pose]],
-               candidates: tuple[ItemId, ...], failed: _Failed, tried: set):
+               candidates: tuple[ItemId, ...], failed: _Failed, tried: set[_Placement]) -> _Choice | None:
         """Another placement for one of ``candidates``: one that packs the failed sequence, else another match.
 
         First a new plan with only ``packed`` fixed, the candidate next and the rest of the failing
@@ -326,16 +330,17 @@ class _QopSearch:
                 return x, plan.poses[x], child_states
         return next(self.matches(states, candidates, tried), None)
 
-    def best_match(self, states: list[_State], candidates: tuple[ItemId, ...]):
+    def best_match(self, states: list[_State], candidates: tuple[ItemId, ...]) -> _Choice | None:
         """The (item, pose) packable by the most plan states, with those states advanced."""
         return next(self.matches(states, candidates), None)
 
-    def matches(self, states: list[_State], candidates: tuple[ItemId, ...], skip: set | frozenset = frozenset()):
+    def matches(self, states: list[_State], candidates: tuple[ItemId, ...],
+                skip: set[_Placement] | frozenset[_Placement] = frozenset()) -> Iterator[_Choice]:
         """Every (item, pose) some plan state can pack next, with those states advanced, most states first.
 
         Groups whose (item, pose key) is in ``skip`` are left out.
         """
-        groups: dict[tuple[ItemId, tuple[float, ...]], list[tuple[_State, ItemId]]] = {}
+        groups: dict[_Placement, list[tuple[_State, ItemId]]] = {}
         for s in states:
             plan = self.plans[s.plan]
             for r in self.free_roots(s):
