@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
+from anyorder.disk_cache import cache_file, load_arrays, save_arrays
 from anyorder.errors import InputError
 from anyorder.model import Container
 
@@ -245,6 +246,48 @@ def oriented_maps(mesh: trimesh.Trimesh, rotation: np.ndarray, resolution: float
     local = turned + shift
     bottom, top = rasterize(local, mesh.faces, resolution)
     return OrientedMaps(rotation, shift, local.max(axis=0), bottom, top, resolution)
+
+
+def cached_oriented_maps(
+    mesh: trimesh.Trimesh, rotations: "list[np.ndarray] | tuple[np.ndarray, ...]", resolution: float = DEFAULT_RESOLUTION
+) -> list[OrientedMaps]:
+    """:func:`oriented_maps` of ``mesh`` in each of ``rotations``, kept on disk (:mod:`anyorder.disk_cache`).
+
+    Rasterising a scan's orientations takes about a CPU second per item and depends on the mesh's
+    vertices and faces, the rotations and the resolution alone, so the maps are kept under
+    ``$ANYORDER_CACHE/maps``, named by a hash of all of them; an ``.npz`` file holds float64 arrays
+    exactly, so a map read back is the one computed, float for float.  Each map's ``rotation`` is the
+    array given (as :func:`oriented_maps` keeps it).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> previous = os.environ.get("ANYORDER_CACHE")
+    >>> os.environ["ANYORDER_CACHE"] = tempfile.mkdtemp()
+    >>> box = trimesh.creation.box((0.02, 0.01, 0.03))
+    >>> first = cached_oriented_maps(box, [np.eye(3)], 0.005)  # computed and kept
+    >>> again = cached_oriented_maps(box, [np.eye(3)], 0.005)  # read back
+    >>> bool(np.array_equal(first[0].bottom, again[0].bottom)), again[0].cell_shape
+    (True, (4, 2))
+    >>> _ = os.environ.pop("ANYORDER_CACHE") if previous is None else os.environ.update(ANYORDER_CACHE=previous)
+    """
+    rotations = [np.asarray(r, dtype=float) for r in rotations]
+    vertices = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
+    faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+    stacked = np.ascontiguousarray(np.reshape(rotations, (-1, 3, 3)), dtype=np.float64)
+    settings = f"maps/1/{float(resolution)!r}/{_SLIVER!r}/{vertices.shape}/{faces.shape}/{len(rotations)}"
+    path = cache_file("maps", vertices.tobytes() + faces.tobytes() + stacked.tobytes() + settings.encode())
+    data = load_arrays(path)
+    if data is not None and len(data.get("shifts", ())) == len(rotations):
+        return [
+            OrientedMaps(r, data["shifts"][k], data["extents"][k], data[f"bottom{k}"], data[f"top{k}"], float(resolution))
+            for k, r in enumerate(rotations)
+        ]
+    maps = [oriented_maps(mesh, r, resolution) for r in rotations]
+    save_arrays(path, shifts=np.array([m.shift for m in maps]).reshape(-1, 3),
+                extents=np.array([m.extents for m in maps]).reshape(-1, 3),
+                **{f"bottom{k}": m.bottom for k, m in enumerate(maps)}, **{f"top{k}": m.top for k, m in enumerate(maps)})
+    return maps
 
 
 class Heightmap:

@@ -89,7 +89,7 @@ from anyorder.oracle.collision import CollisionScene, contained, fcl_object
 from anyorder.oracle.contacts import ENVIRONMENT, environment_contacts, pair_contacts
 from anyorder.oracle.geometry import ItemShape, make_pose, place
 from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
-from anyorder.oracle.heightmap import DEFAULT_RESOLUTION, Heightmap, OrientedMaps, oriented_maps
+from anyorder.oracle.heightmap import DEFAULT_RESOLUTION, Heightmap, OrientedMaps, cached_oriented_maps
 from anyorder.oracle.items import load_shape
 from anyorder.oracle.loading import loading_blocked, loading_obstructions
 from anyorder.oracle.request import check_request, linear_extension
@@ -364,11 +364,12 @@ class HeightmapPlanner:
         return (item.source, -1.0 if item.mass is None else item.mass, item.density, self.yaw_steps)
 
     def _orientations(self, shape: ItemShape) -> list[OrientedMaps]:
-        """Every orientation of the item, rasterised (shared by all planners: a mesh's maps never change)."""
+        """Every orientation of the item, rasterised (shared by all planners: a mesh's maps never change; kept on
+        disk too, :func:`~anyorder.oracle.heightmap.cached_oriented_maps`)."""
         key = (*self._key(shape), self.resolution)
         cached = _MAPS_CACHE.get(key)
         if cached is None or cached[0] is not shape.mesh:  # a mesh file edited on disk is a new mesh
-            maps = [oriented_maps(shape.mesh, r, self.resolution) for r in shape_orientations(shape, self.yaw_steps)]
+            maps = cached_oriented_maps(shape.mesh, shape_orientations(shape, self.yaw_steps), self.resolution)
             cached = (shape.mesh, maps)
             _MAPS_CACHE[key] = cached
             while len(_MAPS_CACHE) > _MAPS_CACHE_SIZE:

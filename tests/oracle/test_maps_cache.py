@@ -1,0 +1,85 @@
+"""Rasterised orientations kept on disk (:func:`cached_oriented_maps`) are the maps a fresh rasterising gives."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from anyorder.model import Container, Item
+from anyorder.oracle import heightmap, planner
+from anyorder.oracle.capacity import shape_orientations
+from anyorder.oracle.heightmap import cached_oriented_maps, oriented_maps
+from anyorder.oracle.items import load_shape
+from anyorder.oracle.planner import HeightmapPlanner
+
+YCB = [Item(n, f"ycb:{n}") for n in ("061_foam_brick", "030_fork", "007_tuna_fish_can")]
+
+
+@pytest.fixture(autouse=True)
+def _quiet():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # open YCB scans are closed by their hulls
+        yield
+
+
+def _same(first, second) -> bool:
+    return len(first) == len(second) and all(
+        a.rotation is b.rotation and a.resolution == b.resolution
+        and all(np.array_equal(getattr(a, f), getattr(b, f)) and getattr(a, f).dtype == getattr(b, f).dtype
+                for f in ("shift", "extents", "bottom", "top"))
+        for a, b in zip(first, second)
+    )
+
+
+@pytest.mark.parametrize("item", YCB, ids=lambda i: i.id)
+def test_kept_maps_are_read_back_without_rasterising_and_equal_the_fresh_ones(item, tmp_path, monkeypatch):
+    monkeypatch.setenv("ANYORDER_CACHE", str(tmp_path))
+    shape = load_shape(item)
+    rotations = shape_orientations(shape, 4)
+    fresh = [oriented_maps(shape.mesh, r) for r in rotations]
+    first = cached_oriented_maps(shape.mesh, rotations)
+    assert len(list((tmp_path / "maps").glob("*.npz"))) == 1
+
+    def not_again(*args, **kwargs):
+        raise AssertionError("rasterised again instead of read from the cache")
+
+    monkeypatch.setattr(heightmap, "oriented_maps", not_again)
+    again = cached_oriented_maps(shape.mesh, rotations)
+    assert _same(fresh, first) and _same(fresh, again)
+
+
+def test_another_rotation_set_or_resolution_does_not_read_the_kept_maps(tmp_path, monkeypatch):
+    monkeypatch.setenv("ANYORDER_CACHE", str(tmp_path))
+    shape = load_shape(YCB[0])
+    rotations = shape_orientations(shape, 4)
+    cached_oriented_maps(shape.mesh, rotations)
+    cached_oriented_maps(shape.mesh, rotations[:2])
+    cached_oriented_maps(shape.mesh, rotations, 0.01)
+    assert len(list((tmp_path / "maps").glob("*.npz"))) == 3
+
+
+@pytest.mark.parametrize("damage", ["replaced", "truncated"])
+def test_a_damaged_file_is_rasterised_again(damage, tmp_path, monkeypatch):
+    monkeypatch.setenv("ANYORDER_CACHE", str(tmp_path))
+    shape = load_shape(YCB[1])
+    rotations = shape_orientations(shape, 4)
+    fresh = cached_oriented_maps(shape.mesh, rotations)
+    (kept,) = (tmp_path / "maps").glob("*.npz")
+    data = kept.read_bytes()
+    kept.write_bytes(b"not an npz file" if damage == "replaced" else data[: len(data) // 2])
+    assert _same(cached_oriented_maps(shape.mesh, rotations), fresh)
+
+
+def test_a_plan_from_kept_maps_is_the_plan_from_fresh_ones(tmp_path, monkeypatch):
+    box = Container("box", 0.3, 0.25, 0.2)
+    answers = []
+    for cache in ("none", str(tmp_path), str(tmp_path)):  # rasterised, then kept and read back
+        monkeypatch.setenv("ANYORDER_CACHE", cache)
+        planner._MAPS_CACHE.clear()
+        result = HeightmapPlanner().plan(YCB, box)
+        answers.append((list(result.order), {v: result.poses[v].matrix() for v in result.order},
+                        sorted(result.cdg.edges)))
+    assert len(list((tmp_path / "maps").glob("*.npz"))) == len(YCB)
+    assert answers[0] == answers[1] == answers[2]
