@@ -56,7 +56,7 @@ class TriangleGrid:
         if n == 0:
             self.origin, self.cell, self.shape = np.zeros(2), 1.0, np.ones(2, dtype=np.int64)
             self.start, self.members = np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64)
-            self.z_low, self.z_high = np.full(1, np.inf), np.full(1, -np.inf)
+            self._z = (np.full(1, np.inf), np.full(1, -np.inf))
             self._terms, self._box, self._fine, self._queries, self._cols = None, None, None, 0, None
             return
         lo, hi = _corner_extremes(self.triangles[:, :, :2])
@@ -82,18 +82,37 @@ class TriangleGrid:
         self.members = tri[order]
         cells = int(self.shape.prod())
         self.start = np.concatenate([[0], np.cumsum(np.bincount(bucket, minlength=cells))])
-        # the z range of each bucket's triangles bounds any height a query in that bucket can find
-        z_min, z_max = _corner_extremes(self.triangles[:, :, 2])
-        self.z_low, self.z_high = np.full(cells, np.inf), np.full(cells, -np.inf)
-        filled = np.nonzero(self.start[1:] > self.start[:-1])[0]  # buckets in order, each a run of members
-        self.z_low[filled] = np.minimum.reduceat(z_min[self.members], self.start[filled])
-        self.z_high[filled] = np.maximum.reduceat(z_max[self.members], self.start[filled])
+        self._z: tuple[np.ndarray, np.ndarray] | None = None  # the buckets' z ranges, when first asked
         self._entries = (tri, bucket)  # every (triangle, bucket) pair, for the finer index
         self._fine: tuple[np.ndarray, np.ndarray] | None = None
         self._terms: np.ndarray | None = None
         self._box: np.ndarray | None = None
         self._cols: tuple | None = None
         self._queries = 0
+
+    @property
+    def z_low(self) -> np.ndarray:
+        """Per bucket, the least z of its triangles' corners (``inf`` where empty): no height a query in the
+        bucket finds lies below it."""
+        return self._z_bounds()[0]
+
+    @property
+    def z_high(self) -> np.ndarray:
+        """Per bucket, the greatest z of its triangles' corners (``-inf`` where empty)."""
+        return self._z_bounds()[1]
+
+    def _z_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The z range of each bucket's triangles, computed when first asked (a grid of one pose, asked once for
+        heights, never needs it)."""
+        if self._z is None:
+            cells = len(self.start) - 1
+            z_min, z_max = _corner_extremes(self.triangles[:, :, 2])
+            z_low, z_high = np.full(cells, np.inf), np.full(cells, -np.inf)
+            filled = np.nonzero(self.start[1:] > self.start[:-1])[0]  # buckets in order, each a run of members
+            z_low[filled] = np.minimum.reduceat(z_min[self.members], self.start[filled])
+            z_high[filled] = np.maximum.reduceat(z_max[self.members], self.start[filled])
+            self._z = (z_low, z_high)
+        return self._z
 
     def _triangle_terms(self) -> np.ndarray:
         """Per triangle, what :meth:`covering` needs of it, computed once (the same floats as per pair).
