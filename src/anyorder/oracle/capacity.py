@@ -22,11 +22,12 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
+from anyorder.disk_cache import cache_file, load_arrays, save_arrays
 from anyorder.model import Container, ItemId
 from anyorder.oracle.geometry import ItemShape
 
 # Orientations and their extents by (mesh, resting rotations, yaw steps): they depend on the solid
-# alone, and finding the distinct orientations of a 16k-face scan takes tens of milliseconds.
+# alone, and finding the distinct orientations of a 16k-face scan takes tens of milliseconds (kept on disk too).
 _ORIENTATIONS: OrderedDict[tuple[int, int, int], tuple[object, object, tuple[np.ndarray, ...], np.ndarray]] = OrderedDict()
 _CACHE_SIZE = 512
 
@@ -35,9 +36,7 @@ def _entry(shape: ItemShape, yaw_steps: int) -> tuple[object, object, tuple[np.n
     key = (id(shape.mesh), id(shape.resting), int(yaw_steps))
     cached = _ORIENTATIONS.get(key)
     if cached is None or cached[0] is not shape.mesh or cached[1] is not shape.resting:
-        rotations = tuple(shape.orientations(yaw_steps))
-        vertices = np.asarray(shape.mesh.vertices)
-        extents = np.array([np.ptp(vertices @ np.asarray(r).T, axis=0) for r in rotations])
+        rotations, extents = _computed_or_kept(shape, int(yaw_steps))
         for array in (*rotations, extents):
             array.setflags(write=False)
         cached = (shape.mesh, shape.resting, rotations, extents)  # held so that their ids are not reused
@@ -46,6 +45,26 @@ def _entry(shape: ItemShape, yaw_steps: int) -> tuple[object, object, tuple[np.n
             _ORIENTATIONS.popitem(last=False)
     _ORIENTATIONS.move_to_end(key)
     return cached
+
+
+def _computed_or_kept(shape: ItemShape, yaw_steps: int) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+    """The distinct orientations and their extents, kept on disk (:mod:`anyorder.disk_cache`, ``orientations``)
+    by a hash of the mesh's vertices and faces, its resting rotations and the yaw steps: float64 arrays read
+    back exactly, so the rotations are those :meth:`ItemShape.orientations` gives, float for float."""
+    vertices = np.ascontiguousarray(shape.mesh.vertices, dtype=np.float64)
+    faces = np.ascontiguousarray(shape.mesh.faces, dtype=np.int64)
+    resting = np.ascontiguousarray(np.reshape(shape.resting, (-1, 3, 3)), dtype=np.float64)
+    settings = f"orientations/1/{yaw_steps}/{vertices.shape}/{faces.shape}/{resting.shape}"
+    path = cache_file("orientations", vertices.tobytes() + faces.tobytes() + resting.tobytes() + settings.encode())
+    data = load_arrays(path)
+    if data is not None and data.get("rotations", np.zeros(0)).ndim == 3 and len(data["rotations"]) == len(
+            data.get("extents", ())):
+        return tuple(np.array(r) for r in data["rotations"]), np.array(data["extents"])
+    rotations = tuple(shape.orientations(yaw_steps))
+    extents = np.array([np.ptp(vertices @ np.asarray(r).T, axis=0) for r in rotations])
+    save_arrays(path, rotations=np.reshape(np.array(rotations, dtype=np.float64), (-1, 3, 3)),
+                extents=np.reshape(extents, (-1, 3)))
+    return rotations, extents
 
 
 def shape_orientations(shape: ItemShape, yaw_steps: int) -> tuple[np.ndarray, ...]:

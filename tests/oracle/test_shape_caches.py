@@ -1,4 +1,5 @@
-"""Rasterised orientations kept on disk (:func:`cached_oriented_maps`) are the maps a fresh rasterising gives."""
+"""Orientations and their rasterised maps kept on disk (:mod:`anyorder.disk_cache`) are those a fresh computation
+gives."""
 
 from __future__ import annotations
 
@@ -8,8 +9,9 @@ import numpy as np
 import pytest
 
 from anyorder.model import Container, Item
-from anyorder.oracle import heightmap, planner
-from anyorder.oracle.capacity import shape_orientations
+from anyorder.oracle import capacity, heightmap, planner
+from anyorder.oracle.capacity import orientation_extents, shape_orientations
+from anyorder.oracle.geometry import ItemShape
 from anyorder.oracle.heightmap import cached_oriented_maps, oriented_maps
 from anyorder.oracle.items import load_shape
 from anyorder.oracle.planner import HeightmapPlanner
@@ -78,8 +80,49 @@ def test_a_plan_from_kept_maps_is_the_plan_from_fresh_ones(tmp_path, monkeypatch
     for cache in ("none", str(tmp_path), str(tmp_path)):  # rasterised, then kept and read back
         monkeypatch.setenv("ANYORDER_CACHE", cache)
         planner._MAPS_CACHE.clear()
+        capacity._ORIENTATIONS.clear()
         result = HeightmapPlanner().plan(YCB, box)
         answers.append((list(result.order), {v: result.poses[v].matrix() for v in result.order},
                         sorted(result.cdg.edges)))
     assert len(list((tmp_path / "maps").glob("*.npz"))) == len(YCB)
     assert answers[0] == answers[1] == answers[2]
+
+
+@pytest.mark.parametrize("item", YCB, ids=lambda i: i.id)
+def test_kept_orientations_are_read_back_without_computing_and_equal_the_fresh_ones(item, tmp_path, monkeypatch):
+    monkeypatch.setenv("ANYORDER_CACHE", str(tmp_path))
+    shape = load_shape(item)
+    computed = ItemShape.orientations
+    fresh = shape.orientations(4)
+    vertices = np.asarray(shape.mesh.vertices)
+    fresh_extents = np.array([np.ptp(vertices @ r.T, axis=0) for r in fresh])
+    capacity._ORIENTATIONS.clear()
+    first = (shape_orientations(shape, 4), orientation_extents(shape, 4))
+    assert len(list((tmp_path / "orientations").glob("*.npz"))) == 1
+
+    def not_again(*args, **kwargs):
+        raise AssertionError("computed again instead of read from the cache")
+
+    monkeypatch.setattr(ItemShape, "orientations", not_again)
+    capacity._ORIENTATIONS.clear()
+    again = (shape_orientations(shape, 4), orientation_extents(shape, 4))
+    for rotations, extents in (first, again):
+        assert len(rotations) == len(fresh) and all(np.array_equal(a, b) for a, b in zip(rotations, fresh))
+        assert np.array_equal(extents, fresh_extents)
+        assert not extents.flags.writeable and not any(r.flags.writeable for r in rotations)
+    monkeypatch.setattr(ItemShape, "orientations", computed)
+    capacity._ORIENTATIONS.clear()
+    assert len(shape_orientations(shape, 2)) <= len(fresh)  # another yaw step count is computed, not read
+    assert len(list((tmp_path / "orientations").glob("*.npz"))) == 2
+
+
+def test_a_damaged_orientations_file_is_computed_again(tmp_path, monkeypatch):
+    monkeypatch.setenv("ANYORDER_CACHE", str(tmp_path))
+    shape = load_shape(YCB[1])
+    capacity._ORIENTATIONS.clear()
+    fresh = shape_orientations(shape, 4)
+    (kept,) = (tmp_path / "orientations").glob("*.npz")
+    kept.write_bytes(kept.read_bytes()[:40])
+    capacity._ORIENTATIONS.clear()
+    again = shape_orientations(shape, 4)
+    assert len(again) == len(fresh) and all(np.array_equal(a, b) for a, b in zip(again, fresh))
