@@ -1,4 +1,4 @@
-"""Orientations and their rasterised maps kept on disk (:mod:`anyorder.disk_cache`) are those a fresh computation
+"""Prepared YCB solids, orientations and their rasterised maps kept on disk (:mod:`anyorder.disk_cache`) are those a fresh computation
 gives."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from anyorder.model import Container, Item
-from anyorder.oracle import capacity, heightmap, planner
+from anyorder.oracle import capacity, heightmap, items, planner
 from anyorder.oracle.capacity import orientation_extents, shape_orientations
-from anyorder.oracle.geometry import ItemShape
+from anyorder.oracle.geometry import ItemShape, shape_from_mesh, shape_from_solid
 from anyorder.oracle.heightmap import cached_oriented_maps, oriented_maps
 from anyorder.oracle.items import load_shape
 from anyorder.oracle.planner import HeightmapPlanner
@@ -126,3 +126,44 @@ def test_a_damaged_orientations_file_is_computed_again(tmp_path, monkeypatch):
     capacity._ORIENTATIONS.clear()
     again = shape_orientations(shape, 4)
     assert len(again) == len(fresh) and all(np.array_equal(a, b) for a, b in zip(again, fresh))
+
+
+def _same_solid_shape(a, b) -> bool:
+    return (np.array_equal(a.mesh.vertices, b.mesh.vertices) and np.array_equal(a.mesh.faces, b.mesh.faces)
+            and a.mesh.faces.dtype == b.mesh.faces.dtype and np.array_equal(a.mesh.face_normals, b.mesh.face_normals)
+            and a.mesh.metadata == b.mesh.metadata and a.mass == b.mass and a.origin == b.origin
+            and len(a.resting) == len(b.resting) and all(np.array_equal(r, s) for r, s in zip(a.resting, b.resting))
+            and a.resting_probabilities == b.resting_probabilities)
+
+
+@pytest.mark.parametrize("name", ["ycb:031_spoon", "ycb:061_foam_brick", "ycb:030_fork"])
+def test_a_kept_ycb_solid_is_read_back_without_reading_the_scan_and_gives_the_fresh_shape(name, tmp_path, monkeypatch):
+    monkeypatch.setenv("ANYORDER_CACHE", str(tmp_path))
+    probe = Item(id=name, source=name, class_name=name)
+    with warnings.catch_warnings(record=True) as said:
+        warnings.simplefilter("always")
+        fresh = shape_from_mesh(probe, items.source_mesh(name))
+    expected = [str(w.message) for w in said]
+    answers = []
+    for _ in range(2):  # prepared and kept, then read back
+        with warnings.catch_warnings(record=True) as said:
+            warnings.simplefilter("always")
+            answers.append((shape_from_solid(probe, items.ycb_solid(name)), [str(w.message) for w in said]))
+
+        def not_again(*args, **kwargs):
+            raise AssertionError("read the scan again instead of the kept solid")
+
+        monkeypatch.setattr(items, "source_mesh", not_again)
+    assert len(list((tmp_path / "solid").glob("*.npz"))) == 1
+    for shape, messages in answers:
+        assert _same_solid_shape(shape, fresh) and messages == expected
+    assert ("convex hull" in " ".join(expected)) == (name == "ycb:031_spoon")
+
+
+def test_a_damaged_solid_file_is_prepared_again(tmp_path, monkeypatch):
+    monkeypatch.setenv("ANYORDER_CACHE", str(tmp_path))
+    probe = Item(id="ycb:030_fork", source="ycb:030_fork", class_name="fork")
+    fresh = shape_from_solid(probe, items.ycb_solid("ycb:030_fork"))
+    (kept,) = (tmp_path / "solid").glob("*.npz")
+    kept.write_bytes(b"not an npz file")
+    assert _same_solid_shape(shape_from_solid(probe, items.ycb_solid("ycb:030_fork")), fresh)

@@ -487,7 +487,20 @@ def shape_from_mesh(
     >>> round(shape.mass, 6), len(shape.resting)
     (1.0, 1)
     """
-    solid = prepare_mesh(mesh, item.id, max_faces)
+    return shape_from_solid(item, prepare_mesh(mesh, item.id, max_faces), mass)
+
+
+def shape_from_solid(item: Item, solid: trimesh.Trimesh, mass: float | None = None) -> ItemShape:
+    """:func:`shape_from_mesh` of a mesh already prepared (:func:`prepare_mesh`): centred, weighed, its resting
+    poses found.
+
+    Examples
+    --------
+    >>> from anyorder.model import Item
+    >>> shape = shape_from_solid(Item("b", "box:0.1,0.1,0.1", mass=2.0), trimesh.creation.box((0.1, 0.1, 0.1)))
+    >>> shape.mass, shape.origin
+    (2.0, (0.0, 0.0, 0.0))
+    """
     solid = solid.copy()
     origin = tuple(float(c) + 0.0 for c in solid.center_mass)
     solid.apply_translation(-np.asarray(origin, dtype=float))
