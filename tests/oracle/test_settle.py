@@ -292,3 +292,15 @@ def test_the_planner_does_not_keep_the_clamp_on_the_rocking_fork() -> None:
         moved = np.asarray(result.poses["extra_large_clamp"].translation) - np.asarray(
             poses["extra_large_clamp"].translation)
         assert np.linalg.norm(moved) > 0.005
+
+
+def test_an_item_starting_sunk_into_the_surfaces_below_is_rejected_not_an_error() -> None:
+    # A planner call with a prior pose inside an item already placed (a QOP revision asked for one): every sample
+    # lies deeper than the band below the surfaces over it, so no gap is left to settle on.
+    from anyorder.oracle.settle import _settle
+
+    def no_gaps(transform):
+        return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=bool)
+
+    settled = _settle(no_gaps, np.eye(4), 0.01, MAX_TILT_DEGREES, 8, 3.0, 0.002, 1e-4, 5e-5)
+    assert settled.transform is None and "inside" in settled.reason

@@ -371,6 +371,8 @@ def _settle(
     """:func:`settle` with its gap function built."""
     current = np.array(transform, dtype=float)
     points, gaps, own = gaps_at(current)
+    if not len(gaps):  # every sample lies deeper than the band below the surfaces over it: it starts inside them
+        return Settled(None, "it starts inside the items beneath it", 0.0, 0)
     drop = min(float(gaps.min()) - clearance, drop_limit)
     if drop > 0.0:
         current[2, 3] -= drop
