@@ -93,7 +93,7 @@ from anyorder.oracle.heightmap import DEFAULT_RESOLUTION, Heightmap, OrientedMap
 from anyorder.oracle.items import load_shape
 from anyorder.oracle.loading import loading_blocked, loading_obstructions
 from anyorder.oracle.request import check_request, linear_extension
-from anyorder.oracle.settle import Settled, settle
+from anyorder.oracle.settle import Settled, out_of_reach, settle
 from anyorder.oracle.stability import pile_equilibrium
 
 # Rasterised orientations by (source, mass, density, yaw steps, resolution), least recently used first.
@@ -137,8 +137,7 @@ class _SettleEntry:
             if key in wanted:
                 found.append(key)
                 continue
-            s_lo, s_hi = body.mesh.bounds  # the bounds test of settling, against every pose it tried at once
-            if np.any(s_lo[:2] > self.high[:2]) or np.any(s_hi[:2] < self.low[:2]) or s_lo[2] > self.high[2]:
+            if out_of_reach(body.mesh.bounds, self.low, self.high):  # settling's test, against every pose it tried
                 continue
             return False
         return tuple(found) == self.consulted

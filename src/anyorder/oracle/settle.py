@@ -196,6 +196,22 @@ def _angle_between(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
 
 
+def out_of_reach(bounds: np.ndarray, low: np.ndarray, high: np.ndarray) -> bool:
+    """Settling's bounds test: a support whose bounds miss the box of the item's points seen from above, or lie
+    wholly above it, is not asked about.
+
+    Examples
+    --------
+    >>> box = (np.zeros(3), np.ones(3))
+    >>> out_of_reach(np.array([[2.0, 0.0, 0.0], [3.0, 1.0, 1.0]]), *box)  # beside it
+    True
+    >>> out_of_reach(np.array([[0.5, 0.5, 0.0], [3.0, 3.0, 0.5]]), *box)  # under it
+    False
+    """
+    s_lo, s_hi = bounds
+    return bool(np.any(s_lo[:2] > high[:2]) or np.any(s_hi[:2] < low[:2]) or s_lo[2] > high[2])
+
+
 class _Gaps:
     """Vertical gaps between an item (at a transform) and the floor and surfaces below it."""
 
@@ -223,8 +239,8 @@ class _Gaps:
         below = np.zeros(len(points))  # the floor
         under = []
         for index, support in enumerate(self.supports):
-            s_lo, s_hi = support.bounds
-            if np.any(s_lo[:2] > hi[:2]) or np.any(s_hi[:2] < lo[:2]) or s_lo[2] > hi[2]:
+            s_lo, s_hi = bounds = support.bounds
+            if out_of_reach(bounds, lo, hi):
                 continue
             self.consulted.add(index)
             over = np.all((points[:, :2] >= s_lo[:2]) & (points[:, :2] <= s_hi[:2]), axis=1)
