@@ -49,6 +49,30 @@ def cache_file(kind: str, key: bytes) -> Path | None:
     return Path(root) / kind / f"{hashlib.sha256(key).hexdigest()}.npz"
 
 
+def mesh_cache_file(kind: str, vertices: np.ndarray, faces: np.ndarray, settings: str,
+                    *arrays: np.ndarray) -> Path | None:
+    """:func:`cache_file` for an answer computed from a mesh: keyed by its vertices, faces, ``arrays``, ``settings``.
+
+    The key is the bytes of ``vertices`` as C-ordered float64, ``faces`` as C-ordered int64, each of
+    ``arrays`` as C-ordered float64, then ``settings``; a caller puts into ``settings`` whatever else the
+    answer depends on (a format version, tolerances, the arrays' shapes).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> previous = os.environ.get("ANYORDER_CACHE")
+    >>> os.environ["ANYORDER_CACHE"] = tempfile.mkdtemp()
+    >>> square = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    >>> first = mesh_cache_file("maps", square, np.array([[0, 1, 2]]), "v1")
+    >>> first == mesh_cache_file("maps", square.tolist(), [[0, 1, 2]], "v1"), first == mesh_cache_file("maps", square, [[0, 1, 2]], "v2")
+    (True, False)
+    >>> _ = os.environ.pop("ANYORDER_CACHE") if previous is None else os.environ.update(ANYORDER_CACHE=previous)
+    """
+    parts = [np.ascontiguousarray(vertices, dtype=np.float64).tobytes(), np.ascontiguousarray(faces, dtype=np.int64).tobytes()]
+    parts += [np.ascontiguousarray(extra, dtype=np.float64).tobytes() for extra in arrays]
+    return cache_file(kind, b"".join(parts) + settings.encode())
+
+
 def load_arrays(path: Path | None) -> dict[str, np.ndarray] | None:
     """The arrays kept in ``path``, or None when there is no readable file.
 

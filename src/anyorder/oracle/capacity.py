@@ -22,7 +22,7 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
-from anyorder.disk_cache import cache_file, load_arrays, save_arrays
+from anyorder.disk_cache import load_arrays, mesh_cache_file, save_arrays
 from anyorder.model import Container, ItemId
 from anyorder.oracle.geometry import ItemShape
 
@@ -55,7 +55,7 @@ def _computed_or_kept(shape: ItemShape, yaw_steps: int) -> tuple[tuple[np.ndarra
     faces = np.ascontiguousarray(shape.mesh.faces, dtype=np.int64)
     resting = np.ascontiguousarray(np.reshape(shape.resting, (-1, 3, 3)), dtype=np.float64)
     settings = f"orientations/1/{yaw_steps}/{vertices.shape}/{faces.shape}/{resting.shape}"
-    path = cache_file("orientations", vertices.tobytes() + faces.tobytes() + resting.tobytes() + settings.encode())
+    path = mesh_cache_file("orientations", vertices, faces, settings, resting)
     data = load_arrays(path)
     if data is not None and data.get("rotations", np.zeros(0)).ndim == 3 and len(data["rotations"]) == len(
             data.get("extents", ())):

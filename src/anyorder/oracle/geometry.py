@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import trimesh
 
-from anyorder.disk_cache import cache_file, load_arrays, save_arrays
+from anyorder.disk_cache import load_arrays, mesh_cache_file, save_arrays
 from anyorder.errors import InputError
 from anyorder.model import Item, Pose
 from anyorder.oracle.base import CONTACT_TOLERANCE
@@ -349,7 +349,7 @@ def resting_rotations(
     faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
     # Seconds on a scan's exact hull, and a function of the solid and these settings alone: kept on disk.
     settings = f"resting/1/{limit}/{CONTACT_TOLERANCE!r}/{RESTING_MARGIN!r}/{trimesh.__version__}/{vertices.shape}"
-    cached = cache_file("resting", vertices.tobytes() + faces.tobytes() + settings.encode())
+    cached = mesh_cache_file("resting", vertices, faces, settings)
     data = load_arrays(cached)
     if data is not None:
         return tuple(data["rotations"]), tuple(float(p) for p in data["probabilities"])

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from anyorder.disk_cache import cache_file, load_arrays, save_arrays
+from anyorder.disk_cache import load_arrays, mesh_cache_file, save_arrays
 from anyorder.errors import InputError
 from anyorder.model import Container
 
@@ -276,7 +276,7 @@ def cached_oriented_maps(
     faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
     stacked = np.ascontiguousarray(np.reshape(rotations, (-1, 3, 3)), dtype=np.float64)
     settings = f"maps/1/{float(resolution)!r}/{_SLIVER!r}/{vertices.shape}/{faces.shape}/{len(rotations)}"
-    path = cache_file("maps", vertices.tobytes() + faces.tobytes() + stacked.tobytes() + settings.encode())
+    path = mesh_cache_file("maps", vertices, faces, settings, stacked)
     data = load_arrays(path)
     if data is not None and len(data.get("shifts", ())) == len(rotations):
         return [
