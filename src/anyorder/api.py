@@ -352,6 +352,7 @@ def certify_items(items: ItemsLike, options: Any = None, *, container: str | Con
     >>> r.certified, r.timed_out, r.certificate.kind, r.summary.startswith("QOP guarantee")
     (True, False, 'qop', True)
     """
+    from anyorder.certify.containers import require_strategy_limit
     from anyorder.certify.pipeline import certify_item_set
     from anyorder.options import CertifyOptions, OracleOptions
 
@@ -362,6 +363,7 @@ def certify_items(items: ItemsLike, options: Any = None, *, container: str | Con
     elif isinstance(oracle, OracleOptions):
         settings["oracle"] = oracle
     options = options if options is not None else CertifyOptions(**settings)
+    require_strategy_limit(options)  # before the items load, which can take seconds
     deadline = deadline_after(options.time_limit)  # the limit covers loading the items too
     item_set = as_item_set(items, units)
     boxes = _catalogue(container, containers)

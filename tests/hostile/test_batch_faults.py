@@ -119,3 +119,13 @@ def test_large_to_small_takes_its_time_limit_from_the_cpu_limit(tmp_path) -> Non
 def test_large_to_small_without_any_limit_is_refused(tmp_path) -> None:
     refused(anyorder("batch", _dataset(tmp_path, 1), "-o", tmp_path / "r.jsonl", "--workers", "0",
                      "--strategy", "large-to-small", "--quiet"), "needs --time-limit or --cpu-limit")
+
+
+def test_certify_refuses_large_to_small_without_a_limit_before_reading_the_items(tmp_path) -> None:
+    # The items are never read: a file that does not exist gets the strategy's message, not the file's.
+    refused(anyorder("certify", tmp_path / "absent.json", "--strategy", "large-to-small", "-o", tmp_path / "c.json"),
+            "large-to-small strategy needs a time limit")
+    assert not (tmp_path / "c.json").exists()
+    # With a limit the same command gets as far as the items.
+    refused(anyorder("certify", tmp_path / "absent.json", "--strategy", "large-to-small", "--time-limit", "5",
+                     "-o", tmp_path / "c.json"), "absent.json")

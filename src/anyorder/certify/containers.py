@@ -65,6 +65,26 @@ class ContainerChoice:
     last_refuted: NdopResult | QopResult | None = None
 
 
+def require_strategy_limit(options: CertifyOptions) -> None:
+    """Refuse ``large-to-small`` without a time limit: it returns the best found in time, so it needs one.
+
+    Raises
+    ------
+    InputError
+        When ``options.strategy`` is ``large-to-small`` and ``options.time_limit`` is None.
+
+    Examples
+    --------
+    >>> require_strategy_limit(CertifyOptions(strategy="large-to-small", time_limit=5))
+    >>> require_strategy_limit(CertifyOptions(strategy="large-to-small"))
+    Traceback (most recent call last):
+    ...
+    anyorder.errors.InputError: the large-to-small strategy needs a time limit
+    """
+    if options.strategy == "large-to-small" and options.time_limit is None:
+        raise InputError("the large-to-small strategy needs a time limit")
+
+
 def optimise_container(
     items: Sequence[Item],
     catalogue: Sequence[Container],
@@ -109,9 +129,8 @@ def optimise_container(
     """
     if not catalogue:
         raise InputError("the container catalogue is empty")
+    require_strategy_limit(options)
     strategy, time_limit = options.strategy, options.time_limit
-    if strategy == "large-to-small" and time_limit is None:
-        raise InputError("the large-to-small strategy needs a time limit")
     start = time.perf_counter()
     deadline = deadline_after(time_limit)
     boxes = sorted(catalogue, key=lambda c: (c.cost, c.name))
