@@ -460,7 +460,9 @@ def _run_certify(args: argparse.Namespace) -> int:
                      "output": str(args.output), "stats": result.stats, "attempts": result.attempts})
     else:
         sys.stdout.write(result.summary + "\n")
-        what = "certificate" if result.certified else "unfinished attempt" if result.timed_out else "refuted attempt"
+        capped = not result.certified and bool(result.certificate.document.get("capped"))
+        what = ("certificate" if result.certified else "unfinished attempt" if result.timed_out
+                else "attempt stopped at a cap (raise --max-plans / --max-nodes)" if capped else "refuted attempt")
         sys.stdout.write(f"{what} written to {args.output}\n")
     if result.timed_out:
         sys.stderr.write(f"anyorder: {result.certificate.document['reason']}\n")

@@ -77,9 +77,22 @@ def test_no_container_means_no_answer():
     assert all(a.outcome == "offline-failed" for a in choice.attempts)
 
 
-def test_caps_count_as_no_guarantee():
-    choice = optimise_container(_items(4), BOXES[:1], SyntheticOracle(1.0, seed=0), CertifyOptions(max_plans=3))
-    assert choice.container is None and choice.attempts[0].outcome == "not-certified"
+@pytest.mark.parametrize("options", [CertifyOptions(max_plans=3), CertifyOptions(mode="qop", max_nodes=3)])
+def test_caps_give_no_guarantee_and_say_capped(options):
+    choice = optimise_container(_items(4), BOXES[:1], SyntheticOracle(1.0, seed=0), options)
+    assert choice.container is None and choice.attempts[0].outcome == "capped"
+    assert "cap" in choice.attempts[0].detail
+
+
+def test_an_attempt_file_tells_a_refutation_from_a_cap():
+    from anyorder.certify.pipeline import certify_item_set
+
+    refuted = certify_item_set(_items(3), BOXES[2:3], PickyOracle(1.0, seed=0), CertifyOptions(classes="none"))
+    assert not refuted.certified and "capped" not in refuted.document
+    assert refuted.document["reason"] == "no container of the catalogue has a guarantee"
+    capped = certify_item_set(_items(3), BOXES[2:3], SyntheticOracle(1.0, seed=0),
+                              CertifyOptions(classes="none", max_plans=2))
+    assert capped.document["capped"] == ["m"] and "not refuted: m (plan cap of 2 reached)" in capped.document["reason"]
 
 
 def test_bad_arguments():

@@ -68,3 +68,17 @@ def test_bad_dask_address_is_one_line_and_status_2(items_file, tmp_path, capsys)
     assert status == 2
     err = capsys.readouterr().err
     assert "--dask takes" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("cap", [["--mode", "ndop", "--max-plans", "2"], ["--mode", "qop", "--max-nodes", "3"]])
+def test_a_cap_is_reported_as_a_cap_not_a_refutation(items_file, tmp_path, capsys, cap):
+    out = tmp_path / "attempt.json"
+    # p = 1: every plan covers one order, so 24 orders need more than the cap allows.
+    assert main(["certify", str(items_file), "-o", str(out), "--oracle", "synthetic", "--keep-probability", "1",
+                 "--container", "shipping-box", "--quiet", "--classes", "none", *cap]) == 0
+    printed = capsys.readouterr().out
+    assert "shipping-box: capped" in printed and "stopped at a cap" in printed and "refuted" not in printed
+    document = json.loads(out.read_text())
+    assert document["capped"] == ["shipping-box"] and document["attempts"][0]["outcome"] == "capped"
+    assert "stopped at a cap, not refuted: shipping-box (" in document["reason"]
+

@@ -21,6 +21,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from anyorder.certify.caps import CapReached
 from anyorder.certify.ndop import NdopResult, certify_ndop
 from anyorder.certify.qop import QopResult, certify_qop
 from anyorder.deadline import deadline_after, planning_deadline, remaining
@@ -35,7 +36,7 @@ class Attempt:
     """One container tried: the outcome in a word, and how long it took."""
 
     container: str
-    outcome: str  # "certified", "offline-failed", "not-certified", "timeout"
+    outcome: str  # "certified", "offline-failed", "not-certified", "capped" (a plan or node cap), "timeout"
     seconds: float
     detail: str = ""
 
@@ -185,7 +186,8 @@ def optimise_container(
         if not ok:
             refuted = outcome
         detail = "" if ok or outcome.failure is None else outcome.failure.reason
-        attempts.append(Attempt(box.name, "certified" if ok else "not-certified", time.perf_counter() - t0, detail))
+        word = "certified" if ok else "capped" if isinstance(getattr(outcome, "failure", None), CapReached) else "not-certified"
+        attempts.append(Attempt(box.name, word, time.perf_counter() - t0, detail))
         if ok:
             best = (box, outcome)
             if strategy == "cheapest-first":

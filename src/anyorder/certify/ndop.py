@@ -28,6 +28,7 @@ from anyorder.graphs import find_cycle
 from anyorder.model import CDG, Container, Counterexample, CoverageInstance, Edge, Item, ItemId, Plan
 from anyorder.notices import plural
 from anyorder.options import CertifyOptions
+from anyorder.certify.caps import CapReached
 from anyorder.oracle.base import Oracle, PlanFailure
 from anyorder.orders import prefix_cover
 
@@ -232,7 +233,7 @@ def certify_ndop(
                 progress({"stage": "planning", "plans": len(plans), "planning": plural(len(batch), "counterexample"),
                           "container": container.name})
             if max_plans is not None and len(plans) + 1 > max_plans:
-                return finish(False, PlanFailure(f"plan cap of {max_plans} reached"), cx)
+                return finish(False, CapReached(f"plan cap of {max_plans} reached"), cx)
             left = remaining()
             jobs = [(oracle, tuple(items), container, request_for(ids, c, buffer, classes), buffer, left)
                     for c in batch]

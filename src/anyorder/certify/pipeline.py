@@ -134,16 +134,22 @@ def certify_item_set(
         timed_out = [a.container for a in choice.attempts if a.outcome == "timeout"]
         tried = {a.container for a in choice.attempts}
         not_tried = [c.name for c in sorted(catalogue, key=lambda c: (c.cost, c.name)) if c.name not in tried]
+        capped = [a for a in choice.attempts if a.outcome == "capped"]
+        # A cap of the search is no refutation either: the boxes it stopped are named with their caps.
+        at_caps = f"; stopped at a cap, not refuted: {', '.join(f'{a.container} ({a.detail})' for a in capped)}"
         if timed_out or (not_tried and options.time_limit is not None):
             # Out of time is not a refutation: the boxes not refuted are named, not counted as failures.
             parts = ([f"out of time in {', '.join(timed_out)}"] if timed_out else []) + (
                 [f"not tried: {', '.join(not_tried)}"] if not_tried else [])
-            reason = "time limit reached before an answer: " + "; ".join(parts)
+            reason = "time limit reached before an answer: " + "; ".join(parts) + (at_caps if capped else "")
             document = build_attempt(items, attempts, reason, cx)
             document["timed_out"] = timed_out
             document["not_tried"] = not_tried
         else:
-            document = build_attempt(items, attempts, "no container of the catalogue has a guarantee", cx)
+            reason = "no container of the catalogue has a guarantee" + (at_caps if capped else "")
+            document = build_attempt(items, attempts, reason, cx)
+        if capped:
+            document["capped"] = [a.container for a in capped]
         return CertifyOutcome(False, None, None, document, choice, stats)
     oracle_name = getattr(oracle, "name", None) or type(oracle).__name__
     solver = {"mode": options.mode, "engine": options.engine, "oracle": oracle_name, "attempts": attempts}

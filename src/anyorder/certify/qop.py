@@ -49,6 +49,7 @@ from anyorder.errors import InputError, OracleError, TimeLimitReached
 from anyorder.model import Container, Item, ItemId, Plan, Pose
 from anyorder.options import CertifyOptions
 from anyorder.orders import prefix_cover
+from anyorder.certify.caps import CapReached
 from anyorder.oracle.base import Oracle, PlanFailure
 from anyorder.policy import GreedyRunner, PolicyNode
 
@@ -199,7 +200,7 @@ class _QopSearch:
         if self.deadline is not None and now() > self.deadline:
             raise TimeLimitReached(self.time_limit or 0.0, dict(self.stats))
         if self.max_nodes is not None and self.stats["nodes"] > self.max_nodes:
-            raise _Failed(PlanFailure(f"policy tree cap of {self.max_nodes} nodes reached"), (), revisable=False)
+            raise _Failed(CapReached(f"policy tree cap of {self.max_nodes} nodes reached"), (), revisable=False)
 
     def call_oracle(self, fixed: list[tuple[ItemId, Pose]], prior: Plan | None, nxt: ItemId,
                     arrivals: tuple[ItemId, ...], then: Sequence[ItemId] = ()) -> Plan:
