@@ -11,6 +11,8 @@ failure: a planner that runs out of time raises, it does not return a
 
 from __future__ import annotations
 
+import contextvars
+import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -158,3 +160,50 @@ def check_planning_deadline(stats: dict | None = None) -> None:
     current = _DEADLINE.get()
     if current is not None and now() >= current[0]:
         raise TimeLimitReached(current[1], stats)
+
+
+@contextmanager
+def interrupt_at(deadline: float | None, interrupt: Callable[[], object], poll: float = 0.05) -> Iterator[None]:
+    """Call ``interrupt`` from a watcher thread once ``deadline`` passes on the caller's limit clock.
+
+    For solvers in C that run with the GIL released and stop when told to (PySAT's
+    ``interrupt``, CP-SAT's ``StopSearch``).  The watcher reads the clock of the block
+    that opened it (CPU seconds inside :func:`cpu_clock`), so a CPU limit is not cut short
+    by a busy machine as a wall-clock timer would be.  It looks at the clock every ``poll``
+    seconds and, once the deadline has passed, calls ``interrupt`` again at each look until
+    the block ends (a solver that was not yet running when first told does not miss it).
+
+    Examples
+    --------
+    >>> import time
+    >>> from anyorder.deadline import deadline_after, interrupt_at
+    >>> told = []
+    >>> with interrupt_at(deadline_after(0.05), lambda: told.append("stop")):
+    ...     time.sleep(0.3)
+    >>> told[0], "again" in told
+    ('stop', False)
+    >>> with interrupt_at(None, lambda: told.append("again")):
+    ...     pass
+    >>> "again" in told
+    False
+    """
+    if deadline is None:
+        yield
+        return
+    done = threading.Event()
+
+    def watch() -> None:
+        while not done.is_set():
+            left = remaining(deadline)
+            if not left:
+                interrupt()
+            done.wait(min(left, poll) if left else poll)
+
+    # A new thread starts with an empty context: run the watcher in a copy of this one, so it reads this clock.
+    watcher = threading.Thread(target=contextvars.copy_context().run, args=(watch,), daemon=True)
+    watcher.start()
+    try:
+        yield
+    finally:
+        done.set()
+        watcher.join()

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import tempfile
-import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -30,7 +29,7 @@ from typing import Any
 from pysat.card import ITotalizer
 from pysat.solvers import Solver
 
-from anyorder.deadline import now, remaining
+from anyorder.deadline import interrupt_at, now, remaining
 from anyorder.errors import InputError
 
 SAT_SOLVERS = ("cadical195", "cadical153", "glucose4", "glucose42", "lingeling", "maplechrono", "minisat22")
@@ -119,8 +118,9 @@ class SatRun:
     def solve(self, assumptions: Sequence[int] = (), deadline: float | None = None) -> bool | None:
         """Solve under ``assumptions``; None when ``deadline`` passes first.
 
-        Solvers that can be interrupted get a timer thread that interrupts them
-        at the deadline (``solve_limited(expect_interrupt=True)``); CaDiCaL,
+        Solvers that can be interrupted get a watcher thread that interrupts them
+        at the deadline on the limit clock (:func:`~anyorder.deadline.interrupt_at`,
+        ``solve_limited(expect_interrupt=True)``); CaDiCaL,
         which cannot, runs in conflict-budget slices with the clock checked
         between them (learnt clauses persist across slices).
         """
@@ -135,22 +135,14 @@ class SatRun:
             elif self.name.startswith("cadical"):
                 answer = self._solve_in_slices(assumptions, deadline)  # type: ignore[arg-type]
             else:
-                answer = self._solve_with_timer(assumptions, left)
+                with interrupt_at(deadline, self._solver.interrupt):
+                    answer = self._solver.solve_limited(assumptions=list(assumptions), expect_interrupt=True)
+                self._solver.clear_interrupt()
         finally:
             self.solve_seconds += time.perf_counter() - start
         if answer:
             self.model = self._solver.get_model()
         return answer
-
-    def _solve_with_timer(self, assumptions: Sequence[int], left: float) -> bool | None:
-        timer = threading.Timer(left, self._solver.interrupt)
-        timer.daemon = True
-        timer.start()
-        try:
-            return self._solver.solve_limited(assumptions=list(assumptions), expect_interrupt=True)
-        finally:
-            timer.cancel()
-            self._solver.clear_interrupt()
 
     def _solve_in_slices(self, assumptions: Sequence[int], deadline: float) -> bool | None:
         budget = 1000
@@ -290,8 +282,9 @@ class CpsatOutcome:
 def run_cpsat(model: Any, *, deadline: float | None = None, workers: int = 1) -> tuple[str, Any]:
     """Solve a CP-SAT model with the one set-up every engine uses.
 
-    ``workers`` search workers, and the time left before ``deadline`` as the
-    solver's own limit.  Returns the status (``"optimal"`` also for a model
+    ``workers`` search workers, stopped at ``deadline`` on the limit clock by
+    :func:`~anyorder.deadline.interrupt_at` (CP-SAT's own time limit counts wall
+    seconds, which would cut a CPU limit short on a busy machine).  Returns the status (``"optimal"`` also for a model
     without objective, ``"feasible"`` when time cut an optimisation short,
     ``"infeasible"``, ``"unknown"`` when time ran out first) and the solver to
     read values from (None when the deadline had passed before the call).
@@ -311,9 +304,8 @@ def run_cpsat(model: Any, *, deadline: float | None = None, workers: int = 1) ->
         return "unknown", None
     solver = cp_model.CpSolver()
     solver.parameters.num_workers = workers
-    if left is not None:
-        solver.parameters.max_time_in_seconds = left
-    code = solver.Solve(model)
+    with interrupt_at(deadline, solver.StopSearch):
+        code = solver.Solve(model)
     if code == cp_model.MODEL_INVALID:
         raise RuntimeError(f"CP-SAT rejected the model: {model.Validate()}")
     names = {cp_model.OPTIMAL: "optimal", cp_model.FEASIBLE: "feasible", cp_model.INFEASIBLE: "infeasible"}
