@@ -450,9 +450,15 @@ def _run_certify(args: argparse.Namespace) -> int:
     inputs = [args.items] + ([args.containers] if args.containers else [])
     _refuse_overwrite(args.output, inputs, args.force)
     options = _certify_options(args, workers=args.workers, dask=args.dask)
-    with _progress(args) as show:
-        result = certify_items(args.items, options, container=args.container, containers=args.containers,
-                               units=args.units, progress=show)
+    try:
+        with _progress(args) as show:
+            result = certify_items(args.items, options, container=args.container, containers=args.containers,
+                                   units=args.units, progress=show)
+    except TimeLimitReached:
+        if args.json:  # out of time while the items loaded: no box tried, no file written, but still an answer
+            _print_json({"certified": False, "timed_out": True, "container": None, "output": None, "stats": {},
+                         "attempts": []})
+        raise
     result.certificate.save(args.output)
     if args.json:
         _print_json({"certified": result.certified, "timed_out": result.timed_out,

@@ -77,3 +77,12 @@ def test_fig11_counts_timeouts_apart(tmp_path) -> None:
     section = run.out.split("## Fig. 11")[1].split("##")[0]
     assert "|  | mailer | none | timeout |" in section, section
     assert "| NDOP | 1 | 1 | 1 |" in section, section
+
+
+def test_certify_json_answers_when_time_runs_out_while_the_items_load(tmp_path) -> None:
+    run = anyorder("certify", EXAMPLES / "four-items.json", "-o", tmp_path / "o.json", "--time-limit", "0.001",
+                   "--json", "--quiet")
+    assert run.code == 3 and "time limit" in run.err
+    answer = json.loads(run.out)
+    assert answer["timed_out"] is True and answer["certified"] is False and answer["attempts"] == []
+    assert not (tmp_path / "o.json").exists()
