@@ -290,6 +290,23 @@ def cached_oriented_maps(
     return maps
 
 
+# the shifted windows of resting_heights gathered at once, in elements (8 MB of float64)
+_WINDOW_ELEMENTS = 1 << 20
+
+
+def _edge_padded(heights: np.ndarray, pad_x: int, pad_y: int) -> np.ndarray:
+    """``np.pad(heights, ((0, pad_x), (0, pad_y)), mode="edge")`` (the same values), or ``heights`` itself
+    when nothing is padded."""
+    if not (pad_x or pad_y):
+        return heights
+    nx, ny = heights.shape
+    out = np.empty((nx + pad_x, ny + pad_y))
+    out[:nx, :ny] = heights
+    out[nx:, :ny] = heights[-1:, :]
+    out[:, ny:] = out[:, ny - 1 : ny]
+    return out
+
+
 class Heightmap:
     """The container's heightmap: highest occupied point over each cell.
 
@@ -340,7 +357,7 @@ class Heightmap:
         count_y = int(np.floor((c.width - maps.extents[1]) / self.resolution + 1e-9)) + 1
         return max(count_x, 0), max(count_y, 0)
 
-    def resting_heights(self, maps: OrientedMaps, pool: int = 1) -> np.ndarray:
+    def resting_heights(self, maps: OrientedMaps, pool: int = 1, grids: dict | None = None) -> np.ndarray:
         """Where the item's box bottom comes to rest at every position, dropped from above.
 
         Parameters
@@ -352,6 +369,10 @@ class Heightmap:
             p x p windows, which is about p^2 times faster and never lower than
             the exact answer (safe, at most a block's slope higher); refine chosen
             positions with :meth:`resting_height_at`.
+        grids : dict, optional
+            Where the padded and pooled container maps are kept for the next orientations asked on the
+            same map (they depend on the map, the pool and the padding alone): a dict the caller gives
+            for as long as the heights do not change (one scoring pass); the answers are the same.
 
         Returns
         -------
@@ -370,29 +391,40 @@ class Heightmap:
         # overhang): pad with the edge values so every window exists.
         pad_x = max(count_x - 1 + na + pool - 1 - self.heights.shape[0], 0)
         pad_y = max(count_y - 1 + nb + pool - 1 - self.heights.shape[1], 0)
-        grid = np.pad(self.heights, ((0, pad_x), (0, pad_y)), mode="edge") if pad_x or pad_y else self.heights
+        grid = None if grids is None else grids.get((pool, pad_x, pad_y))
+        if grid is None:
+            grid = _edge_padded(self.heights, pad_x, pad_y)
+            if pool > 1:
+                pooled = grid.copy()
+                for d in range(pool):
+                    for e in range(pool):
+                        if d or e:
+                            np.maximum(pooled[: grid.shape[0] - d, : grid.shape[1] - e], grid[d:, e:],
+                                       out=pooled[: grid.shape[0] - d, : grid.shape[1] - e])
+                grid = pooled
+            if grids is not None:
+                grids[(pool, pad_x, pad_y)] = grid
         bottom = maps.bottom
         if pool > 1:
-            pooled = grid.copy()
-            for d in range(pool):
-                for e in range(pool):
-                    if d or e:
-                        np.maximum(pooled[: grid.shape[0] - d, : grid.shape[1] - e], grid[d:, e:],
-                                   out=pooled[: grid.shape[0] - d, : grid.shape[1] - e])
-            grid = pooled
             blocks_a, blocks_b = -(-na // pool), -(-nb // pool)
             padded = np.full((blocks_a * pool, blocks_b * pool), np.inf)
             padded[:na, :nb] = bottom
             block_min = padded.reshape(blocks_a, pool, blocks_b, pool).min(axis=(1, 3))
             bottom = np.full((blocks_a * pool - pool + 1, blocks_b * pool - pool + 1), np.inf)
             bottom[::pool, ::pool] = block_min
-        # z[i, j] = max over the footprint cells (a, b) of grid[i + a, j + b] - bottom[a, b]: one
-        # shifted maximum per footprint cell (pooled bottoms have one finite cell per block),
-        # cheaper than a masked grey dilation of the whole grid.
+        # z[i, j] = max over the footprint cells (a, b) of grid[i + a, j + b] - bottom[a, b] (pooled bottoms
+        # have one finite cell per block): the shifted windows of the cells, a chunk at a time, each less its
+        # cell's bottom and the greatest taken (a maximum is exact in any order: the floats of one shifted
+        # maximum per cell)
         cells = np.argwhere(np.isfinite(bottom))
+        windows = np.lib.stride_tricks.sliding_window_view(grid, (count_x, count_y))
         z = np.full((count_x, count_y), -np.inf)
-        for a, b in cells:
-            np.maximum(z, grid[a : a + count_x, b : b + count_y] - bottom[a, b], out=z)
+        chunk = max(_WINDOW_ELEMENTS // (count_x * count_y), 1)
+        for first in range(0, len(cells), chunk):
+            a, b = cells[first : first + chunk, 0], cells[first : first + chunk, 1]
+            shifted = windows[a, b]
+            shifted -= bottom[a, b][:, None, None]
+            np.maximum(z, shifted.max(axis=0), out=z)
         np.maximum(z, 0.0, out=z)
         z[z + maps.extents[2] > self.container.height + 1e-9] = np.inf
         return z

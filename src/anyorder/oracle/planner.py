@@ -75,7 +75,6 @@ from typing import Any
 import fcl
 import numpy as np
 import trimesh
-from scipy import signal
 
 from anyorder.deadline import check_planning_deadline
 from anyorder.errors import Infeasible, InputError
@@ -87,6 +86,7 @@ from anyorder.oracle.capacity import capacity_refutation, shape_orientations
 from anyorder.oracle.cdg import exact_cdg
 from anyorder.oracle.collision import CollisionScene, contained, fcl_object
 from anyorder.oracle.contacts import ENVIRONMENT, environment_contacts, pair_contacts
+from anyorder.oracle.correlation import MapCorrelation
 from anyorder.oracle.geometry import ItemShape, make_pose, place
 from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
 from anyorder.oracle.heightmap import DEFAULT_RESOLUTION, Heightmap, OrientedMaps, cached_oriented_maps
@@ -729,8 +729,10 @@ class HeightmapPlanner:
             for b, w in enumerate(placed):
                 closure[a, b] = 1.0 if (w == u or w in pile.ancestors[u]) else 0.0
         ranked: list[tuple[float, int, int, int]] = []
+        correlation = MapCorrelation(hm.heights)  # the map's spectra shared by the orientations
+        grids: dict = {}  # and its padded, pooled grids
         for index, m in enumerate(maps):
-            z = hm.resting_heights(m, self.score_pool)
+            z = hm.resting_heights(m, self.score_pool, grids)
             if z.size == 0:
                 continue
             valid = np.isfinite(z)
@@ -741,7 +743,7 @@ class HeightmapPlanner:
             zz = np.where(valid, z, 0.0)
             footprint = m.footprint
             cells = float(footprint.sum())
-            under = signal.correlate(hm.heights, footprint.astype(float), mode="valid")[:count_x, :count_y]
+            under = correlation(footprint, m.bottom)[:count_x, :count_y]
             gap = (cells * zz + float(m.bottom[footprint].sum()) - under) / cells
             score = (zz + m.extents[2]) / height + self.gap_weight * np.maximum(gap, 0.0) / height
             if placed:
