@@ -310,13 +310,14 @@ def _suction_candidates(gripper: Gripper, body: PlacedBody, limit: int) -> list[
     rim = gripper.cup_radius * np.c_[np.cos(angles), np.sin(angles)]
     tried: list[tuple[np.ndarray, float]] = []
     seen: set[tuple[float, float]] = set()
-    for point, height, face in zip(grid, heights, faces):
-        if face < 0 or normals[face, 2] < min_nz:
-            continue
-        key = (round(float(point[0]), 9), round(float(point[1]), 9))
+    # the points on a face within the tilt (the same comparisons, on every point at once), then the first of each
+    # position to 1e-9 (Python's round of the same floats)
+    upright = np.nonzero((faces >= 0) & ~(normals[np.maximum(faces, 0), 2] < min_nz))[0]
+    for k, (x, y), height in zip(upright.tolist(), grid[upright].tolist(), heights[upright].tolist()):
+        key = (round(x, 9), round(y, 9))
         if key not in seen:
             seen.add(key)
-            tried.append((point, float(height)))
+            tried.append((grid[k], height))
     out: list[np.ndarray] = []
     for first in range(0, len(tried), _RIMS_PER_QUERY):
         # the rims of a few points in one query (each point's heights are its own, whatever is asked with it)

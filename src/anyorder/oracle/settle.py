@@ -46,7 +46,8 @@ import numpy as np
 import trimesh
 
 from anyorder.oracle.base import TOUCH_TOLERANCE
-from anyorder.oracle.geometry import pose_surface_heights, support_margin, surface_heights
+from anyorder.oracle.geometry import grid_surface_heights, support_margin, surface_heights
+from anyorder.oracle.triangle_grid import PoseFaces
 
 SETTLE_CLEARANCE = 5e-5
 """Metres: a settled item is left this far above the surface it was lowered or turned onto."""
@@ -141,6 +142,24 @@ def _samples(mesh: trimesh.Trimesh, spacing: float = _EDGE_SPACING) -> tuple[np.
     while len(_SAMPLES_CACHE) > _SAMPLES_CACHE_SIZE:
         _SAMPLES_CACHE.popitem(last=False)
     return out, owner
+
+
+_POSE_FACES: OrderedDict[int, tuple[trimesh.Trimesh, PoseFaces]] = OrderedDict()
+_POSE_FACES_SIZE = 256
+
+
+def _pose_faces(mesh: trimesh.Trimesh) -> PoseFaces:
+    """The item's faces with their own unit normals, which choose its underside at every pose tried (kept with
+    the mesh, which is never changed in place)."""
+    key = id(mesh)
+    cached = _POSE_FACES.get(key)
+    if cached is None or cached[0] is not mesh:
+        cached = (mesh, PoseFaces(np.asarray(mesh.vertices), np.asarray(mesh.faces)))
+        _POSE_FACES[key] = cached
+        while len(_POSE_FACES) > _POSE_FACES_SIZE:
+            _POSE_FACES.popitem(last=False)
+    _POSE_FACES.move_to_end(key)
+    return cached[1]
 
 
 def _facing(mesh: trimesh.Trimesh, owner: np.ndarray, normal_z: np.ndarray, down: bool) -> np.ndarray:
@@ -254,7 +273,9 @@ class _Gaps:
         theirs = np.concatenate(under) if under else np.zeros((0, 3))
         if len(theirs):
             moved = np.asarray(self.mesh.vertices) @ rotation.T + shift  # this pose is asked about once
-            underside = pose_surface_heights(moved, np.asarray(self.mesh.faces), theirs[:, :2], side="bottom")
+            # the grid side_grid builds for the moved mesh (the same faces, chosen from the turned normals)
+            underside = grid_surface_heights(_pose_faces(self.mesh).grid(moved, rotation, "bottom"), theirs[:, :2],
+                                             side="bottom")
             found = np.isfinite(underside)
             gaps = np.concatenate([gaps, underside[found] - theirs[found, 2]])
             points = np.concatenate([points, theirs[found]])

@@ -301,11 +301,106 @@ def side_grid(vertices: np.ndarray, faces: np.ndarray, side: str) -> TriangleGri
     if side not in ("top", "bottom"):
         raise ValueError(f"side must be 'top' or 'bottom', got {side!r}")
     triangles = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
+    return TriangleGrid(triangles[_side_pick(triangles, side)])
+
+
+_UNIT_ROUNDING = float(np.finfo(np.float64).eps) / 2
+_THRESHOLD = 1e-9  # side_grid's: a face looks down where its unit normal's z is below -1e-9, up where above 1e-9
+
+
+class PoseFaces:
+    """Which faces of a mesh :func:`side_grid` keeps at a pose (rotation and shift of the mesh), from the mesh's
+    own unit normals turned by the rotation wherever that decides it for certain.
+
+    At a pose, :func:`side_grid` computes every face's unit normal from the moved vertices (trimesh's cross
+    product and unitisation) and keeps the faces whose normal's z lies beyond 1e-9.  The rotated normal of the
+    mesh in its own frame differs from that float by less than a bound of the rounding (of the moved vertices,
+    the edges, the cross product and the division; :attr:`slack`, ten times a bound in the face's edge lengths
+    and doubled area); a face whose turned normal lies further than that from the threshold is kept or left
+    as :func:`side_grid` would.  Faces nearer to it (few: nearly degenerate ones, and faces within about 1e-10
+    of it) get trimesh's normals of their own moved triangles, and where one of those lands within a few
+    units in the last place of the threshold, or near trimesh's test for a zero normal, every face is decided
+    by trimesh's normals of the whole moved mesh, as :func:`side_grid` does.  So the faces kept are exactly
+    :func:`side_grid`'s, in the same order.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float
+        The mesh in its own frame.
+    faces : (F, 3) int
+
+    Examples
+    --------
+    >>> box = trimesh.creation.box((0.2, 0.2, 0.1))
+    >>> turn = trimesh.transformations.rotation_matrix(0.3, [1.0, 0.5, 0.0])[:3, :3]
+    >>> moved = np.asarray(box.vertices) @ turn.T + [0.1, 0.2, 0.3]
+    >>> kept = PoseFaces(box.vertices, box.faces).grid(moved, turn, "bottom").triangles
+    >>> bool(np.array_equal(kept, side_grid(moved, box.faces, "bottom").triangles))
+    True
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
+        self.vertices = np.asarray(vertices, dtype=np.float64)
+        self.faces = np.asarray(faces)
+        triangles = self.vertices[self.faces]
+        unit, valid = trimesh.triangles.normals(triangles=triangles)
+        self.normals = np.zeros((len(triangles), 3))
+        self.normals[valid] = unit
+        doubled_area = np.linalg.norm(trimesh.triangles.cross(triangles), axis=1)
+        edges = np.linalg.norm(triangles[:, [1, 2, 0]] - triangles, axis=2)
+        self._perimeter = edges.sum(axis=1)
+        self._square = edges.max(axis=1) ** 2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self._inverse_area = np.where(doubled_area > 1e3 * trimesh.util.TOL_ZERO, 1.0 / doubled_area, np.inf)
+        self._reach = float(np.abs(self.vertices).max()) if len(self.vertices) else 0.0
+
+    def slack(self, shift: np.ndarray) -> np.ndarray:
+        """Per face, a bound on the distance between its turned normal's z and side_grid's float at a pose with
+        this shift (``inf`` for a face too small to tell)."""
+        u = _UNIT_ROUNDING
+        moved_error = 8.0 * u * (2.0 * self._reach + float(np.abs(shift).max()) + 1.0)  # per moved coordinate
+        bound = (8.0 * moved_error * self._perimeter + 64.0 * u * self._square) * self._inverse_area + 64.0 * u
+        return 10.0 * bound
+
+    def kept(self, moved: np.ndarray, rotation: np.ndarray, side: str) -> np.ndarray:
+        """The indices of the faces :func:`side_grid` keeps for the mesh at ``moved`` (its vertices turned by
+        ``rotation`` and shifted), in order."""
+        if side not in ("top", "bottom"):
+            raise ValueError(f"side must be 'top' or 'bottom', got {side!r}")
+        moved = np.asarray(moved, dtype=np.float64)
+        rotation = np.asarray(rotation, dtype=np.float64)
+        shift = moved[0] - rotation @ self.vertices[0] if len(moved) else np.zeros(3)
+        turned = self.normals @ rotation[2]
+        # the rotation's own rounding (a product of turns is orthogonal only to within its rounding)
+        skew = float(np.abs(rotation @ rotation.T - np.eye(3)).max())
+        slack = self.slack(shift) + 4.0 * skew
+        sign = 1.0 if side == "top" else -1.0
+        beyond = sign * turned - _THRESHOLD  # > 0: kept
+        keep = beyond > slack
+        unsure = np.nonzero(~keep & (beyond >= -slack))[0]
+        if len(unsure):
+            unit, valid = trimesh.triangles.normals(triangles=moved[self.faces[unsure]])
+            normals_z = np.zeros(len(unsure))
+            normals_z[valid] = unit[:, 2]
+            norms = np.linalg.norm(trimesh.triangles.cross(moved[self.faces[unsure]]), axis=1)
+            near_zero = np.abs(norms - trimesh.util.TOL_ZERO) <= 1e-6 * trimesh.util.TOL_ZERO
+            near_threshold = np.abs(sign * normals_z - _THRESHOLD) <= 64.0 * _UNIT_ROUNDING * _THRESHOLD
+            if np.any(near_zero | near_threshold):  # too close to call from a subset: the whole mesh's normals
+                return np.nonzero(_side_pick(moved[self.faces], side))[0]
+            keep[unsure] = sign * normals_z > _THRESHOLD
+        return np.nonzero(keep)[0]
+
+    def grid(self, moved: np.ndarray, rotation: np.ndarray, side: str) -> TriangleGrid:
+        """:func:`side_grid` of the mesh at ``moved``: the same triangles in the same order."""
+        return TriangleGrid(np.asarray(moved, dtype=np.float64)[self.faces[self.kept(moved, rotation, side)]])
+
+
+def _side_pick(triangles: np.ndarray, side: str) -> np.ndarray:
+    """side_grid's choice of faces: by the unit normals trimesh computes for the triangles (degenerate ones zero)."""
     unit, valid = trimesh.triangles.normals(triangles=triangles)
     normals_z = np.zeros(len(triangles))
     normals_z[valid] = unit[:, 2]
-    pick = normals_z > 1e-9 if side == "top" else normals_z < -1e-9
-    return TriangleGrid(triangles[pick])
+    return normals_z > _THRESHOLD if side == "top" else normals_z < -_THRESHOLD
 
 
 def mesh_grid(mesh: trimesh.Trimesh, side: str) -> tuple[TriangleGrid, np.ndarray]:
