@@ -162,14 +162,15 @@ def _pose_faces(mesh: trimesh.Trimesh) -> PoseFaces:
     return cached[1]
 
 
-def _facing(mesh: trimesh.Trimesh, owner: np.ndarray, normal_z: np.ndarray, down: bool) -> np.ndarray:
-    """Which sample points lie next to a face turned down (``down``) or up, given each face's normal z.
+def _facing(faces: np.ndarray, vertex_count: int, owner: np.ndarray, normal_z: np.ndarray, down: bool) -> np.ndarray:
+    """Which sample points lie next to a face turned down (``down``) or up, given each face's normal z (the
+    mesh's ``faces`` and its number of vertices).
 
     Only such points can meet a surface below (for the item) or an item above (for a support):
     a point whose every face looks the other way is never the first to touch.
     """
-    per_vertex = np.full(len(mesh.vertices), np.inf if down else -np.inf)
-    (np.minimum if down else np.maximum).at(per_vertex, np.asarray(mesh.faces).ravel(), np.repeat(normal_z, 3))
+    per_vertex = np.full(vertex_count, np.inf if down else -np.inf)
+    (np.minimum if down else np.maximum).at(per_vertex, faces.ravel(), np.repeat(normal_z, 3))
     if down:
         return (per_vertex[owner[:, 0]] < _FACING) | (per_vertex[owner[:, 1]] < _FACING)
     return (per_vertex[owner[:, 0]] > -_FACING) | (per_vertex[owner[:, 1]] > -_FACING)
@@ -183,7 +184,8 @@ def _upper(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if cached is not None and cached[0] is mesh:
         return cached[1]
     points, owner = _samples(mesh)
-    upper = points[_facing(mesh, owner, np.asarray(mesh.face_normals)[:, 2], down=False)]
+    upper = points[_facing(np.asarray(mesh.faces), len(mesh.vertices), owner, np.asarray(mesh.face_normals)[:, 2],
+                           down=False)]
     by_x = np.argsort(upper[:, 0], kind="stable")
     _SAMPLES_CACHE[key] = (mesh, (upper, by_x, upper[by_x, 0]), owner)  # type: ignore[index]
     return upper, by_x, upper[by_x, 0]
@@ -238,6 +240,10 @@ class _Gaps:
         self.mesh = mesh
         self.local, self.owner = _samples(mesh)
         self.supports = list(supports)
+        # what every pose asks of the meshes, read once (trimesh checks its cache's data hash at every access)
+        self.bounds = [np.asarray(support.bounds) for support in self.supports]
+        self.normals = np.asarray(mesh.face_normals)
+        self.vertices, self.faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
         self.band = band
         # what the answers depended on: the supports that passed the bounds test at some pose asked, and the box
         # of the item's points over every pose asked (a support outside it never passes the test)
@@ -251,14 +257,14 @@ class _Gaps:
         Samples far below the surface over them (beside or under it, not on it) are left out.
         """
         rotation, shift = transform[:3, :3], transform[:3, 3]
-        facing = _facing(self.mesh, self.owner, np.asarray(self.mesh.face_normals) @ rotation[2], down=True)
+        facing = _facing(self.faces, len(self.vertices), self.owner, self.normals @ rotation[2], down=True)
         points = self.local[facing] @ rotation.T + shift
         lo, hi = points.min(axis=0), points.max(axis=0)
         self.box_low, self.box_high = np.minimum(self.box_low, lo), np.maximum(self.box_high, hi)
         below = np.zeros(len(points))  # the floor
         under = []
-        for index, support in enumerate(self.supports):
-            s_lo, s_hi = bounds = support.bounds
+        for index, (support, bounds) in enumerate(zip(self.supports, self.bounds)):
+            s_lo, s_hi = bounds
             if out_of_reach(bounds, lo, hi):
                 continue
             self.consulted.add(index)
@@ -272,7 +278,7 @@ class _Gaps:
         gaps = points[:, 2] - below
         theirs = np.concatenate(under) if under else np.zeros((0, 3))
         if len(theirs):
-            moved = np.asarray(self.mesh.vertices) @ rotation.T + shift  # this pose is asked about once
+            moved = self.vertices @ rotation.T + shift  # this pose is asked about once
             # the grid side_grid builds for the moved mesh (the same faces, chosen from the turned normals)
             underside = grid_surface_heights(_pose_faces(self.mesh).grid(moved, rotation, "bottom"), theirs[:, :2],
                                              side="bottom")

@@ -133,8 +133,9 @@ class TriangleGrid:
 
     def _sub(self, xy: np.ndarray, cell: np.ndarray) -> np.ndarray:
         """The sub-cell (0.._SUB - 1 per axis) of points (or box corners) ``xy`` within their buckets ``cell``."""
-        frac = np.clip((xy - self.origin) / self.cell - cell, -1.0, 2.0)  # monotonic, and finite
-        return np.clip(np.floor(frac * _SUB).astype(np.int64), 0, _SUB - 1)
+        # monotonic, and finite (np.clip's bounds by an elementwise maximum and minimum: the same values)
+        frac = np.minimum(np.maximum((xy - self.origin) / self.cell - cell, -1.0), 2.0)
+        return np.minimum(np.maximum(np.floor(frac * _SUB).astype(np.int64), 0), _SUB - 1)
 
     def _boxes(self) -> np.ndarray:
         """Per triangle, its xy box widened by far more than ``covering``'s ``eps`` (at most 1e-7) can move an
@@ -179,12 +180,14 @@ class TriangleGrid:
         return self._fine
 
     def _cells(self, xy: np.ndarray) -> np.ndarray:
-        return np.clip(np.floor((xy - self.origin) / self.cell).astype(np.int64), 0, self.shape - 1)
+        return np.minimum(np.maximum(np.floor((xy - self.origin) / self.cell).astype(np.int64), 0), self.shape - 1)
 
     def _buckets(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Indices of the points inside the grid (with a rounding margin) and their buckets."""
         top = self.origin + self.shape * self.cell
-        near = np.nonzero(np.all((points >= self.origin - 1e-12) & (points <= top + 1e-12), axis=1))[0]
+        low, high = self.origin - 1e-12, top + 1e-12
+        x, y = points[:, 0], points[:, 1]  # the comparisons of both coordinates, column by column
+        near = np.nonzero((x >= low[0]) & (x <= high[0]) & (y >= low[1]) & (y <= high[1]))[0]
         cell = self._cells(points[near])
         return near, cell[:, 0] * self.shape[1] + cell[:, 1]
 
