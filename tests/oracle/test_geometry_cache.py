@@ -355,3 +355,22 @@ def test_a_grid_buckets_its_triangles_as_by_the_general_sort(shapes):
         assert int(bucket.max()) < 1 << 16
         assert np.array_equal(grid.members, tri[np.argsort(bucket.astype(np.int64), kind="stable")])
         assert np.array_equal(np.diff(grid.start), np.bincount(bucket, minlength=len(grid.start) - 1))
+
+
+def test_dense_box_pairs_equal_the_reduction_along_the_coordinates():
+    rng = np.random.default_rng(21)
+    for n, m in ((300, 500), (3000, 80), (7, 9), (1, 1)):
+        amin, bmin = rng.random((n, 3)), rng.random((m, 3))
+        amax, bmax = amin + rng.random((n, 3)) * 0.2, bmin + rng.random((m, 3)) * 0.2
+        amin[::5] = bmax[0]  # boxes that only touch
+        step = max(1, contacts._DENSE_PAIRS // m)
+        expected_a, expected_b = [], []
+        for start in range(0, n, step):
+            lo, hi = amin[start : start + step], amax[start : start + step]
+            hit = np.all(lo[:, None, :] <= bmax[None, :, :], axis=2) & np.all(hi[:, None, :] >= bmin[None, :, :], axis=2)
+            ia, ib = np.nonzero(hit)
+            expected_a.append(ia + start)
+            expected_b.append(ib)
+        got_a, got_b = contacts._dense_box_pairs(amin, amax, bmin, bmax)
+        assert np.array_equal(got_a, np.concatenate(expected_a)) and np.array_equal(got_b, np.concatenate(expected_b))
+        assert len(got_a) or n * m < 100  # the larger sets meet

@@ -422,7 +422,12 @@ def _dense_box_pairs(
     out_a, out_b = [], []
     for start in range(0, len(amin), step):
         lo, hi = amin[start : start + step], amax[start : start + step]
-        hit = np.all(lo[:, None, :] <= bmax[None, :, :], axis=2) & np.all(hi[:, None, :] >= bmin[None, :, :], axis=2)
+        # the six comparisons of each pair, coordinate by coordinate (the booleans of np.all along the last axis)
+        hit = lo[:, None, 0] <= bmax[None, :, 0]
+        for k in range(3):
+            if k:
+                hit &= lo[:, None, k] <= bmax[None, :, k]
+            hit &= hi[:, None, k] >= bmin[None, :, k]
         ia, ib = np.nonzero(hit)
         out_a.append(ia + start)
         out_b.append(ib)

@@ -764,7 +764,8 @@ class HeightmapPlanner:
             flat = score.ravel()
             keep = min(self.max_tries * 3, int(valid.sum()))
             best = np.argpartition(flat, keep - 1)[:keep]
-            ranked.extend((float(flat[k]), index, *divmod(int(k), count_y)) for k in best)
+            rows, columns = np.divmod(best, count_y)  # the same (score, orientation, i, j) tuples, made at once
+            ranked.extend(zip(flat[best].tolist(), itertools.repeat(index), rows.tolist(), columns.tolist()))
         ranked.sort()
         waiting: list[tuple[float, int, int, int, float]] = []
         for score, index, i, j in ranked:
