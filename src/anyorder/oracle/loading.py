@@ -31,7 +31,7 @@ from __future__ import annotations
 import itertools
 from collections import OrderedDict
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import trimesh
@@ -105,6 +105,10 @@ class _Part:
     mesh: trimesh.Trimesh
     frame: trimesh.Trimesh
     offset: np.ndarray
+    bounds: np.ndarray = field(init=False)  # the mesh's, read once (trimesh checks its data at every access)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "bounds", np.asarray(self.mesh.bounds))
 
     def bottom(self, points: np.ndarray) -> np.ndarray:
         return surface_heights(self.frame, points - self.offset[:2], side="bottom") + self.offset[2]
@@ -151,8 +155,8 @@ _RING = np.array([[np.cos(a), np.sin(a)] for a in np.linspace(0, 2 * np.pi, 8, e
 
 
 def _bounds_xy(parts: Sequence[_Part]) -> tuple[np.ndarray, np.ndarray]:
-    lo = np.min([p.mesh.bounds[0][:2] for p in parts], axis=0)
-    hi = np.max([p.mesh.bounds[1][:2] for p in parts], axis=0)
+    lo = np.min([p.bounds[0][:2] for p in parts], axis=0)
+    hi = np.max([p.bounds[1][:2] for p in parts], axis=0)
     return lo, hi
 
 
@@ -163,7 +167,7 @@ def _blocks(
     resolution: float,
 ) -> bool:
     o_lo, o_hi = np.asarray(obstacle.bounds)
-    low = min(float(p.mesh.bounds[0][2]) for p in parts)
+    low = min(float(p.bounds[0][2]) for p in parts)
     if o_hi[2] <= low + tolerance:
         return False
     m_lo, m_hi = _bounds_xy(parts)

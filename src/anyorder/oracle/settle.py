@@ -268,7 +268,8 @@ class _Gaps:
             if out_of_reach(bounds, lo, hi):
                 continue
             self.consulted.add(index)
-            over = np.all((points[:, :2] >= s_lo[:2]) & (points[:, :2] <= s_hi[:2]), axis=1)
+            px, py = points[:, 0], points[:, 1]  # the four comparisons, column by column
+            over = (px >= s_lo[0]) & (px <= s_hi[0]) & (py >= s_lo[1]) & (py <= s_hi[1])
             if over.any():
                 heights = surface_heights(support, points[over, :2], side="top")
                 index = np.nonzero(over)[0]
