@@ -178,31 +178,33 @@ def test_recursive_memo_skips_prefixes_proved_covered_in_earlier_rounds():
     assert opened[0].stats["memo_hits"] > 0 and opened[0].stats["memo_prefixes"] > 0
 
 
-@pytest.mark.parametrize("encoding", ["sets", "times"])
+@pytest.mark.parametrize("encoding", ["search", "sets", "times"])
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(case=rounds(max_n=6, max_rounds=10), buffer=st.integers(1, 3))
 def test_buffer_session_encodings_answer_every_round_like_a_fresh_engine(encoding, case, buffer):
-    """Both buffered formulas (chain of arrival sets; time-indexed blocks), with temporary CDGs and clears."""
+    """The chain search and both buffered formulas (chain of arrival sets; time-indexed blocks), with temporary
+    CDGs and clears."""
     items, steps, _, _ = case
     with SatBufferSession(items, buffer, encoding=encoding) as session:
         assert session.encoding == encoding
         replay(session, steps, "recursive")
 
 
-def test_buffer_session_picks_the_set_chain_formula_for_small_item_counts():
+def test_buffer_session_picks_the_chain_search_for_small_item_counts():
     from anyorder.encodings.buffered_sets import MAX_SET_ITEMS
 
     small = tuple(f"x{i}" for i in range(MAX_SET_ITEMS))
     large = tuple(f"x{i}" for i in range(MAX_SET_ITEMS + 1))
-    assert SatBufferSession(small, 1).encoding == "sets"
+    assert SatBufferSession(small, 1).encoding == "search"
     assert SatBufferSession(large, 1).encoding == "times"
-    with pytest.raises(InputError):
-        SatBufferSession(large, 1, encoding="sets")
+    for encoding in ("search", "sets"):
+        with pytest.raises(InputError):
+            SatBufferSession(large, 1, encoding=encoding)
     with pytest.raises(InputError):
         SatBufferSession(small, 1, encoding="nope")
 
 
-@pytest.mark.parametrize("encoding", ["sets", "times"])
+@pytest.mark.parametrize("encoding", ["search", "sets", "times"])
 def test_buffered_ndop_run_is_certified_and_checks_with_a_fresh_engine(encoding):
     """A whole buffered NDOP run on one session: certified, and the final plans verified afresh."""
     import anyorder.certify.ndop as ndop

@@ -71,7 +71,7 @@ from anyorder.orders import InvalidCounterexample, precedences_for_prefix, short
 
 FULL_TRANSITIVITY_ITEMS = 64
 SCAN_EDGES = 1_000
-BUFFER_ENCODINGS = ("sets", "times")
+BUFFER_ENCODINGS = ("search", "sets", "times")
 
 
 class CoverageSession:
@@ -413,17 +413,20 @@ class RecursivePlainSession(CoverageSession):
 
 
 class SatBufferSession(CoverageSession):
-    """k-buffered coverage (no classes) on one live CaDiCaL solver.
+    """k-buffered coverage (no classes): an exact search or one live CaDiCaL solver, kept across rounds.
 
-    Two formulas (``encoding``): ``"sets"`` (the default up to
-    :data:`~anyorder.encodings.buffered_sets.MAX_SET_ITEMS` items), the chain of
-    arrival sets of :mod:`anyorder.encodings.buffered_sets` with one clause per
-    plan; ``"times"``, the time-indexed formula of
+    Three ways to answer (``encoding``): ``"search"`` (the default up to
+    :data:`~anyorder.encodings.buffered_sets.MAX_SET_ITEMS` items), the
+    depth-first search along the chain of arrival sets of
+    :mod:`anyorder.certify.chain_search` with its memo of dead states;
+    ``"sets"``, CaDiCaL on the chain of arrival sets of
+    :mod:`anyorder.encodings.buffered_sets` with one clause per plan;
+    ``"times"`` (the default above that), CaDiCaL on the time-indexed formula of
     :mod:`anyorder.encodings.buffered` with one block of variables per plan.
     Each answer is checked against every plan at once (all must overflow, the
     prefix is the latest first overflow: :class:`BlockedCountTable` from the
-    same per-set counts with ``"sets"``, :class:`OverflowTable` with
-    ``"times"``), so a round costs a few array operations beyond the solver, not
+    same per-set counts with ``"search"`` and ``"sets"``, :class:`OverflowTable` with
+    ``"times"``), so a round costs a few array operations beyond the answer, not
     a Python pass per plan; the plans added since the last answer are checked
     once more on their own with :func:`~anyorder.compat.buffer_compatible`.
     """
@@ -432,25 +435,33 @@ class SatBufferSession(CoverageSession):
         self, items: Sequence[ItemId], buffer: int, *, solver: str = "cadical195", encoding: str | None = None
     ) -> None:
         super().__init__(items, "sat", buffer=buffer)
+        from anyorder.certify.chain_search import ChainSearch
         from anyorder.certify.overflow import MAX_ITEMS, BlockedCountTable, OverflowTable
         from anyorder.encodings.buffered import BufferedCnf
         from anyorder.encodings.buffered_sets import MAX_SET_ITEMS, SetChainCnf
 
         if encoding is None:
-            encoding = "sets" if len(self.items) <= MAX_SET_ITEMS else "times"
+            encoding = "search" if len(self.items) <= MAX_SET_ITEMS else "times"
         if encoding not in BUFFER_ENCODINGS:
             raise InputError(f"unknown buffer encoding {encoding!r} (choose from {', '.join(BUFFER_ENCODINGS)})")
-        if encoding == "sets" and len(self.items) > MAX_SET_ITEMS:
-            raise InputError(f"the 'sets' buffer encoding holds at most {MAX_SET_ITEMS} items")
+        if encoding in ("search", "sets") and len(self.items) > MAX_SET_ITEMS:
+            raise InputError(f"the {encoding!r} buffer encoding holds at most {MAX_SET_ITEMS} items")
         self.encoding = encoding
         self._table: BlockedCountTable | OverflowTable | None
-        if encoding == "sets":
+        self._search: ChainSearch | None = None
+        self._run: SatRun | None = None
+        if encoding == "search":
+            self._search = ChainSearch(len(self.items), buffer)
+            self._table = BlockedCountTable(self.items)
+        elif encoding == "sets":
             self._cnf: SetChainCnf | BufferedCnf = SetChainCnf(self.items, buffer)
             self._table = BlockedCountTable(self.items)
         else:
             self._cnf = BufferedCnf(self.items, buffer)
             self._table = OverflowTable(self.items) if len(self.items) <= MAX_ITEMS else None
-        self._run = SatRun(self._cnf.base, solver=solver, record=False)
+        if self._search is None:
+            self._run = SatRun(self._cnf.base, solver=solver, record=False)
+        self._temporary_bits: list[int] = []  # the search's bits of the temporary plans
         self._temporary_rows: list[Any] = []  # the table's rows of the temporary plans, which stay last
         self._fresh: list[tuple[CDG, bool]] = []  # added since the last answer: checked against it on their own
         self._guards: list[int] = []
@@ -460,6 +471,8 @@ class SatBufferSession(CoverageSession):
         """The plan's clauses, its selectors and its row of the overflow table."""
         from anyorder.encodings.buffered_sets import SetChainCnf, ancestor_masks, blocked_counts
 
+        if self._search is not None:
+            return [], [], blocked_counts(ancestor_masks(self.items, cdg), len(self.items))
         if isinstance(self._cnf, SetChainCnf):
             counts = blocked_counts(ancestor_masks(self.items, cdg), len(self.items))
             return [], self._cnf.selectors(counts), counts
@@ -470,12 +483,19 @@ class SatBufferSession(CoverageSession):
         clauses, selectors, row = self._row(cdg)
         self._plans += 1
         self._fresh.append((cdg, temporary))
-        if temporary:
-            guard = self._cnf.pool.id(("tmp", self._plans))
-            self._guards.append(guard)
-            selectors = [*selectors, -guard]
-            self._temporary_rows.append(row)
-        self._run.add_clauses([*clauses, selectors])
+        if self._search is not None:
+            bit = self._search.add(row)
+            if temporary:
+                self._temporary_bits.append(bit)
+                self._temporary_rows.append(row)
+        else:
+            assert self._run is not None
+            if temporary:
+                guard = self._cnf.pool.id(("tmp", self._plans))
+                self._guards.append(guard)
+                selectors = [*selectors, -guard]
+                self._temporary_rows.append(row)
+            self._run.add_clauses([*clauses, selectors])
         if self._table is not None:
             if not temporary and self.temporary:  # the table keeps its rows in cdgs + temporary order
                 self._table.truncate(len(self.cdgs) - 1)
@@ -485,7 +505,12 @@ class SatBufferSession(CoverageSession):
                 self._table.add(row)
 
     def _cleared(self) -> None:
-        self._run.add_clauses([[-g] for g in self._guards])
+        if self._search is not None:
+            self._search.drop(self._temporary_bits)
+            self._temporary_bits.clear()
+        else:
+            assert self._run is not None
+            self._run.add_clauses([[-g] for g in self._guards])
         self._guards.clear()
         self._temporary_rows.clear()
         self._fresh = [(g, temporary) for g, temporary in self._fresh if not temporary]
@@ -493,18 +518,29 @@ class SatBufferSession(CoverageSession):
             self._table.truncate(len(self.cdgs))
 
     def _solve(self, time_limit: float | None) -> Counterexample | None:
+        from anyorder.certify.chain_search import SearchInterrupted
         from anyorder.certify.variants import buffered_counterexample
         from anyorder.compat import buffer_compatible
 
-        answer = self._run.solve(self._guards, deadline_after(time_limit))
-        if answer is None:
-            raise TimeLimitReached(float(time_limit or 0.0), dict(self.stats))
-        if not answer:
-            return None
-        try:
-            order = self._cnf.decode(self._run.model)  # type: ignore[arg-type]
-        except ValueError as exc:
-            raise InvalidCounterexample(str(exc)) from None
+        if self._search is not None:
+            try:
+                found = self._search.find(deadline_after(time_limit))
+            except SearchInterrupted:
+                raise TimeLimitReached(float(time_limit or 0.0), dict(self.stats)) from None
+            if found is None:
+                return None
+            order = tuple(self.items[i] for i in found)
+        else:
+            assert self._run is not None
+            answer = self._run.solve(self._guards, deadline_after(time_limit))
+            if answer is None:
+                raise TimeLimitReached(float(time_limit or 0.0), dict(self.stats))
+            if not answer:
+                return None
+            try:
+                order = self._cnf.decode(self._run.model)  # type: ignore[arg-type]
+            except ValueError as exc:
+                raise InvalidCounterexample(str(exc)) from None
         if len(order) != len(self.items) or set(order) != set(self.items):
             raise InvalidCounterexample("the solver's model does not form an arrival order")
         if self._table is None:
@@ -519,7 +555,8 @@ class SatBufferSession(CoverageSession):
         return Counterexample(order, order[: int(times.max(initial=0))])
 
     def close(self) -> None:
-        self._run.close()
+        if self._run is not None:
+            self._run.close()
 
 
 class ClassStringSession(CoverageSession):
