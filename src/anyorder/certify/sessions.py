@@ -11,12 +11,14 @@ session keeps what stays valid when a CDG is added:
     once, then one clause per added CDG (above 64 items: the pairs the CDGs
     use, with cycles cut lazily).  Learnt clauses survive between rounds.
 ``sat``, buffer (:class:`SatBufferSession`)
-    A live CaDiCaL on the chain of arrival sets of
-    :mod:`anyorder.encodings.buffered_sets` (up to 14 items: the sets and
-    their arrival variables once, one clause per plan), or on the time-indexed formula of
-    :mod:`anyorder.encodings.buffered` (one block of variables per plan); each
-    answer checked against every plan in one numpy pass
-    (:mod:`anyorder.certify.overflow`).
+    Up to 14 items, the exact search along the chain of arrival sets of
+    :mod:`anyorder.certify.chain_search` (per set the plans whose overflow
+    region holds it or a superset, and a memo of dead states kept across
+    rounds); or a live CaDiCaL on the set formula of
+    :mod:`anyorder.encodings.buffered_sets` (``encoding="sets"``), or on the
+    time-indexed formula of :mod:`anyorder.encodings.buffered` (one block of
+    variables per plan; the default above 14 items); each answer checked
+    against every plan in one numpy pass (:mod:`anyorder.certify.overflow`).
 ``sat`` / ``cpsat``, classes (:class:`ClassStringSession`)
     The outer class-string solver and its blocked prefixes: a prefix covered by
     some plan stays covered when plans are added.
