@@ -135,9 +135,11 @@ class SatRun:
             elif self.name.startswith("cadical"):
                 answer = self._solve_in_slices(assumptions, deadline)  # type: ignore[arg-type]
             else:
-                with interrupt_at(deadline, self._solver.interrupt):
-                    answer = self._solver.solve_limited(assumptions=list(assumptions), expect_interrupt=True)
-                self._solver.clear_interrupt()
+                try:
+                    with interrupt_at(deadline, self._solver.interrupt):
+                        answer = self._solver.solve_limited(assumptions=list(assumptions), expect_interrupt=True)
+                finally:  # after the watcher has stopped, so no interrupt is left for the next call
+                    self._solver.clear_interrupt()
         finally:
             self.solve_seconds += time.perf_counter() - start
         if answer:
