@@ -18,6 +18,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
+# Set 5-0006 of docs/scale/datasets/5.jsonl: about 7 CPU s in the small mailer and 28 s to certify (three
+# boxes), so short limits stop it on any machine. The four-item example certifies in under 2 s once cached.
+SLOW_ITEMS = ROOT / "tests" / "data" / "five-slow-items.json"
 _MAIN = "import sys; from anyorder.cli import main; sys.exit(main())"
 
 

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import json
 
-from conftest import EXAMPLES, anyorder, refused
+from conftest import EXAMPLES, SLOW_ITEMS, anyorder, refused
 
 
 def test_certify_out_of_time_exits_3_and_names_the_boxes(tmp_path) -> None:
-    # 1.5 s: past loading the four items even on a loaded machine, and well short of the
-    # three seconds the small mailer takes to decide
+    # 1.5 s: past loading the five items even on a loaded machine, and well short of the
+    # seven seconds the small mailer takes to decide
     out = tmp_path / "o.json"
-    run = anyorder("certify", EXAMPLES / "four-items.json", "-o", out, "--time-limit", "1.5", "--quiet")
+    run = anyorder("certify", SLOW_ITEMS, "-o", out, "--time-limit", "1.5", "--quiet")
     assert run.code == 3, run.err
     assert "time limit" in run.message and "small-mailer" in run.message
     doc = json.loads(out.read_text())

@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from conftest import EXAMPLES, anyorder, refused, start_anyorder
+from conftest import EXAMPLES, SLOW_ITEMS, anyorder, refused, start_anyorder
 
 
 def _dataset(tmp_path, sets: int = 4):
@@ -77,7 +77,7 @@ def test_a_second_batch_on_one_results_file_is_refused(tmp_path) -> None:
 
 def test_cpu_limit_is_a_timeout_recorded_in_each_row(tmp_path) -> None:
     path = tmp_path / "d.jsonl"
-    items = json.loads((EXAMPLES / "four-items.json").read_text())
+    items = json.loads(SLOW_ITEMS.read_text())
     path.write_text(json.dumps({"id": "slow", "category": "5", "items": items}) + "\n"
                     + json.dumps({"id": "quick", "category": "5", "items": {"items": ["box:0.1,0.1,0.1"]}}) + "\n")
     # 2 CPU seconds: the first set a process runs pays about one second of warm-up (imports, first meshes)
