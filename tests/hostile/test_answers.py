@@ -23,7 +23,7 @@ def test_certify_out_of_time_exits_3_and_names_the_boxes(tmp_path) -> None:
 
 
 def test_certify_json_says_timed_out(tmp_path) -> None:
-    run = anyorder("certify", EXAMPLES / "four-items.json", "-o", tmp_path / "o.json", "--time-limit", "0.5",
+    run = anyorder("certify", SLOW_ITEMS, "-o", tmp_path / "o.json", "--time-limit", "0.5",
                    "--json", "--quiet")
     assert run.code == 3
     answer = json.loads(run.out)
