@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from anyorder.certify.planners import connect_dask
 from anyorder.datasets import DatasetRecord
 from anyorder.deadline import cpu_clock, deadline_after, remaining
 from anyorder.errors import InputError, TimeLimitReached
@@ -625,19 +626,9 @@ def _run_pool(tasks: list[dict[str, Any]], workers: int | None, config: BatchCon
 
 def _run_dask(tasks: list[dict[str, Any]], workers: int | None, address: str, config: BatchConfig,
               out: ResultsWriter, tracker: _Tracker) -> None:
-    from dask.distributed import Client, LocalCluster
     from dask.distributed import as_completed as dask_completed
 
-    cluster = None
-    if address == "local":
-        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-        client = Client(cluster)
-    else:
-        try:
-            client = Client(address, timeout=30)
-        except OSError as exc:
-            raise InputError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+    client, cluster = connect_dask(address, workers)
     try:
         futures = {}
         for task in tasks:

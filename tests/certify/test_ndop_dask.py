@@ -11,6 +11,7 @@ import pytest
 
 from anyorder.certify.export import build_certificate
 from anyorder.certify.ndop import certify_ndop
+from anyorder.certify import planners
 from anyorder.certify.planners import PlanPool
 from anyorder.errors import InputError
 from anyorder.model import Container, Item
@@ -71,8 +72,10 @@ def test_a_worker_lost_mid_round_is_planned_elsewhere(tmp_path):
     assert [p.order for p in result.plans] == [p.order for p in reference.plans]
 
 
-def test_bad_dask_addresses_are_refused():
+def test_bad_dask_addresses_are_refused(monkeypatch):
     with pytest.raises(InputError, match="--dask takes"):
         CertifyOptions(dask="http://x")
-    with pytest.raises(InputError, match="cannot reach"):
+    # Nothing listens on port 9: the client retries until its connect timeout, 30 s by default.
+    monkeypatch.setattr(planners, "DASK_CONNECT_SECONDS", 2.0)
+    with pytest.raises(InputError, match="cannot reach the Dask scheduler at tcp://127.0.0.1:9"):
         PlanPool(dask="tcp://127.0.0.1:9")

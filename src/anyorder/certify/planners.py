@@ -44,6 +44,52 @@ def check_dask_address(address: str | None) -> None:
         raise InputError(f"--dask takes 'local' or a scheduler address like tcp://HOST:PORT, got {address!r}")
 
 
+# How long a client waits for a remote scheduler to answer before the address is refused.
+DASK_CONNECT_SECONDS = 30.0
+
+
+def connect_dask(address: str, workers: int | None = None) -> tuple[Any, Any]:
+    """A Dask client for ``address``, and the cluster started for it (None for a remote scheduler).
+
+    Parameters
+    ----------
+    address : str
+        ``"local"`` starts a cluster of ``workers`` processes (one thread each; all cores if None) on this
+        machine; ``tcp://HOST:PORT`` connects to a running scheduler within ``DASK_CONNECT_SECONDS``.
+    workers : int, optional
+        Worker processes of a local cluster.
+
+    Returns
+    -------
+    tuple
+        ``(client, cluster)``; close the client, then the cluster.
+
+    Raises
+    ------
+    InputError
+        When the scheduler cannot be reached.
+
+    Examples
+    --------
+    >>> from dask.distributed import LocalCluster
+    >>> with LocalCluster(n_workers=1, processes=False, dashboard_address=None) as running:
+    ...     client, started = connect_dask(running.scheduler_address)
+    ...     print(client.submit(sum, [1, 2]).result(), started)
+    ...     client.close()
+    3 None
+    """
+    from dask.distributed import Client, LocalCluster
+
+    if address == "local":
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        return Client(cluster), cluster
+    try:
+        return Client(address, timeout=DASK_CONNECT_SECONDS), None
+    except OSError as exc:
+        raise InputError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+
+
 class PlanPool:
     """Run planning jobs on a process pool (``dask=None``) or a Dask cluster.
 
@@ -63,17 +109,7 @@ class PlanPool:
         if dask is None:
             self._pool = ProcessPoolExecutor(max_workers=workers)
             return
-        from dask.distributed import Client, LocalCluster
-
-        if dask == "local":
-            size = workers if workers > 1 else (os.cpu_count() or 1)
-            self._cluster = LocalCluster(n_workers=size, threads_per_worker=1, processes=True, dashboard_address=None)
-            self._client = Client(self._cluster)
-        else:
-            try:
-                self._client = Client(dask, timeout=30)
-            except OSError as exc:
-                raise InputError(f"cannot reach the Dask scheduler at {dask}: {exc}") from None
+        self._client, self._cluster = connect_dask(dask, workers if workers > 1 else None)
 
     @property
     def client(self) -> Any:
