@@ -185,7 +185,7 @@ def shape_deviation(vertices: np.ndarray, faces: np.ndarray, parts: Sequence[np.
 
     Examples
     --------
-    >>> cup = trimesh.creation.annulus(0.03, 0.05, 0.08)
+    >>> cup = trimesh.creation.annulus(0.03, 0.05, 0.04)
     >>> poke, uncovered = shape_deviation(cup.vertices, cup.faces, collision_parts(cup.vertices, cup.faces)[2])
     >>> poke <= HULL_ACCURACY, uncovered < 1e-6
     (True, True)
@@ -391,7 +391,7 @@ def collision_parts(vertices: np.ndarray, faces: np.ndarray) -> tuple[str, float
     >>> kind, deviation, parts = collision_parts(box.vertices, box.faces)
     >>> kind, len(parts)
     ('hull', 1)
-    >>> cup = trimesh.creation.annulus(0.03, 0.05, 0.1)
+    >>> cup = trimesh.creation.annulus(0.03, 0.05, 0.04)
     >>> kind, deviation, parts = collision_parts(cup.vertices, cup.faces)
     >>> kind, len(parts) > 8, deviation <= 0.0011
     ('parts', True, True)

@@ -58,7 +58,8 @@ def test_a_brick_far_over_an_edge_topples_and_takes_the_blame() -> None:
 
 
 def test_a_concave_solid_gets_convex_parts_close_to_it() -> None:
-    cup = trimesh.creation.annulus(0.03, 0.05, 0.08)
+    # the ring of the docstring examples, so that one decomposition serves both in one process
+    cup = trimesh.creation.annulus(0.03, 0.05, 0.04)
     kind, deviation, parts = collision_parts(cup.vertices, cup.faces)
     assert kind == "parts" and deviation <= 0.0011
     # the parts cover the solid: every vertex of the cup is inside (or on) some part
@@ -68,7 +69,7 @@ def test_a_concave_solid_gets_convex_parts_close_to_it() -> None:
         inside |= h.contains(cup.vertices) | (np.abs(trimesh.proximity.signed_distance(h, cup.vertices)) < 1e-6)
     assert inside.all()
     # and a ring rests on the floor where it was put (its hole is not filled in)
-    replay = simulate_placements([Placement("ring", cup.vertices, cup.faces, 0.2, _pose(0.2, 0.15, 0.04))], BOX,
+    replay = simulate_placements([Placement("ring", cup.vertices, cup.faces, 0.2, _pose(0.2, 0.15, 0.02))], BOX,
                                  settle=0.5)
     assert replay.ok
 
