@@ -7,6 +7,9 @@ function; docstring examples do not (they are text).
 from __future__ import annotations
 
 import ast
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "anyorder"
@@ -97,3 +100,22 @@ def test_the_plain_data_modules_stand_alone():
 
 def test_the_checker_imports_only_model_and_errors():
     assert _offences("proofs", ("anyorder.model", "anyorder.errors")) == []
+
+
+def test_the_replay_shares_no_physics_with_the_planner():
+    """The replay judges the planner's plans: it may read plans and certificates, never the oracle's physics."""
+    modules = _modules()
+    physics = sorted(name for name in modules["anyorder.simulate"] if _within(name, ("anyorder.oracle",)))
+    assert physics == []
+    light = sorted(name for name in modules["anyorder.replay_defaults"] if name.startswith("anyorder"))
+    assert light == []
+
+
+def test_the_command_line_starts_without_mesh_or_engine_code():
+    """``anyorder --help`` and every refusal of bad arguments run before trimesh or pybullet is imported."""
+    probe = ("import sys; from anyorder.cli import build_parser; build_parser(); "
+             "print(sorted(m for m in ('trimesh', 'pybullet', 'fcl', 'osqp') if m in sys.modules))")
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "PYTHONPATH": str(PACKAGE.parent)})
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "[]"

@@ -855,7 +855,7 @@ def _run_pack(args: argparse.Namespace) -> int:
 
 
 def _add_simulate(sub: argparse._SubParsersAction) -> None:
-    from anyorder import simulate as sim
+    from anyorder import replay_defaults as sim
 
     p = sub.add_parser(
         "simulate",

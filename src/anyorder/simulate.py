@@ -51,13 +51,11 @@ from anyorder.disk_cache import cache_file, load_arrays, save_arrays
 from anyorder.errors import InputError
 from anyorder.limits import check_unique_positive
 from anyorder.model import Container
+from anyorder.replay_defaults import (DEFAULT_ANGLE_TOLERANCE, DEFAULT_DISTANCE_TOLERANCE, DEFAULT_SETTLE,
+                                      DEFAULT_TIME_STEP)
 
 HULL_ACCURACY = 0.001
 SHELL_THICKNESS = 0.001
-DEFAULT_DISTANCE_TOLERANCE = 0.01
-DEFAULT_ANGLE_TOLERANCE = 10.0
-DEFAULT_TIME_STEP = 0.001
-DEFAULT_SETTLE = 1.5
 _WALL = 0.05  # thickness of the fixed floor and wall slabs, metres
 _PART_SAMPLES = 3000  # at most, per part
 _SAMPLE_SPACING = 0.003  # metres between samples of a part when deciding to split it
