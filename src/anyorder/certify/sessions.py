@@ -473,11 +473,9 @@ class SatBufferSession(CoverageSession):
         """The plan's clauses, its selectors and its row of the overflow table."""
         from anyorder.encodings.buffered_sets import SetChainCnf, ancestor_masks, blocked_counts
 
-        if self._search is not None:
-            return [], [], blocked_counts(ancestor_masks(self.items, cdg), len(self.items))
-        if isinstance(self._cnf, SetChainCnf):
+        if self._search is not None or isinstance(self._cnf, SetChainCnf):
             counts = blocked_counts(ancestor_masks(self.items, cdg), len(self.items))
-            return [], self._cnf.selectors(counts), counts
+            return [], ([] if self._search is not None else self._cnf.selectors(counts)), counts
         clauses, selectors = self._cnf.plan_block(self._plans, cdg)
         return clauses, selectors, cdg
 
