@@ -374,3 +374,39 @@ def test_dense_box_pairs_equal_the_reduction_along_the_coordinates():
         got_a, got_b = contacts._dense_box_pairs(amin, amax, bmin, bmax)
         assert np.array_equal(got_a, np.concatenate(expected_a)) and np.array_equal(got_b, np.concatenate(expected_b))
         assert len(got_a) or n * m < 100  # the larger sets meet
+
+
+def _envelope_by_sorting(pairs, count: int, highest: bool):
+    """The envelope as written before the compiled loop: sort the pairs by point and height, keep each first."""
+    pts, tris, z = pairs
+    heights, best = np.full(count, np.nan), np.full(count, -1, dtype=np.int64)
+    order = np.lexsort((-z if highest else z, pts))
+    pts, z, tris = pts[order], z[order], tris[order]
+    first = np.ones(len(pts), dtype=bool)
+    first[1:] = pts[1:] != pts[:-1]
+    heights[pts[first]], best[pts[first]] = z[first], tris[first]
+    return heights, best
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_envelope_equals_sorting_every_pair_bit_for_bit(shapes, seed):
+    """Each point's highest (lowest) height and its triangle, first of equal ones, are those of sorting the
+    row-by-row pairs, through the whole buckets and then the split ones; ties included (a doubled layer)."""
+    triangles, points = triangles_and_hard_points(shapes, 700 + seed)
+    doubled = np.concatenate([triangles, triangles[::3]])  # the same heights twice: the first pair must win
+    for tris in (triangles, doubled):
+        for highest in (True, False):
+            grid = triangle_grid.TriangleGrid(tris)
+            for fine in (False, True):
+                got = grid.envelope(points, 1e-9, highest)
+                want = _envelope_by_sorting(_covering_as_before(grid, points, 1e-9, fine), len(points), highest)
+                assert np.isfinite(got[0]).any()
+                assert np.array_equal(got[0], want[0], equal_nan=True) and np.array_equal(got[1], want[1])
+
+
+def test_the_envelope_of_a_point_off_every_triangle_is_empty():
+    tri = np.array([[[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0]]])
+    heights, best = triangle_grid.TriangleGrid(tri).envelope(np.array([[0.9, 0.9], [5.0, 5.0]]), 0.0, True)
+    assert np.isnan(heights).all() and best.tolist() == [-1, -1]
+    heights, best = triangle_grid.TriangleGrid(tri[:0]).envelope(np.array([[0.1, 0.1]]), 0.0, False)
+    assert np.isnan(heights).all() and best.tolist() == [-1]

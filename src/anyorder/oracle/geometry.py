@@ -683,21 +683,9 @@ def surface_height_bounds(mesh: trimesh.Trimesh, points_xy: np.ndarray, side: st
 
 
 def _envelope(grid: TriangleGrid, points: np.ndarray, highest: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Max (or min) over triangles covering each point of the triangle's height there."""
-    heights = np.full(len(points), np.nan)
-    best_face = np.full(len(points), -1, dtype=np.int64)
-    pts, tris, z = grid.covering(points, eps=1e-9)
-    if len(pts) == 0:
-        return heights, best_face
-    # Sort so the winning triangle per point comes first, then keep the first.
-    key = -z if highest else z
-    order = np.lexsort((key, pts))
-    pts, z, tris = pts[order], z[order], tris[order]
-    first = np.ones(len(pts), dtype=bool)
-    first[1:] = pts[1:] != pts[:-1]
-    heights[pts[first]] = z[first]
-    best_face[pts[first]] = tris[first]
-    return heights, best_face
+    """Max (or min) over triangles covering each point of the triangle's height there, and that triangle (the
+    first of its pairs on a tie; :meth:`~anyorder.oracle.triangle_grid.TriangleGrid.envelope`)."""
+    return grid.envelope(points, eps=1e-9, highest=highest)
 
 
 # An irrational-looking shift keeps vertical rays off mesh edges and vertices.

@@ -21,6 +21,8 @@ from collections import OrderedDict
 import numpy as np
 import trimesh
 
+from anyorder.oracle.triangle_kernel import covering_pairs as _covering_pairs, envelope_kernel as _envelope_kernel
+
 _MAX_CELLS_PER_AXIS = 256
 _SUB = 3  # sub-cells per bucket side of the finer index a grid queried more than once builds
 _CACHE_SIZE = 512
@@ -213,57 +215,76 @@ class TriangleGrid:
             low[near], high[near] = self.z_low[bucket], self.z_high[bucket]
         return low, high
 
-    def covering(self, points: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Every (point, triangle) pair whose vertical projection contains the point, with the height there.
-
-        ``eps`` widens (> 0) or narrows (< 0) each triangle in barycentric terms.
-
-        Returns
-        -------
-        point_index, triangle_index : (K,) int
-        z : (K,) float
-        """
-        empty = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
-        points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    def _pairs_source(self, points: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                                      np.ndarray] | None:
+        """The points inside the grid, their buckets, and the bucket index (``start``, ``members``) to test them
+        against: the whole buckets on a grid's first query, the finer index after (the same answers)."""
         if len(points) == 0 or len(self.members) == 0:
-            return empty
+            return None
         if abs(eps) > 1e-7:
             raise ValueError(f"covering widens triangles by at most 1e-7, got eps={eps!r}")
         near, bucket = self._buckets(points)
         if len(near) == 0:
-            return empty
+            return None
         self._queries += 1
         start, members = self.start, self.members
         if self._queries > 1:  # a grid asked again is asked often: split its buckets (the same answers)
             start, members = self._fine_index()
             sub = self._sub(points[near], self._cell_of(bucket))
             bucket = bucket * (_SUB * _SUB) + sub[:, 0] * _SUB + sub[:, 1]
-        first, many = start[bucket], start[bucket + 1] - start[bucket]
-        point_of_pair = np.repeat(near, many)
-        # each pair's place in ``members``: its bucket's first plus its rank in the bucket
-        tri_of_pair = members[np.arange(int(many.sum())) + np.repeat(first - (np.cumsum(many) - many), many)]
-        if len(tri_of_pair) == 0:
-            return empty
-        # only pairs whose point is in the triangle's box can count: x first, then y on the pairs left
+        return near, bucket, start, members
+
+    def covering(self, points: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every (point, triangle) pair whose vertical projection contains the point, with the height there.
+
+        ``eps`` widens (> 0) or narrows (< 0) each triangle in barycentric terms.  The pairs come by point (in
+        the points' order), each point's triangles in the order of its bucket.
+
+        Returns
+        -------
+        point_index, triangle_index : (K,) int
+        z : (K,) float
+        """
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        source = self._pairs_source(points, eps)
+        if source is None:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0)
+        near, bucket, start, members = source
         x_low, y_low, x_high, y_high, columns = self._columns()
-        px = points[:, 0][point_of_pair]
-        keep = np.nonzero((px >= x_low[tri_of_pair]) & (px <= x_high[tri_of_pair]))[0]
-        point_of_pair, tri_of_pair, px = point_of_pair[keep], tri_of_pair[keep], px[keep]
-        py = points[:, 1][point_of_pair]
-        keep = np.nonzero((py >= y_low[tri_of_pair]) & (py <= y_high[tri_of_pair]))[0]
-        point_of_pair, tri_of_pair, px, py = point_of_pair[keep], tri_of_pair[keep], px[keep], py[keep]
-        # the same floats as computing each pair's edges and determinant afresh
-        a_x, a_y, a_z, v0x, v0y, v1x, v1y, det_all, dz_b, dz_c = columns
-        v2x, v2y = px - a_x[tri_of_pair], py - a_y[tri_of_pair]
-        det = det_all[tri_of_pair]
-        ok = np.abs(det) > 1e-18
-        safe = np.where(ok, det, 1.0)
-        u = (v2x * v1y[tri_of_pair] - v1x[tri_of_pair] * v2y) / safe
-        v = (v0x[tri_of_pair] * v2y - v2x * v0y[tri_of_pair]) / safe
-        inside = ok & (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps)
-        tri, u, v = tri_of_pair[inside], u[inside], v[inside]
-        z = a_z[tri] + u * dz_b[tri] + v * dz_c[tri]
-        return point_of_pair[inside], tri, z
+        return _covering_pairs(np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]), near,
+                               bucket, start, members, x_low, y_low, x_high, y_high, *columns, float(eps))
+
+    def envelope(self, points: np.ndarray, eps: float, highest: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Per point, the greatest (``highest``) or least height of the triangles :meth:`covering` pairs it with,
+        and which triangle gives it (the first of its pairs on a tie), without listing the pairs.
+
+        Returns
+        -------
+        heights : (N,) float
+            ``nan`` where no triangle covers the point.
+        triangle : (N,) int
+            -1 where none does.
+
+        Examples
+        --------
+        >>> tri = np.array([[[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0]],
+        ...                 [[0.0, 0.0, 2.0], [1.0, 0.0, 2.0], [0.0, 1.0, 2.0]]])
+        >>> heights, triangle = TriangleGrid(tri).envelope(np.array([[0.2, 0.2], [0.9, 0.9]]), 0.0, True)
+        >>> heights.tolist(), triangle.tolist()
+        ([2.0, nan], [1, -1])
+        """
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        heights = np.full(len(points), np.nan)
+        best = np.full(len(points), -1, dtype=np.int64)
+        source = self._pairs_source(points, eps)
+        if source is None:
+            return heights, best
+        near, bucket, start, members = source
+        x_low, y_low, x_high, y_high, columns = self._columns()
+        _envelope_kernel(np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]), near, bucket,
+                         start, members, x_low, y_low, x_high, y_high, *columns, float(eps), bool(highest), heights,
+                         best)
+        return heights, best
 
     def _columns(self) -> tuple[np.ndarray, ...]:
         """The widened boxes (:meth:`_boxes`) and the triangle terms (:meth:`_triangle_terms`) column by column,
