@@ -347,9 +347,10 @@ def test_covering_column_by_column_equals_whole_rows_bit_for_bit(shapes, seed):
 
 
 def test_a_grid_buckets_its_triangles_as_by_the_general_sort(shapes):
-    """The members of each bucket (sorted on 16-bit bucket indices) are those of a stable sort on 64-bit ones."""
-    for shape in shapes:
-        triangles = np.asarray(shape.mesh.triangles)
+    """The members of each bucket (a compiled counting sort) are those of a stable sort on 64-bit bucket indices
+    of every (triangle, bucket) pair, for the items' meshes and for moved ones at random poses."""
+    moved = [triangles_and_hard_points(shapes, 900 + seed)[0] for seed in range(4)]
+    for triangles in [np.asarray(shape.mesh.triangles) for shape in shapes] + moved:
         grid = triangle_grid.TriangleGrid(triangles)
         tri, bucket = grid._entries
         assert int(bucket.max()) < 1 << 16

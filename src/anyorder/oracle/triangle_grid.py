@@ -21,7 +21,9 @@ from collections import OrderedDict
 import numpy as np
 import trimesh
 
-from anyorder.oracle.triangle_kernel import covering_pairs as _covering_pairs, envelope_kernel as _envelope_kernel
+from anyorder.oracle.triangle_kernel import bucket_members as _bucket_members
+from anyorder.oracle.triangle_kernel import covering_pairs as _covering_pairs
+from anyorder.oracle.triangle_kernel import envelope_kernel as _envelope_kernel
 
 _MAX_CELLS_PER_AXIS = 256
 _SUB = 3  # sub-cells per bucket side of the finer index a grid queried more than once builds
@@ -59,7 +61,7 @@ class TriangleGrid:
             self.origin, self.cell, self.shape = np.zeros(2), 1.0, np.ones(2, dtype=np.int64)
             self.start, self.members = np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64)
             self._z = (np.full(1, np.inf), np.full(1, -np.inf))
-            self._terms, self._box, self._fine, self._queries, self._cols = None, None, None, 0, None
+            self._terms, self._box, self._fine, self._queries, self._rows_data = None, None, None, 0, None
             return
         lo, hi = _corner_extremes(self.triangles[:, :, :2])
         self._lo, self._hi = lo, hi
@@ -69,28 +71,30 @@ class TriangleGrid:
         self._extent = np.maximum(size[:, 0], size[:, 1])  # the larger side of each triangle's xy box
         self.cell = max(float(np.median(self._extent)), float(np.max(span)) / _MAX_CELLS_PER_AXIS, 1e-6)
         self.shape = np.maximum(np.ceil(span / self.cell).astype(np.int64), 1)
-        c_lo = self._cells(lo)
-        c_hi = self._cells(hi)
-        counts = (c_hi - c_lo + 1).prod(axis=1)
-        tri = np.repeat(np.arange(n), counts)
-        local = np.arange(len(tri)) - np.repeat(np.cumsum(counts) - counts, counts)
-        width_y = (c_hi[:, 1] - c_lo[:, 1] + 1)[tri]
-        along_x, along_y = np.divmod(local, width_y)
-        bucket = (c_lo[tri, 0] + along_x) * self.shape[1] + c_lo[tri, 1] + along_y
-        # at most 256 x 256 buckets: their indices fit 16 bits, where a stable sort is a radix sort (a stable
-        # sort's order is the only one, whatever the key's type)
-        narrow = int(self.shape.prod()) <= 1 << 16
-        order = np.argsort(bucket.astype(np.uint16) if narrow else bucket, kind="stable")
-        self.members = tri[order]
-        cells = int(self.shape.prod())
-        self.start = np.concatenate([[0], np.cumsum(np.bincount(bucket, minlength=cells))])
+        self._c_lo, self._c_hi = self._cells(lo), self._cells(hi)
+        # each bucket's triangles in increasing order (a counting sort, compiled)
+        self.start, self.members = _bucket_members(self._c_lo, self._c_hi, int(self.shape[1]), int(self.shape.prod()))
         self._z: tuple[np.ndarray, np.ndarray] | None = None  # the buckets' z ranges, when first asked
-        self._entries = (tri, bucket)  # every (triangle, bucket) pair, for the finer index
+        self._pairs: tuple[np.ndarray, np.ndarray] | None = None
         self._fine: tuple[np.ndarray, np.ndarray] | None = None
         self._terms: np.ndarray | None = None
         self._box: np.ndarray | None = None
-        self._cols: tuple | None = None
+        self._rows_data: np.ndarray | None = None
         self._queries = 0
+
+    @property
+    def _entries(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every (triangle, bucket) pair, triangle by triangle, each triangle's buckets x-major: for the finer
+        index (made when first asked)."""
+        if self._pairs is None:
+            c_lo, c_hi = self._c_lo, self._c_hi
+            counts = (c_hi - c_lo + 1).prod(axis=1)
+            tri = np.repeat(np.arange(len(c_lo)), counts)
+            local = np.arange(len(tri)) - np.repeat(np.cumsum(counts) - counts, counts)
+            width_y = (c_hi[:, 1] - c_lo[:, 1] + 1)[tri]
+            along_x, along_y = np.divmod(local, width_y)
+            self._pairs = (tri, (c_lo[tri, 0] + along_x) * self.shape[1] + c_lo[tri, 1] + along_y)
+        return self._pairs
 
     @property
     def z_low(self) -> np.ndarray:
@@ -250,9 +254,8 @@ class TriangleGrid:
         if source is None:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0)
         near, bucket, start, members = source
-        x_low, y_low, x_high, y_high, columns = self._columns()
         return _covering_pairs(np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]), near,
-                               bucket, start, members, x_low, y_low, x_high, y_high, *columns, float(eps))
+                               bucket, start, members, self._rows(), float(eps))
 
     def envelope(self, points: np.ndarray, eps: float, highest: bool) -> tuple[np.ndarray, np.ndarray]:
         """Per point, the greatest (``highest``) or least height of the triangles :meth:`covering` pairs it with,
@@ -280,20 +283,17 @@ class TriangleGrid:
         if source is None:
             return heights, best
         near, bucket, start, members = source
-        x_low, y_low, x_high, y_high, columns = self._columns()
         _envelope_kernel(np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]), near, bucket,
-                         start, members, x_low, y_low, x_high, y_high, *columns, float(eps), bool(highest), heights,
-                         best)
+                         start, members, self._rows(), float(eps), bool(highest), heights, best)
         return heights, best
 
-    def _columns(self) -> tuple[np.ndarray, ...]:
-        """The widened boxes (:meth:`_boxes`) and the triangle terms (:meth:`_triangle_terms`) column by column,
-        each contiguous (the same floats; a pair gathers only the columns it still needs)."""
-        if self._cols is None:
-            box, terms = self._boxes(), self._triangle_terms()
-            self._cols = (*(np.ascontiguousarray(box[:, k]) for k in range(4)),
-                          tuple(np.ascontiguousarray(terms[:, k]) for k in range(10)))
-        return self._cols
+    def _rows(self) -> np.ndarray:
+        """The widened boxes (:meth:`_boxes`) and the triangle terms (:meth:`_triangle_terms`) side by side, one
+        triangle per row, (T, 14) and contiguous: what the compiled pair test reads of a triangle, in one place
+        (the same floats)."""
+        if self._rows_data is None:
+            self._rows_data = np.ascontiguousarray(np.concatenate([self._boxes(), self._triangle_terms()], axis=1))
+        return self._rows_data
 
 
 def _facing(mesh: trimesh.Trimesh, side: str) -> np.ndarray:

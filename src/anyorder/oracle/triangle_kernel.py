@@ -15,12 +15,14 @@ import numpy as np
 from numba import njit
 
 
-# The test of one pair, written out in both loops (a call per pair, with its twenty arrays, costs more than
-# the test): the widened xy box, x then y; a determinant too small to divide by; the barycentric coordinates.
+# The test of one pair, written out in both loops (a call per pair costs more than the test): the widened xy
+# box, x then y; a determinant too small to divide by; the barycentric coordinates.  ``rows`` holds one
+# triangle per row (:meth:`~anyorder.oracle.triangle_grid.TriangleGrid._rows`), so a pair reads one place in
+# memory: its box (x low, y low, x high, y high), a's x, y, z, the edges b - a and c - a in x and y, their
+# determinant, and b's and c's z minus a's.
 
 @njit(cache=True, nogil=True)
-def covering_pairs(xs, ys, near, bucket, start, members, x_low, y_low, x_high, y_high, a_x, a_y, a_z, v0x, v0y,
-                   v1x, v1y, det_all, dz_b, dz_c, eps):  # pragma: no cover
+def covering_pairs(xs, ys, near, bucket, start, members, rows, eps):  # pragma: no cover
     """Every (point, triangle, height) with the point in the triangle, the points in the order of ``near``."""
     total = 0
     for k in range(len(near)):
@@ -35,20 +37,21 @@ def covering_pairs(xs, ys, near, bucket, start, members, x_low, y_low, x_high, y
         px, py = xs[p], ys[p]
         for s in range(start[bucket[k]], start[bucket[k] + 1]):
             t = members[s]
-            if not (px >= x_low[t] and px <= x_high[t]):
+            r = rows[t]
+            if not (px >= r[0] and px <= r[2]):
                 continue
-            if not (py >= y_low[t] and py <= y_high[t]):
+            if not (py >= r[1] and py <= r[3]):
                 continue
-            det = det_all[t]
+            det = r[11]
             if not abs(det) > 1e-18:
                 continue
-            v2x = px - a_x[t]
-            v2y = py - a_y[t]
-            u = (v2x * v1y[t] - v1x[t] * v2y) / det
-            v = (v0x[t] * v2y - v2x * v0y[t]) / det
+            v2x = px - r[4]
+            v2y = py - r[5]
+            u = (v2x * r[10] - r[9] * v2y) / det
+            v = (r[7] * v2y - v2x * r[8]) / det
             if not (u >= -eps and v >= -eps and u + v <= one_eps):
                 continue
-            z = a_z[t] + u * dz_b[t] + v * dz_c[t]
+            z = r[6] + u * r[12] + v * r[13]
             out_point[n] = p
             out_tri[n] = t
             out_z[n] = z
@@ -57,8 +60,7 @@ def covering_pairs(xs, ys, near, bucket, start, members, x_low, y_low, x_high, y
 
 
 @njit(cache=True, nogil=True)
-def envelope_kernel(xs, ys, near, bucket, start, members, x_low, y_low, x_high, y_high, a_x, a_y, a_z, v0x, v0y,
-                    v1x, v1y, det_all, dz_b, dz_c, eps, highest, heights, best):  # pragma: no cover
+def envelope_kernel(xs, ys, near, bucket, start, members, rows, eps, highest, heights, best):  # pragma: no cover
     """Fill ``heights`` and ``best`` with each point's highest (lowest) height and its triangle: the first of
     its pairs (in :func:`covering_pairs`' order) with the greatest (least) height, a nan height losing to any
     other; where every pair's height is nan, the first pair's."""
@@ -70,23 +72,51 @@ def envelope_kernel(xs, ys, near, bucket, start, members, x_low, y_low, x_high, 
         value = np.nan
         for s in range(start[bucket[k]], start[bucket[k] + 1]):
             t = members[s]
-            if not (px >= x_low[t] and px <= x_high[t]):
+            r = rows[t]
+            if not (px >= r[0] and px <= r[2]):
                 continue
-            if not (py >= y_low[t] and py <= y_high[t]):
+            if not (py >= r[1] and py <= r[3]):
                 continue
-            det = det_all[t]
+            det = r[11]
             if not abs(det) > 1e-18:
                 continue
-            v2x = px - a_x[t]
-            v2y = py - a_y[t]
-            u = (v2x * v1y[t] - v1x[t] * v2y) / det
-            v = (v0x[t] * v2y - v2x * v0y[t]) / det
+            v2x = px - r[4]
+            v2y = py - r[5]
+            u = (v2x * r[10] - r[9] * v2y) / det
+            v = (r[7] * v2y - v2x * r[8]) / det
             if not (u >= -eps and v >= -eps and u + v <= one_eps):
                 continue
-            z = a_z[t] + u * dz_b[t] + v * dz_c[t]
+            z = r[6] + u * r[12] + v * r[13]
             if found == -1 or (z == z and (value != value or (z > value if highest else z < value))):
                 value = z
                 found = t
         if found != -1:
             heights[p] = value
             best[p] = found
+
+
+@njit(cache=True, nogil=True)
+def bucket_members(c_lo, c_hi, width, cells):  # pragma: no cover
+    """The bucket index of a grid: ``start`` (cells + 1) and ``members``, each triangle listed in every bucket
+    (x * width + y) of its cell range ``c_lo``..``c_hi``, each bucket's triangles in increasing order.
+
+    A counting sort of the (triangle, bucket) pairs by bucket, pairs taken triangle by triangle: the order a
+    stable sort of those pairs by bucket gives.
+    """
+    count = np.zeros(cells, dtype=np.int64)
+    for t in range(len(c_lo)):
+        for x in range(c_lo[t, 0], c_hi[t, 0] + 1):
+            for y in range(c_lo[t, 1], c_hi[t, 1] + 1):
+                count[x * width + y] += 1
+    start = np.zeros(cells + 1, dtype=np.int64)
+    for b in range(cells):
+        start[b + 1] = start[b] + count[b]
+    place = start[:-1].copy()
+    members = np.empty(start[cells], dtype=np.int64)
+    for t in range(len(c_lo)):
+        for x in range(c_lo[t, 0], c_hi[t, 0] + 1):
+            for y in range(c_lo[t, 1], c_hi[t, 1] + 1):
+                b = x * width + y
+                members[place[b]] = t
+                place[b] += 1
+    return start, members
