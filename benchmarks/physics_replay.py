@@ -9,6 +9,11 @@ replayed by the same simulator:
            its CPU seconds and rejections by check); ``--before FILE --before-count K``
            plans the first K sets also without the balance on the points that touch,
            in the same process, for a side-by-side cost.
+``compare`` plan the same sets with the planner on ``PYTHONPATH`` and, set by set,
+           with another source tree (``--base-src``) into ``--before``: two planning
+           processes fed one set at a time, only one of them at work, the two going
+           first in turn (the one second finds the set's meshes in the disk cache), so
+           that the CPU seconds of both stand side by side under the same load.
 ``certify`` certify each set of a dataset (NDOP, in the container the results file
            ``--results`` (default ``docs/scale/ndop.jsonl``) certified it in, with its
            category's time limit there as CPU seconds of the process, so that the
@@ -110,7 +115,42 @@ def plan_sets(dataset: Path, count: int, out: Path, before: Path | None = None, 
             _plan_set(entry, before, touching_balance=False)
 
 
-def _plan_set(entry: dict, out: Path, touching_balance: bool = True) -> None:
+def compare_sets(dataset: Path, count: int, out: Path, before: Path, base_src: Path) -> None:
+    """Plan the first ``count`` sets with this tree's planner into ``out`` and with ``base_src``'s into ``before``,
+    set by set in two long-lived processes (``serve``), one at work at a time, going first in turn."""
+    import os
+    import subprocess
+
+    lines = [json.loads(line) for line in dataset.read_text().splitlines() if line.strip()][:count]
+    here = os.environ.get("PYTHONPATH", "")
+    workers = []
+    for path, src in ((out, here), (before, str(base_src))):
+        env = dict(os.environ, PYTHONPATH=src)
+        workers.append(subprocess.Popen([sys.executable, __file__, "serve", "-o", str(path)], env=env,
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True))
+    try:
+        for k, entry in enumerate(lines):
+            for worker in (workers if k % 2 == 0 else workers[::-1]):
+                worker.stdin.write(json.dumps(entry) + "\n")
+                worker.stdin.flush()
+                print(("new  " if worker is workers[0] else "base ") + worker.stdout.readline().strip(), flush=True)
+    finally:
+        for worker in workers:
+            worker.stdin.close()
+            worker.wait()
+
+
+def serve(out: Path) -> None:
+    """Plan each set given as a JSON line on standard input into ``out``; answer each with one line."""
+    for line in sys.stdin:
+        entry = json.loads(line)
+        _plan_set(entry, out, quiet=True)
+        row = next((r for r in map(json.loads, out.read_text().splitlines()) if r["id"] == entry["id"]), {})
+        print(entry["id"], row.get("packed"), row.get("container", {}).get("name"), row.get("cpu_seconds"),
+              flush=True)
+
+
+def _plan_set(entry: dict, out: Path, touching_balance: bool = True, quiet: bool = False) -> None:
     """One set: its offline container or the next larger ones of the default catalogue, until one packs."""
     from anyorder.model import Plan
     from anyorder.oracle.catalogue import default_catalogue
@@ -150,8 +190,10 @@ def _plan_set(entry: dict, out: Path, touching_balance: bool = True) -> None:
     row["seconds"] = round(time.perf_counter() - start, 2)
     row["cpu_seconds"] = round(time.process_time() - cpu, 2)
     row["rejections"] = rejections
+    row["src"] = str(Path(sys.modules[HeightmapPlanner.__module__].__file__).resolve().parents[2])
     _append(out, row)
-    print(entry["id"], row["packed"], row.get("container", {}).get("name"), row["cpu_seconds"], flush=True)
+    if not quiet:
+        print(entry["id"], row["packed"], row.get("container", {}).get("name"), row["cpu_seconds"], flush=True)
 
 
 def _replay_one(placements, container, out: Path, row: dict) -> None:
@@ -281,6 +323,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--before", type=Path, default=None,
                    help="also plan without the balance on the points that touch, into this file, set by set")
     p.add_argument("--before-count", type=int, default=0, help="... for the first this many sets")
+    q = sub.add_parser("compare")
+    q.add_argument("dataset", type=Path)
+    q.add_argument("--count", type=int, default=30)
+    q.add_argument("-o", "--output", type=Path, required=True)
+    q.add_argument("--before", type=Path, required=True, help="the plans of the other tree's planner")
+    q.add_argument("--base-src", type=Path, required=True, help="the other tree's src folder")
+    v = sub.add_parser("serve")
+    v.add_argument("-o", "--output", type=Path, required=True)
     c = sub.add_parser("certify")
     c.add_argument("dataset", type=Path)
     c.add_argument("--count", type=int, default=10)
@@ -298,6 +348,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.step == "plan":
         plan_sets(args.dataset, args.count, args.output, args.before, args.before_count)
+    elif args.step == "compare":
+        compare_sets(args.dataset, args.count, args.output, args.before, args.base_src)
+    elif args.step == "serve":
+        serve(args.output)
     elif args.step == "certify":
         ids = None if args.ids is None else args.ids.split(",")
         certify_sets(args.dataset, args.count, args.results, args.output, ids)

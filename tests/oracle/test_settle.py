@@ -15,9 +15,10 @@ from anyorder.model import CDG, Container, Item, Plan, Pose
 from anyorder.oracle.base import FRICTION_SAFETY, TILT_MARGIN_DEGREES, TOUCH_TOLERANCE, PhysicsParams
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.collision import CollisionScene
-from anyorder.oracle.contacts import ENVIRONMENT, environment_contacts, find_contacts
+from anyorder.oracle.contacts import ENVIRONMENT, Contact, environment_contacts, find_contacts
 from anyorder.oracle.geometry import make_pose, place, support_margin
 from anyorder.oracle.items import items_from_json, load_shape
+from anyorder.oracle.load_margin import LOAD_MARGIN, load_supports
 from anyorder.oracle.planner import HeightmapPlanner
 from anyorder.oracle.settle import MAX_TILT_DEGREES, settle
 from anyorder.oracle.stability import pile_equilibrium
@@ -292,6 +293,79 @@ def test_the_planner_does_not_keep_the_clamp_on_the_rocking_fork() -> None:
         moved = np.asarray(result.poses["extra_large_clamp"].translation) - np.asarray(
             poses["extra_large_clamp"].translation)
         assert np.linalg.norm(moved) > 0.005
+
+
+def _touching_pile(name: str):
+    """A recorded pile and its contacts as the planner's balance on the points that touch takes them."""
+    container, items, order, poses = _recorded_case(name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        bodies = [place(load_shape(items[v]), poses[v]) for v in order]
+    touching = [c for c in find_contacts(bodies, container) if c.b not in ENVIRONMENT] + [
+        c for b in bodies for c in environment_contacts(b, container, TOUCH_TOLERANCE)]
+    return container, items, order, poses, bodies, touching
+
+
+def test_the_load_margin_rejects_both_clamp_poses_that_rocked_the_fork() -> None:
+    balanced = PhysicsParams(mu=0.5 / FRICTION_SAFETY)
+    for name in ("clamp_on_fork.json", "clamp_on_fork_replanned.json"):
+        _, _, order, _, bodies, touching = _touching_pile(name)
+        supports = load_supports(order, touching, LOAD_MARGIN)
+        assert supports.carriers == ("fork",) and supports.narrow == ()  # the fork carries; its triangle is 5 mm wide
+        result = pile_equilibrium(bodies, supports.contacts, balanced)
+        assert not result.stable and result.worst_body in ("fork", "extra_large_clamp")
+        assert pile_equilibrium(bodies[:2], load_supports(order[:2], touching).contacts, balanced).stable
+    # why the re-planned pose was accepted: it balances on the fork's floor contacts within 0.1 mm
+    _, _, order, _, bodies, touching = _touching_pile("clamp_on_fork_replanned.json")
+    assert pile_equilibrium(bodies, touching, balanced).stable
+    fork = bodies[0]
+    floor = np.array([c.point for c in touching if c.a == "fork" and c.b == "floor"])
+    assert 0.0 < support_margin(floor[:, :2], fork.com[:2])[0] < LOAD_MARGIN
+
+
+def test_the_planner_lays_the_clamp_where_the_fork_does_not_carry_it() -> None:
+    _, items, order, poses, _, _ = _touching_pile("clamp_on_fork_replanned.json")
+    # fork and cups where they were, in the next larger box (in the mailer nothing else beside them holds the clamp)
+    container = Container("medium-box", 0.3, 0.22, 0.15)
+    prior = Plan(tuple(order), dict(poses), CDG(tuple(order)))
+    fixed = {v: poses[v] for v in order[:-1]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        without = HeightmapPlanner(load_margin=0.0)
+        kept = without.plan([items[v] for v in order], container, fixed=fixed, prior=prior)
+        planner = HeightmapPlanner()
+        result = planner.plan([items[v] for v in order], container, fixed=fixed, prior=prior)
+    clamp = poses["extra_large_clamp"].matrix()
+    assert isinstance(kept, Plan) and np.allclose(kept.poses["extra_large_clamp"].matrix(), clamp, atol=1e-9)
+    assert planner.stats["rejections"].get("load", 0) >= 1  # the prior pose, over the fork
+    assert isinstance(result, Plan)
+    assert not np.allclose(result.poses["extra_large_clamp"].matrix(), clamp, atol=1e-3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        bodies = [place(load_shape(items[v]), result.poses[v]) for v in order]
+    touching = [c for c in find_contacts(bodies, container) if c.b not in ENVIRONMENT] + [
+        c for b in bodies for c in environment_contacts(b, container, TOUCH_TOLERANCE)]
+    supports = load_supports(order, touching, LOAD_MARGIN)
+    assert not supports.narrow
+    assert pile_equilibrium(bodies, supports.contacts, PhysicsParams(mu=0.5 / FRICTION_SAFETY)).stable
+
+
+def test_a_load_well_inside_its_carrier_on_the_floor_is_accepted_and_a_thin_carrier_carries_nothing() -> None:
+    container = Container("c", 0.3, 0.2, 0.1)
+    slab = Item("slab", "box:0.2,0.1,0.01")
+    brick = Item("brick", "box:0.1,0.08,0.04")
+    at = {"slab": make_pose(np.eye(3), (0.15, 0.1, 0.005)), "brick": make_pose(np.eye(3), (0.15, 0.1, 0.03))}
+    planner = HeightmapPlanner(resolution=0.01)
+    result = planner.plan([slab, brick], container, fixed={"slab": at["slab"]},
+                          prior=Plan(("slab", "brick"), at, CDG(("slab", "brick"))))
+    assert isinstance(result, Plan) and planner.stats["rejections"].get("load", 0) == 0
+    assert np.allclose(result.poses["brick"].matrix(), at["brick"].matrix(), atol=1e-9)
+    # the same brick on a rod 3 mm wide: its floor contacts have no point 2 mm inside them
+    up = np.array([0.0, 0.0, 1.0])
+    rod = [Contact("rod", "floor", np.array([x, y, 0.0]), up) for x in (0.05, 0.25) for y in (0.1, 0.103)]
+    held = rod + [Contact("brick", "rod", np.array([0.15, 0.1015, 0.003]), up)]
+    assert load_supports(["rod", "brick"], held).narrow == ("rod",)
+    assert load_supports(["rod"], rod).carriers == ()  # unloaded, it is not asked
 
 
 def test_an_item_starting_sunk_into_the_surfaces_below_is_rejected_not_an_error() -> None:

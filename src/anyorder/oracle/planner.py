@@ -91,6 +91,7 @@ from anyorder.oracle.geometry import ItemShape, make_pose, place
 from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
 from anyorder.oracle.heightmap import DEFAULT_RESOLUTION, Heightmap, OrientedMaps, cached_oriented_maps
 from anyorder.oracle.items import load_shape
+from anyorder.oracle.load_margin import LOAD_MARGIN, load_supports
 from anyorder.oracle.loading import loading_blocked, loading_obstructions
 from anyorder.oracle.request import check_request, linear_extension
 from anyorder.oracle.settle import Settled, out_of_reach, settle
@@ -283,6 +284,12 @@ class HeightmapPlanner:
         Every pile must also balance upright with its contacts with the floor
         and walls within ``TOUCH_TOLERANCE`` (0.1 mm) alone, the points that
         really touch (default True).
+    load_margin : float
+        Metres; with ``touching_balance``, an item standing on the floor alone
+        that carries another must also balance with its load at least this far
+        inside the polygon of its floor contacts within ``TOUCH_TOLERANCE``
+        (``LOAD_MARGIN``, 2 mm; :mod:`anyorder.oracle.load_margin`).  0 leaves
+        it out.
 
     Attributes
     ----------
@@ -317,6 +324,7 @@ class HeightmapPlanner:
         backtracks: int = 6,
         tilt_margin: float = TILT_MARGIN_DEGREES,
         touching_balance: bool = True,
+        load_margin: float = LOAD_MARGIN,
     ) -> None:
         if not resolution > 0:
             raise InputError(f"the heightmap resolution must be positive, got {resolution!r}")
@@ -334,6 +342,8 @@ class HeightmapPlanner:
             raise InputError(f"backtracks must be non-negative, got {backtracks!r}")
         if not 0.0 <= tilt_margin < 45.0:
             raise InputError(f"tilt_margin must lie in [0, 45) degrees, got {tilt_margin!r}")
+        if not 0.0 <= load_margin < 0.05:
+            raise InputError(f"load_margin must lie in [0, 0.05) metres, got {load_margin!r}")
         self.resolution = float(resolution)
         self.yaw_steps = int(yaw_steps)
         self.gripper = gripper if gripper is not None else Gripper()
@@ -348,6 +358,7 @@ class HeightmapPlanner:
         self.backtracks = int(backtracks)
         self.tilt_margin = float(tilt_margin)
         self.touching_balance = bool(touching_balance)
+        self.load_margin = float(load_margin)
         self._backtracks_left = 0
         self.stats: dict[str, Any] = {}
         # orientations found to offer no grasp at all (grasps move with the item, so this holds anywhere)
@@ -896,15 +907,36 @@ class HeightmapPlanner:
             # within 0.5 mm a thin item's line of contact with the floor widens into a strip that can hold a load
             # from above; the same pile must stand on the floor and walls within 0.1 mm
             touching = environment_contacts(body, pile.container, TOUCH_TOLERANCE)
-            result = pile_equilibrium(
-                [b for b in others if b.id in group] + [body], _touching_contacts(pile.contacts + contacts,
-                                                                                  pile.touching + touching),
-                self._balance_params,
-            )
+            members = [b for b in others if b.id in group] + [body]
+            held = _touching_contacts(pile.contacts + contacts, pile.touching + touching)
+            result = pile_equilibrium(members, held, self._balance_params)
             if not result.stable:
                 return self._rejected("touching", f"the pile is not in equilibrium on the floor and walls within "
                                       f"{1000 * TOUCH_TOLERANCE:g} mm ({result.worst_body} moves)")
+            if self.load_margin > 0.0:
+                reason = self._load_margin_reason(members, held)
+                if reason is not None:
+                    return self._rejected("load", reason)
         return _Verdict(None, tool, chosen, contacts, touching=touching)
+
+    def _load_margin_reason(self, members: Sequence[PlacedBody], held: Sequence[Any]) -> str | None:
+        """Why the group ``members`` fails the load margin on its contacts ``held`` (the points that touch), or None.
+
+        An item standing on the floor alone that carries another must balance with its load at least
+        ``load_margin`` inside its floor contacts (:func:`~anyorder.oracle.load_margin.load_supports`).
+        """
+        supports = load_supports([b.id for b in members], held, self.load_margin)
+        margin = f"{1000 * self.load_margin:g} mm"
+        if supports.narrow:
+            return (f"{supports.narrow[0]} carries a load on floor contacts with no point {margin} inside them "
+                    f"(within {1000 * TOUCH_TOLERANCE:g} mm)")
+        if not supports.carriers:
+            return None
+        result = pile_equilibrium(members, supports.contacts, self._balance_params)
+        if result.stable:
+            return None
+        return (f"the pile is not in equilibrium with the load of {', '.join(supports.carriers)} {margin} inside "
+                f"its floor contacts ({result.worst_body} moves)")
 
     def _rejected(self, check: str, reason: str, ungraspable: bool = False) -> _Verdict:
         self.stats["rejections"][check] = self.stats["rejections"].get(check, 0) + 1
