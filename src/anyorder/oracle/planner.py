@@ -24,7 +24,10 @@ checked for containment, non-interference (python-fcl, touching within the penet
 tolerance), a collision-free top-down load of item plus gripper (the first
 grasp that loads; it is recorded in ``plan.grasps``), and static equilibrium
 (active-set NNLS) of the bodies the new one touches, directly or through others (the
-rest of the pile is unchanged).  Finally the plan's CDG is built from the
+rest of the pile is unchanged), with the planner's margins: friction ``mu / 1.25``,
+gravity tilted 3 degrees, the floor and walls within 0.1 mm, and an item on the
+floor that carries another balanced with its load 2 mm inside its floor contacts
+(:mod:`anyorder.oracle.load_margin`).  Finally the plan's CDG is built from the
 placed bodies and repaired so that every down-set is a stable, loadable pile
 (:func:`anyorder.oracle.cdg.exact_cdg`).  Before any of this, cheap capacity bounds
 (:mod:`anyorder.oracle.capacity`: extents of every orientation, total volume) refute a request
