@@ -15,11 +15,30 @@ import numpy as np
 from numba import njit
 
 
-# The test of one pair, written out in both loops (a call per pair costs more than the test): the widened xy
-# box, x then y; a determinant too small to divide by; the barycentric coordinates.  ``rows`` holds one
+# The test of one pair, inlined into both loops by numba (a call per pair would cost more than the test): the
+# widened xy box, x then y; a determinant too small to divide by; the barycentric coordinates.  ``rows`` holds one
 # triangle per row (:meth:`~anyorder.oracle.triangle_grid.TriangleGrid._rows`), so a pair reads one place in
 # memory: its box (x low, y low, x high, y high), a's x, y, z, the edges b - a and c - a in x and y, their
 # determinant, and b's and c's z minus a's.
+
+@njit(cache=True, nogil=True, inline="always")
+def _pair_height(px, py, r, eps, one_eps):  # pragma: no cover
+    """(True, the triangle's height at the point) if the point is in the widened triangle ``r``, else (False, 0)."""
+    if not (px >= r[0] and px <= r[2]):
+        return False, 0.0
+    if not (py >= r[1] and py <= r[3]):
+        return False, 0.0
+    det = r[11]
+    if not abs(det) > 1e-18:
+        return False, 0.0
+    v2x = px - r[4]
+    v2y = py - r[5]
+    u = (v2x * r[10] - r[9] * v2y) / det
+    v = (r[7] * v2y - v2x * r[8]) / det
+    if not (u >= -eps and v >= -eps and u + v <= one_eps):
+        return False, 0.0
+    return True, r[6] + u * r[12] + v * r[13]
+
 
 @njit(cache=True, nogil=True)
 def covering_pairs(xs, ys, near, bucket, start, members, rows, eps):  # pragma: no cover
@@ -38,20 +57,9 @@ def covering_pairs(xs, ys, near, bucket, start, members, rows, eps):  # pragma: 
         for s in range(start[bucket[k]], start[bucket[k] + 1]):
             t = members[s]
             r = rows[t]
-            if not (px >= r[0] and px <= r[2]):
+            hit, z = _pair_height(px, py, r, eps, one_eps)
+            if not hit:
                 continue
-            if not (py >= r[1] and py <= r[3]):
-                continue
-            det = r[11]
-            if not abs(det) > 1e-18:
-                continue
-            v2x = px - r[4]
-            v2y = py - r[5]
-            u = (v2x * r[10] - r[9] * v2y) / det
-            v = (r[7] * v2y - v2x * r[8]) / det
-            if not (u >= -eps and v >= -eps and u + v <= one_eps):
-                continue
-            z = r[6] + u * r[12] + v * r[13]
             out_point[n] = p
             out_tri[n] = t
             out_z[n] = z
@@ -73,20 +81,9 @@ def envelope_kernel(xs, ys, near, bucket, start, members, rows, eps, highest, he
         for s in range(start[bucket[k]], start[bucket[k] + 1]):
             t = members[s]
             r = rows[t]
-            if not (px >= r[0] and px <= r[2]):
+            hit, z = _pair_height(px, py, r, eps, one_eps)
+            if not hit:
                 continue
-            if not (py >= r[1] and py <= r[3]):
-                continue
-            det = r[11]
-            if not abs(det) > 1e-18:
-                continue
-            v2x = px - r[4]
-            v2y = py - r[5]
-            u = (v2x * r[10] - r[9] * v2y) / det
-            v = (r[7] * v2y - v2x * r[8]) / det
-            if not (u >= -eps and v >= -eps and u + v <= one_eps):
-                continue
-            z = r[6] + u * r[12] + v * r[13]
             if found == -1 or (z == z and (value != value or (z > value if highest else z < value))):
                 value = z
                 found = t
