@@ -249,3 +249,36 @@ def test_tilted_boxes_agree_with_a_dense_definition(offset, angles_a, angles_b):
     assume(strong or free)
     event("blocked" if strong else "free")
     assert blocks_loading(other, item) == strong
+
+
+def _apple_beside_soup() -> tuple[PlacedBody, PlacedBody, Container]:
+    """The recorded apple and tomato soup can of tests/data/apple_over_soup.json, placed."""
+    import json
+    import warnings
+    from pathlib import Path
+
+    from anyorder.model import Item, Pose
+    from anyorder.oracle.geometry import place
+    from anyorder.oracle.items import load_shape
+
+    doc = json.loads((Path(__file__).resolve().parents[1] / "data" / "apple_over_soup.json").read_text())
+    c = doc["container"]
+    placed = {}
+    for entry in doc["items"]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # the soup's open scan is replaced by its hull
+            shape = load_shape(Item(entry["id"], entry["source"], mass=entry["mass"]))
+        placed[entry["id"]] = place(shape, Pose.from_matrix(doc["poses"][entry["id"]]))
+    return placed["apple"], placed["tomato_soup_can"], Container(c["name"], c["length"], c["width"], c["height"])
+
+
+def test_the_recorded_apple_is_in_the_soups_way_within_0_4_mm() -> None:
+    apple, soup, box = _apple_beside_soup()
+    assert loading_obstructions(soup, None, [apple], box, tolerance=0.0004) == ["apple"]
+
+
+@pytest.mark.xfail(strict=True, reason="known defect: the planner allows 0.5 mm of touching where the checker shrinks "
+                                       "both shapes by half of it; see docs/results.md, 10-item QOP on all 100 sets")
+def test_the_recorded_apple_blocks_the_soup_at_the_planners_tolerance_as_the_checker_finds() -> None:
+    apple, soup, box = _apple_beside_soup()
+    assert loading_obstructions(soup, None, [apple], box) == ["apple"]
