@@ -228,8 +228,16 @@ def _yaw_equivalent(a: np.ndarray, b: np.ndarray) -> bool:
     return False
 
 
-def _hull_ring(points: np.ndarray) -> list[int]:
-    """Indices of the 2-D convex hull, counter-clockwise; two ends for collinear points, one for coincident."""
+def hull_ring(points: np.ndarray) -> list[int]:
+    """Indices of the 2-D convex hull, counter-clockwise; two ends for collinear points, one for coincident.
+
+    Examples
+    --------
+    >>> hull_ring(np.array([[0.0, 0.0], [1.0, 0.0], [0.5, 0.2], [0.0, 1.0]]))
+    [0, 1, 3]
+    >>> hull_ring(np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]))
+    [0, 2]
+    """
     from scipy.spatial import ConvexHull, QhullError
 
     centred = points - points.mean(axis=0)
@@ -277,7 +285,7 @@ def support_margin(points_xy: np.ndarray, centre: Sequence[float]) -> tuple[floa
     """
     points = np.asarray(points_xy, dtype=float).reshape(-1, 2)
     c = np.asarray(centre, dtype=float)[:2]
-    ring = _hull_ring(points)
+    ring = hull_ring(points)
     if len(ring) == 1:
         return -float(np.linalg.norm(c - points[ring[0]])), points[ring[0]].copy(), (ring[0],)
     start = points[ring]

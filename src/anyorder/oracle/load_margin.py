@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from anyorder.oracle.contacts import ENVIRONMENT, FLOOR, Contact
+from anyorder.oracle.geometry import hull_ring
 from anyorder.oracle.stability import SUPPORT_MIN_NZ
 
 LOAD_MARGIN = 0.002
@@ -67,15 +68,11 @@ def shrink_polygon(points_xy: np.ndarray, margin: float) -> np.ndarray:
     >>> shrink_polygon(square, 0.6).shape
     (0, 2)
     """
-    from scipy.spatial import ConvexHull, QhullError
-
     points = np.asarray(points_xy, dtype=float).reshape(-1, 2)
-    if len(points) < 3:
+    corners = hull_ring(points)
+    if len(corners) < 3:  # collinear or coincident: no inside
         return np.zeros((0, 2))
-    try:
-        ring = points[ConvexHull(points).vertices]  # counter-clockwise
-    except QhullError:  # collinear or coincident: no inside
-        return np.zeros((0, 2))
+    ring = points[corners]  # counter-clockwise
     polygon = ring
     for start, end in zip(ring, np.roll(ring, -1, axis=0)):
         edge = end - start
