@@ -246,16 +246,11 @@ def _compile_kernels() -> None:
     # numba compiles the proof kernel and the triangle grid's loops on a machine's first use (tens of seconds,
     # then seconds to load from the disk cache in each new process): not a set's work, and the CPU limit's
     # backstop timer must not interrupt the compiler (its error would end the set, not a timeout).
-    import numpy as np
-
-    from anyorder.oracle.triangle_grid import TriangleGrid
+    from anyorder.oracle.triangle_grid import compile_kernels
     from anyorder.proofs.drup import elaborate_lrat
 
     elaborate_lrat([[1, 2], [-1, 2], [1, -2], [-1, -2]], ["2 0", "0"])
-    grid = TriangleGrid(np.array([[[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0]]]))
-    points = np.array([[0.2, 0.2], [0.9, 0.9]])
-    grid.covering(points, eps=0.0)
-    grid.envelope(points, eps=0.0, highest=True)
+    compile_kernels()
 
 
 class _OutOfCpu(BaseException):

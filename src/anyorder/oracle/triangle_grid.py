@@ -296,6 +296,22 @@ class TriangleGrid:
         return self._rows_data
 
 
+
+def compile_kernels() -> None:
+    """Compile (a machine's first use) or load from numba's disk cache the grid's compiled loops, now.
+
+    A caller that times its work (``batch --cpu-limit``) calls this first, so the one-time cost is not
+    counted as the work's.  The loops are compiled for the argument types a grid passes them.
+
+    Examples
+    --------
+    >>> compile_kernels()
+    """
+    grid = TriangleGrid(np.array([[[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0]]]))
+    points = np.array([[0.2, 0.2], [0.9, 0.9]])
+    grid.covering(points, eps=0.0)
+    grid.envelope(points, eps=0.0, highest=True)
+
 def _facing(mesh: trimesh.Trimesh, side: str) -> np.ndarray:
     """Indices of the faces a vertical ray can first meet from above ("top"), below ("bottom"), or all."""
     if side == "all":
