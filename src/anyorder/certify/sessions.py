@@ -475,7 +475,8 @@ class SatBufferSession(CoverageSession):
 
         if self._search is not None or isinstance(self._cnf, SetChainCnf):
             counts = blocked_counts(ancestor_masks(self.items, cdg), len(self.items))
-            return [], ([] if self._search is not None else self._cnf.selectors(counts)), counts
+            selectors = [] if self._search is not None else self._cnf.selectors(counts)  # the search has no CNF
+            return [], selectors, counts
         clauses, selectors = self._cnf.plan_block(self._plans, cdg)
         return clauses, selectors, cdg
 
