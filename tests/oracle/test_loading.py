@@ -16,6 +16,7 @@ from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.geometry import surface_heights
 from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
 from anyorder.oracle.loading import blocks_loading, loading_blocked, loading_obstructions, sweep_height, swept_volume
+from recorded_cases import placed_bodies, recorded_case
 
 BOX = Container("box", 0.4, 0.3, 0.2)
 
@@ -253,23 +254,9 @@ def test_tilted_boxes_agree_with_a_dense_definition(offset, angles_a, angles_b):
 
 def _apple_beside_soup() -> tuple[PlacedBody, PlacedBody, Container]:
     """The recorded apple and tomato soup can of tests/data/apple_over_soup.json, placed."""
-    import json
-    import warnings
-    from pathlib import Path
-
-    from anyorder.model import Item, Pose
-    from anyorder.oracle.geometry import place
-    from anyorder.oracle.items import load_shape
-
-    doc = json.loads((Path(__file__).resolve().parents[1] / "data" / "apple_over_soup.json").read_text())
-    c = doc["container"]
-    placed = {}
-    for entry in doc["items"]:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)  # the soup's open scan is replaced by its hull
-            shape = load_shape(Item(entry["id"], entry["source"], mass=entry["mass"]))
-        placed[entry["id"]] = place(shape, Pose.from_matrix(doc["poses"][entry["id"]]))
-    return placed["apple"], placed["tomato_soup_can"], Container(c["name"], c["length"], c["width"], c["height"])
+    container, items, order, poses = recorded_case("apple_over_soup.json")
+    apple, soup = placed_bodies(items, order, poses)
+    return apple, soup, container
 
 
 def test_the_recorded_apple_is_in_the_soups_way_within_0_4_mm() -> None:

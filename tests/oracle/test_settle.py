@@ -11,7 +11,7 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from anyorder.model import CDG, Container, Item, Plan, Pose
+from anyorder.model import CDG, Container, Item, Plan
 from anyorder.oracle.base import FRICTION_SAFETY, TILT_MARGIN_DEGREES, TOUCH_TOLERANCE, PhysicsParams
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.collision import CollisionScene
@@ -22,8 +22,8 @@ from anyorder.oracle.load_margin import LOAD_MARGIN, load_supports
 from anyorder.oracle.planner import HeightmapPlanner
 from anyorder.oracle.settle import MAX_TILT_DEGREES, settle
 from anyorder.oracle.stability import pile_equilibrium
+from recorded_cases import placed_bodies, recorded_case
 
-DATA = Path(__file__).resolve().parents[1] / "data"
 TOL = PhysicsParams().penetration_tolerance
 BOX = Container("c", 0.3, 0.2, 0.2)
 
@@ -156,18 +156,8 @@ def test_the_toy_airplane_set_packs() -> None:
     assert isinstance(plan, Plan), plan.reason
 
 
-def _recorded_case(name: str):
-    """A recorded pile of tests/data: its container, items, placing order and poses."""
-    doc = json.loads((DATA / name).read_text())
-    c = doc["container"]
-    container = Container(c["name"], c["length"], c["width"], c["height"])
-    items = {e["id"]: Item(e["id"], e["source"], mass=e["mass"]) for e in doc["items"]}
-    poses = {v: Pose.from_matrix(doc["poses"][v]) for v in doc["order"]}
-    return container, items, doc["order"], poses
-
-
 def _apple_case():
-    return _recorded_case("apple_on_toy_airplane.json")
+    return recorded_case("apple_on_toy_airplane.json")
 
 
 def test_the_apple_that_rolled_off_the_toy_airplane_is_not_accepted() -> None:
@@ -218,13 +208,8 @@ def test_a_rest_on_another_item_needs_its_centre_of_mass_2_mm_inside_the_points_
 
 
 def _recorded_pile(name: str):
-    doc = json.loads((DATA / name).read_text())
-    c = doc["container"]
-    container = Container(c["name"], c["length"], c["width"], c["height"])
-    items = {e["id"]: Item(e["id"], e["source"], mass=e["mass"]) for e in doc["items"]}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        bodies = [place(load_shape(items[v]), Pose.from_matrix(doc["poses"][v])) for v in doc["order"]]
+    container, items, order, poses = recorded_case(name)
+    bodies = placed_bodies(items, order, poses)
     return bodies, find_contacts(bodies, container)
 
 
@@ -252,10 +237,8 @@ def test_the_bleach_bottle_that_rocked_on_the_fork_is_not_accepted() -> None:
 
 
 def _clamp_case():
-    container, items, order, poses = _recorded_case("clamp_on_fork.json")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        bodies = [place(load_shape(items[v]), poses[v]) for v in order]
+    container, items, order, poses = recorded_case("clamp_on_fork.json")
+    bodies = placed_bodies(items, order, poses)
     return container, items, order, poses, bodies
 
 
@@ -297,10 +280,8 @@ def test_the_planner_does_not_keep_the_clamp_on_the_rocking_fork() -> None:
 
 def _touching_pile(name: str):
     """A recorded pile and its contacts as the planner's balance on the points that touch takes them."""
-    container, items, order, poses = _recorded_case(name)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        bodies = [place(load_shape(items[v]), poses[v]) for v in order]
+    container, items, order, poses = recorded_case(name)
+    bodies = placed_bodies(items, order, poses)
     touching = [c for c in find_contacts(bodies, container) if c.b not in ENVIRONMENT] + [
         c for b in bodies for c in environment_contacts(b, container, TOUCH_TOLERANCE)]
     return container, items, order, poses, bodies, touching
@@ -340,9 +321,7 @@ def test_the_planner_lays_the_clamp_where_the_fork_does_not_carry_it() -> None:
     assert planner.stats["rejections"].get("load", 0) >= 1  # the prior pose, over the fork
     assert isinstance(result, Plan)
     assert not np.allclose(result.poses["extra_large_clamp"].matrix(), clamp, atol=1e-3)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        bodies = [place(load_shape(items[v]), result.poses[v]) for v in order]
+    bodies = placed_bodies(items, order, result.poses)
     touching = [c for c in find_contacts(bodies, container) if c.b not in ENVIRONMENT] + [
         c for b in bodies for c in environment_contacts(b, container, TOUCH_TOLERANCE)]
     supports = load_supports(order, touching, LOAD_MARGIN)
