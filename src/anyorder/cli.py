@@ -183,7 +183,8 @@ def _certify_parent() -> argparse.ArgumentParser:
     p.add_argument("--max-plans", type=_non_negative_int, default=50, metavar="N",
                    help="NDOP: give up on a container after N plans (default 50)")
     p.add_argument("--max-nodes", type=_non_negative_int, default=5000, metavar="N",
-                   help="QOP: give up on a container past N tree nodes (default 5000)")
+                   help="QOP: give up on a container past N policy tree nodes built; a subtree shared by "
+                        "arrival prefixes counts once (default 5000)")
     p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S", help="seconds per item set")
     p.add_argument("--counterexamples", type=_positive_int, default=1, metavar="N",
                    help="NDOP: draw N distinct counterexamples per round (default 1)")

@@ -206,13 +206,12 @@ class CertificateRunner:
 
     def packer(self) -> Any:
         """QOP: a fresh :class:`anyorder.policy.Packer` over the certificate's policy tree."""
-        from anyorder.policy import Packer, PolicyNode
+        from anyorder.policy import Packer, policy_from_json
 
-        try:
-            raw = self.data["policy"]["root"]
-        except (KeyError, TypeError) as exc:
-            raise InputError(f"the certificate's policy tree cannot be read ({exc.__class__.__name__})") from None
-        return Packer(PolicyNode.from_json(raw), self.plans, self.items, buffer=self.buffer,
+        raw = self.data.get("policy") if isinstance(self.data, Mapping) else None
+        if not isinstance(raw, Mapping) or not isinstance(raw.get("root"), Mapping):
+            raise InputError("the certificate's policy tree cannot be read (no policy root)")
+        return Packer(policy_from_json(raw), self.plans, self.items, buffer=self.buffer,
                       classes=self.classes or None)
 
     def placed(self, actions: Sequence[Any]) -> list[tuple[str, Any, np.ndarray]]:

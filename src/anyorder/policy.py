@@ -59,15 +59,45 @@ class PolicyNode:
     leaf_assignment: dict[ItemId, ItemId] = field(default_factory=dict)
 
     def walk(self) -> Iterator[PolicyNode]:
-        """Every node of the subtree, depth first, this one first."""
+        """Every node of the subtree, depth first, this one first.
+
+        A subtree shared by several parents (the search solves a state once) is walked under each."""
         stack = [self]
         while stack:
             node = stack.pop()
             yield node
             stack.extend(reversed(list(node.children.values())))
 
-    def to_json(self) -> dict[str, Any]:
+    def count_nodes(self) -> tuple[int, int]:
+        """The distinct node objects under this one (a shared subtree once), and the nodes of the tree.
+
+        The tree is what :meth:`walk` and :meth:`to_json` expand: a subtree shared by several
+        parents is counted under each.
+
+        Examples
+        --------
+        >>> leaf = PolicyNode(arrival="b", item="b", leaf_plan=0)
+        >>> shared = {"b": leaf}
+        >>> root = PolicyNode(children={"a": PolicyNode("a", "a", children=shared),
+        ...                             "c": PolicyNode("c", "c", children=shared)})
+        >>> root.count_nodes()
+        (4, 5)
+        """
+        expanded: dict[int, int] = {}
+
+        def size(node: PolicyNode) -> int:
+            known = expanded.get(id(node))
+            if known is None:
+                known = expanded[id(node)] = 1 + sum(size(c) for c in node.children.values())
+            return known
+
+        total = size(self)
+        return len(expanded), total
+
+    def to_json(self, _done: dict[int, dict[str, Any]] | None = None) -> dict[str, Any]:
         """The node as a certificate's ``policy`` entry (``docs/formats.md``), recursively.
+
+        A subtree shared by several parents is written out under each (the format is a tree).
 
         Examples
         --------
@@ -76,15 +106,20 @@ class PolicyNode:
         >>> doc["children"][0]["leaf"], PolicyNode.from_json(doc).children["a"] == leaf
         ({'plan': 0, 'assignment': {}}, True)
         """
+        done: dict[int, dict[str, Any]] = {} if _done is None else _done
+        known = done.get(id(self))
+        if known is not None:  # a shared node: the same entry again (json writes it out each time)
+            return known
         out: dict[str, Any] = {
             "arrival": self.arrival,
             "item": self.item,
             "packed": [[v, p.matrix()] for v, p in self.packed],
             "buffer": list(self.buffer),
-            "children": [c.to_json() for c in self.children.values()],
+            "children": [c.to_json(done) for c in self.children.values()],
         }
         if self.leaf_plan is not None:
             out["leaf"] = {"plan": self.leaf_plan, "assignment": dict(self.leaf_assignment)}
+        done[id(self)] = out
         return out
 
     @classmethod
@@ -108,6 +143,95 @@ class PolicyNode:
             )
         except (AttributeError, KeyError, TypeError, ValueError) as exc:
             raise InputError(f"the policy tree cannot be read ({exc.__class__.__name__})") from None
+
+
+def policy_to_json(root: PolicyNode) -> dict[str, Any]:
+    """A certificate's ``policy`` entry: the tree, each subtree shared by several nodes written once.
+
+    A node whose children several nodes share (the search solved that state once, see
+    :mod:`anyorder.certify.qop`) is written with ``"subtree": i`` in place of its ``children``, and
+    ``subtrees[i]`` is ``{"children": [...]}``; a subtree only refers to subtrees written before it
+    (a lower index), so the references cannot form a cycle.  Without sharing the entry is
+    ``{"root": NODE}``, as :meth:`PolicyNode.to_json` writes it (``docs/formats.md``).
+
+    Examples
+    --------
+    >>> leaf = PolicyNode(arrival="b", item="b", leaf_plan=0)
+    >>> shared = {"b": leaf}
+    >>> root = PolicyNode(children={"a": PolicyNode("a", "a", children=shared),
+    ...                             "c": PolicyNode("c", "c", children=shared)})
+    >>> doc = policy_to_json(root)
+    >>> [c["subtree"] for c in doc["root"]["children"]], len(doc["subtrees"])
+    ([0, 0], 1)
+    >>> back = policy_from_json(doc)
+    >>> back.children["a"].children is back.children["c"].children, back.count_nodes()
+    (True, (4, 5))
+    """
+    holders: dict[int, int] = {}
+    seen: set[int] = set()
+    stack = [root]
+    while stack:
+        node = stack.pop()
+        if id(node) in seen:
+            continue
+        seen.add(id(node))
+        if node.children:
+            holders[id(node.children)] = holders.get(id(node.children), 0) + 1
+        stack.extend(node.children.values())
+    subtrees: list[dict[str, Any]] = []
+    index: dict[int, int] = {}
+
+    def write(node: PolicyNode) -> dict[str, Any]:
+        out: dict[str, Any] = {"arrival": node.arrival, "item": node.item,
+                               "packed": [[v, p.matrix()] for v, p in node.packed], "buffer": list(node.buffer)}
+        if node.children and holders[id(node.children)] > 1:
+            at = index.get(id(node.children))
+            if at is None:
+                body = {"children": [write(c) for c in node.children.values()]}  # its references come first
+                at = index[id(node.children)] = len(subtrees)
+                subtrees.append(body)
+            out["subtree"] = at
+        else:
+            out["children"] = [write(c) for c in node.children.values()]
+        if node.leaf_plan is not None:
+            out["leaf"] = {"plan": node.leaf_plan, "assignment": dict(node.leaf_assignment)}
+        return out
+
+    doc: dict[str, Any] = {"root": write(root)}
+    if subtrees:
+        doc["subtrees"] = subtrees
+    return doc
+
+
+def policy_from_json(raw: Mapping[str, Any]) -> PolicyNode:
+    """The inverse of :func:`policy_to_json`: the root of the policy, shared subtrees shared again.
+
+    Raises
+    ------
+    InputError
+        When the entry is not a policy (see :meth:`PolicyNode.from_json`), or a node refers to a
+        subtree that is not written before the one it is in.
+    """
+    try:
+        bodies: list[dict[str, PolicyNode]] = []
+
+        def read(entry: Mapping[str, Any], limit: int) -> PolicyNode:
+            if "subtree" not in entry:
+                node = PolicyNode.from_json({k: v for k, v in entry.items() if k != "children"})
+                node.children = {str(c["arrival"]): read(c, limit) for c in entry.get("children") or []}
+                return node
+            at = entry["subtree"]
+            if isinstance(at, bool) or not isinstance(at, int) or not 0 <= at < limit:
+                raise ValueError(f"subtree {at!r} is not one written before it")
+            node = PolicyNode.from_json({k: v for k, v in entry.items() if k != "subtree"})
+            node.children = bodies[at]
+            return node
+
+        for j, body in enumerate(raw.get("subtrees") or []):
+            bodies.append({str(c["arrival"]): read(c, j) for c in body["children"]})
+        return read(raw["root"], len(bodies))
+    except (AttributeError, KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"the policy tree cannot be read ({exc.__class__.__name__}: {exc})") from None
 
 
 def _pose_from_json(data: Any) -> Pose:

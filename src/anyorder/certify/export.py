@@ -16,6 +16,7 @@ from typing import Any
 from anyorder.certify.ndop import NdopResult
 from anyorder.certify.qop import QopResult
 from anyorder.model import Container, Item, ItemId, Plan
+from anyorder.policy import policy_to_json
 from anyorder.proofs.certificate import ATTEMPT_FORMAT, FORMAT, encode_mesh
 
 TREE_PROOF_MAX_ITEMS = 7
@@ -115,7 +116,7 @@ def build_certificate(result: NdopResult | QopResult, items: Sequence[Item], ora
         "solver": dict(solver or {}) | {"stats": dict(result.stats)},
     }
     if isinstance(result, QopResult):
-        cert["policy"] = {"root": result.root.to_json()}
+        cert["policy"] = policy_to_json(result.root)
     else:
         cert["coverage_proof"] = coverage_proof(ids, result.plans, result.buffer, result.classes)
     return cert

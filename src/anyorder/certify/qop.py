@@ -30,6 +30,19 @@ placement on the failing path is revised first; once its revisions are spent
 whole search revises at most ``revisions`` placements.  A node's placement is
 fixed once its subtree is complete, so every path still sees one pose per item.
 
+Two arrival prefixes that reach the same packed items at the same poses with the same items held
+face the same future: the same remaining arrivals in the same box.  The search solves such a state
+once (a transposition table keyed by the frozenset of (item, pose key) and the held tuple): a
+completed subtree is kept with the *order pairs* its leaves need, the pairs (u, v) of packed items
+where some leaf plan has u among v's ancestors, and another prefix reaching the key takes the subtree
+(the same child nodes, shared) when it packed those items in an order that honours every pair, so
+that every leaf plan still explains every placement on the new path, in its order.  Only completed
+subtrees are kept, so nothing refuted is ever reused: a failure is searched again under each prefix
+(with its own plan states and revisions), and a subtree completed under a placement that was revised
+afterwards stays valid (its plans are kept).  The tree is then a DAG in memory; a certificate writes
+each shared subtree once (:func:`anyorder.policy.policy_to_json`), the checker walks it under every
+node naming it, and the node cap counts the nodes the search builds, a shared subtree once.
+
 A leaf is a node where some plan state, after packing every buffered item it
 can (cleaning), has at most ``k`` non-root items left: the greedy rule "pack an
 arrival at the plan's pose of a free root of its class, else hold it" then
@@ -58,6 +71,8 @@ REVISIONS_PER_NODE = 2
 """How many times one node's placement may be revised after the subtree under it failed."""
 MAX_REVISIONS = 32
 """How many placements one search may revise in all (the time limit bounds it too)."""
+TABLE_ENTRIES_PER_KEY = 4
+"""How many completed subtrees (with different order pairs) the table keeps for one state."""
 
 
 def pose_key(pose: Pose) -> tuple[float, ...]:
@@ -92,7 +107,9 @@ class QopResult:
     failed_prefix : tuple of str
         The arrival sequence (item ids) at which it failed.
     stats : dict
-        ``nodes``, ``leaves``, ``plans``, ``oracle_calls``, ``oracle_seconds``, ``seconds``, and
+        ``nodes`` (of the policy DAG, a shared subtree once), ``tree_nodes`` (of the tree it stands for,
+        as a certificate writes it; certified results only), ``shared`` (nodes answered from the
+        table of solved states), ``leaves`` (built), ``plans``, ``oracle_calls``, ``oracle_seconds``, ``seconds``, and
         ``revisions`` (placements revised after a failed subtree), ``revision_plans`` (new plans asked
         for the failing sequence that were used), ``revision_failures`` (such requests the oracle
         refused), ``discarded_nodes`` (nodes of the failed subtrees thrown away).
@@ -120,6 +137,25 @@ class _State:
 
 _Placement = tuple[ItemId, tuple[float, ...]]  # an item and its pose key
 _Choice = tuple[ItemId, Pose, list[_State]]  # what to pack, where, and the child's plan states
+
+
+_Pairs = frozenset[tuple[ItemId, ItemId]]  # (u, v): u must have been packed before v
+
+
+@dataclass(frozen=True)
+class _Solved:
+    """A completed subtree kept in the table: what its node holds, and the order pairs it needs."""
+
+    children: dict[str, PolicyNode]
+    leaf_plan: int | None
+    leaf_assignment: dict[ItemId, ItemId]
+    before: _Pairs
+
+
+def _honours(packed: Sequence[tuple[ItemId, Pose]], before: _Pairs) -> bool:
+    """Whether the packing order ``packed`` puts u before v for every pair (u, v) of ``before``."""
+    position = {v: i for i, (v, _) in enumerate(packed)}
+    return all(position[u] < position[v] for u, v in before)
 
 
 class _Failed(Exception):
@@ -156,6 +192,7 @@ class _QopSearch:
         progress: Callable[[dict[str, Any]], None] | None,
         revisions: int = MAX_REVISIONS,
         revisions_per_node: int = REVISIONS_PER_NODE,
+        share: bool = True,
     ) -> None:
         self.items = tuple(items)
         self.ids = tuple(i.id for i in items)
@@ -174,7 +211,10 @@ class _QopSearch:
         self.revisions_per_node = revisions_per_node
         self.stats: dict[str, Any] = {"nodes": 1, "leaves": 0, "plans": 0, "oracle_calls": 0, "oracle_seconds": 0.0,
                                       "revisions": 0, "revision_plans": 0, "revision_failures": 0, "revision_fruitless": 0,
-                                      "discarded_nodes": 0}
+                                      "discarded_nodes": 0, "shared": 0}
+        # The transposition table: (packed items with pose keys, held items) -> completed subtrees.
+        self.sharing = share
+        self.table: dict[tuple[frozenset[_Placement], tuple[ItemId, ...]], list[_Solved]] = {}
 
     # --- plan-state helpers -------------------------------------------------
 
@@ -227,26 +267,62 @@ class _QopSearch:
                    if v not in answer.grasps and (v, pose_key(p)) in self.grasp_at}
         return replace(answer, grasps={**answer.grasps, **missing}) if missing else answer
 
-    def make_leaf(self, node: PolicyNode, state: _State) -> None:
+    def make_leaf(self, node: PolicyNode, state: _State) -> _Pairs:
+        """Make ``node`` a leaf following ``state``'s plan; the order pairs among the packed items it needs."""
         node.leaf_plan = state.plan
         node.leaf_assignment = dict(state.assignment)
         self.stats["leaves"] += 1
+        return self.leaf_pairs(node)
+
+    def leaf_pairs(self, node: PolicyNode) -> _Pairs:
+        """The pairs (u, v) of packed items whose plan items are ancestor and descendant in the leaf's CDG."""
+        assert node.leaf_plan is not None
+        ancestors = self.plans[node.leaf_plan].cdg.ancestors
+        tree_of = {r: v for v, r in node.leaf_assignment.items()}
+        return frozenset((tree_of[a], v) for v, r in node.leaf_assignment.items() for a in ancestors[r]
+                         if a in tree_of)
+
+    def shared(self, node: PolicyNode, key, packed: list[tuple[ItemId, Pose]]) -> _Pairs | None:
+        """Give ``node`` a completed subtree of the table that this packing order can use; its pairs, or None."""
+        for solved in self.table.get(key, ()):
+            if _honours(packed, solved.before):
+                node.children = solved.children
+                node.leaf_plan = solved.leaf_plan
+                node.leaf_assignment = dict(solved.leaf_assignment)
+                self.stats["shared"] += 1
+                return solved.before
+        return None
+
+    def keep(self, node: PolicyNode, key, before: _Pairs) -> _Pairs:
+        """Keep ``node``'s completed subtree in the table under ``key``; returns ``before``."""
+        if self.sharing:
+            entries = self.table.setdefault(key, [])
+            if len(entries) < TABLE_ENTRIES_PER_KEY and all(e.before != before for e in entries):
+                entries.append(_Solved(node.children, node.leaf_plan, dict(node.leaf_assignment), before))
+        return before
 
     def recurse(self, node: PolicyNode, path: list[_Frame], packed: list[tuple[ItemId, Pose]],
-                arrived: tuple[ItemId, ...], held: tuple[ItemId, ...]) -> None:
+                arrived: tuple[ItemId, ...], held: tuple[ItemId, ...]) -> _Pairs:
+        """Build the subtree under ``node``; the order pairs among ``packed`` that its leaves need."""
         self.check_budget()
         states = path[-1].states
+        key = (frozenset((v, pose_key(p)) for v, p in packed), held)
         for s in states:
             if self.is_leaf(s, held):
-                self.make_leaf(node, s)
-                return
+                return self.keep(node, key, self.make_leaf(node, s))
+        if self.sharing:
+            before = self.shared(node, key, packed)
+            if before is not None:
+                return before
         remaining = [v for v in self.ids if v not in set(arrived)]
         if not remaining:
             # Everything has arrived, only held items are left, and no plan places them yet.
             x, _pose, child_states = self.plan_new(states, path, packed, held, arrived)
             self.make_leaf(node, child_states[0])
             node.leaf_assignment = {v: v for v, _ in packed}
-            return
+            return self.keep(node, key, self.leaf_pairs(node))
+        here = {v for v, _ in packed}
+        before: set[tuple[ItemId, ItemId]] = set()
         by_class: dict[str, ItemId] = {}
         for v in remaining:
             by_class.setdefault(self.cls[v], v)
@@ -262,20 +338,24 @@ class _QopSearch:
                 child.buffer = held + (sigma,)
                 path.append(_Frame(list(states), len(packed)))
                 try:
-                    self.recurse(child, path, packed, new_arrived, child.buffer)
+                    below = self.recurse(child, path, packed, new_arrived, child.buffer)
                 finally:
                     path.pop()
-                continue
-            candidates = (sigma,) + held  # the arrival first: prefer packing it
-            choice = self.best_match(states, candidates)
-            if choice is None:
-                choice = self.plan_new(states, path, packed, candidates, new_arrived)
-            self.place(node, c, sigma, choice, path, packed, new_arrived, held, candidates)
+            else:
+                candidates = (sigma,) + held  # the arrival first: prefer packing it
+                choice = self.best_match(states, candidates)
+                if choice is None:
+                    choice = self.plan_new(states, path, packed, candidates, new_arrived)
+                below = self.place(node, c, sigma, choice, path, packed, new_arrived, held, candidates)
+            before.update((u, v) for u, v in below if u in here and v in here)
+        return self.keep(node, key, frozenset(before))
 
     def place(self, node: PolicyNode, c: str, sigma: ItemId, choice: _Choice, path: list[_Frame],
               packed: list[tuple[ItemId, Pose]], arrived: tuple[ItemId, ...], held: tuple[ItemId, ...],
-              candidates: tuple[ItemId, ...]) -> None:
-        """Build the subtree of arrival ``c`` with the chosen placement, revising it while its subtree fails."""
+              candidates: tuple[ItemId, ...]) -> _Pairs:
+        """Build the subtree of arrival ``c`` with the chosen placement, revising it while its subtree fails.
+
+        Returns the order pairs the child's subtree needs (see :meth:`recurse`)."""
         states = path[-1].states
         tried: set[_Placement] = set()
         revised = 0
@@ -288,8 +368,7 @@ class _QopSearch:
             nodes, leaves = self.stats["nodes"], self.stats["leaves"]
             path.append(_Frame(child_states, len(packed) + 1))
             try:
-                self.recurse(child, path, packed + [(x, pose)], arrived, child.buffer)
-                return
+                return self.recurse(child, path, packed + [(x, pose)], arrived, child.buffer)
             except _Failed as exc:
                 if not exc.revisable or revised >= self.revisions_per_node or self.revisions_left <= 0:
                     raise
@@ -401,6 +480,7 @@ def certify_qop(
     progress: Callable[[dict[str, Any]], None] | None = None,
     revisions: int = MAX_REVISIONS,
     revisions_per_node: int = REVISIONS_PER_NODE,
+    share: bool = True,
 ) -> QopResult:
     """QOP-Solve: a policy tree whose placements never change once made.
 
@@ -423,6 +503,10 @@ def certify_qop(
         many in all (0: the greedy tree of Alg. 3, which commits to every first placement).
     revisions_per_node : int
         ... and at most this many at one node.
+    share : bool
+        Solve each state (packed items at their poses, held items) once and share its subtree
+        between the arrival prefixes that reach it in an order its leaves allow (the default);
+        False builds a subtree for every prefix, as Alg. 3 does.
 
     Returns
     -------
@@ -446,7 +530,7 @@ def certify_qop(
     time_limit = options.time_limit
     start = time.perf_counter()
     search = _QopSearch(items, container, oracle, options.buffer, classes, options.max_nodes, time_limit, progress,
-                        revisions, revisions_per_node)
+                        revisions, revisions_per_node, share)
     root = PolicyNode()
     try:
         search.recurse(root, [_Frame([], 0)], [], (), ())
@@ -476,6 +560,8 @@ def _what_was_tried(failure: PlanFailure, stats: Mapping[str, Any]) -> PlanFailu
 
 def _result(search: _QopSearch, start: float, ok: bool, root, failure, prefix) -> QopResult:
     stats = dict(search.stats)
+    if root is not None:
+        stats["nodes"], stats["tree_nodes"] = root.count_nodes()
     stats["plans"] = len(search.plans)
     stats["oracle_seconds"] = round(stats["oracle_seconds"], 6)
     stats["seconds"] = round(time.perf_counter() - start, 6)

@@ -427,8 +427,10 @@ def _coverage(parsed: ParsedCertificate, deadline: Callable[[], None]) -> tuple[
     try:
         if parsed.kind == "qop":
             plans_json = [p.raw for p in parsed.plans]
-            reasons, counts = check_policy_tree(parsed.items, plans_json, cdgs, parsed.data["policy"]["root"],
-                                                buffer=parsed.buffer, classes=parsed.classes)
+            policy = parsed.data["policy"]
+            reasons, counts = check_policy_tree(parsed.items, plans_json, cdgs, policy["root"],
+                                                buffer=parsed.buffer, classes=parsed.classes,
+                                                subtrees=policy.get("subtrees"))
             return reasons, {"kind": "policy-tree", **counts}
         proof = parsed.data["coverage_proof"]
         reasons = check_coverage_proof(parsed.items, cdgs, proof, buffer=parsed.buffer, classes=parsed.classes,

@@ -6,6 +6,12 @@ class), pack at most what keeps the buffer within k, and at a leaf the named
 plan must explain every placement made on the path (same class, same pose, each
 a root of what is left when placed) and, after packing every held item it can,
 have at most k non-root items left — then the greedy rule finishes any order.
+
+A node may name a shared subtree (``"subtree": i``) instead of its own children: the walk then
+continues into ``subtrees[i]``'s children exactly as if they were written under that node, with
+that node's path (its arrivals, placements in their order and held items), so every path is checked
+as in the tree written out.  A node inside ``subtrees[j]`` may only name a subtree ``i < j`` (no
+cycles), and the walk stops, rejecting the certificate, past :data:`MAX_WALKED_NODES` nodes.
 """
 
 from __future__ import annotations
@@ -18,6 +24,8 @@ import numpy as np
 from anyorder.model import CDG
 
 _POSE_ATOL = 1e-6
+MAX_WALKED_NODES = 5_000_000
+"""The most nodes the walk visits (shared subtrees once under each node naming them)."""
 
 
 def _ancestors(cdg: CDG) -> dict[str, frozenset[str]]:
@@ -45,9 +53,11 @@ def _ancestors(cdg: CDG) -> dict[str, frozenset[str]]:
 
 class _PolicyWalker:
     def __init__(self, items: Sequence[str], plans: Sequence[Mapping[str, Any]], cdgs: Sequence[CDG],
-                 classes: Mapping[str, str] | None, k: int) -> None:
+                 classes: Mapping[str, str] | None, k: int, subtrees: Sequence[Any] = ()) -> None:
         self.items = list(items)
         self.plans = plans
+        self.subtrees = subtrees
+        self.pose_arrays: dict[int, dict[str, np.ndarray]] = {}
         self.cdgs = cdgs
         self.anc = [_ancestors(g) for g in cdgs]
         self.cls = dict(classes) if classes else {v: v for v in items}
@@ -61,10 +71,34 @@ class _PolicyWalker:
             where = "root" if not path else "after " + ",".join(path)
             self.reasons.append(f"policy tree {where}: {text}")
 
+    def body(self, node: Mapping[str, Any], path: list[str], limit: int) -> tuple[Any, Any, int] | None:
+        """The node's children and leaf, read from the subtree it names if it names one; None if malformed."""
+        if "subtree" not in node:
+            return node.get("children") or [], node.get("leaf"), limit
+        at = node.get("subtree")
+        if "children" in node or "leaf" in node:
+            self.fail(path, "a node naming a shared subtree has children or a leaf of its own")
+            return None
+        if isinstance(at, bool) or not isinstance(at, int) or not 0 <= at < limit:
+            self.fail(path, f"names subtree {at!r}, which is not a subtree written before this one")
+            return None
+        body = self.subtrees[at]
+        if not isinstance(body, Mapping) or not body.get("children") or "leaf" in body or "subtree" in body:
+            self.fail(path, f"subtree {at} is not a list of children")
+            return None
+        return body["children"], None, at
+
     def walk(self, node: Mapping[str, Any], path: list[str], arrived: list[str], held: list[str],
-             packed: list[tuple[str, np.ndarray]]) -> None:
+             packed: list[tuple[str, np.ndarray]], limit: int) -> None:
         self.nodes += 1
-        leaf = node.get("leaf")
+        if self.nodes > MAX_WALKED_NODES:
+            if self.nodes == MAX_WALKED_NODES + 1:
+                self.fail(path, f"the tree has more than {MAX_WALKED_NODES} nodes to walk")
+            return
+        read = self.body(node, path, limit)
+        if read is None:
+            return
+        children, leaf, limit = read
         if leaf is not None:
             self.check_leaf(leaf, path, arrived, held, packed)
             return
@@ -73,7 +107,6 @@ class _PolicyWalker:
             self.fail(path, "every item has arrived but the node is not a leaf")
             return
         want = sorted({self.cls[v] for v in remaining})
-        children = node.get("children") or []
         got = sorted(str(c.get("arrival")) for c in children)
         if got != want:
             missing = sorted(set(want) - set(got))
@@ -106,7 +139,7 @@ class _PolicyWalker:
             if len(now_held) > self.k:
                 self.fail(path + [c], f"holds {len(now_held)} items, more than the buffer of {self.k}")
                 return
-            self.walk(child, path + [c], arrived + [item], now_held, now_packed)
+            self.walk(child, path + [c], arrived + [item], now_held, now_packed, limit)
 
     def check_leaf(self, leaf: Mapping[str, Any], path, arrived, held, packed) -> None:
         self.leaves += 1
@@ -115,11 +148,14 @@ class _PolicyWalker:
             self.fail(path, f"leaf names plan {index!r}, which does not exist")
             return
         plan, cdg, anc = self.plans[index], self.cdgs[index], self.anc[index]
-        poses = plan.get("poses", {})
+        poses = self.pose_arrays.get(index)
+        if poses is None:  # each plan's poses read once, however many leaves name it
+            poses = self.pose_arrays[index] = {r: np.asarray(m, dtype=float)
+                                               for r, m in (plan.get("poses") or {}).items()}
         used: set[str] = set()
         for v, pose in packed:  # each placement on the path, in order, explained by the plan
             match = [r for r in cdg.items if r not in used and self.cls.get(r) == self.cls.get(v)
-                     and r in poses and np.allclose(np.asarray(poses[r], dtype=float), pose, atol=_POSE_ATOL)]
+                     and r in poses and np.allclose(poses[r], pose, atol=_POSE_ATOL)]
             if not match:
                 self.fail(path, f"plan {index} has no free item of {v!r}'s class at the pose where {v!r} was placed")
                 return
@@ -146,8 +182,12 @@ class _PolicyWalker:
 
 def check_policy_tree(items: Sequence[str], plans: Sequence[Mapping[str, Any]], cdgs: Sequence[CDG],
                       root: Mapping[str, Any], *, buffer: int = 0,
-                      classes: Mapping[str, str] | None = None) -> tuple[list[str], dict[str, int]]:
+                      classes: Mapping[str, str] | None = None,
+                      subtrees: Sequence[Any] | None = None) -> tuple[list[str], dict[str, int]]:
     """Every reason the tree fails to be a QOP policy (empty: valid), and node counts.
+
+    ``subtrees`` are the certificate's shared subtrees (``policy.subtrees``), which nodes name
+    with ``"subtree": i``; the counts are of the nodes walked, a shared subtree under each name.
 
     Examples
     --------
@@ -158,6 +198,10 @@ def check_policy_tree(items: Sequence[str], plans: Sequence[Mapping[str, Any]], 
     >>> check_policy_tree(["a", "b"], [plan], [CDG(("a", "b"), [("a", "b")])], {"leaf": {"plan": 0}})[0]
     ['policy tree root: leaf plan 0 still has 1 blocked items (more than the buffer of 0)']
     """
-    walker = _PolicyWalker(items, plans, cdgs, classes, buffer)
-    walker.walk(root, [], [], [], [])
+    if subtrees is None:
+        subtrees = []
+    if not isinstance(subtrees, list):
+        return ["policy tree: 'subtrees' is not a list"], {"nodes": 0, "leaves": 0}
+    walker = _PolicyWalker(items, plans, cdgs, classes, buffer, subtrees)
+    walker.walk(root, [], [], [], [], len(subtrees))
     return walker.reasons, {"nodes": walker.nodes, "leaves": walker.leaves}
