@@ -10,7 +10,7 @@ import pytest
 import trimesh
 
 from anyorder.model import Container, Item
-from anyorder.oracle import collision, contacts, loading, stability, triangle_grid
+from anyorder.oracle import collision, contacts, loading, offset, stability, triangle_grid
 from anyorder.oracle.collision import CollisionScene
 from anyorder.oracle.contacts import pair_contacts
 from anyorder.oracle.geometry import make_pose, place, pose_surface_heights, surface_height_bounds, surface_heights
@@ -227,7 +227,7 @@ def test_a_mesh_changed_in_place_gets_a_new_grid_and_hierarchy():
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_loading_and_contacts_match_a_fresh_build_and_no_bounds(shapes, seed, monkeypatch):
+def test_loading_and_contacts_match_a_fresh_build(shapes, seed):
     rng = np.random.default_rng(200 + seed)
     bodies = random_bodies(shapes, rng)
     item, others = bodies[0], bodies[1:]
@@ -236,8 +236,8 @@ def test_loading_and_contacts_match_a_fresh_build_and_no_bounds(shapes, seed, mo
     tool = gripper_mesh(gripper, item, grasps[0]) if grasps else None
     blocked = loading.loading_obstructions(item, tool, others, BOX)
     contacts = [(c.a, c.b, tuple(np.round(c.point, 12))) for o in others for c in pair_contacts(o, item)]
-    # no bounds, no caches: every point sampled, every structure rebuilt
-    monkeypatch.setattr(loading, "surface_height_bounds", lambda m, p, side: (np.full(len(p), -np.inf), np.full(len(p), np.inf)))
+    # no caches: every offset shape, sweep and structure rebuilt
+    offset._SHAPES.clear()
     triangle_grid._GRIDS.clear()
     fresh_tool = None if tool is None else trimesh.Trimesh(np.array(tool.vertices), np.array(tool.faces), process=False)
     assert loading.loading_obstructions(fresh(item), fresh_tool, [fresh(o) for o in others], BOX) == blocked

@@ -264,8 +264,10 @@ def test_the_recorded_apple_is_in_the_soups_way_within_0_4_mm() -> None:
     assert loading_obstructions(soup, None, [apple], box, tolerance=0.0004) == ["apple"]
 
 
-@pytest.mark.xfail(strict=True, reason="known defect: the planner allows 0.5 mm of touching where the checker shrinks "
-                                       "both shapes by half of it; see docs/results.md, 10-item QOP on all 100 sets")
 def test_the_recorded_apple_blocks_the_soup_at_the_planners_tolerance_as_the_checker_finds() -> None:
+    # The checker (anyorder check) rejected the certificate this pair comes from: "item 'apple' blocks the
+    # top-down load of 'tomato_soup_can'".  The planner, offsetting both by 0.4 of the tolerance where the
+    # checker offsets by half of it, finds the apple first.
     apple, soup, box = _apple_beside_soup()
     assert loading_obstructions(soup, None, [apple], box) == ["apple"]
+    assert loading_obstructions(soup, None, [], box) == []

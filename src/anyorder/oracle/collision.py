@@ -32,11 +32,13 @@ from anyorder.errors import InputError
 from anyorder.model import Container
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.geometry import contains_points
+from anyorder.oracle.offset import offsets_meet, placed_offset, planner_offset
 
 DEFAULT_TOLERANCE = 0.0005
 WALL_THICKNESS = 0.05
 WALL_NAMES = ("floor", "wall x-", "wall x+", "wall y-", "wall y+")
 _SAMPLE_BUDGET = 2000
+_ROUNDING = 1e-9
 _MODEL_CACHE_SIZE = 512
 _MODELS: OrderedDict[tuple[int, int], tuple[trimesh.Trimesh, fcl.BVHModel]] = OrderedDict()
 
@@ -83,7 +85,9 @@ def container_walls(container: Container, thickness: float = WALL_THICKNESS) -> 
 
 
 def contained(mesh: trimesh.Trimesh, container: Container, tolerance: float = DEFAULT_TOLERANCE) -> bool:
-    """True iff every vertex lies in the inner space ``[0, L] x [0, W] x [0, H]`` within ``tolerance``.
+    """True iff every vertex lies in the inner space ``[0, L] x [0, W] x [0, H]`` within ``tolerance``
+    (less a nanometre: the certificate checker's bound is ``tolerance`` on the same vertices, which it computes
+    from the same pose up to rounding).
 
     Examples
     --------
@@ -94,7 +98,8 @@ def contained(mesh: trimesh.Trimesh, container: Container, tolerance: float = DE
     lo = np.asarray(mesh.vertices).min(axis=0)
     hi = np.asarray(mesh.vertices).max(axis=0)
     top = np.array([container.length, container.width, container.height])
-    return bool(np.all(lo >= -tolerance) and np.all(hi <= top + tolerance))
+    bound = tolerance - _ROUNDING
+    return bool(np.all(lo >= -bound) and np.all(hi <= top + bound))
 
 
 def _bvh_model(mesh: trimesh.Trimesh) -> fcl.BVHModel:
@@ -257,6 +262,8 @@ def penetration_depth(
 class _Entry:
     mesh: trimesh.Trimesh
     obj: fcl.CollisionObject
+    source: PlacedBody | trimesh.Trimesh
+    wall: bool = False
 
 
 class CollisionScene:
@@ -284,6 +291,7 @@ class CollisionScene:
         if container is not None:
             for name, wall in cached_walls(container, wall_thickness):
                 self.add(wall, name)
+                self._entries[name].wall = True
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -316,7 +324,7 @@ class CollisionScene:
             raise InputError("a mesh added to a collision scene needs a name")
         if name in self._entries:
             raise InputError(f"the collision scene already holds {name!r}")
-        self._entries[name] = _Entry(mesh, fcl_object(body_or_mesh))
+        self._entries[name] = _Entry(mesh, fcl_object(body_or_mesh), body_or_mesh)
 
     def copy(self) -> CollisionScene:
         """A scene with the same entries (shared meshes and fcl objects): adding to or removing from
@@ -341,7 +349,13 @@ class CollisionScene:
         """The names a body (or mesh) interpenetrates by more than ``tolerance``, with the depth (metres).
 
         A pair counts when the surfaces cross (fcl) or one lies inside the
-        other, and :func:`penetration_depth` exceeds the tolerance.
+        other, and :func:`penetration_depth` exceeds the tolerance or (items
+        only, not walls) the two shapes offset inwards by
+        :func:`~anyorder.oracle.offset.planner_offset` of the tolerance still
+        meet: the exact test at least as strict as the certificate checker's
+        (both offset by half the tolerance), which the sampled depth alone is not.
+        The depth reported is the sampled one (it may be below the tolerance
+        when only the offset shapes meet).
 
         Returns
         -------
@@ -362,6 +376,9 @@ class CollisionScene:
                 continue
             depth = penetration_depth(mesh, entry.mesh, tolerance, fcl_objects={id(mesh): probe, id(entry.mesh): entry.obj})
             if depth > tolerance:
+                out.append((name, depth))
+            elif not entry.wall and offsets_meet(placed_offset(body_or_mesh, planner_offset(tolerance)),
+                                                 placed_offset(entry.source, planner_offset(tolerance))):
                 out.append((name, depth))
         return out
 

@@ -2,48 +2,57 @@
 
 The paper's swept volume (eqs. 3-4) is ``SV = [0, h] e_z (+) (item u gripper)``:
 everything the item and gripper pass through while descending from height
-``h`` above the pose.  A body ``B`` blocks the load iff some point of ``B``
-lies in the interior of ``SV``, i.e. iff on some vertical line the highest
-point of ``B`` is above the lowest point of the item-and-gripper union ``M``:
+``h`` above the pose.  A body ``B`` blocks the load iff it reaches into ``SV``:
+on some vertical line a point of ``B`` is above the lowest point of the
+item-and-gripper union there.  The support under an item never blocks it, a
+shelf above it, or a wall under the gripper's overhang, does.
 
-    blocked  <=>  exists (x, y) in footprint(M):  top_B(x, y) > bottom_M(x, y) + tolerance.
+Touching is allowed by offsetting before sweeping: the item, the gripper and
+every item in the box are offset inwards by ``s = SHRINK_FRACTION * tolerance``
+(:mod:`anyorder.oracle.offset`, 0.2 mm at the default 0.5 mm; the container's walls and
+floor are not offset), and ``B`` blocks iff the offset ``B`` meets the region
+swept by the offset item or gripper.  The test is exact on the triangles (no
+sampling): the offset ``B``'s surface crossing the swept region's boundary (the
+downward-facing triangles and the vertical walls over their silhouette,
+:func:`sweep_walls`, fcl's triangle-triangle test) or ``B`` lying wholly inside
+it.  A neighbour or a support touching the item, or interpenetrating it by less
+than ``2 s``, does not block; an item more than ``s`` through a wall or the
+floor is blocked by it.
 
-This is why the support under an item never blocks it (it is below ``M``
-wherever their footprints overlap), while a shelf above it, or a wall under the
-gripper's overhang, does.  Touching is allowed: the relation must hold at a
-point and all around it on a circle of radius ``tolerance`` (sampled at eight
-points), so a neighbour or a wall flush against the item's side does not
-block, and heights must differ by more than ``tolerance``.  ``h`` is taken
-above everything in the container, so no body is above the top of ``SV``.
+The certificate checker (:mod:`anyorder.proofs.geometry_check`, its own code)
+applies the same definition with every shape offset by ``tolerance / 2``.  The
+planner's offset is smaller by a tenth of the tolerance (50 micrometres at the
+default), so its offset shapes contain the checker's (each vertex moves along
+the same normal by less; the difference dwarfs the rounding between the two
+constructions), its swept regions contain the checker's, and whatever the
+checker finds in a load's way the planner has found first
+(``tests/oracle/test_loading_vs_checker.py`` on real item pairs near touching).
+It also rejects a little more: overlaps between ``0.8`` and ``1`` tolerance.
 
-The test is evaluated at the vertices of both meshes plus a grid over the
-overlap of the bounding boxes, ``resolution`` apart or finer (at least eight
-points across each axis of the overlap); a blocking overlap narrower than the
-grid spacing and containing no vertex can be missed.
-
-The item's heights are asked of its mesh turned by its orientation and shifted
-(:class:`_Part`), so the triangle grid of an orientation is built once for every
-position tried in it; the answers are the placed mesh's up to rounding.
+The offset shape of an item (and the fcl hierarchy of its sweep walls, as a
+load) is built once per shape and orientation and moved to each position tried
+(:func:`~anyorder.oracle.offset.placed_offset`); as an obstacle it is offset
+once per shape and moved by its pose.
 """
 
 from __future__ import annotations
 
 import itertools
-from collections import OrderedDict
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
 
+import fcl
 import numpy as np
 import trimesh
 
 from anyorder.model import Container
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.collision import DEFAULT_TOLERANCE, cached_walls
-from anyorder.oracle.geometry import surface_height_bounds, surface_heights
+from anyorder.oracle.geometry import surface_heights
+from anyorder.oracle.offset import PlacedOffset, placed_offset, planner_offset
 
-DEFAULT_RESOLUTION = 0.002
 SWEEP_MARGIN = 0.05
-_MIN_SAMPLES = 8
+#: How far the sweep walls rise above the load's own points, metres: above anything in any container.
+LIFT = 10.0
 
 
 def sweep_height(container: Container, mesh: trimesh.Trimesh, margin: float = SWEEP_MARGIN) -> float:
@@ -92,135 +101,46 @@ def swept_volume(mesh: trimesh.Trimesh, height: float) -> trimesh.Trimesh:
     return trimesh.util.concatenate([lifted, prisms])
 
 
-@dataclass(frozen=True, eq=False)
-class _Part:
-    """One mesh of the load (the item or its gripper) for vertical-line queries.
+def sweep_walls(mesh: trimesh.Trimesh, lift: float = LIFT) -> trimesh.Trimesh:
+    """The boundary of :func:`swept_volume` below the lifted copy: the downward-facing triangles and the vertical
+    walls rising ``lift`` from their silhouette (the edges of exactly one downward triangle).
 
-    ``mesh`` is in the container frame (bounds and vertices come from it); heights
-    are asked of ``frame``, the same surface before the translation ``offset``: an
-    item's mesh turned by its orientation, shared by every candidate position in
-    that orientation, so that its triangle grid is built once, not per candidate.
+    Something below the lifted copy reaches into the swept region iff its surface crosses this boundary or it
+    lies wholly inside.
+
+    Examples
+    --------
+    >>> walls = sweep_walls(trimesh.creation.box(bounds=[[0, 0, 0], [0.1, 0.1, 0.1]]), 0.5)
+    >>> walls.bounds.round(6).tolist(), len(walls.faces)
+    ([[0.0, 0.0, 0.0], [0.1, 0.1, 0.5]], 10)
     """
-
-    mesh: trimesh.Trimesh
-    frame: trimesh.Trimesh
-    offset: np.ndarray
-    bounds: np.ndarray = field(init=False)  # the mesh's, read once (trimesh checks its data at every access)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "bounds", np.asarray(self.mesh.bounds))
-
-    def bottom(self, points: np.ndarray) -> np.ndarray:
-        return surface_heights(self.frame, points - self.offset[:2], side="bottom") + self.offset[2]
-
-    def bottom_low(self, points: np.ndarray) -> np.ndarray:
-        return surface_height_bounds(self.frame, points - self.offset[:2], side="bottom")[0] + self.offset[2]
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    down = np.asarray(mesh.faces)[np.asarray(mesh.face_normals)[:, 2] < -1e-12]
+    edges = np.concatenate([down[:, [0, 1]], down[:, [1, 2]], down[:, [2, 0]]])
+    _, inverse, counts = np.unique(np.sort(edges, axis=1), axis=0, return_inverse=True, return_counts=True)
+    rim = edges[counts[inverse.ravel()] == 1]
+    n = len(vertices)
+    quads = np.concatenate([np.c_[rim[:, 0], rim[:, 1], rim[:, 1] + n], np.c_[rim[:, 0], rim[:, 1] + n, rim[:, 0] + n]])
+    return trimesh.Trimesh(np.concatenate([vertices, vertices + [0.0, 0.0, lift]]), np.concatenate([down, quads]),
+                           process=False)
 
 
-_TURNED: OrderedDict[tuple[int, bytes], tuple[trimesh.Trimesh, trimesh.Trimesh]] = OrderedDict()
-_TURNED_CACHE_SIZE = 256
-
-
-def _part(body_or_mesh: PlacedBody | trimesh.Trimesh) -> _Part:
-    """A plain mesh answers for itself; a body placed from a shape answers through its turned local mesh."""
-    if isinstance(body_or_mesh, trimesh.Trimesh):
-        return _Part(body_or_mesh, body_or_mesh, np.zeros(3))
-    body = body_or_mesh
-    if body.local_mesh is None or body.transform is None:
-        return _Part(body.mesh, body.mesh, np.zeros(3))
-    matrix = np.asarray(body.transform, dtype=float)
-    key = (id(body.local_mesh), matrix[:3, :3].tobytes())
-    cached = _TURNED.get(key)
-    if cached is None or cached[0] is not body.local_mesh:
-        turned = trimesh.Trimesh(np.asarray(body.local_mesh.vertices) @ matrix[:3, :3].T, body.local_mesh.faces,
-                                 process=False)
-        cached = (body.local_mesh, turned)  # the local mesh is held so that its id is not reused while cached
-        _TURNED[key] = cached
-        while len(_TURNED) > _TURNED_CACHE_SIZE:
-            _TURNED.popitem(last=False)
-    _TURNED.move_to_end(key)
-    return _Part(body.mesh, cached[1], matrix[:3, 3].copy())
-
-
-def _lowest(parts: Sequence[_Part], points: np.ndarray) -> np.ndarray:
-    """Lowest point of the union above each xy point (``inf`` where none)."""
-    low = np.full(len(points), np.inf)
-    for part in parts:
-        h = part.bottom(points)
-        low = np.fmin(low, np.where(np.isnan(h), np.inf, h))
-    return low
-
-
-_RING = np.array([[np.cos(a), np.sin(a)] for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)])
-
-
-def _bounds_xy(parts: Sequence[_Part]) -> tuple[np.ndarray, np.ndarray]:
-    lo = np.min([p.bounds[0][:2] for p in parts], axis=0)
-    hi = np.max([p.bounds[1][:2] for p in parts], axis=0)
-    return lo, hi
-
-
-def _blocks(
-    parts: Sequence[_Part],
-    obstacle: trimesh.Trimesh,
-    tolerance: float,
-    resolution: float,
-) -> bool:
-    o_lo, o_hi = np.asarray(obstacle.bounds)
-    low = min(float(p.bounds[0][2]) for p in parts)
-    if o_hi[2] <= low + tolerance:
-        return False
-    m_lo, m_hi = _bounds_xy(parts)
-    lo = np.maximum(m_lo + tolerance, o_lo[:2])
-    hi = np.minimum(m_hi - tolerance, o_hi[:2])
-    if np.any(hi <= lo):
-        return False
-    # At least _MIN_SAMPLES per axis, so narrow overlaps are sampled inside too.
-    counts = np.maximum(np.ceil((hi - lo) / resolution).astype(int), _MIN_SAMPLES)
-    xs, ys = (lo[k] + (np.arange(counts[k]) + 0.5) * (hi[k] - lo[k]) / counts[k] for k in (0, 1))
-    points_list = [np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)]
-    points_list.append(np.asarray(obstacle.vertices)[:, :2])
-    points_list.extend(np.asarray(p.mesh.vertices)[:, :2] for p in parts)
-    points = np.concatenate(points_list)
-    points = points[np.all((points >= lo) & (points <= hi), axis=1)]
-    # A blocked load usually shows on a few points: try every 16th first, then the rest.
-    probe = np.zeros(len(points), dtype=bool)
-    probe[::16] = True
-    return _blocked_at(parts, obstacle, points[probe], low, tolerance) or _blocked_at(
-        parts, obstacle, points[~probe], low, tolerance
-    )
-
-
-def _blocked_at(
-    parts: Sequence[_Part], obstacle: trimesh.Trimesh, points: np.ndarray, low: float, tolerance: float
-) -> bool:
-    """Does the obstacle rise above the load's bottom by more than ``tolerance`` at one of these points (and all
-    around it)?"""
-    if len(points) == 0:
-        return False
-    # Bounds first: a point where the obstacle's top cannot rise above the load's bottom cannot block.
-    top_high = surface_height_bounds(obstacle, points, side="top")[1]
-    bottom_low = np.min([p.bottom_low(points) for p in parts], axis=0)
-    points = points[top_high > np.maximum(bottom_low, low) + tolerance]
-    if len(points) == 0:
-        return False
-    top = surface_heights(obstacle, points, side="top")
-    with np.errstate(invalid="ignore"):
-        candidate = top > low + tolerance
-    points, top = points[candidate], top[candidate]
-    if len(points) == 0:
-        return False
-    bottom = _lowest(parts, points)
-    hit = top > bottom + tolerance
-    points = points[hit]
-    if len(points) == 0:
-        return False
-    # Touching is not blocking: the relation must hold on the whole circle of
-    # radius `tolerance` around the point, not just on a shared edge.
-    ring = (points[:, None, :] + tolerance * _RING[None, :, :]).reshape(-1, 2)
-    with np.errstate(invalid="ignore"):
-        ring_hit = surface_heights(obstacle, ring, side="top") > _lowest(parts, ring) + tolerance
-    return bool(np.any(ring_hit.reshape(len(points), -1).all(axis=1)))
+def _reaches_into(load: Sequence[PlacedOffset], obstacle: PlacedOffset) -> bool:
+    """Does the (offset) obstacle reach into the region the (offset) load parts sweep: surfaces crossing, or the
+    obstacle wholly inside it?"""
+    request = fcl.CollisionRequest()
+    for part in load:
+        lo, hi = part.bounds[0], part.bounds[1] + [0.0, 0.0, LIFT]
+        if np.any(hi < obstacle.bounds[0]) or np.any(obstacle.bounds[1] < lo):
+            continue
+        if fcl.collide(part.fcl(), obstacle.fcl(), request, fcl.CollisionResult()) > 0:
+            return True
+        p = obstacle.first_vertex()
+        xy = (p[:2] - part.offset[:2])[None, :]
+        low = surface_heights(part.shape.shrunk, xy, side="bottom")[0] + part.offset[2]
+        if not np.isnan(low) and low <= p[2] <= hi[2]:
+            return True
+    return False
 
 
 def loading_obstructions(
@@ -229,7 +149,6 @@ def loading_obstructions(
     others: Sequence[PlacedBody],
     container: Container | None,
     tolerance: float = DEFAULT_TOLERANCE,
-    resolution: float = DEFAULT_RESOLUTION,
 ) -> list[str]:
     """What blocks loading ``body`` (held by the gripper) straight down to its pose.
 
@@ -245,9 +164,8 @@ def loading_obstructions(
     container : Container or None
         Its walls (and floor) are checked too; ``None`` skips them.
     tolerance : float
-        Metres of allowed touching, horizontally and vertically.
-    resolution : float
-        Grid spacing of the test, metres.
+        The penetration tolerance: the load and the items are offset inwards by
+        :func:`~anyorder.oracle.offset.planner_offset` of it (the walls are not) before they are swept.
 
     Returns
     -------
@@ -269,7 +187,7 @@ def loading_obstructions(
     >>> loading_obstructions(item, None, [], Container("c", 0.3, 0.3, 0.2))
     []
     """
-    return list(_blockers(body, gripper_mesh, others, container, tolerance, resolution, walls_first=False))
+    return list(_blockers(body, gripper_mesh, others, container, tolerance, walls_first=False))
 
 
 def loading_blocked(
@@ -278,7 +196,6 @@ def loading_blocked(
     others: Sequence[PlacedBody],
     container: Container | None,
     tolerance: float = DEFAULT_TOLERANCE,
-    resolution: float = DEFAULT_RESOLUTION,
 ) -> bool:
     """Whether anything blocks the load: ``bool(loading_obstructions(...))``, stopping at the first obstruction.
 
@@ -294,16 +211,19 @@ def loading_blocked(
     >>> loading_blocked(item, None, [shelf], Container("c", 0.3, 0.3, 0.2)), loading_blocked(item, None, [], None)
     (True, False)
     """
-    return any(True for _ in _blockers(body, gripper_mesh, others, container, tolerance, resolution, walls_first=True))
+    return any(True for _ in _blockers(body, gripper_mesh, others, container, tolerance, walls_first=True))
 
 
 def _blockers(body: PlacedBody, gripper_mesh: trimesh.Trimesh | None, others: Sequence[PlacedBody],
-              container: Container | None, tolerance: float, resolution: float, walls_first: bool) -> Iterator[str]:
+              container: Container | None, tolerance: float, walls_first: bool) -> Iterator[str]:
     """The ids of blocking items and the names of blocking walls, lazily, walls first or last."""
-    parts = [_part(body)] if gripper_mesh is None else [_part(body), _part(gripper_mesh)]
-    items = (o.id for o in others if o.id != body.id and _blocks(parts, o.mesh, tolerance, resolution))
+    distance = planner_offset(tolerance)
+    load = [placed_offset(body, distance, sweep_walls)]
+    if gripper_mesh is not None:
+        load.append(placed_offset(gripper_mesh, distance, sweep_walls))
+    items = (o.id for o in others if o.id != body.id and _reaches_into(load, placed_offset(o, distance)))
     walls = (name for name, wall in (cached_walls(container) if container is not None else ())
-             if _blocks(parts, wall, tolerance, resolution))
+             if _reaches_into(load, placed_offset(wall, 0.0)))
     return itertools.chain(walls, items) if walls_first else itertools.chain(items, walls)
 
 
@@ -312,7 +232,6 @@ def blocks_loading(
     later: PlacedBody,
     later_gripper: trimesh.Trimesh | None = None,
     tolerance: float = DEFAULT_TOLERANCE,
-    resolution: float = DEFAULT_RESOLUTION,
 ) -> bool:
     """Does ``earlier`` being in place block the top-down load of ``later`` (and its gripper)?
 
@@ -329,4 +248,4 @@ def blocks_loading(
     >>> blocks_loading(low, high), blocks_loading(high, low)
     (False, True)
     """
-    return bool(loading_obstructions(later, later_gripper, [earlier], None, tolerance, resolution))
+    return bool(loading_obstructions(later, later_gripper, [earlier], None, tolerance))
