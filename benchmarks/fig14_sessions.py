@@ -35,6 +35,13 @@ CHILD = r"""
 import json, resource, sys, time
 n, keep, buffer, n_classes, engine = json.loads(sys.argv[1])
 import anyorder.certify.ndop as ndop
+if engine == "satcnf":  # the sat engine with its solver session at every size (no order table)
+    engine = "sat"
+    try:
+        import anyorder.certify.order_table as order_table
+        order_table.TABLE_ITEMS = 0
+    except ImportError:  # a loop from before the table
+        pass
 from anyorder.model import Container, Item
 from anyorder.oracle.synthetic import SyntheticOracle
 state = {"plans": 0, "verify_calls": 0, "verify_seconds": 0.0}
@@ -288,7 +295,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--new", default=str(Path(__file__).resolve().parent.parent / "src"))
     parser.add_argument("--old", default=None, help="the old source tree (its src directory)")
-    parser.add_argument("--engines", default="sat")
+    parser.add_argument("--engines", default="sat",
+                        help="comma-separated: recursive, sat, cpsat, and satcnf (sat with its CaDiCaL session even "
+                             "where the order table would answer; new loop only)")
     parser.add_argument("--keep", default="1.0,0.5")
     parser.add_argument("--variants", default=None, help="e.g. 'Std,Buf 1'")
     parser.add_argument("--min-n", type=int, default=4)

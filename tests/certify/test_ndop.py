@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from strategies import NAMES
 
 from anyorder.certify.brute import brute_force_coverage
-from anyorder.certify.ndop import certify_ndop
-from anyorder.model import Container, Item
+from anyorder.certify.ndop import certify_ndop, serves
+from anyorder.graphs import find_cycle
+from anyorder.model import CDG, Container, Item, Plan
 from anyorder.options import CertifyOptions
 from anyorder.orders import prefix_cover
 from anyorder.oracle.base import PlanFailure
@@ -132,3 +136,17 @@ def test_a_time_limit_reports_the_plans_found_so_far():
     with pytest.raises(TimeLimitReached) as caught:
         certify_ndop(_items(7), BOX, SyntheticOracle(1.0, seed=0), UNCAPPED.replace(engine="recursive", time_limit=0.3))
     assert caught.value.stats["plans"] > 0 and caught.value.stats["verify_calls"] > 0
+
+
+@settings(max_examples=200, deadline=None)
+@given(data=st.data(), n=st.integers(1, 6))
+def test_serves_answers_as_the_cycle_search_on_both_edge_sets(data, n):
+    items = tuple(NAMES[:n])
+    pairs = [(u, v) for u in items for v in items if u != v]
+    perm = data.draw(st.permutations(items))
+    forward = [(perm[a], perm[b]) for a in range(n) for b in range(a + 1, n)]
+    cdg = CDG(items, data.draw(st.lists(st.sampled_from(forward), max_size=6)) if forward else [])
+    precedences = data.draw(st.lists(st.sampled_from(pairs), max_size=4)) if pairs else []
+    order = tuple(data.draw(st.permutations(items)))[: data.draw(st.integers(0, n))]
+    plan = Plan(order, {}, cdg)
+    assert serves(plan, precedences) == (find_cycle(items, list(precedences) + list(cdg.edges)) is None)

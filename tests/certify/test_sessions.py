@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from itertools import permutations
+
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -15,6 +17,7 @@ from anyorder.certify.sessions import (
     RecursivePlainSession,
     SatBufferSession,
     SatPlainSession,
+    TablePlainSession,
     open_session,
 )
 from anyorder.certify.variants import validate_buffered_counterexample, validate_class_counterexample
@@ -83,11 +86,12 @@ def test_session_answers_every_round_like_a_fresh_engine(engine, case):
         replay(session, steps, engine)
 
 
+@pytest.mark.parametrize("kind", [SatPlainSession, TablePlainSession])
 @settings(max_examples=30, deadline=None)
 @given(case=rounds(max_n=6, max_rounds=10))
-def test_order_witness_past_the_scan_limit_is_valid(case):
+def test_order_witness_past_the_scan_limit_is_valid(kind, case):
     items, steps, _, _ = case
-    session = SatPlainSession(items, scan_edges=0)
+    session = kind(items, scan_edges=0)
     try:
         for step in steps:
             if step != "clear":
@@ -115,9 +119,29 @@ def test_lazy_mode_above_the_transitivity_limit_agrees():
     session.close()
 
 
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=rounds(max_n=6, max_rounds=10))
+def test_table_and_solver_sessions_agree_and_the_table_answers_the_first_order_left(case):
+    items, steps, _, _ = case
+    with TablePlainSession(items) as table, SatPlainSession(items) as solver:
+        for step in [None] + steps:
+            if step == "clear":
+                table.clear_temporary()
+                solver.clear_temporary()
+            elif step is not None:
+                table.add(step[0], temporary=step[1])
+                solver.add(step[0], temporary=step[1])
+            mine, theirs = table.counterexample(), solver.counterexample()
+            assert (mine is None) == (theirs is None)
+            cdgs = table.cdgs + table.temporary
+            left = [q for q in permutations(items) if not any(g.is_compatible(q) for g in cdgs)]
+            assert (mine is None and not left) or mine.order == left[0]
+
+
 def test_open_session_picks_the_incremental_engine():
     items = ("a", "b", "c")
-    assert isinstance(open_session(items, "sat"), SatPlainSession)
+    assert isinstance(open_session(items, "sat"), TablePlainSession)
+    assert isinstance(open_session(tuple(f"x{k}" for k in range(13)), "sat"), SatPlainSession)
     assert isinstance(open_session(items, "cpsat"), CpsatPlainSession)
     assert isinstance(open_session(items, "recursive"), RecursivePlainSession)
     assert isinstance(open_session(items, "sat", buffer=1), SatBufferSession)

@@ -7,6 +7,8 @@ from itertools import permutations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from anyorder.certify.brute import brute_force_coverage
 from anyorder.encodings.instances import (
@@ -83,3 +85,14 @@ def test_artificial_cdg() -> None:
     assert 20 < sum(kept) / len(kept) < 25  # 45 pairs, half kept on average
     with pytest.raises(InputError, match=r"\[0, 1\]"):
         artificial_cdg(order, 1.5, random.Random(0))
+
+
+@settings(max_examples=150, deadline=None)
+@given(n=st.integers(0, 14), keep=st.sampled_from([0.0, 0.3, 0.5, 0.9, 1.0]), seed=st.integers(0, 2**32 - 1),
+       numpy_source=st.booleans())
+def test_reduced_artificial_cdg_is_the_transitive_reduction_of_the_same_draws(n, keep, seed, numpy_source) -> None:
+    order = [f"v{k}" for k in random.Random(seed).sample(range(n), n)]
+    source = (lambda: np.random.default_rng(seed)) if numpy_source else (lambda: random.Random(seed))
+    reduced = artificial_cdg(order, keep, source(), reduced=True)
+    assert reduced == artificial_cdg(order, keep, source()).transitive_reduction()
+    assert reduced.items == tuple(order)

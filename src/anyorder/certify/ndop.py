@@ -25,7 +25,7 @@ from anyorder.certify.sessions import open_session
 from anyorder.deadline import deadline_after, planning_deadline, remaining as time_left
 from anyorder.errors import InputError, OracleError, TimeLimitReached
 from anyorder.graphs import find_cycle
-from anyorder.model import CDG, Container, Counterexample, CoverageInstance, Edge, Item, ItemId, Plan
+from anyorder.model import CDG, Container, Counterexample, CoverageInstance, Edge, Item, ItemId, Plan, item_index
 from anyorder.notices import plural
 from anyorder.options import CertifyOptions
 from anyorder.certify.caps import CapReached
@@ -95,7 +95,17 @@ def _plan_one(
 
 
 def serves(plan: Plan, precedences: Sequence[Edge]) -> bool:
-    """True iff some order compatible with the plan's CDG honours ``precedences``."""
+    """True iff some order compatible with the plan's CDG honours ``precedences``.
+
+    The plan's own order is tried first (it is the usual witness, and checking
+    it costs the edges); only when it fails are the two edge sets searched for a cycle.
+    """
+    try:  # distinct positions that every edge of both sets climbs: the union has no cycle
+        pos = item_index(plan.order)
+        if all(pos[u] < pos[v] for u, v in precedences) and all(pos[u] < pos[v] for u, v in plan.cdg.edges):
+            return True
+    except (KeyError, InputError):  # an item missing from the order, or one listed twice
+        pass
     return find_cycle(plan.cdg.items, list(precedences) + list(plan.cdg.edges)) is None
 
 

@@ -5,7 +5,10 @@ NDOP-Solve asks the same question each round with one more CDG.  A fresh
 plan, so a round costs as much as the plan set and the run its square.  A
 session keeps what stays valid when a CDG is added:
 
-``sat``, plain coverage (:class:`SatPlainSession`)
+``sat``, plain coverage up to 12 items (:class:`TablePlainSession`)
+    A bit per arrival order (:mod:`anyorder.certify.order_table`): a CDG sets
+    its linear extensions, the answer is the first order left clear.
+``sat``, plain coverage above that (:class:`SatPlainSession`)
     One live CaDiCaL solver holding the canonical formula of
     :mod:`anyorder.proofs.canonical`: the transitivity clauses of every triple
     once, then one clause per added CDG (above 64 items: the pairs the CDGs
@@ -290,14 +293,85 @@ class SatPlainSession(CoverageSession):
         for g, _ in fresh:  # the clauses just added must hold: a cheap guard against encoding slips
             if g.is_compatible(order):
                 raise InvalidCounterexample("the solver's order is compatible with a CDG just added")
-        if self._edges <= self.scan_edges:
-            cdgs = self.cdgs + self.temporary
-            prefix = shortest_dead_prefix(cdgs, order)
-            return Counterexample(order, prefix, precedences_for_prefix(cdgs, prefix))
-        return Counterexample(order, order, tuple(zip(order, order[1:])))
+        return _plain_witness(self, order, self._edges <= self.scan_edges)
 
     def close(self) -> None:
         self._run.close()
+
+
+def _plain_witness(session: CoverageSession, order: tuple[ItemId, ...], scan: bool) -> Counterexample:
+    """The witness of an uncovered order: its shortest killing prefix and R when ``scan``, else the order itself.
+
+    The order alone costs only the item count; reading the prefix costs the plan set.
+    """
+    if scan:
+        cdgs = session.cdgs + session.temporary
+        prefix = shortest_dead_prefix(cdgs, order)
+        return Counterexample(order, prefix, precedences_for_prefix(cdgs, prefix))
+    return Counterexample(order, order, tuple(zip(order, order[1:])))
+
+
+class TablePlainSession(CoverageSession):
+    """Plain coverage on a table of every arrival order (``sat`` up to :data:`~.order_table.TABLE_ITEMS` items).
+
+    A bit per permutation (:class:`~anyorder.certify.order_table.OrderTable`):
+    a CDG sets the bits of its linear extensions, and the answer is the
+    lexicographically first order whose bit is clear, with the same witness as
+    :class:`SatPlainSession`.  A round's cost does not grow with the plan count,
+    where the solver's does (its formula gains a clause per plan).
+
+    Parameters
+    ----------
+    items : sequence of str
+    scan_edges : int
+        Read the shortest prefix and R off the CDGs while they hold at most this many edges.
+
+    Examples
+    --------
+    >>> s = TablePlainSession(("a", "b"))
+    >>> s.add(CDG(("a", "b"), [("a", "b")]))
+    >>> s.counterexample().order, s.stats["orders_covered"]
+    (('b', 'a'), 1)
+    """
+
+    def __init__(self, items: Sequence[ItemId], *, scan_edges: int | None = None) -> None:
+        super().__init__(items, "sat")
+        from anyorder.certify.order_table import OrderTable
+
+        self._index = {v: i for i, v in enumerate(self.items)}
+        self._table = OrderTable(len(self.items))
+        self.scan_edges = SCAN_EDGES if scan_edges is None else scan_edges
+        self._edges = 0
+        self._fresh: list[tuple[CDG, bool]] = []
+        self.stats["orders_covered"] = 0
+
+    def _added(self, cdg: CDG, temporary: bool) -> None:
+        import numpy as np
+
+        index = self._index
+        pred = [0] * len(self.items)
+        for u, v in cdg.edges:
+            pred[index[v]] |= 1 << index[u]
+        self._table.add(np.array(pred, dtype=np.int64), temporary=temporary)
+        if not temporary:
+            self._edges += len(cdg.edges)
+        self._fresh.append((cdg, temporary))
+        self.stats["orders_covered"] = self._table.covered
+
+    def _cleared(self) -> None:
+        self._table.clear_temporary()
+        self._fresh = [(g, temporary) for g, temporary in self._fresh if not temporary]
+
+    def _solve(self, time_limit: float | None) -> Counterexample | None:
+        rank = self._table.first_clear()
+        if rank is None:
+            return None
+        order = tuple(self.items[i] for i in self._table.unrank(rank))
+        fresh, self._fresh = self._fresh, []
+        for g, _ in fresh:  # the orders just set must not include this one: a guard against slips in the table
+            if g.is_compatible(order):
+                raise InvalidCounterexample("the table's order is compatible with a CDG just added")
+        return _plain_witness(self, order, self._edges <= self.scan_edges)
 
 
 class CpsatPlainSession(CoverageSession):
@@ -649,7 +723,7 @@ def open_session(
     Examples
     --------
     >>> open_session(("a", "b"), "sat").__class__.__name__
-    'SatPlainSession'
+    'TablePlainSession'
     >>> open_session(("a", "b"), "recursive", buffer=1).__class__.__name__
     'CoverageSession'
     """
@@ -664,7 +738,9 @@ def open_session(
             return SatBufferSession(items, buffer)
         return CoverageSession(items, engine, buffer=buffer)
     if engine == "sat":
-        return SatPlainSession(items)
+        from anyorder.certify.order_table import TABLE_ITEMS
+
+        return TablePlainSession(items) if len(items) <= TABLE_ITEMS else SatPlainSession(items)
     if engine == "cpsat" and len(items) <= FULL_TRANSITIVITY_ITEMS:
         return CpsatPlainSession(items)
     if engine == "recursive":

@@ -7,8 +7,11 @@ from __future__ import annotations
 
 import random
 from collections.abc import Sequence
+from functools import lru_cache
 from itertools import combinations
 from typing import Protocol
+
+import numpy as np
 
 from anyorder.encodings.threesat import ThreeSat
 from anyorder.errors import InputError
@@ -107,16 +110,30 @@ def books_reversed_instance(n: int) -> CoverageInstance:
     return CoverageInstance(items, tuple(CDG(items, [(i, j) for j in items if j != i]) for i in items))
 
 
-def artificial_cdg(order: Sequence[ItemId], keep_probability: float, rng: UniformSource) -> CDG:
+@lru_cache(maxsize=None)
+def _position_pairs(n: int) -> tuple[tuple[int, int], ...]:
+    """``(a, 1 << b)`` for the position pairs ``a < b`` in ``itertools.combinations`` order."""
+    return tuple((a, 1 << b) for a, b in combinations(range(n), 2))
+
+
+def artificial_cdg(
+    order: Sequence[ItemId], keep_probability: float, rng: UniformSource, *, reduced: bool = False
+) -> CDG:
     """A random subset of the maximally dependent CDG of ``order`` (the artificial oracle of Fig. 14).
 
     Each pair ``(order[a], order[b])`` with ``a < b`` is kept independently
     with probability ``keep_probability``; with 1.0 the result is the full chain.
+    The draws come in the order of ``itertools.combinations`` (one array from a
+    numpy ``Generator``, the same numbers one call at a time would give).
+    ``reduced=True`` returns the same CDG transitively reduced, computed on the
+    positions of ``order`` as it goes (the costly part of the synthetic oracle).
 
     Examples
     --------
     >>> g = artificial_cdg(["a", "b", "c"], 1.0, random.Random(0))
     >>> g.transitive_reduction().edges
+    (('a', 'b'), ('b', 'c'))
+    >>> artificial_cdg(["a", "b", "c"], 1.0, random.Random(0), reduced=True).edges
     (('a', 'b'), ('b', 'c'))
     >>> artificial_cdg(["a", "b", "c"], 0.0, random.Random(0)).edges
     ()
@@ -124,4 +141,29 @@ def artificial_cdg(order: Sequence[ItemId], keep_probability: float, rng: Unifor
     if not 0.0 <= keep_probability <= 1.0:
         raise InputError(f"the keep probability must lie in [0, 1], got {keep_probability!r}")
     order = tuple(order)
-    return CDG(order, [pair for pair in combinations(order, 2) if rng.random() < keep_probability])
+    n = len(order)
+    pairs = n * (n - 1) // 2
+    if isinstance(rng, np.random.Generator):
+        kept = rng.random(pairs) < keep_probability
+    else:
+        kept = np.array([rng.random() < keep_probability for _ in range(pairs)], dtype=bool)
+    if not reduced:
+        return CDG(order, [pair for pair, keep in zip(combinations(order, 2), kept.tolist()) if keep])
+    after = [0] * n  # position a -> bitmask of the later positions kept after it
+    for (a, bit), keep in zip(_position_pairs(n), kept.tolist()):
+        if keep:
+            after[a] |= bit
+    reach = [0] * n
+    edges: list[tuple[int, int]] = []
+    for a in range(n - 1, -1, -1):  # (a, b) is implied iff b is reached through an earlier kept successor of a
+        reached, rest = 0, after[a]
+        while rest:
+            low = rest & -rest
+            rest ^= low
+            if not reached & low:
+                b = low.bit_length() - 1
+                edges.append((a, b))
+                reached |= low | reach[b]
+        reach[a] = reached
+    edges.sort()
+    return CDG(order, [(order[a], order[b]) for a, b in edges])

@@ -123,5 +123,5 @@ class SyntheticOracle:
         for v in order:
             if v not in poses:
                 poses[v] = next(slots)
-        cdg = artificial_cdg(order, self.keep_probability, self.rng).transitive_reduction()
+        cdg = artificial_cdg(order, self.keep_probability, self.rng, reduced=True)
         return Plan(tuple(order), {v: poses[v] for v in order}, cdg)
