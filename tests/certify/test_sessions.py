@@ -17,7 +17,6 @@ from anyorder.certify.sessions import (
     RecursivePlainSession,
     SatBufferSession,
     SatPlainSession,
-    TablePlainSession,
     open_session,
 )
 from anyorder.certify.variants import validate_buffered_counterexample, validate_class_counterexample
@@ -86,12 +85,12 @@ def test_session_answers_every_round_like_a_fresh_engine(engine, case):
         replay(session, steps, engine)
 
 
-@pytest.mark.parametrize("kind", [SatPlainSession, TablePlainSession])
+@pytest.mark.parametrize("table_after", [None, 0])
 @settings(max_examples=30, deadline=None)
 @given(case=rounds(max_n=6, max_rounds=10))
-def test_order_witness_past_the_scan_limit_is_valid(kind, case):
+def test_order_witness_past_the_scan_limit_is_valid(table_after, case):
     items, steps, _, _ = case
-    session = kind(items, scan_edges=0)
+    session = SatPlainSession(items, scan_edges=0, table_after=table_after)
     try:
         for step in steps:
             if step != "clear":
@@ -120,10 +119,10 @@ def test_lazy_mode_above_the_transitivity_limit_agrees():
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(case=rounds(max_n=6, max_rounds=10))
-def test_table_and_solver_sessions_agree_and_the_table_answers_the_first_order_left(case):
+@given(case=rounds(max_n=6, max_rounds=10), switch=st.integers(0, 4))
+def test_table_and_solver_sessions_agree_and_the_table_answers_the_first_order_left(case, switch):
     items, steps, _, _ = case
-    with TablePlainSession(items) as table, SatPlainSession(items) as solver:
+    with SatPlainSession(items, table_after=switch) as table, SatPlainSession(items, table_after=None) as solver:
         for step in [None] + steps:
             if step == "clear":
                 table.clear_temporary()
@@ -133,15 +132,20 @@ def test_table_and_solver_sessions_agree_and_the_table_answers_the_first_order_l
                 solver.add(step[0], temporary=step[1])
             mine, theirs = table.counterexample(), solver.counterexample()
             assert (mine is None) == (theirs is None)
-            cdgs = table.cdgs + table.temporary
-            left = [q for q in permutations(items) if not any(g.is_compatible(q) for g in cdgs)]
-            assert (mine is None and not left) or mine.order == left[0]
+            check(table.instance(), mine, "recursive")
+            if table.stats.get("table_from_plan") is not None:  # the table answers the first order left
+                cdgs = table.cdgs + table.temporary
+                left = [q for q in permutations(items) if not any(g.is_compatible(q) for g in cdgs)]
+                assert (mine is None and not left) or mine.order == left[0]
+            else:  # before the switch the run is the solver's
+                assert mine == theirs
 
 
 def test_open_session_picks_the_incremental_engine():
     items = ("a", "b", "c")
-    assert isinstance(open_session(items, "sat"), TablePlainSession)
-    assert isinstance(open_session(tuple(f"x{k}" for k in range(13)), "sat"), SatPlainSession)
+    assert isinstance(open_session(items, "sat"), SatPlainSession)
+    assert open_session(items, "sat").table_after == 1000
+    assert open_session(tuple(f"x{k}" for k in range(13)), "sat").table_after is None
     assert isinstance(open_session(items, "cpsat"), CpsatPlainSession)
     assert isinstance(open_session(items, "recursive"), RecursivePlainSession)
     assert isinstance(open_session(items, "sat", buffer=1), SatBufferSession)

@@ -21,9 +21,9 @@ Examples
 >>> table.add(np.array([0, 0, 0b001], dtype=np.int64))  # item 0 before item 2: 3 of the 6 orders
 3
 >>> table.first_clear()
-1
->>> table.unrank(1)
-[0, 2, 1]
+3
+>>> table.unrank(3)
+[1, 2, 0]
 """
 
 from __future__ import annotations

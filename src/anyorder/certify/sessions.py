@@ -5,14 +5,14 @@ NDOP-Solve asks the same question each round with one more CDG.  A fresh
 plan, so a round costs as much as the plan set and the run its square.  A
 session keeps what stays valid when a CDG is added:
 
-``sat``, plain coverage up to 12 items (:class:`TablePlainSession`)
-    A bit per arrival order (:mod:`anyorder.certify.order_table`): a CDG sets
-    its linear extensions, the answer is the first order left clear.
-``sat``, plain coverage above that (:class:`SatPlainSession`)
+``sat``, plain coverage (:class:`SatPlainSession`)
     One live CaDiCaL solver holding the canonical formula of
     :mod:`anyorder.proofs.canonical`: the transitivity clauses of every triple
     once, then one clause per added CDG (above 64 items: the pairs the CDGs
     use, with cycles cut lazily).  Learnt clauses survive between rounds.
+    Up to 12 items, from the 1,000th plan on, a table of every arrival order
+    instead (:mod:`anyorder.certify.order_table`): a CDG sets the bits of its
+    linear extensions, and the answer is the first order left clear.
 ``sat``, buffer (:class:`SatBufferSession`)
     Up to 14 items, the exact search along the chain of arrival sets of
     :mod:`anyorder.certify.chain_search` (per set the plans whose overflow
@@ -76,6 +76,8 @@ from anyorder.orders import InvalidCounterexample, precedences_for_prefix, short
 
 FULL_TRANSITIVITY_ITEMS = 64
 SCAN_EDGES = 1_000
+TABLE_AFTER_PLANS = 1_000
+"""Up to 12 items, plain ``sat`` sessions answer from a table of every order once this many plans are in."""
 BUFFER_ENCODINGS = ("search", "sets", "times")
 
 
@@ -187,7 +189,15 @@ def _pair(n: int, i: int, j: int) -> int:
 
 
 class SatPlainSession(CoverageSession):
-    """Plain coverage on one live PySAT solver (module docstring).
+    """Plain coverage on one live PySAT solver, then on a table of every order (module docstring).
+
+    Up to :data:`~anyorder.certify.order_table.TABLE_ITEMS` items, once
+    ``table_after`` plans are in, the solver is closed and the answers come
+    from an :class:`~anyorder.certify.order_table.OrderTable` filled with every
+    plan so far: a CDG sets the bits of its linear extensions and the answer
+    is the lexicographically first order left clear.  The solver's rounds grow
+    with the plan count (its formula gains a clause per plan) and the table's
+    do not; below the switch a run is exactly the solver's.
 
     Parameters
     ----------
@@ -196,10 +206,30 @@ class SatPlainSession(CoverageSession):
         A PySAT solver name (default CaDiCaL 1.9.5).
     scan_edges : int
         Read the shortest prefix and R off the CDGs while they hold at most this many edges.
+    table_after : int or None
+        Switch to the table once this many plans are in (0: from the start; None: never).
+
+    Examples
+    --------
+    >>> s = SatPlainSession(("a", "b"), table_after=0)
+    >>> s.add(CDG(("a", "b"), [("a", "b")]))
+    >>> s.counterexample().order, s.stats["table_from_plan"]
+    (('b', 'a'), 0)
     """
 
-    def __init__(self, items: Sequence[ItemId], *, solver: str = "cadical195", scan_edges: int | None = None) -> None:
+    def __init__(
+        self,
+        items: Sequence[ItemId],
+        *,
+        solver: str = "cadical195",
+        scan_edges: int | None = None,
+        table_after: int | None = TABLE_AFTER_PLANS,
+    ) -> None:
         super().__init__(items, "sat")
+        from anyorder.certify.order_table import TABLE_ITEMS
+
+        self.table_after = table_after if len(self.items) <= TABLE_ITEMS else None
+        self._table: Any = None
         n = len(self.items)
         self._index = {v: i for i, v in enumerate(self.items)}
         self.full = n <= FULL_TRANSITIVITY_ITEMS
@@ -217,8 +247,35 @@ class SatPlainSession(CoverageSession):
                 clauses.append([ij, jk, -ik])
         else:
             self._top = 0
-        self._run = SatRun(clauses, solver=solver, record=False)
+        self._run: SatRun | None = SatRun(clauses, solver=solver, record=False)
         self.stats["cuts"] = 0
+        if self.table_after == 0:
+            self._switch_to_table()
+
+    def _switch_to_table(self) -> None:
+        """Close the solver; fill a table with every CDG so far (the temporary ones in its second layer)."""
+        from anyorder.certify.order_table import OrderTable
+
+        self._table = OrderTable(len(self.items))
+        for g in self.cdgs:
+            self._table.add(self._predecessors(g))
+        for g in self.temporary:
+            self._table.add(self._predecessors(g), temporary=True)
+        if self._run is not None:
+            self._run.close()
+            self._run = None
+        self._guards.clear()
+        self.stats["table_from_plan"] = len(self.cdgs)
+
+    def _predecessors(self, cdg: CDG) -> Any:
+        """``pred[i]``: the bitmask of the items the CDG puts before item i (the table's input)."""
+        import numpy as np
+
+        index = self._index
+        pred = [0] * len(self.items)
+        for u, v in cdg.edges:
+            pred[index[v]] |= 1 << index[u]
+        return np.array(pred, dtype=np.int64)
 
     def _var(self, i: int, j: int) -> int:
         if self.full:
@@ -234,18 +291,27 @@ class SatPlainSession(CoverageSession):
         return self._var(i, j) if i < j else -self._var(j, i)
 
     def _added(self, cdg: CDG, temporary: bool) -> None:
+        if not temporary:
+            self._edges += len(cdg.edges)
+        self._fresh.append((cdg, temporary))
+        if self._table is not None:
+            self._table.add(self._predecessors(cdg), temporary=temporary)
+            return
+        if self.table_after is not None and len(self.cdgs) >= self.table_after:
+            self._switch_to_table()
+            return
         clause = [self._before(v, u) for u, v in cdg.edges]
         if temporary:
             self._top += 1
             self._guards.append(self._top)
             clause.append(-self._top)
-        else:
-            self._edges += len(cdg.edges)
-        self._fresh.append((cdg, temporary))
-        self._run.add_clauses([clause])
+        self._run.add_clauses([clause])  # type: ignore[union-attr]
 
     def _cleared(self) -> None:
-        self._run.add_clauses([[-g] for g in self._guards])
+        if self._table is not None:
+            self._table.clear_temporary()
+        else:
+            self._run.add_clauses([[-g] for g in self._guards])  # type: ignore[union-attr]
         self._guards.clear()
         self._fresh = [(g, temporary) for g, temporary in self._fresh if not temporary]
 
@@ -282,96 +348,34 @@ class SatPlainSession(CoverageSession):
         return cuts
 
     def _solve(self, time_limit: float | None) -> Counterexample | None:
-        refine = None if self.full else self._cycle_cuts
-        answer = self._run.solve_refined(refine, assumptions=self._guards, deadline=deadline_after(time_limit))
-        if answer is None:
-            raise TimeLimitReached(float(time_limit or 0.0), dict(self.stats))
-        if not answer:
-            return None
-        order = self._order(self._run.model)  # type: ignore[arg-type]
+        if self._table is not None:
+            rank = self._table.first_clear()
+            if rank is None:
+                return None
+            order = tuple(self.items[i] for i in self._table.unrank(rank))
+        else:
+            run: SatRun = self._run  # type: ignore[assignment]
+            refine = None if self.full else self._cycle_cuts
+            answer = run.solve_refined(refine, assumptions=self._guards, deadline=deadline_after(time_limit))
+            if answer is None:
+                raise TimeLimitReached(float(time_limit or 0.0), dict(self.stats))
+            if not answer:
+                return None
+            order = self._order(run.model)  # type: ignore[arg-type]
         fresh, self._fresh = self._fresh, []
-        for g, _ in fresh:  # the clauses just added must hold: a cheap guard against encoding slips
+        for g, _ in fresh:  # the CDGs just added must not allow it: a cheap guard against encoding slips
             if g.is_compatible(order):
-                raise InvalidCounterexample("the solver's order is compatible with a CDG just added")
-        return _plain_witness(self, order, self._edges <= self.scan_edges)
+                raise InvalidCounterexample("the session's order is compatible with a CDG just added")
+        if self._edges <= self.scan_edges:
+            cdgs = self.cdgs + self.temporary  # reading the prefix costs the plan set; the order alone, the items
+            prefix = shortest_dead_prefix(cdgs, order)
+            return Counterexample(order, prefix, precedences_for_prefix(cdgs, prefix))
+        return Counterexample(order, order, tuple(zip(order, order[1:])))
 
     def close(self) -> None:
-        self._run.close()
-
-
-def _plain_witness(session: CoverageSession, order: tuple[ItemId, ...], scan: bool) -> Counterexample:
-    """The witness of an uncovered order: its shortest killing prefix and R when ``scan``, else the order itself.
-
-    The order alone costs only the item count; reading the prefix costs the plan set.
-    """
-    if scan:
-        cdgs = session.cdgs + session.temporary
-        prefix = shortest_dead_prefix(cdgs, order)
-        return Counterexample(order, prefix, precedences_for_prefix(cdgs, prefix))
-    return Counterexample(order, order, tuple(zip(order, order[1:])))
-
-
-class TablePlainSession(CoverageSession):
-    """Plain coverage on a table of every arrival order (``sat`` up to :data:`~.order_table.TABLE_ITEMS` items).
-
-    A bit per permutation (:class:`~anyorder.certify.order_table.OrderTable`):
-    a CDG sets the bits of its linear extensions, and the answer is the
-    lexicographically first order whose bit is clear, with the same witness as
-    :class:`SatPlainSession`.  A round's cost does not grow with the plan count,
-    where the solver's does (its formula gains a clause per plan).
-
-    Parameters
-    ----------
-    items : sequence of str
-    scan_edges : int
-        Read the shortest prefix and R off the CDGs while they hold at most this many edges.
-
-    Examples
-    --------
-    >>> s = TablePlainSession(("a", "b"))
-    >>> s.add(CDG(("a", "b"), [("a", "b")]))
-    >>> s.counterexample().order, s.stats["orders_covered"]
-    (('b', 'a'), 1)
-    """
-
-    def __init__(self, items: Sequence[ItemId], *, scan_edges: int | None = None) -> None:
-        super().__init__(items, "sat")
-        from anyorder.certify.order_table import OrderTable
-
-        self._index = {v: i for i, v in enumerate(self.items)}
-        self._table = OrderTable(len(self.items))
-        self.scan_edges = SCAN_EDGES if scan_edges is None else scan_edges
-        self._edges = 0
-        self._fresh: list[tuple[CDG, bool]] = []
-        self.stats["orders_covered"] = 0
-
-    def _added(self, cdg: CDG, temporary: bool) -> None:
-        import numpy as np
-
-        index = self._index
-        pred = [0] * len(self.items)
-        for u, v in cdg.edges:
-            pred[index[v]] |= 1 << index[u]
-        self._table.add(np.array(pred, dtype=np.int64), temporary=temporary)
-        if not temporary:
-            self._edges += len(cdg.edges)
-        self._fresh.append((cdg, temporary))
-        self.stats["orders_covered"] = self._table.covered
-
-    def _cleared(self) -> None:
-        self._table.clear_temporary()
-        self._fresh = [(g, temporary) for g, temporary in self._fresh if not temporary]
-
-    def _solve(self, time_limit: float | None) -> Counterexample | None:
-        rank = self._table.first_clear()
-        if rank is None:
-            return None
-        order = tuple(self.items[i] for i in self._table.unrank(rank))
-        fresh, self._fresh = self._fresh, []
-        for g, _ in fresh:  # the orders just set must not include this one: a guard against slips in the table
-            if g.is_compatible(order):
-                raise InvalidCounterexample("the table's order is compatible with a CDG just added")
-        return _plain_witness(self, order, self._edges <= self.scan_edges)
+        if self._run is not None:
+            self._run.close()
+            self._run = None
 
 
 class CpsatPlainSession(CoverageSession):
@@ -723,7 +727,7 @@ def open_session(
     Examples
     --------
     >>> open_session(("a", "b"), "sat").__class__.__name__
-    'TablePlainSession'
+    'SatPlainSession'
     >>> open_session(("a", "b"), "recursive", buffer=1).__class__.__name__
     'CoverageSession'
     """
@@ -738,9 +742,7 @@ def open_session(
             return SatBufferSession(items, buffer)
         return CoverageSession(items, engine, buffer=buffer)
     if engine == "sat":
-        from anyorder.certify.order_table import TABLE_ITEMS
-
-        return TablePlainSession(items) if len(items) <= TABLE_ITEMS else SatPlainSession(items)
+        return SatPlainSession(items)
     if engine == "cpsat" and len(items) <= FULL_TRANSITIVITY_ITEMS:
         return CpsatPlainSession(items)
     if engine == "recursive":
