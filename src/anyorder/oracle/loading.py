@@ -22,11 +22,13 @@ floor is blocked by it.
 The certificate checker (:mod:`anyorder.proofs.geometry_check`, its own code)
 applies the same definition with every shape offset by ``tolerance / 2``.  The
 planner's offset is smaller by a tenth of the tolerance (50 micrometres at the
-default), so its offset shapes contain the checker's (each vertex moves along
-the same normal by less; the difference dwarfs the rounding between the two
-constructions), its swept regions contain the checker's, and whatever the
-checker finds in a load's way the planner has found first
-(``tests/oracle/test_loading_vs_checker.py`` on real item pairs near touching).
+default), so its offset shapes contain the checker's wherever the offset
+moves the surface inwards (each vertex moves along the same normal by less;
+not at features thinner than about twice the offset, see
+:mod:`anyorder.oracle.offset`), its swept regions contain the checker's, and
+whatever the checker finds in a load's way the planner has found first
+(``tests/oracle/test_stricter_than_checker.py`` on real item pairs near
+touching).
 It also rejects a little more: overlaps between ``0.8`` and ``1`` tolerance.
 
 The offset shape of an item (and the fcl hierarchy of its sweep walls, as a

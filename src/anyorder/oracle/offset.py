@@ -6,10 +6,14 @@ shapes, each offset inwards by ``SHRINK_FRACTION * tolerance``
 (:func:`planner_offset`, 0.2 mm at the default 0.5 mm tolerance), still meet.
 The certificate checker (:mod:`anyorder.proofs`, its own code) asks the same of
 the shapes offset by ``tolerance / 2``; the planner's offset is a tenth of the
-tolerance smaller, so its offset shapes contain the checker's (every vertex
-moves along the same normal by less; 50 micrometres dwarfs the rounding
-between the two constructions) and whatever meets for the checker meets for
-the planner first.
+tolerance smaller, so its offset shapes contain the checker's wherever the
+construction moves the surface inwards (every vertex moves along the same
+normal by less; 50 micrometres dwarf the rounding between the two codes), and
+whatever meets for the checker meets for the planner first.  Not at thin
+features: where a solid is thinner than about twice the offset (a fork), a
+vertex moved by up to twice the offset crosses
+the opposite surface, and the checker's offset solid sticks out of the
+planner's, and even out of the solid itself (docs/design.md).
 """
 
 from __future__ import annotations
