@@ -29,9 +29,9 @@ from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.collision import DEFAULT_TOLERANCE, CollisionScene
 from anyorder.oracle.gripper import Gripper, grasp_candidates, gripper_mesh
 from anyorder.oracle.loading import loading_obstructions
-from anyorder.proofs.geometry_check import SWEEP_CLEARANCE, _Shrunk
+from anyorder.proofs.geometry_check import _Shrunk, _Sweep
 from anyorder.proofs.gripper_model import GripperModel, gripper_shape
-from anyorder.proofs.shapes import Body, fcl_object, place, surface_heights, surfaces_meet, sweep_boundary
+from anyorder.proofs.shapes import Body, place, shrunk
 from recorded_cases import placed_bodies, recorded_case
 
 PILES = ("apple_over_soup.json", "apple_on_toy_airplane.json", "bleach_bottle_on_fork.json",
@@ -57,31 +57,15 @@ def _checker_body(body: PlacedBody) -> Body:
                  np.asarray(body.transform, dtype=float))
 
 
-class _CheckerSweep:
-    """The checker's swept region of a load (its shapes, its shrink, its sweep boundary), as check_plan_geometry
-    builds it, for a load with or without a gripper."""
-
-    def __init__(self, load: PlacedBody, grasp: np.ndarray | None, lift_over: float) -> None:
-        body = _checker_body(load)
-        self.parts = [_Shrunk(body.mesh, TOL).mesh]
-        if grasp is not None:
-            from anyorder.proofs.shapes import shrunk
-            self.parts.append(shrunk(gripper_shape(GripperModel(), body, grasp), TOL / 2))
-        self.lift = lift_over + SWEEP_CLEARANCE
-        import trimesh
-        self.fcl = fcl_object(trimesh.util.concatenate([sweep_boundary(p, self.lift) for p in self.parts]))
-
-    def meets(self, obstacle: PlacedBody) -> bool:
-        other = _Shrunk(_checker_body(obstacle).mesh, TOL)
-        if surfaces_meet(self.fcl, other.fcl):
-            return True
-        p = np.asarray(other.mesh.vertices[0])
-        for part in self.parts:
-            low = surface_heights(part, p[None, :2], "bottom")[0]
-            high = surface_heights(part, p[None, :2], "top")[0]
-            if not np.isnan(low) and low <= p[2] <= high + self.lift:
-                return True
-        return False
+def _checker_sweep(load: PlacedBody, grasp: np.ndarray | None, rise: float):
+    """The checker's test "does this obstacle reach into the load's sweep" (its shapes, its shrink, its sweep), as
+    check_plan_geometry builds it, for a load with or without a gripper, lowered from ``rise`` above its pose."""
+    body = _checker_body(load)
+    parts = [_Shrunk(body.mesh, TOL).mesh]
+    if grasp is not None:
+        parts.append(shrunk(gripper_shape(GripperModel(), body, grasp), TOL / 2))
+    sweep = _Sweep(parts, rise)
+    return lambda obstacle: sweep.meets(_Shrunk(_checker_body(obstacle).mesh, TOL))
 
 
 def _pairs() -> Iterator[tuple[str, PlacedBody, PlacedBody]]:
@@ -132,8 +116,7 @@ def _loading_corpus() -> Iterator[tuple[str, PlacedBody, np.ndarray | None, Plac
         grasps = grasp_candidates(Gripper(), load)
         for grasp in ([None, grasps[0]] if grasps else [None]):
             lift = 0.5 + float(load.mesh.extents[2]) + (0.0 if grasp is None else GripperModel().length)
-            sweep = _CheckerSweep(load, grasp, lift)
-            for case, moved, verdict in _cases(name, obstacle, sweep.meets, rng):
+            for case, moved, verdict in _cases(name, obstacle, _checker_sweep(load, grasp, lift), rng):
                 yield case, load, grasp, moved, verdict
 
 

@@ -288,8 +288,8 @@ def check_plan_geometry(
         if problem is not None:
             reasons.append(f"{where}: the grasp of item {v!r} is invalid: {problem}")
             continue
-        sweep = cache.get(("sweep", context, load), lambda v=v, g=grasp: _Sweep(
-            inner[v].mesh, shrunk(gripper_shape(gripper, bodies[v], g), tol / 2), container))
+        sweep = cache.get(("sweep", context, load), lambda v=v, g=grasp: _Sweep.into(
+            container, inner[v].mesh, shrunk(gripper_shape(gripper, bodies[v], g), tol / 2)))
         blockers = [u for u in order if u != v and cache.get(
             ("loading", context, load, keys[u]), lambda u=u: sweep.meets(inner[u]))]
         blockers += cache.get(("wall-loading", context, load),
@@ -357,13 +357,20 @@ class _Shrunk:
 class _Sweep:
     """The region an item and the gripper holding it pass through from above the container down to the pose."""
 
-    def __init__(self, item: trimesh.Trimesh, tool: trimesh.Trimesh, container: Container) -> None:
-        self.parts = [item, tool]
+    def __init__(self, parts: Sequence[trimesh.Trimesh], rise: float) -> None:
+        """``parts`` swept straight down to their pose from ``rise`` (plus the clearance) above it."""
+        self.parts = list(parts)
         held = trimesh.util.concatenate(self.parts)
-        self.lift = float(container.height + held.extents[2] + SWEEP_CLEARANCE)
+        self.lift = float(rise + SWEEP_CLEARANCE)
         self.fcl = fcl_object(trimesh.util.concatenate([sweep_boundary(part, self.lift) for part in self.parts]))
         v = np.asarray(held.vertices)
         self.bounds = np.array([v.min(axis=0), v.max(axis=0) + [0.0, 0.0, self.lift]])
+
+    @classmethod
+    def into(cls, container: Container, item: trimesh.Trimesh, tool: trimesh.Trimesh) -> _Sweep:
+        """An item and its tool lowered from above the container's rim (their own height over it)."""
+        z = np.concatenate([np.asarray(item.vertices)[:, 2], np.asarray(tool.vertices)[:, 2]])
+        return cls([item, tool], container.height + float(z.max() - z.min()))
 
     def meets(self, other: _Shrunk) -> bool:
         """Does ``other`` reach into the swept region (surfaces crossing, or wholly inside it)?"""
