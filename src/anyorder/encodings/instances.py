@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import random
 from collections.abc import Sequence
-from functools import lru_cache
 from itertools import combinations
 from typing import Protocol
 
@@ -15,6 +14,7 @@ import numpy as np
 
 from anyorder.encodings.threesat import ThreeSat
 from anyorder.errors import InputError
+from anyorder.graphs import transitive_reduction
 from anyorder.model import CDG, CoverageInstance, ItemId
 
 
@@ -110,12 +110,6 @@ def books_reversed_instance(n: int) -> CoverageInstance:
     return CoverageInstance(items, tuple(CDG(items, [(i, j) for j in items if j != i]) for i in items))
 
 
-@lru_cache(maxsize=None)
-def _position_pairs(n: int) -> tuple[tuple[int, int], ...]:
-    """``(a, 1 << b)`` for the position pairs ``a < b`` in ``itertools.combinations`` order."""
-    return tuple((a, 1 << b) for a, b in combinations(range(n), 2))
-
-
 def artificial_cdg(
     order: Sequence[ItemId], keep_probability: float, rng: UniformSource, *, reduced: bool = False
 ) -> CDG:
@@ -125,8 +119,8 @@ def artificial_cdg(
     with probability ``keep_probability``; with 1.0 the result is the full chain.
     The draws come in the order of ``itertools.combinations`` (one array from a
     numpy ``Generator``, the same numbers one call at a time would give).
-    ``reduced=True`` returns the same CDG transitively reduced, computed on the
-    positions of ``order`` as it goes (the costly part of the synthetic oracle).
+    ``reduced=True`` returns the same CDG transitively reduced, reduced on the
+    positions of ``order`` before any CDG is built (the costly part of the synthetic oracle).
 
     Examples
     --------
@@ -149,21 +143,6 @@ def artificial_cdg(
         kept = np.array([rng.random() < keep_probability for _ in range(pairs)], dtype=bool)
     if not reduced:
         return CDG(order, [pair for pair, keep in zip(combinations(order, 2), kept.tolist()) if keep])
-    after = [0] * n  # position a -> bitmask of the later positions kept after it
-    for (a, bit), keep in zip(_position_pairs(n), kept.tolist()):
-        if keep:
-            after[a] |= bit
-    reach = [0] * n
-    edges: list[tuple[int, int]] = []
-    for a in range(n - 1, -1, -1):  # (a, b) is implied iff b is reached through an earlier kept successor of a
-        reached, rest = 0, after[a]
-        while rest:
-            low = rest & -rest
-            rest ^= low
-            if not reached & low:
-                b = low.bit_length() - 1
-                edges.append((a, b))
-                reached |= low | reach[b]
-        reach[a] = reached
-    edges.sort()
+    chosen = [pair for pair, keep in zip(combinations(range(n), 2), kept.tolist()) if keep]
+    edges = sorted(transitive_reduction(n, chosen))  # on positions: no CDG to build and validate first
     return CDG(order, [(order[a], order[b]) for a, b in edges])

@@ -32,7 +32,7 @@ from anyorder.errors import InputError
 from anyorder.model import Container
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.geometry import contains_points
-from anyorder.oracle.offset import offsets_meet, placed_offset, planner_offset
+from anyorder.oracle.offset import PlacedOffset, offsets_meet, placed_offset, planner_offset
 
 DEFAULT_TOLERANCE = 0.0005
 WALL_THICKNESS = 0.05
@@ -367,6 +367,8 @@ class CollisionScene:
         if not names:
             return []
         probe = fcl_object(body_or_mesh)
+        offset = planner_offset(tolerance)
+        mine: PlacedOffset | None = None  # its offset shape, placed once and only if some pair needs it
         out = []
         for name in names:
             entry = self._entries[name]
@@ -377,9 +379,11 @@ class CollisionScene:
             depth = penetration_depth(mesh, entry.mesh, tolerance, fcl_objects={id(mesh): probe, id(entry.mesh): entry.obj})
             if depth > tolerance:
                 out.append((name, depth))
-            elif not entry.wall and offsets_meet(placed_offset(body_or_mesh, planner_offset(tolerance)),
-                                                 placed_offset(entry.source, planner_offset(tolerance))):
-                out.append((name, depth))
+            elif not entry.wall:
+                if mine is None:
+                    mine = placed_offset(body_or_mesh, offset)
+                if offsets_meet(mine, placed_offset(entry.source, offset)):
+                    out.append((name, depth))
         return out
 
     @staticmethod
