@@ -673,9 +673,11 @@ def _add_check(sub: argparse._SubParsersAction) -> None:
 def _run_check(args: argparse.Namespace) -> int:
     from anyorder.api import Certificate, check
     from anyorder.notices import plural
-    from anyorder.proofs.check import CheckLimits
 
     cert = Certificate.load(args.certificate)
+    # Imported once the file is known to be a certificate: a refusal does not wait for the geometry libraries.
+    from anyorder.proofs.check import CheckLimits
+
     data = cert.document
     if args.export is not None:
         from anyorder.proofs.standard_formats import export_coverage_proof
@@ -816,9 +818,10 @@ def _pack_qop(runner, arrivals, interactive: bool, args: argparse.Namespace) -> 
 def _run_pack(args: argparse.Namespace) -> int:
     from anyorder.packing import CertificateRunner
     from anyorder.proofs.certificate import load_certificate
-    from anyorder.proofs.check import check_certificate
 
     data = load_certificate(args.certificate)
+    from anyorder.proofs.check import check_certificate
+
     count = len(data.get("items") or []) if isinstance(data.get("items"), list) else 0
     for out in _scene_outputs(args, count):
         _refuse_overwrite(out, [args.certificate], args.force)
@@ -886,16 +889,10 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
 
 def _simulation_inputs(args: argparse.Namespace) -> tuple[object, list[tuple[dict, list]], float]:
     """The container, the replays (label, [simulate.Placement]) and mu."""
+    from anyorder.instance import read_json_file
     from anyorder.model import Container
-    from anyorder.proofs.certificate import load_certificate
-    from anyorder.simulate import certificate_replays
 
-    try:
-        data = json.loads(args.plan.read_text())
-    except OSError as exc:
-        raise InputError(f"cannot read {str(args.plan)!r}: {exc.strerror}") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{str(args.plan)!r} is not JSON: {exc}") from None
+    data = read_json_file(args.plan, "plan or certificate")
     if not isinstance(data, dict):
         raise InputError(f"{str(args.plan)!r} is neither a plan nor a certificate")
     order = None if args.order is None else [v.strip() for v in args.order.split(",") if v.strip()]
@@ -910,6 +907,9 @@ def _simulation_inputs(args: argparse.Namespace) -> tuple[object, list[tuple[dic
         return container, _plan_replay(data, order, args), 0.5 if args.mu is None else args.mu
     if kind != "anyorder-certificate/1":
         raise InputError(f"{str(args.plan)!r} is neither a plan (anyorder-plan/1) nor a certificate")
+    from anyorder.proofs.certificate import load_certificate
+    from anyorder.simulate import certificate_replays
+
     container, replays, mu = certificate_replays(load_certificate(args.plan), args.plan.parent, order)
     return container, replays, mu if args.mu is None else args.mu
 
@@ -958,9 +958,9 @@ def _plan_replay(data: dict, order: list[str] | None, args: argparse.Namespace):
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
+    container, replays, mu = _simulation_inputs(args)
     from anyorder.simulate import replay_to_json, simulate_placements
 
-    container, replays, mu = _simulation_inputs(args)
     if not (mu >= 0):
         raise InputError(f"--mu must be non-negative, got {mu!r}")
     out, placed, moved = [], 0, 0

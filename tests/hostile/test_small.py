@@ -23,3 +23,19 @@ def test_a_catalogue_nothing_fits_is_one_line(tmp_path) -> None:
 
 def test_an_unknown_command_is_one_line() -> None:
     refused(anyorder("nope"), "invalid choice")
+
+
+def test_refusing_a_file_that_is_no_certificate_loads_no_geometry_library(tmp_path) -> None:
+    # The refusal comes before the checker is imported: a user who gave the wrong file waits for nothing.
+    import subprocess
+    import sys
+
+    bad = tmp_path / "not-a-certificate.json"
+    bad.write_text('{"format": "something else"}')
+    probe = ("import sys; from anyorder.cli import main\n"
+             f"for command in ('check', 'pack'): assert main([command, {str(bad)!r}]) == 2\n"
+             "print(sorted(m for m in ('trimesh', 'fcl', 'pybullet') if m in sys.modules))")
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "[]"
+    assert run.stderr.count("is not an anyorder certificate") == 2

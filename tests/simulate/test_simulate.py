@@ -102,7 +102,7 @@ def test_the_command_passes_a_resting_plan_and_fails_a_lifted_one(tmp_path, caps
 @pytest.mark.parametrize(
     "content, args, message",
     [
-        ("not json", [], "not JSON"),
+        ("not json", [], "not valid JSON"),
         ('{"format": "other"}', [], "no readable container"),
         (None, ["--order", "high,low"], "against the plan's CDG"),
         (None, ["--order", "low"], "every item of the plan"),
@@ -222,3 +222,13 @@ def test_the_replay_benchmark_plans_with_and_without_the_touching_balance_side_b
     assert all(r["packed"] and r["cpu_seconds"] >= 0.0 and "touching" not in r["rejections"] for r in rows)
     bench.plan_sets(dataset, 2, out, before, 1)  # resumed: nothing planned twice
     assert len(out.read_text().splitlines()) == 2 and len(before.read_text().splitlines()) == 1
+
+
+def test_a_plan_past_the_size_limit_is_refused_before_it_is_read(tmp_path, capsys, monkeypatch) -> None:
+    import anyorder.limits
+
+    path = _plan_file(tmp_path)
+    monkeypatch.setattr(anyorder.limits, "MAX_JSON_BYTES", path.stat().st_size - 1)
+    assert main(["simulate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "larger than the limit" in err and err.count("\n") == 1
