@@ -11,7 +11,7 @@ import copy
 import itertools
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 import anyorder.certify.qop as qop
@@ -263,3 +263,98 @@ def test_subtrees_must_be_a_list():
     result, doc = _shared_certificate()
     doc = {**doc, "subtrees": {"0": doc["subtrees"][0]}}
     assert _reasons(result, ABCD, doc=doc) == ["policy tree: 'subtrees' is not a list"]
+
+
+# --- the checker's walk answered from an earlier walk of the same subtree -----------------------------------
+
+def _written_out(doc):
+    """The policy entry with every shared subtree copied under each node naming it (no sharing left)."""
+    def expand(node):
+        node = dict(node)
+        if "subtree" in node:
+            node["children"] = doc["subtrees"][node.pop("subtree")]["children"]
+        if node.get("children"):
+            node["children"] = [expand(c) for c in node["children"]]
+        return node
+
+    return {"root": expand(doc["root"])}
+
+
+def _walk(result, ids, doc, classes=None, **kw):
+    plans = [plan_to_json(p) for p in result.plans]
+    return check_policy_tree(list(ids), plans, [p.cdg for p in result.plans], doc["root"], buffer=result.buffer,
+                             classes=classes, subtrees=doc.get("subtrees"), **kw)
+
+
+def test_a_subtree_reached_again_in_another_order_is_not_walked_again():
+    result, doc = _shared_certificate()
+    reasons, counts = _walk(result, ABCD, doc)
+    written, written_counts = _walk(result, ABCD, _written_out(doc))
+    assert reasons == written == []
+    assert counts["nodes"] == written_counts["nodes"] == written_counts["visited"]
+    assert counts["leaves"] == written_counts["leaves"]
+    assert counts["visited"] < counts["nodes"]
+
+
+def test_the_walk_calls_its_deadline_and_stops_when_it_raises(monkeypatch):
+    result, doc = _shared_certificate()
+    monkeypatch.setattr(policy_check, "DEADLINE_EVERY", 3)
+    calls = []
+    _walk(result, ABCD, doc, deadline=lambda: calls.append(1))
+    assert calls
+
+    def out_of_time():
+        raise TimeoutError
+
+    with pytest.raises(TimeoutError):
+        _walk(result, ABCD, doc, deadline=out_of_time)
+
+
+def _tampered(doc, data):
+    """``doc`` with one packing pose moved or one leaf's plan changed, somewhere in the tree or its subtrees."""
+    doc = copy.deepcopy(doc)
+    nodes, stack = [], [doc["root"], *doc.get("subtrees", [])]
+    while stack:
+        node = stack.pop()
+        nodes.append(node)
+        stack.extend(node.get("children") or [])
+    packing = [n for n in nodes if n.get("packed")]
+    leaves = [n for n in nodes if "leaf" in n]
+    how = data.draw(st.sampled_from(["none", "pose", "plan"]))
+    if how == "pose" and packing:
+        entry = data.draw(st.sampled_from(packing))["packed"]
+        entry[data.draw(st.integers(0, len(entry) - 1))][1][0][3] += 0.3
+    elif how == "plan" and leaves:
+        leaf = data.draw(st.sampled_from(leaves))["leaf"]
+        leaf["plan"] = data.draw(st.integers(0, leaf["plan"] + 1))
+    return doc
+
+
+@st.composite
+def _listed_plans(draw):
+    """Four or five items, each with one or two poses, and two to four plans over them with some order edges."""
+    ids = tuple(f"i{j}" for j in range(draw(st.integers(4, 5))))
+    plans = []
+    for _ in range(draw(st.integers(2, 4))):
+        order = draw(st.permutations(ids))
+        pairs = [(order[a], order[b]) for a in range(len(ids)) for b in range(a + 1, len(ids))]
+        edges = draw(st.lists(st.sampled_from(pairs), min_size=1, max_size=3, unique=True))
+        poses = {v: _pose(0.2 * k + 0.05 * draw(st.integers(0, 1))) for k, v in enumerate(ids)}
+        plans.append(Plan(order, poses, CDG(ids, edges)))
+    return ids, plans
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(listed=_listed_plans(), k=st.sampled_from([0, 1]), with_classes=st.booleans(), data=st.data())
+def test_the_walk_with_shared_subtrees_answers_as_the_tree_written_out(listed, k, with_classes, data):
+    ids, plans = listed
+    classes = {v: ("even" if j % 2 == 0 else "odd") for j, v in enumerate(ids)} if with_classes else None
+    result = certify_qop(_items(ids), BOX, TableOracle(plans), UNCAPPED.replace(buffer=k), classes=classes)
+    assume(result.certified)
+    doc = _tampered(policy_to_json(result.root), data)
+    reasons, counts = _walk(result, ids, doc, classes)
+    written, written_counts = _walk(result, ids, _written_out(doc), classes)
+    event("an earlier walk answered" if counts["visited"] < counts["nodes"] else "every node visited")
+    event("rejected" if reasons else "valid")
+    assert reasons == written
+    assert (counts["nodes"], counts["leaves"]) == (written_counts["nodes"], written_counts["leaves"])

@@ -430,7 +430,7 @@ def _coverage(parsed: ParsedCertificate, deadline: Callable[[], None]) -> tuple[
             policy = parsed.data["policy"]
             reasons, counts = check_policy_tree(parsed.items, plans_json, cdgs, policy["root"],
                                                 buffer=parsed.buffer, classes=parsed.classes,
-                                                subtrees=policy.get("subtrees"))
+                                                subtrees=policy.get("subtrees"), deadline=deadline)
             return reasons, {"kind": "policy-tree", **counts}
         proof = parsed.data["coverage_proof"]
         reasons = check_coverage_proof(parsed.items, cdgs, proof, buffer=parsed.buffer, classes=parsed.classes,

@@ -12,11 +12,22 @@ continues into ``subtrees[i]``'s children exactly as if they were written under 
 that node's path (its arrivals, placements in their order and held items), so every path is checked
 as in the tree written out.  A node inside ``subtrees[j]`` may only name a subtree ``i < j`` (no
 cycles), and the walk stops, rejecting the certificate, past :data:`MAX_WALKED_NODES` nodes.
+
+A shared subtree is walked once per *unordered* context: the items arrived, the items held and the
+placements made (as a set).  Everything inside it depends on that context alone, except a leaf's
+check of the path's placements in their order, which runs through the placements one at a time and
+carries nothing forward but the set of plan items used.  So when a node names a subtree already
+walked without a fault under the same unordered context, the walk runs only that part: for every
+plan named by a leaf of the subtree, it places this path's placements in this path's order and
+requires the same set of plan items as the first walk.  Any difference, or any fault in the first
+walk, and the subtree is walked again in full under this path (so every faulty path is still named).
+The node and leaf counts are those of the tree written out.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -26,6 +37,8 @@ from anyorder.model import CDG
 _POSE_ATOL = 1e-6
 MAX_WALKED_NODES = 5_000_000
 """The most nodes the walk visits (shared subtrees once under each node naming them)."""
+DEADLINE_EVERY = 1024
+"""The walk calls its deadline once per this many visited nodes."""
 
 
 def _ancestors(cdg: CDG) -> dict[str, frozenset[str]]:
@@ -51,10 +64,22 @@ def _ancestors(cdg: CDG) -> dict[str, frozenset[str]]:
     return out
 
 
+@dataclass(frozen=True)
+class _Walked:
+    """A shared subtree walked without a fault under one unordered context."""
+
+    used: dict[int, frozenset[str] | str]  # per plan named by a leaf inside: the items the path's placements used
+    nodes: int
+    leaves: int
+
+
 class _PolicyWalker:
     def __init__(self, items: Sequence[str], plans: Sequence[Mapping[str, Any]], cdgs: Sequence[CDG],
-                 classes: Mapping[str, str] | None, k: int, subtrees: Sequence[Any] = ()) -> None:
+                 classes: Mapping[str, str] | None, k: int, subtrees: Sequence[Any] = (),
+                 deadline: Callable[[], None] | None = None) -> None:
         self.items = list(items)
+        self.deadline = deadline
+        self.visited = 0  # nodes actually visited (a shared subtree answered by an earlier walk is not)
         self.plans = plans
         self.subtrees = subtrees
         self.pose_arrays: dict[int, dict[str, np.ndarray]] = {}
@@ -65,8 +90,13 @@ class _PolicyWalker:
         self.reasons: list[str] = []
         self.nodes = 0
         self.leaves = 0
+        self.faults = 0
+        # (subtree, arrived, held, placements as a set) -> a fault-free walk's plans, their used sets, counts
+        self.walked: dict[tuple, _Walked] = {}
+        self.leaf_plans: list[set[int]] = []  # the plans named by leaves of each subtree being walked
 
     def fail(self, path: Sequence[str], text: str) -> None:
+        self.faults += 1
         if len(self.reasons) < 50:
             where = "root" if not path else "after " + ",".join(path)
             self.reasons.append(f"policy tree {where}: {text}")
@@ -88,17 +118,55 @@ class _PolicyWalker:
             return None
         return body["children"], None, at
 
+    def count(self, nodes: int, path: Sequence[str]) -> bool:
+        """Count nodes walked; False (and the fault, once) past :data:`MAX_WALKED_NODES`."""
+        before, self.nodes = self.nodes, self.nodes + nodes
+        if self.nodes <= MAX_WALKED_NODES:
+            return True
+        if before <= MAX_WALKED_NODES:
+            self.fail(path, f"the tree has more than {MAX_WALKED_NODES} nodes to walk")
+        return False
+
     def walk(self, node: Mapping[str, Any], path: list[str], arrived: list[str], held: list[str],
              packed: list[tuple[str, np.ndarray]], limit: int) -> None:
-        self.nodes += 1
-        if self.nodes > MAX_WALKED_NODES:
-            if self.nodes == MAX_WALKED_NODES + 1:
-                self.fail(path, f"the tree has more than {MAX_WALKED_NODES} nodes to walk")
+        if not self.count(1, path):
             return
+        self.visited += 1
+        if self.deadline is not None and self.visited % DEADLINE_EVERY == 0:
+            self.deadline()
         read = self.body(node, path, limit)
         if read is None:
             return
-        children, leaf, limit = read
+        children, leaf, at = read
+        if "subtree" in node:
+            self.walk_shared(at, children, path, arrived, held, packed)
+            return
+        self.walk_children(children, leaf, path, arrived, held, packed, limit)
+
+    def walk_shared(self, at: int, children: Any, path: list[str], arrived: list[str], held: list[str],
+                    packed: list[tuple[str, np.ndarray]]) -> None:
+        """Subtree ``at``'s children under this node's context, walked only if no earlier walk answers."""
+        key = (at, frozenset(arrived), tuple(sorted(held)),
+               frozenset((v, pose.shape, pose.tobytes()) for v, pose in packed))
+        done = self.walked.get(key)
+        if done is not None and all(self.placed(j, packed) == used for j, used in done.used.items()):
+            self.leaves += done.leaves
+            if self.leaf_plans:
+                self.leaf_plans[-1] |= done.used.keys()
+            self.count(done.nodes, path)
+            return
+        faults, nodes, leaves = self.faults, self.nodes, self.leaves
+        self.leaf_plans.append(set())
+        self.walk_children(children, None, path, arrived, held, packed, at)
+        plans = self.leaf_plans.pop()
+        if self.leaf_plans:
+            self.leaf_plans[-1] |= plans
+        if self.faults == faults:
+            self.walked[key] = _Walked({j: self.placed(j, packed) for j in plans}, self.nodes - nodes,
+                                       self.leaves - leaves)
+
+    def walk_children(self, children: Any, leaf: Any, path: list[str], arrived: list[str], held: list[str],
+                      packed: list[tuple[str, np.ndarray]], limit: int) -> None:
         if leaf is not None:
             self.check_leaf(leaf, path, arrived, held, packed)
             return
@@ -141,12 +209,8 @@ class _PolicyWalker:
                 return
             self.walk(child, path + [c], arrived + [item], now_held, now_packed, limit)
 
-    def check_leaf(self, leaf: Mapping[str, Any], path, arrived, held, packed) -> None:
-        self.leaves += 1
-        index = leaf.get("plan")
-        if not isinstance(index, int) or not 0 <= index < len(self.plans):
-            self.fail(path, f"leaf names plan {index!r}, which does not exist")
-            return
+    def placed(self, index: int, packed: Sequence[tuple[str, np.ndarray]]) -> frozenset[str] | str:
+        """The items of plan ``index`` that explain the placements, in their order; or why they cannot."""
         plan, cdg, anc = self.plans[index], self.cdgs[index], self.anc[index]
         poses = self.pose_arrays.get(index)
         if poses is None:  # each plan's poses read once, however many leaves name it
@@ -157,13 +221,27 @@ class _PolicyWalker:
             match = [r for r in cdg.items if r not in used and self.cls.get(r) == self.cls.get(v)
                      and r in poses and np.allclose(poses[r], pose, atol=_POSE_ATOL)]
             if not match:
-                self.fail(path, f"plan {index} has no free item of {v!r}'s class at the pose where {v!r} was placed")
-                return
+                return f"plan {index} has no free item of {v!r}'s class at the pose where {v!r} was placed"
             r = match[0]
             if not anc[r] <= used:
-                self.fail(path, f"{v!r} was placed (as plan {index}'s {r!r}) before items it depends on")
-                return
+                return f"{v!r} was placed (as plan {index}'s {r!r}) before items it depends on"
             used.add(r)
+        return frozenset(used)
+
+    def check_leaf(self, leaf: Mapping[str, Any], path, arrived, held, packed) -> None:
+        self.leaves += 1
+        index = leaf.get("plan")
+        if not isinstance(index, int) or not 0 <= index < len(self.plans):
+            self.fail(path, f"leaf names plan {index!r}, which does not exist")
+            return
+        if self.leaf_plans:
+            self.leaf_plans[-1].add(index)
+        cdg, anc = self.cdgs[index], self.anc[index]
+        placed = self.placed(index, packed)
+        if isinstance(placed, str):
+            self.fail(path, placed)
+            return
+        used = set(placed)
         waiting = list(held)
         moved = True
         while moved and waiting:  # clean the buffer
@@ -183,11 +261,14 @@ class _PolicyWalker:
 def check_policy_tree(items: Sequence[str], plans: Sequence[Mapping[str, Any]], cdgs: Sequence[CDG],
                       root: Mapping[str, Any], *, buffer: int = 0,
                       classes: Mapping[str, str] | None = None,
-                      subtrees: Sequence[Any] | None = None) -> tuple[list[str], dict[str, int]]:
+                      subtrees: Sequence[Any] | None = None,
+                      deadline: Callable[[], None] | None = None) -> tuple[list[str], dict[str, int]]:
     """Every reason the tree fails to be a QOP policy (empty: valid), and node counts.
 
     ``subtrees`` are the certificate's shared subtrees (``policy.subtrees``), which nodes name
-    with ``"subtree": i``; the counts are of the nodes walked, a shared subtree under each name.
+    with ``"subtree": i``; the counts ``nodes`` and ``leaves`` are of the tree written out (a shared
+    subtree under each name), ``visited`` the nodes the walk actually visited.  ``deadline`` is
+    called every :data:`DEADLINE_EVERY` visited nodes and may raise to stop the walk.
 
     Examples
     --------
@@ -201,7 +282,7 @@ def check_policy_tree(items: Sequence[str], plans: Sequence[Mapping[str, Any]], 
     if subtrees is None:
         subtrees = []
     if not isinstance(subtrees, list):
-        return ["policy tree: 'subtrees' is not a list"], {"nodes": 0, "leaves": 0}
-    walker = _PolicyWalker(items, plans, cdgs, classes, buffer, subtrees)
+        return ["policy tree: 'subtrees' is not a list"], {"nodes": 0, "leaves": 0, "visited": 0}
+    walker = _PolicyWalker(items, plans, cdgs, classes, buffer, subtrees, deadline)
     walker.walk(root, [], [], [], [], len(subtrees))
-    return walker.reasons, {"nodes": walker.nodes, "leaves": walker.leaves}
+    return walker.reasons, {"nodes": walker.nodes, "leaves": walker.leaves, "visited": walker.visited}
