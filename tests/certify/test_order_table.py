@@ -79,3 +79,39 @@ def test_one_edge_leaves_the_orders_that_reverse_it():
 def test_table_refuses_sizes_it_does_not_hold(n):
     with pytest.raises(ValueError, match="order table holds"):
         OrderTable(n)
+
+
+@settings(max_examples=100, deadline=None)
+@given(case=dag_lists())
+def test_first_clear_order_is_the_unranked_first_clear_rank(case):
+    n, steps, _ = case
+    table = OrderTable(n)
+    for (pred, _), is_temporary in steps:
+        table.add(pred, temporary=is_temporary)
+        rank = table.first_clear()
+        assert table.first_clear_order() == (None if rank is None else table.unrank(rank))
+
+
+@settings(max_examples=60, deadline=None)
+@given(pred_edges=dags(7), filled=st.integers(0, 5040), lo_words=st.integers(0, 80))
+def test_marking_skips_only_prefixes_whose_orders_are_set_already(pred_edges, filled, lo_words):
+    """``lo``: orders below it set already; the marks and the count of new orders are those of a full walk."""
+    from math import factorial
+
+    from anyorder.certify import order_table_kernel as kernel
+
+    pred, _ = pred_edges
+    fact = np.array([factorial(k) for k in range(8)], dtype=np.int64)
+    walked = np.zeros((5040 + 63) // 64, dtype=np.uint64)
+    skipped = walked.copy()
+    lo = min(lo_words * 64, filled - filled % 64)  # a word boundary at or below the set prefix
+    if filled:
+        for bits in (walked, skipped):
+            kernel.set_range(bits, 0, filled)
+    new_walked = kernel.mark_extensions(pred, 7, fact, walked, 0)
+    new_skipped = kernel.mark_extensions(pred, 7, fact, skipped, lo)
+    assert new_walked == new_skipped and (walked == skipped).all()
+    orders = list(permutations(range(7)))
+    marked = {r for r, q in enumerate(orders) if all(q.index(u) < q.index(v) for u in range(7) for v in range(7)
+                                                      if (pred[v] >> u) & 1)}
+    assert new_walked == len({r for r in marked if r >= filled})

@@ -64,14 +64,16 @@ class OrderTable:
         self.extra = np.zeros(0, dtype=np.uint64)  # the temporary CDGs' orders, allocated when first needed
         self.covered = 0
         self._start = 0  # every word before it is full in ``bits``
+        self._order = np.zeros(n, dtype=np.int64)  # first_clear_order's output
 
     def add(self, pred: np.ndarray, *, temporary: bool = False) -> int:
         """Set the orders allowed by a DAG (``pred[i]``: bitmask of the items before item i); return how many were new."""
         if temporary:
             if self.extra.shape[0] == 0:
                 self.extra = np.zeros_like(self.bits)
-            return int(self._kernel.mark_extensions(pred, self.n, self.fact, self.extra))
-        new = int(self._kernel.mark_extensions(pred, self.n, self.fact, self.bits))
+            return int(self._kernel.mark_extensions(pred, self.n, self.fact, self.extra, 0))
+        # every order below the first word with a clear bit is set already: its prefixes are not entered
+        new = int(self._kernel.mark_extensions(pred, self.n, self.fact, self.bits, self._start << 6))
         self.covered += new
         return new
 
@@ -88,3 +90,20 @@ class OrderTable:
     def unrank(self, r: int) -> list[int]:
         """The order (item indices) of lexicographic rank ``r``."""
         return [int(v) for v in self._kernel.unrank(r, self.n, self.fact)]
+
+    def first_clear_order(self) -> list[int] | None:
+        """:meth:`unrank` of :meth:`first_clear` in one compiled call: the first order no CDG allows, or None.
+
+        Examples
+        --------
+        >>> table = OrderTable(3)
+        >>> table.add(np.array([0, 0, 0b001], dtype=np.int64))  # item 0 before item 2
+        3
+        >>> table.first_clear_order(), table.unrank(table.first_clear())
+        ([1, 2, 0], [1, 2, 0])
+        """
+        out = self._order
+        start, found = self._kernel.first_clear_order(self.bits, self.extra, self._start, self.total, self.n,
+                                                      self.fact, out)
+        self._start = int(start)
+        return out.tolist() if found else None

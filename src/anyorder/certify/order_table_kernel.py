@@ -9,19 +9,30 @@ import numpy as np
 from numba import njit
 
 
+POPCOUNT = np.array([bin(k).count("1") for k in range(1 << 12)], dtype=np.int64)
+"""Bits set in each 12-bit number (the item sets of a table's orders), a constant of the compiled loops."""
+
+
 @njit(cache=True, nogil=True)
 def popcount(x):  # pragma: no cover - compiled
+    """Bits set in a 64-bit word (the SWAR sum: a fixed dozen operations, not one step per bit)."""
     x = np.uint64(x)
-    count = 0
-    while x:
-        x &= x - np.uint64(1)
-        count += 1
-    return count
+    x = x - ((x >> np.uint64(1)) & np.uint64(0x5555555555555555))
+    x = (x & np.uint64(0x3333333333333333)) + ((x >> np.uint64(2)) & np.uint64(0x3333333333333333))
+    x = (x + (x >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
+    return np.int64((x * np.uint64(0x0101010101010101)) >> np.uint64(56))
 
 
 @njit(cache=True, nogil=True)
 def set_range(bits, lo, hi):  # pragma: no cover - compiled
     """Set bits [lo, hi); return how many were clear."""
+    if hi - lo == 1:  # the usual leaf: one order
+        w = lo >> 6
+        mask = np.uint64(1) << np.uint64(lo & 63)
+        if bits[w] & mask:
+            return 0
+        bits[w] |= mask
+        return 1
     new = 0
     w_lo, w_hi = lo >> 6, (hi - 1) >> 6
     for w in range(w_lo, w_hi + 1):
@@ -37,37 +48,70 @@ def set_range(bits, lo, hi):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def mark_extensions(pred, n, fact, bits):  # pragma: no cover - compiled
-    """Set the bit of every linear extension of the DAG given by ``pred`` (bitmask of predecessors per item)."""
+def mark_extensions(pred, n, fact, bits, lo=0):  # pragma: no cover - compiled
+    """Set the bit of every linear extension of the DAG given by ``pred`` (bitmask of predecessors per item).
+
+    Depth first over the placed sets, each with the bitmask of the items that
+    may come next (every predecessor placed), tried lowest first: placing one
+    makes ready only successors of it, so a child's set is its parent's with
+    that item out and some of its successors in.  When the ready set is every
+    unplaced item, the completions are one block of ranks.  Ranks below ``lo``
+    are known to be set already: a prefix whose completions all lie below it is
+    not entered.
+    """
+    full = (1 << n) - 1
+    succ = np.zeros(n, np.int64)
+    first = 0
+    for j in range(n):
+        m = pred[j]
+        if m == 0:
+            first |= 1 << j
+        while m:
+            low = m & -m
+            succ[POPCOUNT[low - 1]] |= 1 << j
+            m ^= low
     placed = np.zeros(n + 1, np.int64)
     rank = np.zeros(n + 1, np.int64)
-    cand = np.zeros(n + 1, np.int64)
+    ready = np.zeros(n + 1, np.int64)
+    left = np.zeros(n + 1, np.int64)  # the ready items at each depth not tried yet
+    ready[0] = first
     new = 0
     d = 0
+    enter = True
     while d >= 0:
         here = placed[d]
-        if cand[d] == 0:  # first visit: is any edge left among the unplaced items?
-            free = True
-            for i in range(n):
-                if not (here >> i) & 1 and pred[i] & ~here:
-                    free = False
-                    break
-            if free:
+        if enter:
+            if rank[d] + fact[n - d] <= lo:  # every completion is set already
+                d -= 1
+                enter = False
+                continue
+            if ready[d] == full & ~here:
                 new += set_range(bits, rank[d], rank[d] + fact[n - d])
                 d -= 1
+                enter = False
                 continue
-        i = cand[d]
-        while i < n and ((here >> i) & 1 or pred[i] & ~here):
-            i += 1
-        if i >= n:
+            left[d] = ready[d]
+        cand = left[d]
+        if cand == 0:
             d -= 1
+            enter = False
             continue
-        cand[d] = i + 1
-        smaller = i - popcount(here & ((1 << i) - 1))
-        placed[d + 1] = here | (1 << i)
-        rank[d + 1] = rank[d] + smaller * fact[n - 1 - d]
-        cand[d + 1] = 0
+        low = cand & -cand
+        left[d] = cand ^ low
+        i = POPCOUNT[low - 1]
+        now = here | low
+        nxt = ready[d] ^ low
+        s = succ[i]
+        while s:
+            b = s & -s
+            if not (pred[POPCOUNT[b - 1]] & ~now):
+                nxt |= b
+            s ^= b
+        placed[d + 1] = now
+        ready[d + 1] = nxt
+        rank[d + 1] = rank[d] + (i - POPCOUNT[here & (low - 1)]) * fact[n - 1 - d]
         d += 1
+        enter = True
     return new
 
 
@@ -97,6 +141,21 @@ def first_clear(bits, extra, start, total):  # pragma: no cover - compiled
             r = (w << 6) + b
             return r if r < total else -1
     return -1
+
+
+@njit(cache=True, nogil=True)
+def first_clear_order(bits, extra, start, total, n, fact, out):  # pragma: no cover - compiled
+    """``first_unfilled``, ``first_clear`` and ``unrank`` in one call.
+
+    Returns the new first unfilled word of ``bits`` and whether a rank is
+    clear; when one is, the order of the first is written to ``out``.
+    """
+    w = first_unfilled(bits, start)
+    r = first_clear(bits, extra, w, total)
+    if r < 0:
+        return w, False
+    out[:] = unrank(r, n, fact)
+    return w, True
 
 
 @njit(cache=True, nogil=True)

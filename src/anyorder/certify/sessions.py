@@ -118,6 +118,7 @@ class CoverageSession:
         self.items = tuple(items)
         if not self.items or len(set(self.items)) != len(self.items):
             raise InputError("a session needs distinct item ids, at least one")
+        self._item_set = frozenset(self.items)
         self.engine = engine
         self.buffer = buffer
         self.classes = dict(classes) if classes is not None else None
@@ -130,8 +131,9 @@ class CoverageSession:
 
         ``temporary=True`` keeps it only until :meth:`clear_temporary`.
         """
-        if cdg.items is not self.items and (len(cdg.items) != len(self.items) or set(cdg.items) != set(self.items)):
-            raise InputError("a session's CDGs must be over its items")
+        if cdg.items is not self.items and (len(cdg.items) != len(self.items)
+                                            or not self._item_set.issuperset(cdg.items)):
+            raise InputError("a session's CDGs must be over its items")  # a CDG's items are distinct: same length, same set
         (self.temporary if temporary else self.cdgs).append(cdg)
         self._added(cdg, temporary)
 
@@ -230,6 +232,7 @@ class SatPlainSession(CoverageSession):
 
         self.table_after = table_after if len(self.items) <= TABLE_ITEMS else None
         self._table: Any = None
+        self._edge_bits: dict[tuple[ItemId, ItemId], tuple[int, int]] | None = None
         n = len(self.items)
         self._index = {v: i for i, v in enumerate(self.items)}
         self.full = n <= FULL_TRANSITIVITY_ITEMS
@@ -271,10 +274,14 @@ class SatPlainSession(CoverageSession):
         """``pred[i]``: the bitmask of the items the CDG puts before item i (the table's input)."""
         import numpy as np
 
-        index = self._index
+        bit = self._edge_bits
+        if bit is None:  # each ordered pair of items: (index of the head, bit of the tail)
+            index = self._index
+            bit = self._edge_bits = {(u, v): (index[v], 1 << index[u]) for u in self.items for v in self.items}
         pred = [0] * len(self.items)
-        for u, v in cdg.edges:
-            pred[index[v]] |= 1 << index[u]
+        for e in cdg.edges:
+            j, b = bit[e]
+            pred[j] |= b
         return np.array(pred, dtype=np.int64)
 
     def _var(self, i: int, j: int) -> int:
@@ -349,10 +356,11 @@ class SatPlainSession(CoverageSession):
 
     def _solve(self, time_limit: float | None) -> Counterexample | None:
         if self._table is not None:
-            rank = self._table.first_clear()
-            if rank is None:
+            found = self._table.first_clear_order()
+            if found is None:
                 return None
-            order = tuple(self.items[i] for i in self._table.unrank(rank))
+            items = self.items
+            order = tuple([items[i] for i in found])
         else:
             run: SatRun = self._run  # type: ignore[assignment]
             refine = None if self.full else self._cycle_cuts
