@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pickle
 from itertools import combinations, permutations
 
 import pytest
@@ -12,7 +13,7 @@ from anyorder.errors import InputError
 from anyorder.model import CDG, Container, Item, Pose, full_cdg
 from anyorder.oracle.base import Oracle
 from anyorder.oracle.request import check_request, linear_extension
-from anyorder.oracle.synthetic import SyntheticOracle, grid_slots
+from anyorder.oracle.synthetic import SlotPoses, SyntheticOracle, grid_slots, plain_plan
 
 BOX = Container("box", 0.4, 0.3, 0.2)
 
@@ -160,3 +161,76 @@ def test_linear_extension_brute_force():
     assert g.is_compatible(order)
     # the rank picks the smallest-ranked ready item each time
     assert order == ["b", "d", "a", "c"]
+
+
+@st.composite
+def _plain_requests(draw):
+    """Requests without fixed items or prior: acyclic ones, and some the general path rejects."""
+    n = draw(st.integers(1, 12))
+    ids = [f"i{k}" for k in range(n)]
+    hidden = draw(st.permutations(ids))
+    pairs = [(hidden[a], hidden[b]) for a, b in combinations(range(n), 2)]
+    chosen = draw(st.lists(st.sampled_from(pairs), max_size=2 * n)) if pairs else []
+    flaw = draw(st.sampled_from(["none", "none", "none", "cycle", "self-loop", "unknown", "triple", "buffer"]))
+    buffer = 0
+    if flaw == "cycle" and chosen:
+        chosen.append(chosen[0][::-1])
+    elif flaw == "self-loop":
+        chosen.append((ids[0], ids[0]))
+    elif flaw == "unknown":
+        chosen.append((ids[0], "zz"))
+    elif flaw == "triple":
+        chosen.append((ids[0], ids[0], ids[0]))
+    elif flaw == "buffer":
+        buffer = -1
+    p = draw(st.sampled_from([0.0, 0.3, 0.5, 1.0]))
+    return n, chosen, buffer, p, draw(st.integers(0, 10_000))
+
+
+def _answer(call):
+    try:
+        plan = call()
+    except InputError as exc:
+        return None, str(exc)
+    return plan, None
+
+
+@settings(max_examples=300, deadline=None)
+@given(_plain_requests())
+def test_plain_requests_give_the_general_paths_plan_from_the_same_draws(request):
+    """plan() answers a request without fixed items on bitmasks: the same plans, errors and generator states."""
+    n, precedences, buffer, p, seed = request
+    fast, general = SyntheticOracle(p, seed=seed), SyntheticOracle(p, seed=seed)
+    for _ in range(3):  # a second and third call see the generator where the first left it
+        a, a_error = _answer(lambda: fast.plan(_items(n), BOX, precedences=precedences, buffer=buffer))
+        b, b_error = _answer(lambda: general.general_plan(_items(n), BOX, precedences=precedences, buffer=buffer))
+        assert a_error == b_error
+        if a is not None:
+            assert (a.order, a.cdg.items, a.cdg.edges, a.cdg.listed) == (b.order, b.cdg.items, b.cdg.edges,
+                                                                          b.cdg.listed)
+            assert a == b and dict(a.poses) == dict(b.poses) and list(a.poses) == list(b.poses)
+            assert a.cdg == CDG(a.order, a.cdg.edges)  # valid: the checked constructor accepts it unchanged
+            assert a.cdg.transitive_reduction() == a.cdg
+        assert fast.rng.bit_generator.state == general.rng.bit_generator.state
+
+
+def test_plain_plan_falls_back_for_fixed_items_and_priors():
+    oracle = SyntheticOracle(keep_probability=0.5, seed=2)
+    first = oracle.plan(_items(4), BOX)
+    assert isinstance(first.poses, SlotPoses)
+    again = oracle.plan(_items(4), BOX, prior=first)
+    assert isinstance(again.poses, dict)  # the general path kept the prior's poses
+    assert plain_plan(oracle, _items(4), BOX, iter([("i0", "i1")]), 0) is None  # an iterator is read once
+
+
+def test_slot_poses_behave_as_the_dict_of_their_entries():
+    slots = grid_slots(BOX, 6)
+    poses = SlotPoses(("c", "a", "b"), slots)
+    as_dict = {"c": slots[0], "a": slots[1], "b": slots[2]}
+    assert poses == as_dict and as_dict == poses and dict(poses) == as_dict
+    assert list(poses.items()) == list(as_dict.items()) and len(poses) == 3
+    assert poses.get("zz") is None and "a" in poses and "zz" not in poses
+    with pytest.raises(KeyError):
+        poses["zz"]
+    assert pickle.loads(pickle.dumps(poses)) == as_dict
+    assert poses != {"c": slots[1], "a": slots[0], "b": slots[2]}

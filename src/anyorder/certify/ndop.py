@@ -89,8 +89,11 @@ def _plan_one(
 ) -> tuple[Plan | PlanFailure, float]:
     oracle, items, container, precedences, buffer, seconds_left = args
     start = time.perf_counter()
-    with planning_deadline(seconds_left):  # set here, too: a pool worker has its own context
+    if seconds_left is None:  # no limit: the block would keep the caller's deadline as it is
         answer = oracle.plan(items, container, precedences=precedences, buffer=buffer)
+    else:
+        with planning_deadline(seconds_left):  # set here, too: a pool worker has its own context
+            answer = oracle.plan(items, container, precedences=precedences, buffer=buffer)
     return answer, time.perf_counter() - start
 
 

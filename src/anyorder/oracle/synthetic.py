@@ -8,12 +8,21 @@ probability ``keep_probability``
 placeholders: the k-th item packed goes to the k-th free slot of a grid over
 the container floor, so two plans agree on an item's pose exactly when they
 put it in the same slot, as QOP matching needs.
+
+A request without fixed items or a prior plan (every round of NDOP-Solve) is
+answered on item indices and bitmasks (:func:`plain_plan`): the same draws from
+the generator in the same order, the same order, CDG and poses as the general
+path, which builds and validates a CDG of the request, a heap-ordered linear
+extension and a CDG of the drawn pairs before reducing it.  Its CDG is built
+reduced and sorted, so it is not validated again, its edges are shared tuples
+(one per ordered pair of items) and its poses a view of the shared grid
+(:class:`SlotPoses`): a run of millions of plans holds a few hundred bytes per plan.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from functools import lru_cache
 from typing import Any
 
@@ -46,6 +55,123 @@ def grid_slots(container: Container, count: int) -> tuple[Pose, ...]:
         r, c = divmod(k, columns)
         out.append(Pose(Pose.identity().rotation, (round((c + 0.5) * step_x, 12), round((r + 0.5) * step_y, 12), 0.0)))
     return tuple(out)
+
+
+class SlotPoses(Mapping[ItemId, Pose]):
+    """The poses of a plan that put its k-th item in the k-th grid slot: a read-only mapping in packing order.
+
+    Holds the order and the shared slot tuple only (a dict would hold a
+    table per plan); equal to the dict with the same entries.
+
+    Examples
+    --------
+    >>> slots = grid_slots(Container("c", 0.2, 0.1, 0.1), 4)  # more slots than items: the first ones are used
+    >>> poses = SlotPoses(("b", "a"), slots)
+    >>> poses["a"] == slots[1], list(poses), poses == {"b": slots[0], "a": slots[1]}
+    (True, ['b', 'a'], True)
+    """
+
+    __slots__ = ("order", "slots")
+
+    def __init__(self, order: tuple[ItemId, ...], slots: tuple[Pose, ...]) -> None:
+        self.order = order
+        self.slots = slots
+
+    def __getitem__(self, item: ItemId) -> Pose:
+        try:
+            return self.slots[self.order.index(item)]
+        except ValueError:
+            raise KeyError(item) from None
+
+    def __iter__(self) -> Iterator[ItemId]:
+        return iter(self.order)
+
+    def __len__(self) -> int:
+        return len(self.order)
+
+    def __contains__(self, item: object) -> bool:
+        return item in self.order
+
+    def __repr__(self) -> str:
+        return repr(dict(self))
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return SlotPoses, (self.order, self.slots)
+
+
+class _Shape:
+    """What :func:`plain_plan` reuses between calls on the same item ids: their index and one tuple per pair."""
+
+    __slots__ = ("ids", "index", "edge")
+
+    def __init__(self, ids: tuple[ItemId, ...]) -> None:
+        self.ids = ids
+        self.index = {v: i for i, v in enumerate(ids)}
+        self.edge = tuple((u, v) for u in ids for v in ids)  # pair (i, j) at i * n + j
+
+
+def plain_plan(
+    oracle: SyntheticOracle, items: Sequence[Item], container: Container, precedences: Sequence[Edge], buffer: int
+) -> Plan | None:
+    """The synthetic plan for a request without fixed items or prior plan; None where the general path must answer.
+
+    None (before any draw) for anything the general path would reject or treat
+    specially: no items, a duplicate id, a malformed, unknown or self-loop edge,
+    a cycle, a bad buffer, precedences that are no list or tuple, a generator
+    that is no numpy ``Generator``.  Otherwise the same plan as the general path,
+    from the same draws (the tie-breaking permutation, then one uniform per
+    pair of positions), computed on item indices and bitmasks
+    (:mod:`anyorder.oracle.synthetic_kernel`).
+
+    Examples
+    --------
+    >>> items = [Item(v, "box:0.1,0.1,0.1") for v in "abc"]
+    >>> plan = plain_plan(SyntheticOracle(1.0, seed=0), items, Container("c", 1, 1, 1), [("c", "a")], 0)
+    >>> plan.order.index("c") < plan.order.index("a"), len(plan.cdg.edges)  # p = 1: the chain of the order
+    (True, 2)
+    >>> plain_plan(SyntheticOracle(), items, Container("c", 1, 1, 1), [("a", "a")], 0) is None
+    True
+    """
+    from anyorder.oracle import synthetic_kernel as kernel  # numba is loaded by the first such plan
+
+    rng = oracle.rng
+    if (type(buffer) is not int or buffer < 0 or not isinstance(precedences, (list, tuple))
+            or not isinstance(rng, np.random.Generator)):
+        return None
+    ids = tuple(it.id for it in items)
+    n = len(ids)
+    shape = oracle._shape
+    if shape is None or shape.ids != ids:
+        shape = _Shape(ids)
+        if len(shape.index) != n or not 0 < n <= 62:
+            return None
+        oracle._shape = shape
+    index = shape.index
+    pred = [0] * n
+    try:
+        for u, v in precedences:
+            i, j = index[u], index[v]
+            if i == j:
+                return None
+            pred[j] |= 1 << i
+    except (KeyError, TypeError, ValueError):  # unknown item, unhashable or not a pair: the general path says which
+        return None
+    pred_array = np.array(pred, dtype=np.int64)
+    if not kernel.acyclic(pred_array, n):
+        return None
+    tie = np.arange(n)
+    rng.shuffle(tie)  # what the general path's ``rng.permutation(n)`` does: the same draws
+    coins = rng.random(n * (n - 1) // 2)  # then one per pair of positions, as artificial_cdg
+    pos = np.empty(n, dtype=np.int64)
+    codes = np.empty(max(coins.shape[0], 1), dtype=np.int64)
+    count = kernel.extension_and_cdg(pred_array, n, tie, coins, oracle.keep_probability, pos, codes)
+    order = tuple([ids[i] for i in pos.tolist()])
+    edge = shape.edge
+    edges = tuple([edge[k] for k in codes[:count].tolist()])
+    cdg = object.__new__(CDG)  # forward along ``order``, reduced, sorted: valid by construction
+    object.__setattr__(cdg, "items", order)
+    object.__setattr__(cdg, "edges", edges)
+    return Plan(order, SlotPoses(order, grid_slots(container, 2 * n)), cdg)
 
 
 class SyntheticOracle:
@@ -81,6 +207,7 @@ class SyntheticOracle:
         self.keep_probability = float(keep_probability)
         self.rng = np.random.default_rng(seed)
         self.calls = 0
+        self._shape: _Shape | None = None
 
     def plan(
         self,
@@ -100,6 +227,37 @@ class SyntheticOracle:
         is buffer-free, so it serves any ``buffer``.
         """
         self.calls += 1
+        if not fixed and prior is None:
+            plan = plain_plan(self, items, container, precedences, buffer)
+            if plan is not None:
+                return plan
+        return self.general_plan(items, container, fixed=fixed, prior=prior, precedences=precedences, buffer=buffer)
+
+    def general_plan(
+        self,
+        items: Sequence[Item],
+        container: Container,
+        *,
+        fixed: Mapping[ItemId, Pose] | None = None,
+        prior: Plan | None = None,
+        precedences: Sequence[Edge] = (),
+        buffer: int = 0,
+    ) -> Plan:
+        """:meth:`plan` by the general path alone: a CDG of the request, its linear extension, a CDG of the draws.
+
+        :meth:`plan` answers a request without fixed items or prior plan by
+        :func:`plain_plan` instead, with the same draws and the same plan; this
+        is the path it falls back to, and the reference the tests compare it with.
+        It does not count in :attr:`calls`.
+
+        Examples
+        --------
+        >>> items = [Item(v, "box:0.1,0.1,0.1") for v in "abc"]
+        >>> a = SyntheticOracle(0.5, seed=4).plan(items, Container("c", 1, 1, 1), precedences=[("b", "a")])
+        >>> b = SyntheticOracle(0.5, seed=4).general_plan(items, Container("c", 1, 1, 1), precedences=[("b", "a")])
+        >>> a == b
+        True
+        """
         fixed = dict(fixed or {})
         ids, required = check_request(items, fixed, precedences, buffer)
         prior_rank: dict[ItemId, float] = {}
