@@ -150,3 +150,33 @@ def test_serves_answers_as_the_cycle_search_on_both_edge_sets(data, n):
     order = tuple(data.draw(st.permutations(items)))[: data.draw(st.integers(0, n))]
     plan = Plan(order, {}, cdg)
     assert serves(plan, precedences) == (find_cycle(items, list(precedences) + list(cdg.edges)) is None)
+
+
+class _GeneralSynthetic(SyntheticOracle):
+    """The synthetic oracle with every request on its general path (the reference for the plain one)."""
+
+    def plan(self, items, container, **kwargs):
+        self.calls += 1
+        return self.general_plan(items, container, **kwargs)
+
+
+def test_a_table_session_run_plans_as_the_general_oracle_and_its_certificate_checks(monkeypatch):
+    """n = 7, p = 0.5, the table of every order from the 50th plan: the plain path's plans, certified and checked."""
+    import anyorder.certify.ndop as ndop
+    from anyorder.certify.pipeline import certify_item_set
+    from anyorder.certify.sessions import SatPlainSession
+    from anyorder.oracle.synthetic import SlotPoses
+    from anyorder.proofs import check_certificate
+
+    monkeypatch.setattr(ndop, "open_session", lambda ids, engine, **kw: SatPlainSession(ids, table_after=50))
+    items, box = _items(7), Container("c", 1, 1, 1)
+    options = CertifyOptions(engine="sat", max_plans=None)
+    plain = certify_ndop(items, box, SyntheticOracle(0.5, seed=7), options)
+    general = certify_ndop(items, box, _GeneralSynthetic(0.5, seed=7), options)
+    assert plain.certified and len(plain.plans) > 100
+    assert plain.plans == general.plans
+    assert all(isinstance(p.poses, SlotPoses) for p in plain.plans)
+    doc = certify_item_set(items, [box], SyntheticOracle(0.5, seed=7),
+                           CertifyOptions(mode="ndop", classes="none", engine="sat", max_plans=None)).document
+    assert len(doc["plans"]) == len(plain.plans)
+    assert check_certificate(doc, abstract=True).valid
