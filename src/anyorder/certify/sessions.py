@@ -131,9 +131,10 @@ class CoverageSession:
 
         ``temporary=True`` keeps it only until :meth:`clear_temporary`.
         """
+        # a CDG's items are distinct: the same length and a subset is the same set
         if cdg.items is not self.items and (len(cdg.items) != len(self.items)
                                             or not self._item_set.issuperset(cdg.items)):
-            raise InputError("a session's CDGs must be over its items")  # a CDG's items are distinct: same length, same set
+            raise InputError("a session's CDGs must be over its items")
         (self.temporary if temporary else self.cdgs).append(cdg)
         self._added(cdg, temporary)
 

@@ -116,12 +116,25 @@ def plain_plan(
     """The synthetic plan for a request without fixed items or prior plan; None where the general path must answer.
 
     None (before any draw) for anything the general path would reject or treat
-    specially: no items, a duplicate id, a malformed, unknown or self-loop edge,
-    a cycle, a bad buffer, precedences that are no list or tuple, a generator
-    that is no numpy ``Generator``.  Otherwise the same plan as the general path,
-    from the same draws (the tie-breaking permutation, then one uniform per
-    pair of positions), computed on item indices and bitmasks
+    specially: no items or more than 62 (the masks are 64-bit integers), a
+    duplicate id, a malformed, unknown or self-loop edge, a cycle, a bad buffer,
+    precedences that are no list or tuple, a generator that is no numpy
+    ``Generator``.  Otherwise the same plan as the general path, from the same
+    draws (the tie-breaking permutation, then one uniform per pair of
+    positions), computed on item indices and bitmasks
     (:mod:`anyorder.oracle.synthetic_kernel`).
+
+    Parameters
+    ----------
+    oracle : SyntheticOracle
+        Supplies the keep probability and the generator (advanced only when a plan is returned).
+    items, container, precedences, buffer
+        As for :meth:`SyntheticOracle.plan`.
+
+    Returns
+    -------
+    Plan or None
+        Its poses a :class:`SlotPoses`, its CDG's edges the oracle's shared pair tuples.
 
     Examples
     --------
@@ -154,7 +167,7 @@ def plain_plan(
             if i == j:
                 return None
             pred[j] |= 1 << i
-    except (KeyError, TypeError, ValueError):  # unknown item, unhashable or not a pair: the general path says which
+    except (KeyError, TypeError, ValueError):  # unknown, unhashable, not a pair: the general path says which
         return None
     pred_array = np.array(pred, dtype=np.int64)
     if not kernel.acyclic(pred_array, n):
