@@ -1,4 +1,6 @@
 PYTHON ?= python3
+# Test workers for `make test` (pytest-xdist's -n): one per CPU by default; `make test TEST_WORKERS=1` for one.
+TEST_WORKERS ?= logical
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
@@ -17,7 +19,7 @@ demo: $(STAMP)
 	$(BIN)/anyorder demo
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow
