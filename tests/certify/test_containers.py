@@ -6,6 +6,7 @@ import pytest
 
 from anyorder.certify.brute import brute_force_coverage
 from anyorder.certify.containers import optimise_container
+from anyorder.deadline import cpu_clock
 from anyorder.errors import InputError
 from anyorder.model import Container, Item
 from anyorder.options import CertifyOptions
@@ -61,8 +62,9 @@ def test_offline_and_ndop_disagree_and_the_guarantee_is_real():
 
 
 def test_large_to_small_returns_the_best_found_in_time():
-    choice = optimise_container(_items(3), BOXES, PickyOracle(1.0, seed=0),
-                                CertifyOptions(mode="ndop", strategy="large-to-small", time_limit=30))
+    with cpu_clock():  # 30 CPU s of this process: a loaded machine does not cut the search short
+        choice = optimise_container(_items(3), BOXES, PickyOracle(1.0, seed=0),
+                                    CertifyOptions(mode="ndop", strategy="large-to-small", time_limit=30))
     assert choice.container.name == "l"
     assert [a.container for a in choice.attempts][:2] == ["xl", "l"]
 

@@ -9,6 +9,7 @@ import warnings
 
 import pytest
 
+from anyorder import deadline as limits
 from anyorder.certify.containers import optimise_container
 from anyorder.certify.ndop import certify_ndop
 from anyorder.certify.qop import certify_qop
@@ -126,25 +127,40 @@ def test_container_optimisation_stops_inside_an_offline_check():
     assert [(a.container, a.outcome) for a in choice.attempts] == [("s", "timeout")]
 
 
-class SlowOfflineOracle(SyntheticOracle):
-    """The offline check takes 0.4 s; every later request fails, naming the seconds left to it."""
+@contextlib.contextmanager
+def stepped_clock():
+    """A limit clock that stands still until the test moves it (``reading[0] += s``): the same on any machine."""
+    reading = [0.0]
+    token = limits._CLOCK.set(lambda: reading[0])
+    try:
+        yield reading
+    finally:
+        limits._CLOCK.reset(token)
 
-    def __init__(self) -> None:
+
+class SlowOfflineOracle(SyntheticOracle):
+    """The offline check takes 0.4 s of the limit clock; every later request fails, naming the seconds left to it."""
+
+    def __init__(self, clock: list[float]) -> None:
         super().__init__(1.0, seed=0)  # chain CDGs: the offline plan alone never covers every order
+        self.clock = clock
 
     def plan(self, items, container, *, fixed=None, prior=None, precedences=(), buffer=0):
         if not precedences and not fixed:
-            time.sleep(0.4)
+            self.clock[0] += 0.4
             return super().plan(items, container, fixed=fixed, prior=prior, precedences=precedences, buffer=buffer)
         return PlanFailure(f"{seconds_left()!r}")
 
 
 @pytest.mark.parametrize("mode", ["ndop", "qop"])
 def test_the_offline_check_counts_against_the_limit(mode):
-    choice = optimise_container(ITEMS, [BOX], SlowOfflineOracle(), CertifyOptions(mode=mode, time_limit=1.0))
+    # On the stepped clock only the offline check spends time, so no machine is too slow for the rest to fit.
+    with stepped_clock() as clock:
+        choice = optimise_container(ITEMS, [BOX], SlowOfflineOracle(clock), CertifyOptions(mode=mode, time_limit=1.0))
     assert choice.container is None
     left = float(choice.last_refuted.failure.reason)
-    assert 0.0 < left <= 0.6  # 1 s less the 0.4 s of the offline check, not a fresh second
+    # 1 s less the 0.4 s of the offline check, not a fresh second
+    assert 0.0 < left <= 0.6 and left == pytest.approx(0.6)
 
 
 def test_a_timed_out_box_counts_its_planner_calls():
