@@ -22,6 +22,10 @@ EXAMPLES = ROOT / "examples"
 # boxes), so short limits stop it on any machine. The four-item example certifies in under 2 s once cached.
 SLOW_ITEMS = ROOT / "tests" / "data" / "five-slow-items.json"
 _MAIN = "import sys; from anyorder.cli import main; sys.exit(main())"
+# The same command with every time limit in CPU seconds of the process: a test whose limit must expire at one
+# stage of the work, not before it, then holds on a loaded machine (a wall-clock limit there counts the waiting).
+_MAIN_CPU = ("import sys; from anyorder.cli import main; from anyorder.deadline import cpu_clock\n"
+             "with cpu_clock():\n    code = main()\nsys.exit(code)")
 
 
 @dataclass
@@ -50,13 +54,16 @@ def _limits(memory_mb: int, cpu_seconds: int):
 
 
 def anyorder(*args: object, cwd: Path | None = None, stdin: str | None = None, timeout: float = 90,
-             memory_mb: int = 3000) -> Run:
-    """Run ``anyorder ARGS`` with limits; fails the test on a hang, a crash or a traceback."""
+             memory_mb: int = 3000, cpu_limits: bool = False) -> Run:
+    """Run ``anyorder ARGS`` with limits; fails the test on a hang, a crash or a traceback.
+
+    ``cpu_limits``: the command's ``--time-limit`` counts CPU seconds of its process, not wall seconds.
+    """
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")])
     try:
-        proc = subprocess.run([sys.executable, "-c", _MAIN, *map(str, args)], cwd=cwd, input=stdin, env=env,
-                              capture_output=True, text=True, timeout=timeout,
+        proc = subprocess.run([sys.executable, "-c", _MAIN_CPU if cpu_limits else _MAIN, *map(str, args)], cwd=cwd,
+                              input=stdin, env=env, capture_output=True, text=True, timeout=timeout,
                               preexec_fn=_limits(memory_mb, int(timeout) + 5))
     except subprocess.TimeoutExpired:
         pytest.fail(f"anyorder {' '.join(map(str, args))} still running after {timeout} s")

@@ -8,10 +8,10 @@ from conftest import EXAMPLES, SLOW_ITEMS, anyorder, refused
 
 
 def test_certify_out_of_time_exits_3_and_names_the_boxes(tmp_path) -> None:
-    # 1.5 s: past loading the five items even on a loaded machine, and well short of the
-    # seven seconds the small mailer takes to decide
+    # 3 CPU s (the limit on the CPU clock, so waiting for a busy machine does not count): past loading the five
+    # items (under 1.5), and well short of the seven the small mailer takes to decide
     out = tmp_path / "o.json"
-    run = anyorder("certify", SLOW_ITEMS, "-o", out, "--time-limit", "1.5", "--quiet")
+    run = anyorder("certify", SLOW_ITEMS, "-o", out, "--time-limit", "3", "--quiet", cpu_limits=True)
     assert run.code == 3, run.err
     assert "time limit" in run.message and "small-mailer" in run.message
     doc = json.loads(out.read_text())
