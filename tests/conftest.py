@@ -16,12 +16,13 @@ from anyorder.oracle.render import plan_bodies
 from anyorder.oracle.stability import pile_equilibrium
 
 PARAMS = PhysicsParams()
+TOL = PARAMS.penetration_tolerance
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Under pytest-xdist (``make test``), the tests sharing a module-scoped fixture run on one worker.
 
-    ``--dist loadgroup`` hands out the other tests one by one, so the two workers stay evenly loaded, while a
+    ``--dist loadgroup`` hands out the other tests one by one, so the workers stay evenly loaded, while a
     module's certificate or meshes (built once per module) are built once in the whole run, not once per worker.
     """
     if not config.pluginmanager.hasplugin("xdist"):
@@ -31,7 +32,6 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         if info is not None and any(
                 defs and defs[-1].scope == "module" for defs in info.name2fixturedefs.values()):
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
-TOL = PARAMS.penetration_tolerance
 
 
 class PlanChecker:
