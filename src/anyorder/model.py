@@ -213,12 +213,25 @@ class CDG:
         """The CDG with every edge implied by others removed (same compatible orders)."""
         index = self._index
         kept = transitive_reduction(len(self.items), [(index[u], index[v]) for u, v in self.edges])
-        return self._subgraph(tuple((self.items[u], self.items[v]) for u, v in sorted(kept)))
+        return CDG.unchecked(self.items, tuple((self.items[u], self.items[v]) for u, v in sorted(kept)))
 
-    def _subgraph(self, edges: tuple[Edge, ...]) -> CDG:
-        """A CDG on the same items with some of its (sorted, acyclic) edges: nothing to validate again."""
-        out = object.__new__(CDG)
-        object.__setattr__(out, "items", self.items)
+    @classmethod
+    def unchecked(cls, items: tuple[ItemId, ...], edges: tuple[Edge, ...]) -> CDG:
+        """A CDG built without validation, for edges already known to be what the constructor would make.
+
+        The caller guarantees that ``items`` are distinct and that ``edges`` are
+        distinct pairs of them, sorted by item position, with no self-loop and
+        no cycle (for example a subset of a valid CDG's edges, or pairs drawn
+        forward along ``items``).  Nothing is checked or copied.
+
+        Examples
+        --------
+        >>> g = CDG.unchecked(("a", "b", "c"), (("a", "b"), ("a", "c")))
+        >>> g == CDG(("a", "b", "c"), [("a", "c"), ("a", "b")]), g.listed == g.edges
+        (True, True)
+        """
+        out = object.__new__(cls)
+        object.__setattr__(out, "items", items)
         object.__setattr__(out, "edges", edges)
         return out
 

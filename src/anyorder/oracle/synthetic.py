@@ -181,10 +181,8 @@ def plain_plan(
     order = tuple([ids[i] for i in pos.tolist()])
     edge = shape.edge
     edges = tuple([edge[k] for k in codes[:count].tolist()])
-    cdg = object.__new__(CDG)  # forward along ``order``, reduced, sorted: valid by construction
-    object.__setattr__(cdg, "items", order)
-    object.__setattr__(cdg, "edges", edges)
-    return Plan(order, SlotPoses(order, grid_slots(container, 2 * n)), cdg)
+    # forward along ``order``, reduced and sorted by position: what the constructor would make
+    return Plan(order, SlotPoses(order, grid_slots(container, 2 * n)), CDG.unchecked(order, edges))
 
 
 class SyntheticOracle:
