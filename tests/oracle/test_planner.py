@@ -287,7 +287,45 @@ def test_a_refutation_after_backtracking_says_what_was_undone():
     items = [Item("a", "box:0.1,0.12,0.05"), Item("b", "box:0.3,0.11,0.05")]  # b fits beside a in no orientation
     result = HeightmapPlanner(resolution=0.01).plan(items, Container("strip", 0.3, 0.2, 0.06), precedences=[("a", "b")])
     assert isinstance(result, PlanFailure) and result.item == "b"
-    # a is the only placement to undo; each placement is revisited once
-    assert "(1 placement undone and placed elsewhere (a); packed again 1 times: b first; each failed)" in result.reason
+    # a is the only placement to undo; each placement is revisited once.  No restart: b is free to go only
+    # after a, so packing again with b first would repeat the attempt step for step
+    assert result.reason.endswith("(1 placement undone and placed elsewhere (a); each failed)")
     with pytest.raises(InputError, match="backtracks"):
         HeightmapPlanner(backtracks=-1)
+
+
+def _unskipped(kind, **kwargs):
+    """A planner of class ``kind`` whose dead ends never skip the restart (as before it was skipped)."""
+    planner = kind(**kwargs)
+    planner.skip_repeated_restarts = False
+    return planner
+
+
+@pytest.mark.parametrize("case", ["strip refuted", "strip packed", "lid required late", "lids"])
+def test_a_skipped_restart_gives_what_the_restart_gave(case):
+    """A restart that would repeat its attempt is skipped: the same plan or failure, one attempt fewer."""
+    strip = Container("strip", 0.3, 0.2, 0.06)
+    box = Container("c", 0.3, 0.2, 0.1)
+    kind, items, container, precedences = {
+        "strip refuted": (HeightmapPlanner, [Item("a", "box:0.1,0.12,0.05"), Item("b", "box:0.3,0.11,0.05")],
+                          strip, [("a", "b")]),
+        "strip packed": (HeightmapPlanner, [Item("a", "box:0.1,0.12,0.05"), Item("b", "box:0.3,0.1,0.05")],
+                         strip, [("a", "b")]),
+        "lid required late": (_LidFirst, [Item("cube", "box:0.06,0.06,0.06"), Item("lid", "box:0.1,0.1,0.01")],
+                              box, [("cube", "lid")]),
+        "lids": (_LidsFirst, [Item("cube", "box:0.06,0.06,0.06"), Item("lid1", "box:0.1,0.1,0.01"),
+                              Item("lid2", "box:0.1,0.1,0.01")], box, []),
+    }[case]
+    skipping, restarting = kind(resolution=0.01), _unskipped(kind, resolution=0.01)
+    new = skipping.plan(items, container, precedences=precedences)
+    old = restarting.plan(items, container, precedences=precedences)
+    assert type(new) is type(old)
+    if isinstance(old, Plan):
+        assert new.order == old.order and new.poses == old.poses and new.cdg.edges == old.cdg.edges
+    else:
+        assert new.item == old.item and new.reason.split(" (")[0] == old.reason.split(" (")[0]
+        assert skipping.stats["backtracks"] == restarting.stats["backtracks"]
+    assert skipping.stats.get("retries", 0) <= restarting.stats.get("retries", 0)
+    # "lids" restarts for real (lid1 was passed over for the cube): nothing is skipped there
+    skipped = skipping.stats.get("retries", 0) < restarting.stats.get("retries", 0)
+    assert skipped == (case != "lids")

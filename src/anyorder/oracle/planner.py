@@ -67,6 +67,7 @@ precedences then.
 
 from __future__ import annotations
 
+import copy
 import heapq
 import itertools
 import time
@@ -312,6 +313,9 @@ class HeightmapPlanner:
     """
 
     name = "heightmap"  # recorded in a certificate's informational solver block
+    # Skip a restart that would repeat its attempt step for step (see _pack_unbuffered); False restarts anyway,
+    # as the planner did before, which the tests compare against.
+    skip_repeated_restarts = True
 
     def __init__(
         self,
@@ -363,12 +367,33 @@ class HeightmapPlanner:
         self.touching_balance = bool(touching_balance)
         self.load_margin = float(load_margin)
         self._backtracks_left = 0
+        self._repeat_skipped = False  # the last unbuffered attempt searched its dead end at once (see below)
         self.stats: dict[str, Any] = {}
         # orientations found to offer no grasp at all (grasps move with the item, so this holds anywhere)
         self._ungraspable: set[tuple[str, float, float, int, int]] = set()
         self._grasp_cache: dict[tuple, list[np.ndarray]] = {}
         # settling answers by (item mesh, start, drop limit), each with the supports it depended on (exact reuse)
         self._settled: OrderedDict[tuple, list[_SettleEntry]] = OrderedDict()
+
+    def reduced_effort(self) -> HeightmapPlanner:
+        """A planner for speculative requests: the same settings and caches, no backtracking.
+
+        The two planners share their kept answers (settling, grasps, ungraspable orientations), so a
+        request asked of one and then of the other costs less the second time.  Where the reduced planner
+        finds a plan, this planner finds the same one (backtracking starts only at a dead end that would
+        otherwise be reported); where it fails, this planner may still pack the request.
+
+        Examples
+        --------
+        >>> planner = HeightmapPlanner(resolution=0.01)
+        >>> quick = planner.reduced_effort()
+        >>> quick.backtracks, planner.backtracks, quick._settled is planner._settled
+        (0, 6, True)
+        """
+        quick = copy.copy(self)  # shallow: the caches are the same objects
+        quick.backtracks = 0
+        quick.stats = {}
+        return quick
 
     # --- shapes -------------------------------------------------------------
 
@@ -450,14 +475,16 @@ class HeightmapPlanner:
                         return failure[1] in urgent or attempt == self.retries
 
                     failure = self._pack_unbuffered(pile, required, fixed, shapes, priority, prior_poses, last)
+                    final = self._repeat_skipped
                 else:
                     arrival = linear_extension(required, list(fixed), priority)
                     self.stats["arrival"] = list(arrival)
                     failure = self._pack_buffered(pile, arrival, fixed, shapes, priority, prior_poses, buffer)
+                    final = False
                 if failure is None:
                     break
                 first_failure = failure if attempt == 0 else first_failure
-                if buffer or failure[1] is None or failure[1] in urgent or attempt == self.retries:
+                if buffer or final or failure[1] is None or failure[1] in urgent or attempt == self.retries:
                     reason = first_failure[0]  # the reason in the natural order, then what else was tried
                     tried = []
                     if self.stats["backtracks"]:
@@ -509,7 +536,12 @@ class HeightmapPlanner:
 
         A dead end (no item free to go can be placed) of the last attempt (``last(failure)``)
         is searched further before it is reported: the last placement is undone and its item
-        placed elsewhere, up to the planner's ``backtracks`` budget.
+        placed elsewhere, up to the planner's ``backtracks`` budget.  So is a dead end whose
+        restart would repeat this attempt step for step: its failing item was tried at every
+        step where it was free to go (never passed over for another item), so putting it first
+        changes no choice, and no orientation was found ungraspable in this attempt, so every
+        placement would meet the same candidates.  The restart is then skipped
+        (``self._repeat_skipped``); the plan or failure is the one the restart would have found.
         """
         waiting = {v: len(required.parents[v]) for v in required.items}
         for v in fixed:
@@ -520,14 +552,19 @@ class HeightmapPlanner:
         trail: list[tuple[_Pile, list[ItemId], dict[ItemId, int], ItemId]] = []
         dead_end: tuple[str, ItemId] | None = None  # the first failure, reported if backtracking does not help
         undo_level: int | None = None  # the trail position undone last
+        passed_over: set[ItemId] = set()  # items free to go at a step that placed an item tried before them
+        ungraspable = len(self._ungraspable)
+        self._repeat_skipped = False
         while ready:
             ready.sort(key=priority)
             first_failure: tuple[str, ItemId] | None = None
             before = pile.snapshot() if self._backtracks_left else None  # cheap: the bodies are shared
-            for v in ready:
+            for k, v in enumerate(ready):
                 # an item placed again after an undo does not take its prior pose again either
                 reason = self._place_item(pile, shapes[v], None if v in pile.banned else prior_poses.get(v))
                 if reason is None:
+                    if dead_end is None:
+                        passed_over.update(ready[k + 1:])
                     if before is not None:
                         trail.append((before, list(ready), dict(waiting), v))
                     ready.remove(v)
@@ -539,8 +576,12 @@ class HeightmapPlanner:
                 if first_failure is None:
                     first_failure = (f"item {v} does not fit: {reason}", v)
             else:
-                dead_end = dead_end or first_failure
-                if not trail or not self._backtracks_left or not last(dead_end):
+                if dead_end is None:
+                    dead_end = first_failure
+                    # the restart with this item first would repeat this attempt: search the dead end now
+                    self._repeat_skipped = (self.skip_repeated_restarts and dead_end[1] not in passed_over
+                                            and len(self._ungraspable) == ungraspable and not last(dead_end))
+                if not trail or not self._backtracks_left or not (self._repeat_skipped or last(dead_end)):
                     return dead_end
                 # Undo a placement, one further back at each dead end (the last one first): its item
                 # must take another position (not its cell or the neighbouring ones, which the
