@@ -104,3 +104,30 @@ def test_bad_arguments():
         optimise_container(_items(2), BOXES, SyntheticOracle(), CertifyOptions(strategy="large-to-small"))
     with pytest.raises(InputError, match="empty"):
         optimise_container(_items(2), [], SyntheticOracle())
+
+
+class _Logged(PickyOracle):
+    """PickyOracle that logs each request: (box, fixed items, precedences)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.log = []
+
+    def plan(self, items, container, *, fixed=None, prior=None, precedences=(), buffer=0):
+        self.log.append((container.name, len(fixed or {}), len(precedences)))
+        return super().plan(items, container, fixed=fixed, prior=prior, precedences=precedences, buffer=buffer)
+
+
+def test_qop_asks_for_an_offline_plan_only_after_a_search_that_found_none():
+    oracle = _Logged(1.0, seed=0)
+    qop = optimise_container(_items(3), BOXES, oracle, CertifyOptions(mode="qop"))
+    assert qop.container.name == "l" and qop.result.certified
+    # s: the search's first request (i0 first) is refused, then the offline check tells it is an offline failure;
+    # m: the search finds plans (i0 first) and is refuted when i1 arrives first, with no offline plan asked;
+    # l: certified, every request from the search (each with the first arrival first)
+    assert [(a.container, a.outcome) for a in qop.attempts] == [
+        ("s", "offline-failed"), ("m", "not-certified"), ("l", "certified")]
+    assert qop.attempts[0].detail == "too small"
+    unconstrained = [box for box, fixed, precedences in oracle.log if not fixed and not precedences]
+    assert unconstrained == ["s"]
+    assert qop.stats["oracle_calls"] == len(oracle.log)

@@ -5,7 +5,9 @@ Two strategies over a catalogue sorted by cost:
 ``cheapest-first``
     Try containers in order of increasing cost; in each, first the offline
     planner (a box that cannot be packed offline cannot be packed in any order),
-    then NDOP or QOP with a cap on plans or tree nodes.  The first success wins.
+    then NDOP with a cap on plans; or QOP with a cap on tree nodes, whose first
+    planner call is an offline plan itself (the offline check follows only a
+    search that found no plan at all).  The first success wins.
 ``large-to-small``
     Spend a time budget from the largest box down: the largest is the most
     likely to succeed quickly, each success lowers the bar, and when the budget
@@ -151,19 +153,32 @@ def optimise_container(
         if progress:
             progress({"stage": "container", "container": box.name})
         t0 = time.perf_counter()
+        qop = options.mode == "qop" and not offline_only
+        outcome: Any = None
+        offline: Plan | PlanFailure | None = None
         try:
-            with planning_deadline(left):
-                offline = oracle.plan(items, box)
-        except TimeLimitReached:
+            if qop:
+                # QOP runs without an offline plan first: its first planner call is itself one (the first
+                # arrival first), which is all an offline check would show.  Only a search that found no
+                # plan at all is followed by the offline check, to tell an offline failure from a refutation.
+                outcome = certify_qop(items, box, oracle, options.replace(time_limit=left), classes=classes,
+                                      progress=progress)
+                oracle_calls += outcome.stats.get("oracle_calls", 0)
+            if outcome is None or not (outcome.certified or outcome.plans):
+                oracle_calls += 1
+                with planning_deadline(remaining(deadline)):
+                    offline = oracle.plan(items, box)
+        except TimeLimitReached as exc:
             attempts.append(Attempt(box.name, "timeout", time.perf_counter() - t0))
+            oracle_calls += exc.stats.get("oracle_calls", 0)  # the search's calls spent before time ran out
             break
-        finally:
-            oracle_calls += 1
         if isinstance(offline, PlanFailure):
             attempts.append(Attempt(box.name, "offline-failed", time.perf_counter() - t0, offline.reason))
             continue
-        if offline_only:
-            outcome: Any = offline
+        if qop:
+            ok = outcome.certified
+        elif offline_only:
+            outcome = offline
             ok = True
         else:
             left = remaining(deadline)  # the offline check took its share
@@ -172,11 +187,8 @@ def optimise_container(
                 break
             in_box = options.replace(time_limit=left)
             try:
-                if options.mode == "ndop":
-                    outcome = certify_ndop(items, box, oracle, in_box, classes=classes, initial_plans=[offline],
-                                           progress=progress)
-                else:
-                    outcome = certify_qop(items, box, oracle, in_box, classes=classes, progress=progress)
+                outcome = certify_ndop(items, box, oracle, in_box, classes=classes, initial_plans=[offline],
+                                       progress=progress)
             except TimeLimitReached as exc:
                 attempts.append(Attempt(box.name, "timeout", time.perf_counter() - t0))
                 oracle_calls += exc.stats.get("oracle_calls", 0)  # the calls spent before time ran out
