@@ -73,6 +73,8 @@ MAX_REVISIONS = 32
 """How many placements one search may revise in all (the time limit bounds it too)."""
 TABLE_ENTRIES_PER_KEY = 4
 """How many completed subtrees (with different order pairs) the table keeps for one state."""
+AHEAD = 2
+"""How many of the arrivals that failed before a new plan is first asked to pack right after the arrival."""
 
 
 def pose_key(pose: Pose) -> tuple[float, ...]:
@@ -193,12 +195,19 @@ class _QopSearch:
         revisions: int = MAX_REVISIONS,
         revisions_per_node: int = REVISIONS_PER_NODE,
         share: bool = True,
+        ahead: int = AHEAD,
     ) -> None:
         self.items = tuple(items)
         self.ids = tuple(i.id for i in items)
         self.cls = dict(classes) if classes is not None else {v: v for v in self.ids}
         self.container = container
         self.oracle = oracle
+        # the planner a speculative request is asked of: one whose refusal has a full request behind it
+        reduced = getattr(oracle, "reduced_effort", None)
+        self.quick: Oracle = reduced() if reduced is not None and ahead else oracle
+        self.ahead = ahead
+        # how often each item, arriving, found no placement in a new plan: the items to make room for
+        self.trouble: dict[ItemId, int] = {}
         self.k = buffer
         self.max_nodes = max_nodes
         self.time_limit = time_limit
@@ -211,7 +220,8 @@ class _QopSearch:
         self.revisions_per_node = revisions_per_node
         self.stats: dict[str, Any] = {"nodes": 1, "leaves": 0, "plans": 0, "oracle_calls": 0, "oracle_seconds": 0.0,
                                       "revisions": 0, "revision_plans": 0, "revision_failures": 0, "revision_fruitless": 0,
-                                      "discarded_nodes": 0, "shared": 0}
+                                      "discarded_nodes": 0, "shared": 0,
+                                      "ahead_plans": 0, "ahead_refusals": 0}
         # The transposition table: (packed items with pose keys, held items) -> completed subtrees.
         self.sharing = share
         self.table: dict[tuple[frozenset[_Placement], tuple[ItemId, ...]], list[_Solved]] = {}
@@ -243,12 +253,14 @@ class _QopSearch:
             raise _Failed(CapReached(f"policy tree cap of {self.max_nodes} nodes reached"), (), revisable=False)
 
     def call_oracle(self, fixed: list[tuple[ItemId, Pose]], prior: Plan | None, nxt: ItemId,
-                    arrivals: tuple[ItemId, ...], then: Sequence[ItemId] = ()) -> Plan:
-        """A plan with ``fixed`` first at their poses, then ``nxt``, then the items ``then`` in that order."""
+                    arrivals: tuple[ItemId, ...], then: Sequence[ItemId] = (), oracle: Oracle | None = None) -> Plan:
+        """A plan with ``fixed`` first at their poses, then ``nxt``, then the items ``then`` in that order.
+
+        Asked of ``oracle`` (default: the search's oracle)."""
         t0 = time.perf_counter()
         try:
             with planning_deadline(remaining(self.deadline)):
-                answer = self.oracle.plan(
+                answer = (oracle or self.oracle).plan(
                     self.items, self.container, fixed=dict(fixed), prior=prior,
                     precedences=prefix_cover(self.ids, [v for v, _ in fixed] + [nxt, *then]).edges, buffer=0,
                 )
@@ -455,13 +467,30 @@ class _QopSearch:
         return [_State(idx, frozenset(placed), {v: v for v in placed})]
 
     def plan_new(self, states, path, packed, candidates, arrived):
-        """Ask the oracle for a plan packing one of ``candidates`` next; share it with the ancestors."""
+        """Ask the oracle for a plan packing one of ``candidates`` next; share it with the ancestors.
+
+        When arrivals still to come have found no placement before (``self.trouble``), the plan is first
+        asked to pack up to ``ahead`` of them right after the candidate, most failures first, so that its
+        poses leave them room; that request goes to the reduced-effort planner, and when it is refused
+        the plain request follows at full effort, so a refusal of it never refutes anything.
+        """
         prior = self.plans[states[0].plan] if states else None
         last: _Failed | None = None
         for x in candidates:
+            ahead = sorted((v for v in self.trouble if v not in arrived and v != x),
+                           key=lambda v: -self.trouble[v])[: self.ahead]
+            if ahead:
+                try:
+                    plan = self.call_oracle(packed, prior, x, arrived, ahead, oracle=self.quick)
+                except _Failed:
+                    self.stats["ahead_refusals"] += 1
+                else:
+                    self.stats["ahead_plans"] += 1
+                    return x, plan.poses[x], self.share(plan, path, packed, x)
             try:
                 plan = self.call_oracle(packed, prior, x, arrived)
             except _Failed as exc:
+                self.trouble[x] = self.trouble.get(x, 0) + 1
                 last = exc
                 continue
             return x, plan.poses[x], self.share(plan, path, packed, x)
@@ -481,6 +510,7 @@ def certify_qop(
     revisions: int = MAX_REVISIONS,
     revisions_per_node: int = REVISIONS_PER_NODE,
     share: bool = True,
+    ahead: int = AHEAD,
 ) -> QopResult:
     """QOP-Solve: a policy tree whose placements never change once made.
 
@@ -507,6 +537,10 @@ def certify_qop(
         Solve each state (packed items at their poses, held items) once and share its subtree
         between the arrival prefixes that reach it in an order its leaves allow (the default);
         False builds a subtree for every prefix, as Alg. 3 does.
+    ahead : int
+        A new plan is first asked to pack up to this many of the arrivals still to come that found no
+        placement before right after the arrival (at reduced effort when the oracle offers
+        ``reduced_effort()``; the plain request follows a refusal).  0: never (the search before).
 
     Returns
     -------
@@ -524,13 +558,14 @@ def certify_qop(
     ids = tuple(i.id for i in items)
     if len(set(ids)) != len(ids):
         raise InputError("item ids must be distinct")
-    for what, value in (("number of revisions", revisions), ("number of revisions per node", revisions_per_node)):
+    for what, value in (("number of revisions", revisions), ("number of revisions per node", revisions_per_node),
+                        ("number of items planned ahead", ahead)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
             raise InputError(f"the {what} must be a non-negative integer, got {value!r}")
     time_limit = options.time_limit
     start = time.perf_counter()
     search = _QopSearch(items, container, oracle, options.buffer, classes, options.max_nodes, time_limit, progress,
-                        revisions, revisions_per_node, share)
+                        revisions, revisions_per_node, share, ahead)
     root = PolicyNode()
     try:
         search.recurse(root, [_Frame([], 0)], [], (), ())
