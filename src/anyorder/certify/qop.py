@@ -30,6 +30,14 @@ placement on the failing path is revised first; once its revisions are spent
 whole search revises at most ``revisions`` placements.  A node's placement is
 fixed once its subtree is complete, so every path still sees one pose per item.
 
+An arrival that found no placement in a new plan is likely to fail again under
+other prefixes, so every later new plan is first asked to pack up to ``ahead``
+such arrivals still to come right after the arrival (most failures first): its
+poses then leave them room.  That request is speculative, so it goes to the
+oracle's ``reduced_effort()`` planner when it has one (the heightmap planner
+without backtracking), and a refusal is followed by the plain request at full
+effort; only full-effort refusals ever refute.
+
 Two arrival prefixes that reach the same packed items at the same poses with the same items held
 face the same future: the same remaining arrivals in the same box.  The search solves such a state
 once (a transposition table keyed by the frozenset of (item, pose key) and the held tuple): a
@@ -114,7 +122,8 @@ class QopResult:
         table of solved states), ``leaves`` (built), ``plans``, ``oracle_calls``, ``oracle_seconds``, ``seconds``, and
         ``revisions`` (placements revised after a failed subtree), ``revision_plans`` (new plans asked
         for the failing sequence that were used), ``revision_failures`` (such requests the oracle
-        refused), ``discarded_nodes`` (nodes of the failed subtrees thrown away).
+        refused), ``discarded_nodes`` (nodes of the failed subtrees thrown away), ``ahead_plans`` and
+        ``ahead_refusals`` (new plans asked to make room for arrivals that failed before: used, refused).
     """
 
     certified: bool

@@ -43,7 +43,10 @@ When the preferred item cannot be placed, the next free-to-go item is tried
 can be placed, packing starts again with the item that failed first among the
 items free to go, and the items that failed in earlier attempts before it
 (``retries`` times at most, 3 by default: flat lids that fit only on the floor
-must go in before the items that would take the floor).  When the last attempt
+must go in before the items that would take the floor).  A restart that would
+repeat its attempt step for step (the failing item was tried at every step where
+it was free to go, as the next item of a required prefix is) is skipped: that
+attempt counts as the last.  When the last attempt
 reaches such a dead end, it is searched further before anything is refuted
 (bounded backtracking): the last placement is undone and that item placed
 elsewhere, away from the undone position (its next-best candidates in other
