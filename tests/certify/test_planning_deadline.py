@@ -152,15 +152,24 @@ class SlowOfflineOracle(SyntheticOracle):
         return PlanFailure(f"{seconds_left()!r}")
 
 
-@pytest.mark.parametrize("mode", ["ndop", "qop"])
-def test_the_offline_check_counts_against_the_limit(mode):
+def test_the_offline_check_counts_against_the_limit():
     # On the stepped clock only the offline check spends time, so no machine is too slow for the rest to fit.
     with stepped_clock() as clock:
-        choice = optimise_container(ITEMS, [BOX], SlowOfflineOracle(clock), CertifyOptions(mode=mode, time_limit=1.0))
+        choice = optimise_container(ITEMS, [BOX], SlowOfflineOracle(clock), CertifyOptions(mode="ndop", time_limit=1.0))
     assert choice.container is None
     left = float(choice.last_refuted.failure.reason)
     # 1 s less the 0.4 s of the offline check, not a fresh second
     assert 0.0 < left <= 0.6 and left == pytest.approx(0.6)
+
+
+def test_qop_spends_no_offline_check_before_its_search():
+    with stepped_clock() as clock:
+        choice = optimise_container(ITEMS, [BOX], SlowOfflineOracle(clock), CertifyOptions(mode="qop", time_limit=1.0))
+    assert choice.container is None and [a.outcome for a in choice.attempts] == ["not-certified"]
+    # the search's first request had the whole second; the offline check came after the search found no plan,
+    # and told a refutation (the box packs offline) from an offline failure
+    assert float(choice.last_refuted.failure.reason) == pytest.approx(1.0)
+    assert clock[0] == pytest.approx(0.4) and choice.stats["oracle_calls"] == 2
 
 
 def test_a_timed_out_box_counts_its_planner_calls():
@@ -178,8 +187,9 @@ class StallAfterOffline(StallingOracle):
         return super().plan(items, container, fixed=fixed, prior=prior, precedences=precedences, buffer=buffer)
 
 
-@pytest.mark.parametrize("mode", ["ndop", "qop"])
-def test_a_timed_out_certification_counts_the_calls_it_made(mode):
+@pytest.mark.parametrize("mode, calls", [("ndop", 2), ("qop", 1)])
+def test_a_timed_out_certification_counts_the_calls_it_made(mode, calls):
     choice = optimise_container(ITEMS, [BOX], StallAfterOffline(), CertifyOptions(mode=mode, time_limit=0.5))
     assert [a.outcome for a in choice.attempts] == ["timeout"]
-    assert choice.stats["oracle_calls"] == 2  # the offline check and the stalled call
+    # NDOP: the offline check and the stalled call; QOP asks for no offline plan first: the stalled call
+    assert choice.stats["oracle_calls"] == calls
