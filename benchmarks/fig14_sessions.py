@@ -5,10 +5,15 @@ synthetic oracle in a child process whose ``PYTHONPATH`` is the new source
 (``--new``, default: this checkout's ``src``) or an old checkout (``--old``,
 e.g. a ``git worktree`` of the commit before sessions).  The child reports
 plans, verification calls and seconds, the whole run's seconds and its peak
-resident memory.  A cell stops at ``--cap-seconds`` CPU seconds of its child
+resident memory.  A loop with coverage sessions is given a progress callback
+(the plan count) and its session's own count and clock of answers (wall
+seconds of ``time.perf_counter``, so the ms per round is the session's); the
+loop before sessions is timed around each fresh ``verify_instance`` in CPU
+seconds.  A cell stops at ``--cap-seconds`` CPU seconds of its child
 process (planning included; the kernel's ``RLIMIT_CPU``, so the load of a
 shared machine does not move the budget), and every time reported is CPU
-seconds of the child; larger n of a capped (variant, engine, loop) are skipped.
+seconds of the child except the ms per round of a session loop; larger n of a capped (variant, engine,
+loop) are skipped.  ``--labels`` names the two trees in the tables when both have sessions.
 
 Usage::
 
@@ -66,33 +71,56 @@ def timed(call):
                 report("time")
     return run
 
-if hasattr(ndop, "open_session"):  # the new loop: time the session's answers
-    opened = ndop.open_session
-    def open_timed(*args, **kwargs):
-        session = opened(*args, **kwargs)
-        session.counterexample = timed(session.counterexample)
-        return session
-    ndop.open_session = open_timed
-else:  # the old loop: time each fresh verify_instance
-    ndop.verify_instance = timed(ndop.verify_instance)
-
-class Counting(SyntheticOracle):
-    def plan(self, *args, **kwargs):
-        answer = super().plan(*args, **kwargs)
-        state["plans"] += hasattr(answer, "cdg")
-        return answer
-
 items = [Item(f"i{j}", "box:0.1,0.1,0.1") for j in range(n)]
 classes = {f"i{j}": f"c{j % n_classes}" for j in range(n)} if n_classes else None
-oracle = Counting(keep_probability=keep, seed=n)
 box = Container("abstract", 1.0, 1.0, 1.0)
-try:
+if hasattr(ndop, "open_session"):  # a loop with sessions: plans from the progress calls, answers from the session
+    sessions = []
+    opened = ndop.open_session
+    def open_kept(*args, **kwargs):
+        sessions.append(opened(*args, **kwargs))
+        return sessions[-1]
+    ndop.open_session = open_kept
+    rounds = [0]
+
+    def sync():
+        if sessions:  # the session's own count and clock of its answers (compact rounds keep them too)
+            state["verify_calls"] = sessions[-1].stats["calls"]
+            state["verify_seconds"] = sessions[-1].stats["seconds"]
+
+    def progress(event):
+        if event.get("stage") != "planning":
+            return
+        state["plans"] = event["plans"]
+        rounds[0] += 1
+        if rounds[0] % 64 == 0 and time.process_time() - last[0] > 0.25:  # the parent keeps the last line
+            last[0] = time.process_time()
+            sync()
+            report("time")
+
     from anyorder.options import CertifyOptions
-except ImportError:
-    r = ndop.certify_ndop(items, box, oracle, engine=engine, buffer=buffer, classes=classes, max_plans=None)
-else:
+    oracle = SyntheticOracle(keep_probability=keep, seed=n)  # not a subclass: compact rounds need the class itself
     r = ndop.certify_ndop(items, box, oracle, CertifyOptions(engine=engine, buffer=buffer, max_plans=None),
-                          classes=classes)
+                          classes=classes, progress=progress)
+    state["plans"] = len(r.plans)
+    sync()
+else:  # the loop before sessions: time each fresh verify_instance, count the oracle's plans
+    ndop.verify_instance = timed(ndop.verify_instance)
+
+    class Counting(SyntheticOracle):
+        def plan(self, *args, **kwargs):
+            answer = super().plan(*args, **kwargs)
+            state["plans"] += hasattr(answer, "cdg")
+            return answer
+
+    oracle = Counting(keep_probability=keep, seed=n)
+    try:
+        from anyorder.options import CertifyOptions
+    except ImportError:
+        r = ndop.certify_ndop(items, box, oracle, engine=engine, buffer=buffer, classes=classes, max_plans=None)
+    else:
+        r = ndop.certify_ndop(items, box, oracle, CertifyOptions(engine=engine, buffer=buffer, max_plans=None),
+                              classes=classes)
 report("" if r.certified else "failed")
 """
 
@@ -205,7 +233,9 @@ def fmt(cell: dict) -> str:
     return f"{cell['plans']} / {cell['seconds']:.2f} s / {per:.3f} ms"
 
 
-def tables(results: dict, markdown: bool) -> str:
+def tables(results: dict, markdown: bool, labels: dict[str, str] | None = None) -> str:
+    """The per-variant tables; ``labels`` names the loops' trees in the headers (e.g. ``{"old": "5d36344"}``)."""
+    labels = labels or {}
     out = []
     for keep in sorted({k for k, *_ in results}, reverse=True):
         for label, *_ in VARIANTS:
@@ -214,10 +244,10 @@ def tables(results: dict, markdown: bool) -> str:
                 continue
             cols = sorted({(e, loop) for k, lab, n, e, loop in results if k == keep and lab == label},
                           key=lambda c: (c[0], c[1] != "old"))
-            header = ["n"] + [f"{e} {loop}" for e, loop in cols]
+            header = ["n"] + [f"{e} {labels.get(loop, loop)}" for e, loop in cols]
             body = [[str(n)] + [fmt(results[keep, label, n, e, loop]) if (keep, label, n, e, loop) in results
                                 else "skipped" for e, loop in cols] for n in rows]
-            title = (f"{label}, p = {keep}: plans / run CPU seconds / verification CPU ms per round "
+            title = (f"{label}, p = {keep}: plans / run CPU seconds / verification ms per round "
                      "(cap: plans and ms per round when the CPU budget ran out)")
             if markdown:
                 lines = [f"**{title}**", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
@@ -314,6 +344,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--from-tables", default=None, metavar="MD",
                         help="only print / plot the cells of the markdown tables in these files (later ones win)")
     parser.add_argument("--plot", default=None, metavar="PNG")
+    parser.add_argument("--labels", default=None, metavar="NEW,OLD",
+                        help="name the two trees in the tables' headers (e.g. two commits after sessions: the "
+                             "columns then read 'sat <NEW>' and 'sat <OLD>', not 'sat new' and 'sat old')")
     args = parser.parse_args(argv)
     results: dict = {}
     if args.from_tables:
@@ -349,10 +382,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.json:
             path = Path(args.json)
             rows = json.loads(path.read_text()) if path.exists() else []
-            rows += [{"key": list(k), "cell": c} for k, c in results.items()]
+            trees = {"new": args.new, "old": args.old}
+            rows += [{"key": list(k), "cell": c, "tree": trees[k[4]],
+                      **({"label": dict(zip(("new", "old"), args.labels.split(",")))[k[4]]} if args.labels else {})}
+                     for k, c in results.items()]
             path.write_text(json.dumps(rows, indent=1) + "\n")
     print(reach(results, args.max_n))
-    print(tables(results, args.markdown))
+    names = dict(zip(("new", "old"), args.labels.split(","))) if args.labels else None
+    print(tables(results, args.markdown, names))
     if args.plot:
         plot(results, args.plot)
     return 0

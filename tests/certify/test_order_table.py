@@ -115,3 +115,29 @@ def test_marking_skips_only_prefixes_whose_orders_are_set_already(pred_edges, fi
     marked = {r for r, q in enumerate(orders) if all(q.index(u) < q.index(v) for u in range(7) for v in range(7)
                                                       if (pred[v] >> u) & 1)}
     assert new_walked == len({r for r in marked if r >= filled})
+
+
+@settings(max_examples=100, deadline=None)
+@given(data=st.data(), n=st.integers(1, 6))
+def test_next_order_is_the_first_clear_order_checked_against_a_dag(data, n):
+    """next_order: first_clear_order written to a row, and whether the DAG given allows it (brute force)."""
+    from anyorder.certify import order_table_kernel as kernel
+
+    table = OrderTable(n)
+    for pred, _ in data.draw(st.lists(dags(n), max_size=4)):
+        table.add(pred)
+    pred, edges = data.draw(dags(n))
+    rows = np.zeros((3, n), dtype=np.uint8)
+    expected = OrderTable(n)
+    expected.bits[:] = table.bits
+    want = expected.first_clear_order()
+    start, state = kernel.next_order(table.bits, table.extra, table._start, table.total, n, table.fact, rows, 1,
+                                     pred)
+    assert int(start) == expected._start
+    if want is None:
+        assert state == 0
+        return
+    assert rows[1].tolist() == want and not rows[0].any() and not rows[2].any()
+    position = {v: k for k, v in enumerate(want)}
+    allowed = all(position[u] < position[v] for u, v in edges)
+    assert state == (2 if allowed else 1)

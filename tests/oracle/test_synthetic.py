@@ -234,3 +234,56 @@ def test_slot_poses_behave_as_the_dict_of_their_entries():
         poses["zz"]
     assert pickle.loads(pickle.dumps(poses)) == as_dict
     assert poses != {"c": slots[1], "a": slots[0], "b": slots[2]}
+
+
+@settings(max_examples=200, deadline=None)
+@given(n=st.integers(2, 12), p=st.sampled_from([0.0, 0.3, 0.5, 1.0]), seed=st.integers(0, 10_000),
+       data=st.data())
+def test_chain_plans_are_the_plain_paths_plans_of_chain_requests(n, p, seed, data):
+    """ChainPlans.draw on index rows: the plans, masks and generator states of plain plan() calls on their chains."""
+    import numpy as np
+
+    from anyorder.oracle.synthetic import ChainPlans
+
+    rows = [data.draw(st.permutations(range(n))) for _ in range(3)]
+    compact, plain = SyntheticOracle(p, seed=seed), SyntheticOracle(p, seed=seed)
+    route = ChainPlans.open(compact, _items(n), BOX)
+    orders = np.array(rows, dtype=np.uint8)
+    edges = np.zeros(3 * n * n, dtype=np.uint8)
+    counts, at, expected = [], 0, []
+    for k, row in enumerate(rows):
+        ids = [f"i{i}" for i in row]
+        want = plain.plan(_items(n), BOX, precedences=tuple(zip(ids, ids[1:])))
+        expected.append(want)
+        count = route.draw(orders, k, edges, at)
+        counts.append(count)
+        at += count
+        pred = [0] * n
+        for u, v in want.cdg.edges:
+            pred[int(v[1:])] |= 1 << int(u[1:])
+        assert route.pred.tolist() == pred
+        assert compact.rng.bit_generator.state == plain.rng.bit_generator.state
+    assert compact.calls == plain.calls == 3
+    got = route.plans(orders, np.array(counts, dtype=np.uint8), edges[:at])
+    for a, b in zip(got, expected):
+        assert (a.order, a.cdg.items, a.cdg.edges) == (b.order, b.cdg.items, b.cdg.edges)
+        assert a == b and isinstance(a.poses, SlotPoses) and list(a.poses) == list(b.poses)
+        assert a.cdg.items is a.order and a.poses.order is a.order
+        shared = {id(e) for e in compact._shape.edge}  # the oracle's pair tuples, as plain_plan shares them
+        assert all(id(e) in shared for e in a.cdg.edges)
+
+
+def test_chain_plans_open_only_where_plain_plan_answers():
+    from anyorder.oracle.synthetic import ChainPlans
+
+    class Overriding(SyntheticOracle):
+        def plan(self, items, container, **kwargs):
+            return self.general_plan(items, container, **kwargs)
+
+    assert ChainPlans.open(SyntheticOracle(), _items(3), BOX) is not None
+    assert ChainPlans.open(Overriding(), _items(3), BOX) is None
+    assert ChainPlans.open(SyntheticOracle(), _items(1), BOX) is None
+    assert ChainPlans.open(SyntheticOracle(), _items(3) + _items(1), BOX) is None  # a duplicate id
+    legacy = SyntheticOracle()
+    legacy.rng = __import__("numpy").random.RandomState(0)
+    assert ChainPlans.open(legacy, _items(3), BOX) is None

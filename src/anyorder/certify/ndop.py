@@ -7,6 +7,11 @@ prefix (with a buffer or classes) to the oracle, and adds the plan that comes ba
 answers "covered" (the plans are a certificate) or when the oracle cannot pack
 a counterexample (the answer is "no guarantee found", with that witness).
 
+With the synthetic oracle and a plain ``sat`` session that answers from its
+table of every order, the rounds run on index arrays from then on
+(:mod:`anyorder.certify.compact`): the same counterexamples and plans, the
+plans made when the run ends.
+
 Optionally several counterexamples are drawn per round and planned in
 parallel on a process pool or a Dask cluster (:mod:`anyorder.certify.planners`): after the first, each further one is found by
 adding a *virtual* CDG that covers every completion of the previous prefixes,
@@ -20,6 +25,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from anyorder.certify.compact import compact_rounds, compact_route
 from anyorder.certify.planners import PlanPool
 from anyorder.certify.sessions import open_session
 from anyorder.deadline import deadline_after, planning_deadline, remaining as time_left
@@ -188,8 +194,8 @@ def certify_ndop(
                              "verify_seconds": 0.0, "oracle_seconds": 0.0}
     pool = PlanPool(options.workers, options.dask) if options.workers > 1 or options.dask else None
 
-    def out_of_time() -> TimeLimitReached:  # carries this run's progress, not the last engine's or planner's
-        stats["plans"] = len(plans)
+    def out_of_time(more: int = 0) -> TimeLimitReached:  # this run's progress, not the last engine's or planner's
+        stats["plans"] = len(plans) + more  # ``more``: plans of the compact rounds not made yet
         return TimeLimitReached(time_limit or 0.0, dict(stats))
 
     def remaining() -> float | None:
@@ -199,6 +205,7 @@ def certify_ndop(
         return left
 
     session = open_session(ids, engine, buffer=buffer, classes=classes)
+    route = compact_route(oracle, items, container, options, classes, session)
     for p in plans:
         session.add(p.cdg)
     minimize = options.minimize
@@ -228,6 +235,14 @@ def certify_ndop(
 
     try:
         while True:
+            if route is not None and session.answers_with_orders():  # type: ignore[attr-defined]
+                certified, cx, more = compact_rounds(
+                    session, route, stats, done=len(plans), max_plans=max_plans, deadline=deadline,  # type: ignore[arg-type]
+                    progress=progress, container=container.name, out_of_time=out_of_time)
+                plans.extend(more)
+                if certified:
+                    return finish(True)
+                return finish(False, CapReached(f"plan cap of {max_plans} reached"), cx)
             cx = verify()
             if cx is None:
                 return finish(True)

@@ -171,3 +171,28 @@ def unrank(r, n, fact):  # pragma: no cover - compiled
             left[k] = left[k + 1]
         size -= 1
     return out
+
+
+@njit(cache=True, nogil=True)
+def next_order(bits, extra, start, total, n, fact, orders, k, pred):  # pragma: no cover - compiled
+    """``first_clear_order`` into ``orders[k]``, checked against the DAG ``pred`` added last.
+
+    Returns the new first unfilled word of ``bits`` and a state: 0 when no
+    rank is clear, 1 when ``orders[k]`` holds the first clear order and ``pred``
+    does not allow it, 2 when ``pred`` allows it (the table disagrees with
+    the DAG it was just given).
+    """
+    w = first_unfilled(bits, start)
+    r = first_clear(bits, extra, w, total)
+    if r < 0:
+        return w, 0
+    order = unrank(r, n, fact)
+    placed = 0
+    allowed = True
+    for d in range(n):
+        i = order[d]
+        orders[k, d] = i
+        if pred[i] & ~placed:
+            allowed = False
+        placed |= 1 << i
+    return w, 2 if allowed else 1

@@ -271,6 +271,21 @@ class SatPlainSession(CoverageSession):
         self._guards.clear()
         self.stats["table_from_plan"] = len(self.cdgs)
 
+    def answers_with_orders(self) -> bool:
+        """True when the next answers come from the table, each with the order itself as its witness.
+
+        That holds from then on (the edge count only grows) while no
+        temporary CDG is present: the compact NDOP rounds
+        (:mod:`anyorder.certify.compact`) take over the table from there.
+
+        Examples
+        --------
+        >>> s = SatPlainSession(("a", "b"), scan_edges=0, table_after=0)
+        >>> s.answers_with_orders(), s.add(CDG(("a", "b"), [("a", "b")])), s.answers_with_orders()
+        (False, None, True)
+        """
+        return self._table is not None and self._edges > self.scan_edges and not self.temporary
+
     def _predecessors(self, cdg: CDG) -> Any:
         """``pred[i]``: the bitmask of the items the CDG puts before item i (the table's input)."""
         import numpy as np

@@ -185,6 +185,105 @@ def plain_plan(
     return Plan(order, SlotPoses(order, grid_slots(container, 2 * n)), CDG.unchecked(order, edges))
 
 
+class ChainPlans:
+    """The synthetic oracle's plans for chain requests, kept as index arrays (the compact NDOP rounds).
+
+    A chain request (the consecutive pairs of an order of every item, which
+    the plain ``sat`` session asks once its witness is the order itself) has
+    one linear extension, the order; :func:`plain_plan` draws the tie-breaking
+    permutation and the pair coins all the same.  :meth:`draw` makes the same
+    draws from the same generator and the same reduced CDG, on item indices:
+    the order is a row of an array, the edges are codes ``u * n + v`` in
+    another, and :meth:`plans` turns rows into the :class:`Plan` objects
+    :func:`plain_plan` would have returned.  Built by :meth:`open` only where
+    :func:`plain_plan` would answer such requests.
+
+    Examples
+    --------
+    >>> items = [Item(v, "box:0.1,0.1,0.1") for v in "abc"]
+    >>> box = Container("c", 1, 1, 1)
+    >>> route = ChainPlans.open(SyntheticOracle(1.0, seed=0), items, box)
+    >>> orders, edges = np.array([[2, 0, 1]], dtype=np.uint8), np.zeros(3, dtype=np.uint8)
+    >>> count = route.draw(orders, 0, edges, 0)
+    >>> plan = route.plans(orders, np.array([count], dtype=np.uint8), edges)[0]
+    >>> plan == plain_plan(SyntheticOracle(1.0, seed=0), items, box, [("c", "a"), ("a", "b")], 0)
+    True
+    >>> route.pred.tolist()  # c before a before b, as masks of direct predecessors
+    [4, 1, 0]
+    """
+
+    def __init__(self, oracle: SyntheticOracle, shape: _Shape, container: Container) -> None:
+        n = len(shape.ids)
+        self.oracle = oracle
+        self.shape = shape
+        self.n = n
+        self.slots = grid_slots(container, 2 * n)
+        self.pred = np.zeros(n, dtype=np.int64)  # the last drawn CDG: bitmask of each item's direct predecessors
+        self._rng = oracle.rng
+        self._tie = np.arange(n)  # shuffled as plain_plan shuffles its own: the draws depend on the length only
+        self._coins = np.empty(n * (n - 1) // 2)
+
+    @classmethod
+    def open(cls, oracle: SyntheticOracle, items: Sequence[Item], container: Container) -> ChainPlans | None:
+        """The route for these items, or None where :func:`plain_plan` would not answer their chain requests.
+
+        Only a :class:`SyntheticOracle` whose :meth:`~SyntheticOracle.plan` is
+        not overridden, with a numpy ``Generator``, 2 to 62 distinct item ids.
+        """
+        if not isinstance(oracle, SyntheticOracle) or type(oracle).plan is not SyntheticOracle.plan:
+            return None
+        if not isinstance(oracle.rng, np.random.Generator):
+            return None
+        ids = tuple(it.id for it in items)
+        shape = oracle._shape
+        if shape is None or shape.ids != ids:
+            shape = _Shape(ids)
+        if len(shape.index) != len(ids) or not 2 <= len(ids) <= 62:
+            return None
+        oracle._shape = shape  # what plain_plan keeps: the plans of both routes share the pair tuples
+        return cls(oracle, shape, container)
+
+    def draw(self, orders: np.ndarray, k: int, edges: np.ndarray, offset: int) -> int:
+        """Plan the chain of the order ``orders[k]`` (item indices): its CDG's codes to ``edges[offset:]``, its masks to :attr:`pred`.
+
+        Counts in the oracle's :attr:`~SyntheticOracle.calls` and advances its
+        generator exactly as :meth:`SyntheticOracle.plan` does for that
+        request; returns the edge count.
+        """
+        from anyorder.oracle import synthetic_kernel as kernel
+
+        oracle = self.oracle
+        oracle.calls += 1
+        rng = self._rng
+        rng.shuffle(self._tie)
+        rng.random(out=self._coins)
+        return int(kernel.chain_cdg(orders, k, self.n, self._coins, oracle.keep_probability, self.pred, edges,
+                                    offset))
+
+    def plans(self, orders: np.ndarray, counts: np.ndarray, edges: np.ndarray) -> list[Plan]:
+        """The plans of rows ``orders[k]`` with ``counts[k]`` edge codes each, stored one after another in ``edges``.
+
+        Each is the :class:`Plan` :func:`plain_plan` builds (its order shared by
+        its poses and its CDG, its edges the shared pair tuples).
+        """
+        ids, edge, slots = self.shape.ids, self.shape.edge, self.slots
+        out: list[Plan] = []
+        unchecked = CDG.unchecked
+        ends = np.cumsum(counts, dtype=np.int64)
+        step = 1 << 15  # rows turned into Python lists at a time
+        for lo in range(0, orders.shape[0], step):
+            hi = min(lo + step, orders.shape[0])
+            first = int(ends[lo - 1]) if lo else 0
+            codes = edges[first:int(ends[hi - 1]) if hi else 0].tolist()
+            at = 0
+            for row, count in zip(orders[lo:hi].tolist(), counts[lo:hi].tolist()):
+                order = tuple([ids[i] for i in row])
+                cdg = unchecked(order, tuple([edge[c] for c in codes[at:at + count]]))
+                at += count
+                out.append(Plan(order, SlotPoses(order, slots), cdg))
+        return out
+
+
 class SyntheticOracle:
     """Offline-Pack without geometry: valid plans whose CDGs are random subsets of a chain.
 

@@ -45,6 +45,16 @@ def extension_and_cdg(pred, n, tie, coins, keep, pos, edges):  # pragma: no cove
                 best = i
         pos[k] = best
         placed |= 1 << best
+    return reduced_pairs(pos, n, coins, keep, edges, 0)
+
+
+@njit(cache=True, nogil=True)
+def reduced_pairs(pos, n, coins, keep, edges, offset):  # pragma: no cover - compiled
+    """The drawn pairs of positions along the order ``pos`` not implied by other drawn pairs; returns their count.
+
+    ``coins`` and ``keep`` as for :func:`extension_and_cdg`; ``edges[offset + k]
+    = u * n + v`` (item indices), sorted by the positions of tail, then head.
+    """
     reach = np.zeros(n, np.int64)  # positions reachable from each position over the kept pairs
     kept = np.zeros(coins.shape[0], np.bool_)
     for a in range(n - 2, -1, -1):  # later tails first: their reach is known when an earlier tail needs it
@@ -60,6 +70,25 @@ def extension_and_cdg(pred, n, tie, coins, keep, pos, edges):  # pragma: no cove
         base = a * n - a * (a + 1) // 2 - a - 1
         for b in range(a + 1, n):
             if kept[base + b]:
-                edges[count] = pos[a] * n + pos[b]
+                edges[offset + count] = pos[a] * n + pos[b]
                 count += 1
+    return count
+
+
+@njit(cache=True, nogil=True)
+def chain_cdg(orders, k, n, coins, keep, pred, edges, offset):  # pragma: no cover - compiled
+    """The reduced CDG of the synthetic plan for the chain of the order ``orders[k]``; returns the edge count.
+
+    A chain has one linear extension, the order itself, so the plan's order
+    is ``orders[k]`` whatever the tie-breaking draws.  The edges go to
+    ``edges[offset:]`` as :func:`reduced_pairs` writes them, and ``pred[i]``
+    receives the bitmask of the items they put directly before item i.
+    """
+    pos = orders[k]
+    count = reduced_pairs(pos, n, coins, keep, edges, offset)
+    for i in range(n):
+        pred[i] = 0
+    for c in range(offset, offset + count):
+        code = np.int64(edges[c])
+        pred[code % n] |= np.int64(1) << (code // n)
     return count
