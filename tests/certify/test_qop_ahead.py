@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import pytest
 from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
 from anyorder.certify.qop import certify_qop
 from anyorder.errors import InputError
 from anyorder.oracle.base import PlanFailure
 
-from test_qop_revisions import FIG5, REFUTED_BY_THE_GREEDY_TREE, UNCAPPED, SkylineOracle, _replays, _tree_reasons
+from test_qop_revisions import (FIG5, REFUTED_BY_THE_GREEDY_TREE, UNCAPPED, SkylineOracle, _replays, _tree_reasons,
+                                skyline_cases, skyline_items)
 
 
 class _Refusing(SkylineOracle):
@@ -85,13 +85,12 @@ def test_ahead_must_be_a_non_negative_integer():
 
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(shapes=st.lists(st.tuples(st.integers(1, 3), st.integers(1, 2)), min_size=3, max_size=4),
-       columns=st.integers(2, 5), rows=st.integers(2, 3), k=st.sampled_from([0, 1]), with_classes=st.booleans())
+@given(**skyline_cases())
 def test_trees_planned_ahead_are_valid(shapes, columns, rows, k, with_classes):
-    sizes = {f"i{j}": s for j, s in enumerate(shapes)}
-    if any(w > columns for w, _ in shapes) or sum(w * h for w, h in shapes) > columns * rows:
+    case = skyline_items(shapes, columns, rows, with_classes)
+    if case is None:
         return
-    classes = {v: f"{w}x{h}" for v, (w, h) in sizes.items()} if with_classes else None
+    sizes, classes = case
     oracle = _WithReduced(sizes, columns, rows, refusing=False)
     result = certify_qop(oracle.items(), oracle.container(), oracle, UNCAPPED.replace(buffer=k), classes=classes)
     if result.certified:

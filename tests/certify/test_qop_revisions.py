@@ -259,19 +259,29 @@ def test_a_revision_stops_at_the_time_limit_and_is_no_refutation():
     assert caught.value.stats["revisions"] == 1  # it was the revision's planner call that ran out
 
 
-def _sizes_strategy():
+def skyline_cases(max_items: int = 4) -> dict:
+    """Hypothesis strategies of a skyline case: item shapes (width, height), box columns and rows, buffer, classes."""
     shape = st.tuples(st.integers(1, 3), st.integers(1, 2))
-    return st.lists(shape, min_size=3, max_size=4)
+    return dict(shapes=st.lists(shape, min_size=3, max_size=max_items), columns=st.integers(2, 5),
+                rows=st.integers(2, 3), k=st.sampled_from([0, 1]), with_classes=st.booleans())
+
+
+def skyline_items(shapes, columns: int, rows: int, with_classes: bool):
+    """The sizes and classes (one per shape, or None) of a drawn case; None if an item is wider than the box or
+    the items' area exceeds it."""
+    sizes = {f"i{j}": s for j, s in enumerate(shapes)}
+    if any(w > columns for w, _ in shapes) or sum(w * h for w, h in shapes) > columns * rows:
+        return None
+    return sizes, ({v: f"{w}x{h}" for v, (w, h) in sizes.items()} if with_classes else None)
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(shapes=_sizes_strategy(), columns=st.integers(2, 5), rows=st.integers(2, 3), k=st.sampled_from([0, 1]),
-       with_classes=st.booleans())
+@given(**skyline_cases())
 def test_revisions_keep_every_greedy_success_and_certify_only_valid_trees(shapes, columns, rows, k, with_classes):
-    sizes = {f"i{j}": s for j, s in enumerate(shapes)}
-    if any(w > columns for w, _ in shapes) or sum(w * h for w, h in shapes) > columns * rows:
+    case = skyline_items(shapes, columns, rows, with_classes)
+    if case is None:
         return
-    classes = {v: f"{w}x{h}" for v, (w, h) in sizes.items()} if with_classes else None
+    sizes, classes = case
     options = UNCAPPED.replace(buffer=k)
     base = SkylineOracle(sizes, columns, rows)
     if isinstance(base.plan(base.items(), base.container()), PlanFailure):

@@ -27,7 +27,7 @@ from anyorder.policy import Packer, policy_from_json, policy_to_json
 from anyorder.proofs.policy_check import check_policy_tree
 
 from test_qop import explained_by_some_plan
-from test_qop_revisions import SkylineOracle, _replays
+from test_qop_revisions import SkylineOracle, _replays, skyline_cases, skyline_items
 
 UNCAPPED = CertifyOptions(max_plans=None, max_nodes=None)
 BOX = Container("box", 1.0, 1.0, 1.0)
@@ -146,13 +146,12 @@ def test_the_node_cap_counts_a_shared_subtree_once():
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(shapes=st.lists(st.tuples(st.integers(1, 3), st.integers(1, 2)), min_size=3, max_size=5),
-       columns=st.integers(2, 5), rows=st.integers(2, 3), k=st.sampled_from([0, 1]), with_classes=st.booleans())
+@given(**skyline_cases(5))
 def test_shared_and_unshared_searches_answer_alike_on_skylines(shapes, columns, rows, k, with_classes):
-    sizes = {f"i{j}": s for j, s in enumerate(shapes)}
-    if any(w > columns for w, _ in shapes) or sum(w * h for w, h in shapes) > columns * rows:
+    case = skyline_items(shapes, columns, rows, with_classes)
+    if case is None:
         return
-    classes = {v: f"{w}x{h}" for v, (w, h) in sizes.items()} if with_classes else None
+    sizes, classes = case
     base = SkylineOracle(sizes, columns, rows)
     if isinstance(base.plan(base.items(), base.container()), PlanFailure):
         return
