@@ -182,16 +182,13 @@ def next_order(bits, extra, start, total, n, fact, orders, k, pred):  # pragma: 
     does not allow it, 2 when ``pred`` allows it (the table disagrees with
     the DAG it was just given).
     """
-    w = first_unfilled(bits, start)
-    r = first_clear(bits, extra, w, total)
-    if r < 0:
+    w, found = first_clear_order(bits, extra, start, total, n, fact, orders[k])
+    if not found:
         return w, 0
-    order = unrank(r, n, fact)
     placed = 0
     allowed = True
     for d in range(n):
-        i = order[d]
-        orders[k, d] = i
+        i = np.int64(orders[k, d])
         if pred[i] & ~placed:
             allowed = False
         placed |= 1 << i
