@@ -348,6 +348,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="name the two trees in the tables' headers (e.g. two commits after sessions: the "
                              "columns then read 'sat <NEW>' and 'sat <OLD>', not 'sat new' and 'sat old')")
     args = parser.parse_args(argv)
+    names = None
+    if args.labels is not None:
+        parts = args.labels.split(",")
+        if len(parts) != 2 or not all(part.strip() for part in parts):
+            parser.error(f"--labels takes two names, NEW,OLD, got {args.labels!r}")
+        names = dict(zip(("new", "old"), (part.strip() for part in parts)))
     results: dict = {}
     if args.from_tables:
         for name in args.from_tables.split(","):
@@ -384,11 +390,10 @@ def main(argv: list[str] | None = None) -> int:
             rows = json.loads(path.read_text()) if path.exists() else []
             trees = {"new": args.new, "old": args.old}
             rows += [{"key": list(k), "cell": c, "tree": trees[k[4]],
-                      **({"label": dict(zip(("new", "old"), args.labels.split(",")))[k[4]]} if args.labels else {})}
+                      **({"label": names[k[4]]} if names else {})}
                      for k, c in results.items()]
             path.write_text(json.dumps(rows, indent=1) + "\n")
     print(reach(results, args.max_n))
-    names = dict(zip(("new", "old"), args.labels.split(","))) if args.labels else None
     print(tables(results, args.markdown, names))
     if args.plot:
         plot(results, args.plot)
