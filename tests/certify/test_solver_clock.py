@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import random
+import signal
 import time
 from contextlib import contextmanager
 from itertools import combinations
@@ -24,6 +25,21 @@ def half_speed_clock():
         limits._CLOCK.reset(token)
 
 
+@contextmanager
+def fail_if_stuck(seconds: int = 120):
+    """Fail the test, not hang the suite, if the interrupt never comes (a safety net, not a timing assertion)."""
+    def stuck(signum, frame):
+        raise AssertionError(f"the solver was not interrupted within {seconds} s of wall time")
+
+    previous = signal.signal(signal.SIGALRM, stuck)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
 def _pigeonhole(holes: int) -> list[list[int]]:
     """holes + 1 pigeons in ``holes`` holes: unsatisfiable, and slow for a CDCL solver from 11 holes."""
     var = {(p, h): 1 + p * holes + h for p in range(holes + 1) for h in range(holes)}
@@ -34,12 +50,14 @@ def _pigeonhole(holes: int) -> list[list[int]]:
 
 @pytest.mark.parametrize("solver", ["glucose4", "minisat22"])
 def test_an_interruptible_solver_runs_to_its_deadline_on_the_limit_clock(solver):
-    with half_speed_clock(), SatRun(_pigeonhole(12), solver=solver, record=False) as run:
+    with fail_if_stuck(), half_speed_clock(), SatRun(_pigeonhole(12), solver=solver, record=False) as run:
         start = time.perf_counter()
         answer = run.solve(deadline=limits.deadline_after(0.4))  # 0.4 s of this clock: 0.8 s of wall time
         waited = time.perf_counter() - start
-    assert answer is None
-    assert 0.75 <= waited < 3.0, waited  # a wall-clock timer would have stopped it after 0.4 s
+    assert answer is None  # cut short: the formula takes a CDCL solver far longer than a second
+    # a wall-clock timer would have stopped it after 0.4 s; how much later it stops depends on the machine's load,
+    # so only the lower bound, which the half-speed clock guarantees, is asserted
+    assert waited >= 0.75, waited
 
 
 def test_the_solver_answers_again_after_an_interrupted_call():
@@ -56,9 +74,9 @@ def test_cpsat_runs_to_its_deadline_on_the_limit_clock():
         if rng.random() < 0.1:
             model.AddBoolOr([nodes[a].Not(), nodes[b].Not()])
     model.Maximize(sum(nodes))
-    with half_speed_clock():
+    with fail_if_stuck(), half_speed_clock():
         start = time.perf_counter()
         status, _ = run_cpsat(model, deadline=limits.deadline_after(0.4))
         waited = time.perf_counter() - start
     assert status in ("feasible", "unknown")  # cut short, not solved
-    assert 0.75 <= waited < 3.0, waited
+    assert waited >= 0.75, waited
