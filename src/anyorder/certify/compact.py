@@ -108,7 +108,7 @@ def compact_rounds(
     """
     from anyorder.certify import order_table_kernel as kernel
 
-    table = session._table
+    table = session.table
     n = route.n
     bits, extra, fact, total = table.bits, table.extra, table.fact, table.total
     rows = FIRST_ROWS
@@ -117,14 +117,13 @@ def compact_rounds(
     codes = np.zeros(rows * n, dtype=np.uint8)
     # the first answer is checked against the CDGs added since the session's last one, as the session checks them;
     # its mask rejects every order (each item after all others)
-    fresh = [g for g, _ in session._fresh]
-    session._fresh = []
+    fresh = session.take_fresh()
     full = (1 << n) - 1
     last = np.array([full ^ (1 << i) for i in range(n)], dtype=np.int64)
     one = plural(1, "counterexample")
     perf = time.perf_counter
     session_stats = session.stats
-    start = table._start
+    start = table.scan_start
     k = at = 0
     certified = False
     cx: Counterexample | None = None
@@ -172,9 +171,9 @@ def compact_rounds(
             counts[k] = count
             at += count
             k += 1
-            session._edges += count
             last = route.pred
             table.covered += int(kernel.mark_extensions(last, n, fact, bits, start << 6))
     finally:
-        table._start = int(start)
+        table.scan_start = int(start)
+        session.count_edges(at)  # every plan's edges: the codes written
     return certified, cx, route.plans(orders[:k], counts[:k], codes[:at])

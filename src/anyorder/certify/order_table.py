@@ -66,6 +66,36 @@ class OrderTable:
         self._start = 0  # every word before it is full in ``bits``
         self._order = np.zeros(n, dtype=np.int64)  # first_clear_order's output
 
+    @property
+    def scan_start(self) -> int:
+        """The word of ``bits`` the search for a clear order starts from: every word before it is full.
+
+        It only moves forward.  :meth:`first_clear` and :meth:`first_clear_order` move it, and
+        :meth:`add` enters no prefix below it; the compact NDOP rounds
+        (:mod:`anyorder.certify.compact`) run the kernels from it on the table's arrays and set it to
+        the word they stopped at.
+
+        Raises
+        ------
+        ValueError
+            On setting a word before the current one or past the last word.
+
+        Examples
+        --------
+        >>> table = OrderTable(7)  # 5,040 orders in 79 words
+        >>> table.add(np.array([0, 0b1, 0, 0, 0, 0, 0], dtype=np.int64))  # item 0 before item 1
+        2520
+        >>> table.first_clear(), table.scan_start  # ranks 0-719 (item 0 first) fill words 0-10
+        (720, 11)
+        """
+        return self._start
+
+    @scan_start.setter
+    def scan_start(self, word: int) -> None:
+        if not self._start <= word <= self.bits.shape[0]:
+            raise ValueError(f"the scan start moves forward within {self.bits.shape[0]} words: {self._start} to {word}")
+        self._start = word
+
     def add(self, pred: np.ndarray, *, temporary: bool = False) -> int:
         """Set the orders allowed by a DAG (``pred[i]``: bitmask of the items before item i); return how many were new."""
         if temporary:

@@ -286,6 +286,57 @@ class SatPlainSession(CoverageSession):
         """
         return self._table is not None and self._edges > self.scan_edges and not self.temporary
 
+    @property
+    def table(self) -> Any:
+        """The :class:`~anyorder.certify.order_table.OrderTable` that answers from here on, or None while the solver does.
+
+        The compact NDOP rounds (:mod:`anyorder.certify.compact`) mark their
+        plans' orders in it directly, without :meth:`add`.
+
+        Examples
+        --------
+        >>> s = SatPlainSession(("a", "b"), table_after=1)
+        >>> s.table is None
+        True
+        >>> s.add(CDG(("a", "b"), [("a", "b")]))
+        >>> s.table.covered, s.table.total
+        (1, 2)
+        """
+        return self._table
+
+    def take_fresh(self) -> list[CDG]:
+        """The CDGs added since the last answer, which the next answer must fail; the session forgets them.
+
+        Each answer of the session is checked against the CDGs added since
+        the one before (a cheap guard against an encoding slip); whoever takes
+        them answers next in its place and checks its answer against them.
+
+        Examples
+        --------
+        >>> s = SatPlainSession(("a", "b"), table_after=0)
+        >>> s.add(CDG(("a", "b"), [("a", "b")]))
+        >>> [g.edges for g in s.take_fresh()], s.take_fresh()
+        ([(('a', 'b'),)], [])
+        """
+        fresh = [g for g, _ in self._fresh]
+        self._fresh = []
+        return fresh
+
+    def count_edges(self, count: int) -> None:
+        """Count ``count`` edges of plans marked in :attr:`table` without :meth:`add`, as :meth:`add` counts a CDG's.
+
+        The edge count decides the witness (:meth:`answers_with_orders`).
+
+        Examples
+        --------
+        >>> s = SatPlainSession(("a", "b"), scan_edges=2, table_after=0)
+        >>> s.count_edges(2); s.answers_with_orders()
+        False
+        >>> s.count_edges(1); s.answers_with_orders()
+        True
+        """
+        self._edges += count
+
     def _predecessors(self, cdg: CDG) -> Any:
         """``pred[i]``: the bitmask of the items the CDG puts before item i (the table's input)."""
         import numpy as np
