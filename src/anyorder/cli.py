@@ -12,14 +12,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from anyorder.errors import AnyorderError, InputError, TimeLimitReached
+from anyorder.limits import MAX_YAW_STEPS, check_readable
 from anyorder.options import CLASSES, ENGINES, MINIMIZE, MODES, ORACLES, STRATEGIES, CertifyOptions, OracleOptions
 
 EXIT_OK, EXIT_REJECTED, EXIT_INPUT, EXIT_TIMEOUT = 0, 1, 2, 3
@@ -33,13 +35,27 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_INPUT)
 
 
-def _positive_float(text: str) -> float:
+def _finite_float(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    value = _finite_float(text)
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be positive: {text!r}")
+    return value
+
+
+def _non_negative_float(text: str) -> float:
+    value = _finite_float(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be non-negative: {text!r}")
     return value
 
 
@@ -60,15 +76,56 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _yaw_steps(text: str) -> int:
+    value = _positive_int(text)
+    if value > MAX_YAW_STEPS:
+        raise argparse.ArgumentTypeError(f"must lie in 1..{MAX_YAW_STEPS}: {text!r}")
+    return value
+
+
+class _UnreadableInput(AnyorderError):
+    """An input file refused while the command line is parsed (no ``ValueError``: argparse lets it reach :func:`main`)."""
+
+
+def _input_file(what: str) -> Callable[[str], Path]:
+    """The argparse type of a file the command reads: refused while the command line is parsed.
+
+    A path that is missing, a folder or unreadable gets its one line (exit 2,
+    the message the file's reader would give) before the command runs, so a
+    mistyped name is answered before the command imports its planner or loads
+    anything (nothing is opened: a pipe is neither read nor waited on here).
+
+    Examples
+    --------
+    >>> _input_file("items file")("no-such-items.json")
+    Traceback (most recent call last):
+    anyorder.cli._UnreadableInput: items file 'no-such-items.json' does not exist
+    >>> _input_file("items file")(os.devnull).name
+    'null'
+    """
+
+    def readable(text: str) -> Path:
+        try:
+            check_readable(text, what)
+        except InputError as exc:
+            raise _UnreadableInput(str(exc)) from None
+        return Path(text)
+
+    return readable
+
+
+def _given(*paths: Path | None) -> list[Path]:
+    """The paths of the options given (an input list for :func:`_refuse_overwrite`)."""
+    return [p for p in paths if p is not None]
+
+
 def _refuse_overwrite(path: Path, inputs: Sequence[Path], force: bool = False, *, append: bool = False,
                       suffix: str | None = None) -> None:
     """Check an output file before any work: never an input, never a folder, in a writable folder.
 
     An existing file is refused unless ``force`` (or ``append``: a results file that is resumed).
     """
-    for p in inputs:
-        if p.exists() and path.exists() and path.resolve() == p.resolve():
-            raise InputError(f"output {str(path)!r} is also an input; choose another name")
+    _not_an_input(path, inputs)
     if suffix is not None and path.suffix.lower() != suffix:
         raise InputError(f"{str(path)!r}: the picture is written as {suffix[1:].upper()}; name it *{suffix}")
     if path.is_dir():
@@ -84,6 +141,24 @@ def _refuse_overwrite(path: Path, inputs: Sequence[Path], force: bool = False, *
         raise InputError(f"cannot write {str(path)!r}: folder {str(parent)!r} does not exist")
     if not os.access(parent, os.W_OK | os.X_OK) or not _can_create_in(parent):
         raise InputError(f"cannot write {str(path)!r}: folder {str(parent)!r} is not writable")
+
+
+def _not_an_input(path: Path, inputs: Sequence[Path]) -> None:
+    """Refuse an output that is one of the files read (the same file by any name)."""
+    for p in inputs:
+        if p.exists() and path.exists() and path.resolve() == p.resolve():
+            raise InputError(f"output {str(path)!r} is also an input; choose another name")
+
+
+def _refuse_overwrites(outputs: Sequence[Path], inputs: Sequence[Path], force: bool, options: str) -> None:
+    """:func:`_refuse_overwrite` for each of a command's outputs, and no two of them the same file.
+
+    ``options`` names them in the message (``"-o, --png, --scene and --mjcf"``).
+    """
+    for out in outputs:
+        _refuse_overwrite(out, inputs, force)
+    if len({out.resolve() for out in outputs}) < len(outputs):
+        raise InputError(f"two of {options} name the same file")
 
 
 def _can_create_in(folder: Path) -> bool:
@@ -136,7 +211,7 @@ def _progress(args: argparse.Namespace) -> Iterator[Any]:
 
 def _catalogue_parent() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(add_help=False)
-    p.add_argument("--containers", type=Path, default=None, metavar="CATALOGUE",
+    p.add_argument("--containers", type=_input_file("catalogue file"), default=None, metavar="CATALOGUE",
                    help="container catalogue (JSON or TOML); default: the built-in five boxes")
     return p
 
@@ -219,7 +294,7 @@ def _add_verify(sub: argparse._SubParsersAction) -> None:
             "(must-precede pairs, one full order, the shortest uncovered prefix), engine, stats."
         ),
     )
-    p.add_argument("instance", type=Path, help="instance JSON: {items, cdgs, [classes], [buffer]}")
+    p.add_argument("instance", type=_input_file("instance file"), help="instance JSON: {items, cdgs, [classes], [buffer]}")
     p.add_argument("--engine", choices=ENGINES, default="sat", help="default: sat")
     p.add_argument("--buffer", type=_non_negative_int, default=None, metavar="K",
                    help="k-item buffer (overrides the instance's 'buffer')")
@@ -247,13 +322,12 @@ def _run_verify(args: argparse.Namespace) -> int:
     from anyorder.certify.coverage import verify_instance
     from anyorder.instance import load_instance
 
-    if args.proof is not None:  # outputs are checked before any work
+    outputs = _given(args.dimacs)  # outputs are checked before any work
+    if args.proof is not None:
         from anyorder.certify.runner import proof_side_files
 
-        for path in (args.proof, *proof_side_files(args.proof)):
-            _refuse_overwrite(path, [args.instance], args.force)
-    if args.dimacs is not None:
-        _refuse_overwrite(args.dimacs, [args.instance], args.force)
+        outputs += [args.proof, *proof_side_files(args.proof)]
+    _refuse_overwrites(outputs, [args.instance], args.force, "--proof (with its .cnf and .drup files) and --dimacs")
     inst = load_instance(args.instance)
     if args.buffer is not None:
         inst = replace(inst, buffer=args.buffer)
@@ -285,9 +359,12 @@ def _add_scene_options(p: argparse.ArgumentParser) -> None:
                    help="write a MuJoCo model of the packing (meshes in FILE_meshes/)")
 
 
-def _scene_outputs(args: argparse.Namespace, count: int) -> list[Path]:
-    """Every file the scene options would write (checked before any work is done)."""
-    from anyorder.scene import check_mjcf_path, check_scene_path, step_paths
+def _scene_outputs(args: argparse.Namespace, count: int | None) -> list[Path]:
+    """Every file the scene options would write (checked before any work is done).
+
+    ``count`` is the number of items, for the step files; None checks the names alone, before the items are read.
+    """
+    from anyorder.scene_paths import check_mjcf_path, check_scene_path, mjcf_mesh_folder, step_paths
 
     if args.steps and args.scene is None:
         raise InputError("--steps needs --scene FILE")
@@ -295,12 +372,17 @@ def _scene_outputs(args: argparse.Namespace, count: int) -> list[Path]:
     if args.scene is not None:
         check_scene_path(args.scene)
         outs.append(args.scene)
-        if args.steps:
+        if args.steps and count is not None:
             outs += step_paths(args.scene, count)
     if args.mjcf is not None:
         check_mjcf_path(args.mjcf)
-        outs += [args.mjcf, args.mjcf.with_name(f"{args.mjcf.stem}_meshes")]
+        outs += [args.mjcf, mjcf_mesh_folder(args.mjcf)]
     return outs
+
+
+def _mesh_files(paths: Iterable[str]) -> list[Path]:
+    """The mesh files among item sources (a file source is held as its absolute path; ``ycb:``, ``box:`` are not)."""
+    return [Path(s) for s in sorted(set(paths)) if os.path.isabs(s)]
 
 
 def _write_scenes(args: argparse.Namespace, container, placed, masses, friction: float) -> None:
@@ -330,13 +412,14 @@ def _add_plan(sub: argparse._SubParsersAction) -> None:
             "catalogue is tried cheapest first and the first container that packs is reported."
         ),
     )
-    p.add_argument("items", type=Path, help="items JSON file")
+    p.add_argument("items", type=_input_file("items file"), help="items JSON file")
     p.add_argument("--container", default=None, metavar="NAME", help="container name in the catalogue")
     p.add_argument("-o", "--output", type=Path, default=None, metavar="PLAN.json", help="write the plan here")
     p.add_argument("--png", type=Path, default=None, metavar="FILE", help="write a picture of the packing here")
     p.add_argument("--resolution", type=_positive_float, default=0.005, metavar="M",
                    help="heightmap cell size in metres (default 0.005)")
-    p.add_argument("--yaw-steps", type=int, default=4, metavar="N", help="yaw angles per resting pose (default 4)")
+    p.add_argument("--yaw-steps", type=_yaw_steps, default=4, metavar="N",
+                   help=f"yaw angles per resting pose, 1 to {MAX_YAW_STEPS} (default 4)")
     _add_units_option(p)
     _add_scene_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
@@ -344,29 +427,19 @@ def _add_plan(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_plan(args: argparse.Namespace) -> int:
+    inputs = _given(args.items, args.containers)
+    if args.png is not None:
+        _refuse_overwrite(args.png, inputs, args.force, suffix=".png")
+    names = "-o, --png, --scene and --mjcf"
+    _refuse_overwrites(_given(args.output, args.png) + _scene_outputs(args, None), inputs, args.force, names)
+    boxes = _catalogue(args)  # the arguments are all checked before the planner and the meshes load
     from anyorder.api import plan
     from anyorder.oracle.items import load_items
 
-    inputs = [args.items] + ([args.containers] if args.containers is not None else [])
-    if args.output is not None:
-        _refuse_overwrite(args.output, inputs, args.force)
-    if args.png is not None:
-        _refuse_overwrite(args.png, inputs, args.force, suffix=".png")
-    from anyorder.limits import MAX_YAW_STEPS
-    from anyorder.oracle.planner import HeightmapPlanner
-
-    if not 1 <= args.yaw_steps <= MAX_YAW_STEPS:
-        raise InputError(f"--yaw-steps must lie in 1..{MAX_YAW_STEPS}, got {args.yaw_steps}")
-    HeightmapPlanner(resolution=args.resolution, yaw_steps=args.yaw_steps)  # checks the resolution first
     item_set = load_items(args.items, args.units)
-    scenes = _scene_outputs(args, len(item_set))
-    for out in scenes:
-        _refuse_overwrite(out, inputs, args.force)
-    outputs = [out for out in (args.output, args.png) if out is not None] + scenes
-    if len({out.resolve() for out in outputs}) < len(outputs):
-        raise InputError("two of -o, --png, --scene and --mjcf name the same file")
-    result = plan(item_set, args.container, containers=args.containers, resolution=args.resolution,
-                  yaw_steps=args.yaw_steps)
+    inputs += _mesh_files(item.source for item in item_set)  # the items' own mesh files are inputs too
+    _refuse_overwrites(_given(args.output, args.png) + _scene_outputs(args, len(item_set)), inputs, args.force, names)
+    result = plan(item_set, containers=boxes, resolution=args.resolution, yaw_steps=args.yaw_steps)
     tried = result.tried
     if not result.packed:
         answer = {"packed": False, "reason": result.reason, "item": result.failed_item, "tried": [list(t) for t in tried]}
@@ -432,7 +505,7 @@ def _add_certify(sub: argparse._SubParsersAction) -> None:
             "not be packed instead."
         ),
     )
-    p.add_argument("items", type=Path, help="items file (see docs/formats.md)")
+    p.add_argument("items", type=_input_file("items file"), help="items file (see docs/formats.md)")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="CERT.json", help="where to write the certificate")
     p.add_argument("--container", default=None, metavar="NAME", help="certify this container only")
     p.add_argument("--workers", type=_positive_int, default=1, metavar="N",
@@ -446,15 +519,14 @@ def _add_certify(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_certify(args: argparse.Namespace) -> int:
+    _refuse_overwrite(args.output, _given(args.items, args.containers), args.force)
+    options = _certify_options(args, workers=args.workers, dask=args.dask)
+    boxes = _catalogue(args)  # the arguments are all checked before the certifiers and the meshes load
     from anyorder.api import certify_items
 
-    inputs = [args.items] + ([args.containers] if args.containers else [])
-    _refuse_overwrite(args.output, inputs, args.force)
-    options = _certify_options(args, workers=args.workers, dask=args.dask)
     try:
         with _progress(args) as show:
-            result = certify_items(args.items, options, container=args.container, containers=args.containers,
-                                   units=args.units, progress=show)
+            result = certify_items(args.items, options, containers=boxes, units=args.units, progress=show)
     except TimeLimitReached:
         if args.json:  # out of time while the items loaded: no box tried, no file written, but still an answer
             _print_json({"certified": False, "timed_out": True, "container": None, "output": None, "stats": {},
@@ -490,9 +562,9 @@ def _add_reduce(sub: argparse._SubParsersAction) -> None:
             "not covered iff the formula is satisfiable."
         ),
     )
-    p.add_argument("formula", type=Path, help="DIMACS CNF file")
+    p.add_argument("formula", type=_input_file("formula file"), help="DIMACS CNF file")
     p.add_argument("-o", "--output", type=Path, default=None, metavar="INSTANCE.json", help="instance file to write")
-    p.add_argument("--assignment", type=Path, default=None, metavar="COUNTEREXAMPLE.json",
+    p.add_argument("--assignment", type=_input_file("counterexample file"), default=None, metavar="COUNTEREXAMPLE.json",
                    help="instead of reducing: read 'anyorder verify' output (or a bare counterexample) on the "
                         "reduced instance and print the satisfying assignment it encodes ('v 1 -2 ... 0')")
     p.add_argument("--width", type=_non_negative_int, default=3, metavar="W",
@@ -649,7 +721,7 @@ def _add_check(sub: argparse._SubParsersAction) -> None:
             "loading and equilibrium on every down-set of its CDG. Every reason for rejecting is listed."
         ),
     )
-    p.add_argument("certificate", type=Path, help="certificate file (anyorder-certificate/1)")
+    p.add_argument("certificate", type=_input_file("certificate"), help="certificate file (anyorder-certificate/1)")
     p.add_argument("--max-mu", type=_positive_float, default=0.5, metavar="MU",
                    help="largest friction coefficient accepted (default 0.5)")
     p.add_argument("--max-contact-margin", type=_positive_float, default=0.0025, metavar="M",
@@ -724,7 +796,7 @@ def _add_pack(sub: argparse._SubParsersAction) -> None:
             "skips it; the actions are still held to the claim: its buffer, each item placed once, after it arrives)."
         ),
     )
-    p.add_argument("certificate", type=Path, help="certificate file (anyorder-certificate/1)")
+    p.add_argument("certificate", type=_input_file("certificate"), help="certificate file (anyorder-certificate/1)")
     p.add_argument("arrivals", nargs="*", metavar="ITEM", help="arriving items in order (default: read stdin)")
     p.add_argument("--order", default=None, metavar="A,B,C", help="NDOP: the whole arrival order, comma-separated")
     p.add_argument("--rotation", choices=("quaternion", "axis-angle", "matrix"), default="quaternion",
@@ -819,12 +891,16 @@ def _run_pack(args: argparse.Namespace) -> int:
     from anyorder.packing import CertificateRunner
     from anyorder.proofs.certificate import load_certificate
 
+    names = "--scene and --mjcf"
+    _refuse_overwrites(_scene_outputs(args, None), [args.certificate], args.force, names)
     data = load_certificate(args.certificate)
     from anyorder.proofs.check import check_certificate
 
-    count = len(data.get("items") or []) if isinstance(data.get("items"), list) else 0
-    for out in _scene_outputs(args, count):
-        _refuse_overwrite(out, [args.certificate], args.force)
+    entries = data.get("items") if isinstance(data.get("items"), list) else []
+    meshes = [e["mesh"]["file"] for e in entries if isinstance(e, dict) and isinstance(e.get("mesh"), dict)
+              and isinstance(e["mesh"].get("file"), str)]  # mesh files shipped beside the certificate: inputs too
+    inputs = [args.certificate, *(args.certificate.parent / name for name in meshes)]
+    _refuse_overwrites(_scene_outputs(args, len(entries)), inputs, args.force, names)
     if not args.no_check:
         # The same check as 'anyorder check' (with --abstract for abstract plans, which pack drives as slots):
         # a certificate it rejects is never driven.
@@ -871,16 +947,17 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
             "with --order, the placements anyorder pack gives for that arrival order."
         ),
     )
-    p.add_argument("plan", type=Path, metavar="PLAN_OR_CERT", help="plan file (anyorder-plan/1) or certificate")
+    p.add_argument("plan", type=_input_file("plan or certificate"), metavar="PLAN_OR_CERT",
+                   help="plan file (anyorder-plan/1) or certificate")
     p.add_argument("--order", default=None, metavar="A,B,C",
                    help="arrival order (certificate) or packing order (plan; must respect its CDG)")
-    p.add_argument("--items", type=Path, default=None, metavar="ITEMS.json",
+    p.add_argument("--items", type=_input_file("items file"), default=None, metavar="ITEMS.json",
                    help="items file, for a plan file that names no items")
     p.add_argument("--distance", type=_positive_float, default=sim.DEFAULT_DISTANCE_TOLERANCE, metavar="M",
                    help=f"an item moved if its centre of mass ends farther than this (default {sim.DEFAULT_DISTANCE_TOLERANCE})")
     p.add_argument("--degrees", type=_positive_float, default=sim.DEFAULT_ANGLE_TOLERANCE, metavar="DEG",
                    help=f"... or it turned more than this (default {sim.DEFAULT_ANGLE_TOLERANCE:g})")
-    p.add_argument("--mu", type=float, default=None,
+    p.add_argument("--mu", type=_non_negative_float, default=None,
                    help="friction coefficient (default: the certificate's, else 0.5)")
     p.add_argument("--settle", type=_positive_float, default=sim.DEFAULT_SETTLE, metavar="S",
                    help=f"seconds of settling after each placement (default {sim.DEFAULT_SETTLE:g})")
@@ -1002,7 +1079,7 @@ def _add_view(sub: argparse._SubParsersAction) -> None:
             "plan's); QOP: the arrivals one by one (default: the certificate's item order)."
         ),
     )
-    p.add_argument("certificate", type=Path, help="certificate file (anyorder-certificate/1)")
+    p.add_argument("certificate", type=_input_file("certificate"), help="certificate file (anyorder-certificate/1)")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="VIEW.html",
                    help="the page to write (.html), or a step-by-step picture (.png)")
     p.add_argument("--order", default=None, metavar="A,B,C", help="the arrival order, comma-separated")
@@ -1010,13 +1087,13 @@ def _add_view(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_view(args: argparse.Namespace) -> int:
+    if args.output.suffix.lower() not in (".html", ".htm", ".png"):
+        raise InputError(f"a view file must end in .html or .png, got {str(args.output)!r}")
+    _refuse_overwrite(args.output, [args.certificate], args.force)
     from anyorder.api import Certificate
     from anyorder.policy import PolicyBroken
     from anyorder.viewer import write_view
 
-    if args.output.suffix.lower() not in (".html", ".htm", ".png"):
-        raise InputError(f"a view file must end in .html or .png, got {str(args.output)!r}")
-    _refuse_overwrite(args.output, [args.certificate], args.force)
     runner = Certificate.load(args.certificate).runner()
     if args.order is not None:
         order = [v.strip() for v in args.order.split(",") if v.strip()]
@@ -1083,8 +1160,7 @@ def _run_dataset(args: argparse.Namespace) -> int:
     from anyorder.datasets import draw_item_sets, write_dataset
     from anyorder.notices import plural
 
-    inputs = [args.containers] if args.containers else []
-    _refuse_overwrite(args.output, inputs)
+    _refuse_overwrite(args.output, _given(args.containers))
     boxes = _boxes(args)
     oracle = OracleOptions(args.oracle, seed=args.oracle_seed, resolution=args.resolution).build()
     names = None
@@ -1116,7 +1192,7 @@ def _add_batch(sub: argparse._SubParsersAction) -> None:
             "LocalCluster, --dask tcp://HOST:PORT uses a running scheduler (its workers need anyorder installed)."
         ),
     )
-    p.add_argument("dataset", type=Path, help="dataset file from 'anyorder dataset'")
+    p.add_argument("dataset", type=_input_file("dataset file"), help="dataset file from 'anyorder dataset'")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="RESULTS.jsonl",
                    help="results file (created, or resumed if it exists)")
     p.add_argument("--container", default=None, metavar="NAME",
@@ -1136,8 +1212,7 @@ def _run_batch(args: argparse.Namespace) -> int:
     from anyorder.batch import BatchConfig, run_batch
     from anyorder.datasets import read_dataset
 
-    inputs = [args.dataset] + ([args.containers] if args.containers else [])
-    _refuse_overwrite(args.output, inputs, append=True)
+    _refuse_overwrite(args.output, _given(args.dataset, args.containers), append=True)
     if args.certificates is not None:
         _check_output_folder(args.certificates, "certificate folder")
     options = _certify_options(args)
@@ -1168,7 +1243,7 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
             "with -o also writes FOLDER/report.md and the PNGs."
         ),
     )
-    p.add_argument("results", type=Path, nargs="+", help="results files (JSON lines)")
+    p.add_argument("results", type=_input_file("results file"), nargs="+", help="results files (JSON lines)")
     p.add_argument("-o", "--output", type=Path, default=None, metavar="FOLDER", help="write report.md and PNGs here")
     p.add_argument("--force", action="store_true", help="replace an existing report in FOLDER")
 
@@ -1245,15 +1320,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not argv:
         parser.print_help(sys.stderr)
         return EXIT_INPUT
-    if argv[0] in _COMMANDS:
-        # Options may come anywhere, even among a subcommand's positional arguments.
-        args = _subparsers(parser)[argv[0]].parse_intermixed_args(argv[1:])
-        args.command = argv[0]
-    else:
-        args = parser.parse_args(argv)  # --help, --version, or a usage error
-        if not args.command:
-            parser.print_help(sys.stderr)
-            return EXIT_INPUT
+    try:
+        if argv[0] in _COMMANDS:
+            # Options may come anywhere, even among a subcommand's positional arguments.
+            args = _subparsers(parser)[argv[0]].parse_intermixed_args(argv[1:])
+            args.command = argv[0]
+        else:
+            args = parser.parse_args(argv)  # --help, --version, or a usage error
+    except _UnreadableInput as exc:  # every input file is checked here, before any command runs
+        sys.stderr.write(f"anyorder: error: {exc}\n")
+        return EXIT_INPUT
+    if not args.command:
+        parser.print_help(sys.stderr)
+        return EXIT_INPUT
     _, run = _COMMANDS[args.command]
     try:
         return run(args)

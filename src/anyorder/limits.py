@@ -12,6 +12,7 @@ Examples
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import stat
@@ -73,6 +74,45 @@ def safe_name_problem(name: Any) -> str | None:
     return f"{name!r} is not a safe name (letters, digits and . _ + - only, not starting with . or -)"
 
 
+def check_readable(path: str | os.PathLike[str], what: str) -> os.stat_result:
+    """The status of a file to be read, or a one-line refusal: missing, a folder, or not readable.
+
+    Nothing is opened (a pipe is not read from, nor waited on), so the answer is immediate:
+    the command line asks it of every input file while it parses its arguments.
+
+    Parameters
+    ----------
+    path : path
+    what : str
+        Names the file in messages (``"items file"``).
+
+    Raises
+    ------
+    InputError
+        Missing, a folder, or not readable by this process.
+
+    Examples
+    --------
+    >>> check_readable(os.devnull, "file").st_size
+    0
+    >>> check_readable("no-such-items.json", "items file")
+    Traceback (most recent call last):
+    anyorder.errors.InputError: items file 'no-such-items.json' does not exist
+    """
+    p = Path(path)
+    try:
+        info = os.stat(p)
+    except FileNotFoundError:
+        raise InputError(f"{what} {str(p)!r} does not exist") from None
+    except OSError as exc:
+        raise InputError(f"cannot read {what} {str(p)!r}: {exc.strerror or exc.__class__.__name__}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise InputError(f"{what} {str(p)!r} is a folder, not a file")
+    if not os.access(p, os.R_OK):
+        raise InputError(f"cannot read {what} {str(p)!r}: {os.strerror(errno.EACCES)}")
+    return info
+
+
 def read_capped(path: str | os.PathLike[str], what: str, cap: int, *, regular_only: bool = False) -> bytes:
     """The bytes of ``path``, refused past ``cap`` bytes (checked before reading, and while reading).
 
@@ -103,14 +143,7 @@ def read_capped(path: str | os.PathLike[str], what: str, cap: int, *, regular_on
     anyorder.errors.InputError: file ... is larger than the limit of 3 bytes
     """
     p = Path(path)
-    try:
-        info = os.stat(p)
-    except FileNotFoundError:
-        raise InputError(f"{what} {str(p)!r} does not exist") from None
-    except OSError as exc:
-        raise InputError(f"cannot read {what} {str(p)!r}: {exc.strerror or exc.__class__.__name__}") from None
-    if stat.S_ISDIR(info.st_mode):
-        raise InputError(f"{what} {str(p)!r} is a folder, not a file")
+    info = check_readable(p, what)
     if regular_only and not stat.S_ISREG(info.st_mode):
         raise InputError(f"{what} {str(p)!r} is not a regular file")
     if stat.S_ISREG(info.st_mode) and info.st_size > cap:

@@ -35,9 +35,9 @@ import trimesh
 from anyorder.errors import InputError
 from anyorder.model import Container, Item
 from anyorder.poses import quaternion_xyzw, user_matrix
+from anyorder.scene_paths import check_mjcf_path, check_scene_path, mjcf_mesh_folder, step_paths
 
 WALL = 0.005  # wall and floor thickness drawn outside the inner space, metres
-SCENE_SUFFIXES = (".glb", ".gltf", ".obj", ".ply", ".stl")
 _CONTAINER_COLOUR = [150, 150, 160, 90]
 PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
             (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
@@ -140,28 +140,6 @@ def packing_scene(container: Container, placed: Sequence[Placed]) -> trimesh.Sce
     return scene
 
 
-def check_scene_path(path: str | os.PathLike[str]) -> None:
-    """Refuse a scene file name trimesh cannot write (``.glb``, ``.gltf``, ``.obj``, ``.ply``, ``.stl``).
-
-    Examples
-    --------
-    >>> check_scene_path("packing.glb")
-    """
-    if Path(path).suffix.lower() not in SCENE_SUFFIXES:
-        raise InputError(f"a scene file must end in {', '.join(SCENE_SUFFIXES)}, got {str(path)!r}")
-
-
-def check_mjcf_path(path: str | os.PathLike[str]) -> None:
-    """Refuse a MuJoCo model file name that does not end in ``.xml``.
-
-    Examples
-    --------
-    >>> check_mjcf_path("packing.xml")
-    """
-    if Path(path).suffix.lower() != ".xml":
-        raise InputError(f"a MuJoCo model file must end in .xml, got {str(path)!r}")
-
-
 def write_scene(scene: trimesh.Scene, path: str | os.PathLike[str]) -> Path:
     """Export a scene; the format follows the suffix (GLB keeps nodes and transforms).
 
@@ -177,19 +155,6 @@ def write_scene(scene: trimesh.Scene, path: str | os.PathLike[str]) -> Path:
     check_scene_path(path)
     scene.export(str(path))
     return path
-
-
-def step_paths(path: str | os.PathLike[str], count: int) -> list[Path]:
-    """The files of a step series: ``packing.glb`` -> ``packing-step01.glb``, ...
-
-    Examples
-    --------
-    >>> [p.name for p in step_paths("packing.glb", 2)]
-    ['packing-step01.glb', 'packing-step02.glb']
-    """
-    path = Path(path)
-    digits = max(2, len(str(count)))
-    return [path.with_name(f"{path.stem}-step{k:0{digits}d}{path.suffix}") for k in range(1, count + 1)]
 
 
 def write_steps(container: Container, placed: Sequence[Placed], path: str | os.PathLike[str]) -> list[Path]:
@@ -278,7 +243,7 @@ def write_mjcf(container: Container, placed: Sequence[Placed], path: str | os.Pa
     """
     path = Path(path)
     check_mjcf_path(path)
-    mesh_dir = path.with_name(f"{path.stem}_meshes")
+    mesh_dir = mjcf_mesh_folder(path)
     mesh_dir.mkdir(exist_ok=True)
     for index, (v, mesh, _) in enumerate(placed):
         mesh.export(str(mesh_dir / f"{_file_stem(v, index)}.stl"))

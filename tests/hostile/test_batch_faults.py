@@ -122,10 +122,11 @@ def test_large_to_small_without_any_limit_is_refused(tmp_path) -> None:
 
 
 def test_certify_refuses_large_to_small_without_a_limit_before_reading_the_items(tmp_path) -> None:
-    # The items are never read: a file that does not exist gets the strategy's message, not the file's.
-    refused(anyorder("certify", tmp_path / "absent.json", "--strategy", "large-to-small", "-o", tmp_path / "c.json"),
+    # The items are never read: a file that is no items file gets the strategy's message, not the file's.
+    (tmp_path / "bad.json").write_text("not json\n")
+    refused(anyorder("certify", tmp_path / "bad.json", "--strategy", "large-to-small", "-o", tmp_path / "c.json"),
             "large-to-small strategy needs a time limit")
     assert not (tmp_path / "c.json").exists()
     # With a limit the same command gets as far as the items.
-    refused(anyorder("certify", tmp_path / "absent.json", "--strategy", "large-to-small", "--time-limit", "5",
-                     "-o", tmp_path / "c.json"), "absent.json")
+    refused(anyorder("certify", tmp_path / "bad.json", "--strategy", "large-to-small", "--time-limit", "5",
+                     "-o", tmp_path / "c.json"), "bad.json")

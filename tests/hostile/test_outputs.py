@@ -1,7 +1,7 @@
 """Output paths are checked before any work: a missing folder, a folder named as a file, a file as a folder.
 
-Each command is given an input that does not exist: the answer names the output,
-which proves the output was checked first.
+Each command is given an input file that no command can read (not JSON, not DIMACS): the answer names
+the output, which proves the output was checked before any input was read.
 """
 
 from __future__ import annotations
@@ -14,22 +14,22 @@ MISSING = "/nonexistent/anyorder-out"
 
 
 CASES = {
-    "certify missing folder": (["certify", "{nothing}", "-o", f"{MISSING}/o.json"], "does not exist"),
-    "certify folder": (["certify", "{nothing}", "-o", "{folder}"], "is a folder"),
-    "certify existing": (["certify", "{nothing}", "-o", "{file}"], "already exists"),
-    "plan -o": (["plan", "{nothing}", "-o", f"{MISSING}/p.json"], "does not exist"),
-    "plan --png folder": (["plan", "{nothing}", "--png", "{folder}"], "png"),
-    "plan --png suffix": (["plan", "{nothing}", "--png", "{tmp}/p.xyz"], "*.png"),
-    "plan --png missing": (["plan", "{nothing}", "--png", f"{MISSING}/p.png"], "does not exist"),
-    "reduce": (["reduce", "{nothing}", "-o", f"{MISSING}/i.json"], "does not exist"),
-    "verify --proof": (["verify", "{nothing}", "--proof", "{folder}"], "is a folder"),
+    "certify missing folder": (["certify", "{input}", "-o", f"{MISSING}/o.json"], "does not exist"),
+    "certify folder": (["certify", "{input}", "-o", "{folder}"], "is a folder"),
+    "certify existing": (["certify", "{input}", "-o", "{file}"], "already exists"),
+    "plan -o": (["plan", "{input}", "-o", f"{MISSING}/p.json"], "does not exist"),
+    "plan --png folder": (["plan", "{input}", "--png", "{folder}"], "png"),
+    "plan --png suffix": (["plan", "{input}", "--png", "{tmp}/p.xyz"], "*.png"),
+    "plan --png missing": (["plan", "{input}", "--png", f"{MISSING}/p.png"], "does not exist"),
+    "reduce": (["reduce", "{input}", "-o", f"{MISSING}/i.json"], "does not exist"),
+    "verify --proof": (["verify", "{input}", "--proof", "{folder}"], "is a folder"),
     "dataset": (["dataset", "--category", "5", "--count", "1", "-o", f"{MISSING}/d.jsonl", "--containers",
-                 "{nothing}"], "does not exist"),
-    "batch -o": (["batch", "{nothing}", "-o", "{folder}"], "is a folder"),
-    "batch -o missing": (["batch", "{nothing}", "-o", f"{MISSING}/r.jsonl"], "does not exist"),
-    "batch --certificates": (["batch", "{nothing}", "-o", "{tmp}/r.jsonl", "--certificates", "{file}"],
+                 "{input}"], "does not exist"),
+    "batch -o": (["batch", "{input}", "-o", "{folder}"], "is a folder"),
+    "batch -o missing": (["batch", "{input}", "-o", f"{MISSING}/r.jsonl"], "does not exist"),
+    "batch --certificates": (["batch", "{input}", "-o", "{tmp}/r.jsonl", "--certificates", "{file}"],
                              "is a file, not a folder"),
-    "report": (["report", "{nothing}", "-o", "{file}"], "is a file, not a folder"),
+    "report": (["report", "{input}", "-o", "{file}"], "is a file, not a folder"),
     "demo": (["demo", "--out", "{file}"], "is a file, not a folder"),
     "complexity": (["complexity", "--plot", "{folder}"], "is a folder"),
 }
@@ -39,8 +39,9 @@ CASES = {
 def test_bad_output_is_refused_first(tmp_path, name) -> None:
     (tmp_path / "a-folder").mkdir()
     (tmp_path / "a-file").write_text("mine\n")
+    (tmp_path / "unreadable.json").write_text("not an input\n")
     names = {"folder": tmp_path / "a-folder", "file": tmp_path / "a-file", "tmp": tmp_path,
-             "nothing": tmp_path / "no-such-input.json"}
+             "input": tmp_path / "unreadable.json"}
     argv, words = CASES[name]
     refused(anyorder(*(a.format(**names) for a in argv)), words)
     assert (tmp_path / "a-file").read_text() == "mine\n"
@@ -60,12 +61,12 @@ def _read_only_folder(tmp_path):
 
 
 READ_ONLY_CASES = {
-    "certify": (["certify", "{nothing}", "-o", "{ro}/o.json"], "not writable"),
+    "certify": (["certify", "{input}", "-o", "{ro}/o.json"], "not writable"),
     "reduce": (["reduce", "{cnf}", "-o", "{ro}/i.json"], "not writable"),
-    "plan --png": (["plan", "{nothing}", "--png", "{ro}/p.png"], "not writable"),
-    "batch --certificates": (["batch", "{nothing}", "-o", "{tmp}/r.jsonl", "--certificates", "{ro}/certs"],
+    "plan --png": (["plan", "{input}", "--png", "{ro}/p.png"], "not writable"),
+    "batch --certificates": (["batch", "{input}", "-o", "{tmp}/r.jsonl", "--certificates", "{ro}/certs"],
                              "not writable"),
-    "report": (["report", "{nothing}", "-o", "{ro}/report"], "not writable"),
+    "report": (["report", "{input}", "-o", "{ro}/report"], "not writable"),
 }
 
 
@@ -73,6 +74,7 @@ READ_ONLY_CASES = {
 def test_read_only_output_is_refused_before_the_work(tmp_path, name) -> None:
     cnf = tmp_path / "f.cnf"
     cnf.write_text("p cnf 3 1\n1 2 3 0\n")
-    names = {"ro": _read_only_folder(tmp_path), "tmp": tmp_path, "cnf": cnf, "nothing": tmp_path / "none.json"}
+    (tmp_path / "unreadable.json").write_text("not an input\n")
+    names = {"ro": _read_only_folder(tmp_path), "tmp": tmp_path, "cnf": cnf, "input": tmp_path / "unreadable.json"}
     argv, words = READ_ONLY_CASES[name]
     refused(anyorder(*(a.format(**names) for a in argv)), words)
