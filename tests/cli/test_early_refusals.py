@@ -94,30 +94,28 @@ BAD_VALUES = [
 ]
 
 
-def _cases(table, files):
-    return [([a.format(**files) for a in argv], words.format(**files)) for argv, words in table]
+def _refused(table, files) -> list[tuple[str, str]]:
+    """Run the table's commands; each must exit 2 with one line and no heavy module loaded: (words, line) each."""
+    cases = [([a.format(**files) for a in argv], words.format(**files)) for argv, words in table]
+    answers = _refusals([argv for argv, _ in cases], Path(files["tmp"]))
+    assert len(answers) == len(cases)
+    out = []
+    for (argv, words), answer in zip(cases, answers):
+        lines = answer["err"].splitlines()
+        assert answer["code"] == 2 and len(lines) == 1 and lines[0].startswith("anyorder: error: "), (argv, answer)
+        assert answer["loaded"] == [], (argv, answer["loaded"])  # cumulative: the first case that loads shows it
+        out.append((words, lines[0]))
+    return out
 
 
 def test_a_missing_input_file_is_refused_in_one_line_before_anything_heavy_loads(files) -> None:
-    cases = _cases(MISSING_FILES, files)
-    answers = _refusals([argv for argv, _ in cases], Path(files["tmp"]))
-    assert len(answers) == len(cases)
-    for (argv, words), answer in zip(cases, answers):
-        lines = answer["err"].splitlines()
-        assert answer["code"] == 2, (argv, answer)
-        assert lines == [f"anyorder: error: {words} {files['missing']!r} does not exist"], (argv, lines)
-        assert answer["loaded"] == [], (argv, answer["loaded"])  # cumulative: the first case that loads shows it
+    for words, line in _refused(MISSING_FILES, files):
+        assert line == f"anyorder: error: {words} {files['missing']!r} does not exist"
 
 
 def test_other_bad_arguments_are_refused_in_one_line_before_anything_heavy_loads(files) -> None:
-    cases = _cases(BAD_VALUES, files)
-    answers = _refusals([argv for argv, _ in cases], Path(files["tmp"]))
-    assert len(answers) == len(cases)
-    for (argv, words), answer in zip(cases, answers):
-        lines = answer["err"].splitlines()
-        assert answer["code"] == 2, (argv, answer)
-        assert len(lines) == 1 and lines[0].startswith("anyorder: error: ") and words in lines[0], (argv, lines)
-        assert answer["loaded"] == [], (argv, answer["loaded"])
+    for words, line in _refused(BAD_VALUES, files):
+        assert words in line, (words, line)
     assert json.loads(Path(files["items"]).read_text()) == {"items": ["box:0.1,0.1,0.1"]}
     assert not any(Path(files["tmp"], name).exists() for name in ("p.json", "p.cnf", "p.drup"))
 
