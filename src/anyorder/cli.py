@@ -52,13 +52,6 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def _non_negative_float(text: str) -> float:
-    value = _finite_float(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be non-negative: {text!r}")
-    return value
-
-
 def _non_negative_int(text: str) -> int:
     try:
         value = int(text)
@@ -84,7 +77,7 @@ def _yaw_steps(text: str) -> int:
 
 
 class _UnreadableInput(AnyorderError):
-    """An input file refused while the command line is parsed (no ``ValueError``: argparse lets it reach :func:`main`)."""
+    """An input file refused while the command line is parsed (no ``ValueError``, so argparse lets it reach main)."""
 
 
 def _input_file(what: str) -> Callable[[str], Path]:
@@ -294,7 +287,8 @@ def _add_verify(sub: argparse._SubParsersAction) -> None:
             "(must-precede pairs, one full order, the shortest uncovered prefix), engine, stats."
         ),
     )
-    p.add_argument("instance", type=_input_file("instance file"), help="instance JSON: {items, cdgs, [classes], [buffer]}")
+    p.add_argument("instance", type=_input_file("instance file"),
+                   help="instance JSON: {items, cdgs, [classes], [buffer]}")
     p.add_argument("--engine", choices=ENGINES, default="sat", help="default: sat")
     p.add_argument("--buffer", type=_non_negative_int, default=None, metavar="K",
                    help="k-item buffer (overrides the instance's 'buffer')")
@@ -957,7 +951,7 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
                    help=f"an item moved if its centre of mass ends farther than this (default {sim.DEFAULT_DISTANCE_TOLERANCE})")
     p.add_argument("--degrees", type=_positive_float, default=sim.DEFAULT_ANGLE_TOLERANCE, metavar="DEG",
                    help=f"... or it turned more than this (default {sim.DEFAULT_ANGLE_TOLERANCE:g})")
-    p.add_argument("--mu", type=_non_negative_float, default=None,
+    p.add_argument("--mu", type=float, default=None,
                    help="friction coefficient (default: the certificate's, else 0.5)")
     p.add_argument("--settle", type=_positive_float, default=sim.DEFAULT_SETTLE, metavar="S",
                    help=f"seconds of settling after each placement (default {sim.DEFAULT_SETTLE:g})")
@@ -1035,11 +1029,13 @@ def _plan_replay(data: dict, order: list[str] | None, args: argparse.Namespace):
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
+    if args.mu is not None and not (math.isfinite(args.mu) and args.mu >= 0):  # before the meshes load
+        raise InputError(f"--mu must be finite and non-negative, got {args.mu!r}")
     container, replays, mu = _simulation_inputs(args)
     from anyorder.simulate import replay_to_json, simulate_placements
 
     if not (mu >= 0):
-        raise InputError(f"--mu must be non-negative, got {mu!r}")
+        raise InputError(f"the certificate's friction coefficient must be non-negative, got {mu!r}")
     out, placed, moved = [], 0, 0
     for label, placements in replays:
         replay = simulate_placements(placements, container, mu=mu, settle=args.settle,

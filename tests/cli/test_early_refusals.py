@@ -167,7 +167,8 @@ def test_a_plan_never_writes_over_a_mesh_file_its_items_name(tmp_path, capsys) -
     items.write_text(json.dumps({"items": [{"id": "brick", "source": "brick.stl"}]}))
     for option in ("--scene", "-o"):
         assert main(["plan", str(items), option, str(mesh), "--force", "--container", "small-mailer"]) == 2
-        assert capsys.readouterr().err == f"anyorder: error: output {str(mesh)!r} is also an input; choose another name\n"
+        refusal = f"anyorder: error: output {str(mesh)!r} is also an input; choose another name\n"
+        assert capsys.readouterr().err == refusal
     assert mesh.read_bytes() == before
 
 

@@ -288,7 +288,7 @@ class SatPlainSession(CoverageSession):
 
     @property
     def table(self) -> Any:
-        """The :class:`~anyorder.certify.order_table.OrderTable` that answers from here on, or None while the solver does.
+        """The :class:`~anyorder.certify.order_table.OrderTable` that answers from now on; None while the solver does.
 
         The compact NDOP rounds (:mod:`anyorder.certify.compact`) mark their
         plans' orders in it directly, without :meth:`add`.
