@@ -16,7 +16,9 @@ over-estimate of resting heights, much cheaper); the chosen positions are then
 evaluated exactly.  The prior plan's pose of a free item is tried before
 anything else (Sec. VI-B matching).  Candidates are then verified best first,
 at most ``max_tries`` per item (neighbours of a rejected position are skipped,
-and so is an orientation in which the gripper finds no grasp at all); a
+and so, without using a try, is an orientation in which the gripper finds no grasp
+at all: a function of the item and the orientation alone, kept per planner, so a
+planner's answer never depends on what it planned before); a
 heightmap position (or a prior pose) is first settled onto the real surfaces
 below it (:mod:`anyorder.oracle.settle`: lowered, then turned about its contact
 until it rests on three points or a face, or rejected), and the settled pose is
@@ -214,7 +216,6 @@ class _Verdict:
     tool: Any = None
     grasp: tuple[float, ...] = ()
     contacts: list = field(default_factory=list)
-    ungraspable: bool = False
     touching: list = field(default_factory=list)  # the new contacts with the floor and walls within TOUCH_TOLERANCE
 
 
@@ -372,16 +373,15 @@ class HeightmapPlanner:
         self._backtracks_left = 0
         self._repeat_skipped = False  # the last unbuffered attempt searched its dead end at once (see below)
         self.stats: dict[str, Any] = {}
-        # orientations found to offer no grasp at all (grasps move with the item, so this holds anywhere)
-        self._ungraspable: set[tuple[str, float, float, int, int]] = set()
-        self._grasp_cache: dict[tuple, list[np.ndarray]] = {}
+        # grasp candidates by item and rotation, computed with the centre of mass at the origin (see _turned_grasps)
+        self._grasp_cache: dict[tuple, tuple[trimesh.Trimesh, list[np.ndarray]]] = {}
         # settling answers by (item mesh, start, drop limit), each with the supports it depended on (exact reuse)
         self._settled: OrderedDict[tuple, list[_SettleEntry]] = OrderedDict()
 
     def reduced_effort(self) -> HeightmapPlanner:
         """A planner for speculative requests: the same settings and caches, no backtracking.
 
-        The two planners share their kept answers (settling, grasps, ungraspable orientations), so a
+        The two planners share their kept answers (settling, grasps), so a
         request asked of one and then of the other costs less the second time.  Where the reduced planner
         finds a plan, this planner finds the same one (backtracking starts only at a dead end that would
         otherwise be reported); where it fails, this planner may still pack the request.
@@ -542,9 +542,10 @@ class HeightmapPlanner:
         placed elsewhere, up to the planner's ``backtracks`` budget.  So is a dead end whose
         restart would repeat this attempt step for step: its failing item was tried at every
         step where it was free to go (never passed over for another item), so putting it first
-        changes no choice, and no orientation was found ungraspable in this attempt, so every
-        placement would meet the same candidates.  The restart is then skipped
-        (``self._repeat_skipped``); the plan or failure is the one the restart would have found.
+        changes no choice: every placement meets the same pile and the same candidates (whether an
+        orientation offers a grasp is a function of the item and the orientation alone, the same
+        in every attempt).  The restart is then skipped (``self._repeat_skipped``); the plan or
+        failure is the one the restart would have found.
         """
         waiting = {v: len(required.parents[v]) for v in required.items}
         for v in fixed:
@@ -556,7 +557,6 @@ class HeightmapPlanner:
         dead_end: tuple[str, ItemId] | None = None  # the first failure, reported if backtracking does not help
         undo_level: int | None = None  # the trail position undone last
         passed_over: set[ItemId] = set()  # items free to go at a step that placed an item tried before them
-        ungraspable = len(self._ungraspable)
         self._repeat_skipped = False
         while ready:
             ready.sort(key=priority)
@@ -583,7 +583,7 @@ class HeightmapPlanner:
                     dead_end = first_failure
                     # the restart with this item first would repeat this attempt: search the dead end now
                     self._repeat_skipped = (self.skip_repeated_restarts and dead_end[1] not in passed_over
-                                            and len(self._ungraspable) == ungraspable and not last(dead_end))
+                                            and not last(dead_end))
                 if not trail or not self._backtracks_left or not (self._repeat_skipped or last(dead_end)):
                     return dead_end
                 # Undo a placement, one further back at each dead end (the last one first): its item
@@ -718,7 +718,7 @@ class HeightmapPlanner:
                 if not np.allclose(settled.transform, start, rtol=0.0, atol=1e-9):
                     pose = make_pose(settled.transform[:3, :3], np.round(settled.transform[:3, 3], 9))
                 body = place(shape, pose)
-                verdict = self._verify(pile, body, self._grasps(shape, pose, body))
+                verdict = self._verify(pile, body, self._grasps(shape, pose))
                 if verdict.reason is None:
                     self._accept(pile, v, body, pose, verdict, None)
                     return None
@@ -727,7 +727,6 @@ class HeightmapPlanner:
                 self._rejected("settling", settled.reason)
                 reasons.append(f"prior pose rejected ({settled.reason})")
         maps = self._orientations(shape)
-        key = self._key(shape)
         candidates = self._candidates(pile, maps, pile.banned.get(v, frozenset()))
         first = next(candidates, None)
         if first is None:
@@ -736,13 +735,16 @@ class HeightmapPlanner:
         for cand in itertools.chain([first], candidates):
             if len(tried) >= self.max_tries:
                 break
-            if (*key, cand.orientation) in self._ungraspable:
-                continue
             if any(t.orientation == cand.orientation and abs(t.i - cand.i) + abs(t.j - cand.j) <= 1 for t in tried):
+                continue
+            m = maps[cand.orientation]
+            if not self._turned_grasps(shape, m.rotation):
+                # No grasp in this orientation, wherever the item stands: passed over before settling, without a
+                # try (a settle that turned it could offer one; such a turn is not searched for)
+                self.stats["ungraspable"] = self.stats.get("ungraspable", 0) + 1
                 continue
             check_planning_deadline(self.stats)
             tried.append(cand)
-            m = maps[cand.orientation]
             start = np.eye(4)
             start[:3, :3] = m.rotation
             start[:3, 3] = pile.heightmap.translation(m, cand.i, cand.j, cand.z)
@@ -758,9 +760,7 @@ class HeightmapPlanner:
             # rounding to a nanometre keeps poses readable (0.15, not 0.15000000000000002)
             pose = make_pose(rotation, np.round(settled.transform[:3, 3], 9))
             body = place(shape, pose)
-            verdict = self._verify(pile, body, self._grasps(shape, pose, body))
-            if verdict.ungraspable and not settled.turned:
-                self._ungraspable.add((*key, cand.orientation))
+            verdict = self._verify(pile, body, self._grasps(shape, pose))
             if verdict.reason is None:
                 z = float(pose.translation[2] - m.shift[2])
                 self._accept(pile, v, body, pose, verdict, None if settled.turned else (m, cand.i, cand.j, z))
@@ -903,16 +903,29 @@ class HeightmapPlanner:
             self._settled.popitem(last=False)
         return settled
 
-    def _grasps(self, shape: ItemShape, pose: Pose, body: PlacedBody) -> list[np.ndarray]:
-        """Grasp candidates of a placed item, computed once per orientation (they move with the item)."""
+    def _turned_grasps(self, shape: ItemShape, rotation: Any) -> list[np.ndarray]:
+        """Grasp candidates of the item turned by ``rotation`` with its centre of mass at the origin.
+
+        A function of the item's mesh, the rotation (its exact floats) and the gripper alone, computed once
+        and kept: the same list whenever it is asked, whatever the planner planned before.  An empty list is
+        an orientation the gripper cannot grasp wherever the item stands.
+        """
+        turned = np.asarray(rotation, dtype=float)
+        key = (*self._key(shape), turned.tobytes())
+        kept = self._grasp_cache.get(key)
+        if kept is None or kept[0] is not shape.mesh:  # a mesh file edited on disk is a new mesh
+            matrix = np.eye(4)
+            matrix[:3, :3] = turned
+            found = [np.asarray(g, dtype=float).copy() for g in grasp_candidates(self.gripper, place(shape, matrix))]
+            kept = (shape.mesh, found)
+            self._grasp_cache[key] = kept
+        return kept[1]
+
+    def _grasps(self, shape: ItemShape, pose: Pose) -> list[np.ndarray]:
+        """Grasp candidates of the item at ``pose``: those of its rotation (:meth:`_turned_grasps`), moved with it."""
         t = np.asarray(pose.translation, dtype=float)
-        key = (*self._key(shape), np.round(np.asarray(pose.rotation, dtype=float), 9).tobytes())
-        if key not in self._grasp_cache:
-            self._grasp_cache[key] = [np.asarray(g, dtype=float).copy() for g in grasp_candidates(self.gripper, body)]
-            for g in self._grasp_cache[key]:
-                g[:3] -= t
         out = []
-        for g in self._grasp_cache[key]:
+        for g in self._turned_grasps(shape, pose.rotation):
             moved = g.copy()
             moved[:3] += t
             out.append(moved)
@@ -931,7 +944,7 @@ class HeightmapPlanner:
         others = list(pile.bodies.values())
         tool, chosen = None, ()
         if not grasps:
-            return self._rejected("loading", "the gripper finds no grasp on it in this orientation", ungraspable=True)
+            return self._rejected("loading", "the gripper finds no grasp on it in this orientation")
         for grasp in grasps:
             candidate = gripper_mesh(self.gripper, body, grasp)
             if not loading_blocked(body, candidate, others, pile.container, tol):
@@ -985,9 +998,9 @@ class HeightmapPlanner:
         return (f"the pile is not in equilibrium with the load of {', '.join(supports.carriers)} {margin} inside "
                 f"its floor contacts ({result.worst_body} moves)")
 
-    def _rejected(self, check: str, reason: str, ungraspable: bool = False) -> _Verdict:
+    def _rejected(self, check: str, reason: str) -> _Verdict:
         self.stats["rejections"][check] = self.stats["rejections"].get(check, 0) + 1
-        return _Verdict(reason, ungraspable=ungraspable)
+        return _Verdict(reason)
 
     def _new_contacts(self, pile: _Pile, body: PlacedBody) -> list:
         margin = self.params.contact_margin
