@@ -130,7 +130,9 @@ def task_seed(seed: int, set_id: str) -> int:
 def _oracle(settings: OracleOptions, set_id: str) -> Any:
     if settings.kind == "synthetic":
         return settings.build(seed=task_seed(settings.seed, set_id))
-    if settings not in _PLANNERS:  # a heightmap planner is reused by every set a worker runs
+    # A heightmap planner is reused by every set a worker runs: what it keeps (settling answers, grasps) gives the
+    # answers a fresh planner computes, so a set's row does not depend on the sets the worker ran before.
+    if settings not in _PLANNERS:
         _PLANNERS[settings] = settings.build()
     return _PLANNERS[settings]
 

@@ -1,0 +1,93 @@
+"""A planner's answer for a set depends on the set, the container and its settings, never on what it planned before.
+
+A batch worker keeps one planner for every set it runs, so a set's row must not depend on which sets the worker
+planned first. The cases are real sets of ``docs/scale/datasets/5.jsonl`` whose items have orientations the
+suction gripper cannot grasp (the fork, the scissors, the clamps, the toy airplane, the sponge), and the tests assert
+that such orientations are met, so that they cannot pass without the case they are about.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import pytest
+
+from anyorder.model import Plan
+from anyorder.oracle.base import PlanFailure
+from anyorder.oracle.catalogue import default_catalogue, find_container
+from anyorder.oracle.items import items_from_json
+from anyorder.oracle.planner import HeightmapPlanner
+
+DATASET = Path(__file__).resolve().parents[2] / "docs" / "scale" / "datasets" / "5.jsonl"
+# counters that say how much was computed again rather than what was found
+_EFFORT = ("seconds", "cdg_seconds", "settles_reused")
+
+
+@pytest.fixture(autouse=True)
+def _quiet():
+    logging.getLogger("anyorder").setLevel(logging.ERROR)  # meshes replaced by their hulls
+    yield
+    logging.getLogger("anyorder").setLevel(logging.NOTSET)
+
+
+def _set(set_id: str):
+    for line in DATASET.read_text().splitlines():
+        record = json.loads(line)
+        if record["id"] == set_id:
+            return items_from_json(record["items"]).items
+    raise KeyError(set_id)
+
+
+def _box(name: str):
+    return find_container(default_catalogue(), name)
+
+
+def _answer(result: Plan | PlanFailure) -> tuple:
+    """Everything a plan or failure says: order, poses, CDG and grasps; or the item and the reason."""
+    if isinstance(result, Plan):
+        return ("plan", result.order, tuple(result.poses[v] for v in result.order), result.cdg.edges,
+                tuple(sorted(result.grasps.items())))
+    return ("failure", result.item, result.reason)
+
+
+def _found(stats: dict) -> dict:
+    return {k: _found(v) if isinstance(v, dict) else v for k, v in stats.items() if k not in _EFFORT}
+
+
+# (set, box, planner settings, the sets the warm planner plans first).  5-0031 in the large box with two tries per
+# item is a plan whose candidates include orientations without a grasp (the fork's, the large clamp's); 5-0005 in
+# the large box is a refutation (the hammer) after restarts, with the toy airplane's and the sponge's.
+CASES = [
+    ("5-0031", "large-box", {"max_tries": 2}, [("5-0031", "large-box"), ("5-0009", "mailer")]),
+    ("5-0005", "large-box", {}, [("5-0005", "large-box")]),
+]
+
+
+@pytest.mark.parametrize(("set_id", "box", "settings", "before"), CASES, ids=[c[0] for c in CASES])
+def test_a_planner_that_planned_other_sets_answers_as_a_fresh_one(set_id, box, settings, before) -> None:
+    items, container = _set(set_id), _box(box)
+    fresh = HeightmapPlanner(**settings)
+    expected = fresh.plan(items, container)
+    assert fresh.stats.get("ungraspable", 0) > 0  # candidates in orientations without a grasp were met
+    warm = HeightmapPlanner(**settings)
+    for other, other_box in before:
+        warm.plan(_set(other), _box(other_box))
+        assert warm.stats.get("ungraspable", 0) > 0
+    found = warm.plan(items, container)
+    assert _answer(found) == _answer(expected)
+    # the same search, step for step: candidates, verifications, rejections by check, restarts, undone placements
+    assert _found(warm.stats) == _found(fresh.stats)
+
+
+def test_a_reduced_effort_planner_shares_grasps_and_answers_as_a_fresh_one() -> None:
+    """The speculative planner of QOP shares the full planner's kept grasps; both answer as fresh planners do."""
+    items, container = _set("5-0031"), _box("large-box")
+    planner = HeightmapPlanner(max_tries=2)
+    planner.plan(_set("5-0009"), _box("mailer"))
+    quick = planner.reduced_effort()
+    assert quick._grasp_cache is planner._grasp_cache
+    assert _answer(quick.plan(items, container)) == _answer(HeightmapPlanner(max_tries=2, backtracks=0).plan(
+        items, container))
+    assert _answer(planner.plan(items, container)) == _answer(HeightmapPlanner(max_tries=2).plan(items, container))
