@@ -304,7 +304,10 @@ class HeightmapPlanner:
     stats : dict
         Of the last :meth:`plan` call: ``candidates`` (positions scored),
         ``verifications`` (candidates verified), ``rejections`` (by check),
-        ``seconds``, ``arrival`` (buffered requests).
+        ``ungraspable`` (candidates passed over: their orientation offers no
+        grasp), ``seconds``, ``arrival`` (buffered requests).  Apart from the
+        timings and ``settles_reused``, the same whatever the planner planned
+        before.
 
     Examples
     --------
