@@ -352,9 +352,8 @@ def certify_items(items: ItemsLike, options: Any = None, *, container: str | Con
     >>> r.certified, r.timed_out, r.certificate.kind, r.summary.startswith("QOP guarantee")
     (True, False, 'qop', True)
     """
-    from anyorder.certify.containers import require_strategy_limit
     from anyorder.certify.pipeline import certify_item_set
-    from anyorder.options import CertifyOptions, OracleOptions
+    from anyorder.options import CertifyOptions, OracleOptions, require_strategy_limit
 
     if options is not None and settings:
         raise InputError("give the certify options either as an options object or as keywords, not both")

@@ -22,7 +22,9 @@ from typing import Any
 
 from anyorder.errors import AnyorderError, InputError, TimeLimitReached
 from anyorder.limits import MAX_YAW_STEPS, check_readable
-from anyorder.options import CLASSES, ENGINES, MINIMIZE, MODES, ORACLES, STRATEGIES, CertifyOptions, OracleOptions
+from anyorder.options import (
+    CLASSES, ENGINES, MINIMIZE, MODES, ORACLES, STRATEGIES, CertifyOptions, OracleOptions, require_strategy_limit,
+)
 
 EXIT_OK, EXIT_REJECTED, EXIT_INPUT, EXIT_TIMEOUT = 0, 1, 2, 3
 
@@ -222,6 +224,15 @@ def _catalogue(args: argparse.Namespace):
 
     boxes = _boxes(args)
     return [find_container(boxes, args.container)] if args.container is not None else list(boxes)
+
+
+def _check_grids(boxes: Iterable[Any], resolution: float | None) -> None:
+    """Refuse a heightmap cell too fine for one of the containers to be tried, before any mesh loads."""
+    from anyorder.limits import DEFAULT_RESOLUTION, check_grid
+
+    cell = DEFAULT_RESOLUTION if resolution is None else resolution
+    for box in boxes:
+        check_grid(box.length, box.width, cell, f"container {box.name!r}")
 
 
 def _oracle_parent() -> argparse.ArgumentParser:
@@ -427,6 +438,7 @@ def _run_plan(args: argparse.Namespace) -> int:
     names = "-o, --png, --scene and --mjcf"
     _refuse_overwrites(_given(args.output, args.png) + _scene_outputs(args, None), inputs, args.force, names)
     boxes = _catalogue(args)  # the arguments are all checked before the planner and the meshes load
+    _check_grids(boxes, args.resolution)
     from anyorder.api import plan
     from anyorder.oracle.items import load_items
 
@@ -513,14 +525,21 @@ def _add_certify(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_certify(args: argparse.Namespace) -> int:
-    _refuse_overwrite(args.output, _given(args.items, args.containers), args.force)
+    inputs = _given(args.items, args.containers)
+    _refuse_overwrite(args.output, inputs, args.force)
     options = _certify_options(args, workers=args.workers, dask=args.dask)
+    require_strategy_limit(options)
     boxes = _catalogue(args)  # the arguments are all checked before the certifiers and the meshes load
+    if args.oracle == "heightmap":
+        _check_grids(boxes, args.resolution)
     from anyorder.api import certify_items
+    from anyorder.oracle.items import load_items
 
+    item_set = load_items(args.items, args.units)  # the entries only; the meshes load in the planner
+    _refuse_overwrite(args.output, inputs + _mesh_files(item.source for item in item_set), args.force)
     try:
         with _progress(args) as show:
-            result = certify_items(args.items, options, containers=boxes, units=args.units, progress=show)
+            result = certify_items(item_set, options, containers=boxes, progress=show)
     except TimeLimitReached:
         if args.json:  # out of time while the items loaded: no box tried, no file written, but still an answer
             _print_json({"certified": False, "timed_out": True, "container": None, "output": None, "stats": {},
@@ -1158,6 +1177,8 @@ def _run_dataset(args: argparse.Namespace) -> int:
 
     _refuse_overwrite(args.output, _given(args.containers))
     boxes = _boxes(args)
+    if args.oracle == "heightmap":
+        _check_grids(boxes, args.resolution)
     oracle = OracleOptions(args.oracle, seed=args.oracle_seed, resolution=args.resolution).build()
     names = None
     if args.oracle != "synthetic":
@@ -1212,8 +1233,10 @@ def _run_batch(args: argparse.Namespace) -> int:
     if args.certificates is not None:
         _check_output_folder(args.certificates, "certificate folder")
     options = _certify_options(args)
+    boxes = _catalogue(args)  # a bad catalogue or --container fails here, not in every task
+    if args.oracle == "heightmap":
+        _check_grids(boxes, args.resolution)
     records = read_dataset(args.dataset)
-    _catalogue(args)  # a bad catalogue or --container fails here, not in every task
     config = BatchConfig(
         options, container=args.container, catalogue=tuple(_boxes(args)) if args.containers else (),
         certificates=str(args.certificates) if args.certificates else None, cpu_limit=args.cpu_limit,

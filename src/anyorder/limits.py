@@ -13,6 +13,7 @@ Examples
 from __future__ import annotations
 
 import errno
+import math
 import os
 import re
 import stat
@@ -42,6 +43,8 @@ MAX_MESH_ELEMENTS = 2_000_000
 MAX_EXTENT = 10.0
 #: Most heightmap cells of one container at the chosen resolution.
 MAX_GRID_CELLS = 4_000_000
+#: Metres per heightmap cell when none is given (5 mm): with MAX_GRID_CELLS it sets the largest default grid.
+DEFAULT_RESOLUTION = 0.005
 #: Most yaw angles per resting pose.
 MAX_YAW_STEPS = 360
 #: Largest DIMACS file; bytes.
@@ -233,3 +236,21 @@ def check_unique_positive(entries: Iterable[tuple[str, float]], twice: str, not_
         seen.add(key)
         if not mass > 0:
             raise InputError(not_positive.format(id=key, mass=mass))
+
+
+def check_grid(length: float, width: float, resolution: float, what: str) -> None:
+    """Refuse a heightmap past :data:`MAX_GRID_CELLS` cells before it is allocated.
+
+    Examples
+    --------
+    >>> check_grid(0.6, 0.4, 0.005, "a tote")
+    >>> check_grid(1e6, 1.0, 0.005, "a hangar")
+    Traceback (most recent call last):
+    anyorder.errors.InputError: a hangar at 0.005 m cells needs 4e+10 heightmap cells, past the limit of 4000000
+    """
+    if not (math.isfinite(length) and math.isfinite(width)):
+        raise InputError(f"{what} has no finite size")
+    cells = math.ceil(length / resolution - 1e-9) * math.ceil(width / resolution - 1e-9)
+    if cells > MAX_GRID_CELLS:
+        raise InputError(f"{what} at {resolution:g} m cells needs {cells:.3g} heightmap cells, past the limit of "
+                         f"{MAX_GRID_CELLS}")

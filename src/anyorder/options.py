@@ -209,3 +209,23 @@ class CertifyOptions:
         if "oracle" in fields:
             fields["oracle"] = OracleOptions(**fields["oracle"])
         return cls(**fields)
+
+
+def require_strategy_limit(options: CertifyOptions) -> None:
+    """Refuse ``large-to-small`` without a time limit: it returns the best found in time, so it needs one.
+
+    Raises
+    ------
+    InputError
+        When ``options.strategy`` is ``large-to-small`` and ``options.time_limit`` is None.
+
+    Examples
+    --------
+    >>> require_strategy_limit(CertifyOptions(strategy="large-to-small", time_limit=5))
+    >>> require_strategy_limit(CertifyOptions(strategy="large-to-small"))
+    Traceback (most recent call last):
+    ...
+    anyorder.errors.InputError: the large-to-small strategy needs a time limit
+    """
+    if options.strategy == "large-to-small" and options.time_limit is None:
+        raise InputError("the large-to-small strategy needs a time limit")

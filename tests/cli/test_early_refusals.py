@@ -82,10 +82,16 @@ BAD_VALUES = [
     (["plan", "{items}", "--yaw-steps", "0"], "--yaw-steps"),
     (["plan", "{items}", "--yaw-steps", "361"], "1..360"),
     (["plan", "{items}", "--resolution", "inf"], "--resolution"),
+    (["plan", "{items}", "--resolution", "1e-5"], "heightmap cells, past the limit"),
+    (["certify", "{items}", "-o", "{out}", "--resolution", "1e-5"], "heightmap cells, past the limit"),
+    (["batch", "{items}", "-o", "{tmp}/r.jsonl", "--resolution", "1e-5"], "heightmap cells, past the limit"),
+    (["dataset", "--category", "5", "--count", "1", "-o", "{tmp}/d.jsonl", "--resolution", "1e-5"],
+     "heightmap cells, past the limit"),
     (["plan", "{items}", "--scene", "{tmp}/scene.glv"], "a scene file must end in"),
     (["plan", "{items}", "--mjcf", "{tmp}/model.txt"], "must end in .xml"),
     (["plan", "{items}", "-o", "{items}", "--force"], "is also an input"),
     (["certify", "{items}", "-o", "{items}", "--force"], "is also an input"),
+    (["certify", "{items}", "-o", "{out}", "--strategy", "large-to-small"], "needs a time limit"),
     (["view", "{items}", "-o", "{tmp}/v.txt"], "a view file must end in .html or .png"),
     (["pack", "{items}", "--scene", "{tmp}/s.glv"], "a scene file must end in"),
     (["simulate", "{items}", "--mu", "-1"], "--mu"),
@@ -170,6 +176,34 @@ def test_a_plan_never_writes_over_a_mesh_file_its_items_name(tmp_path, capsys) -
         refusal = f"anyorder: error: output {str(mesh)!r} is also an input; choose another name\n"
         assert capsys.readouterr().err == refusal
     assert mesh.read_bytes() == before
+
+
+def test_a_certificate_never_replaces_a_mesh_file_its_items_name(tmp_path, capsys) -> None:
+    import trimesh
+
+    mesh = tmp_path / "brick.stl"
+    trimesh.creation.box((0.1, 0.08, 0.06)).export(mesh)
+    before = mesh.read_bytes()
+    items = tmp_path / "items.json"
+    items.write_text(json.dumps({"items": [{"id": "brick", "source": "brick.stl", "count": 2}]}))
+    assert main(["certify", str(items), "-o", str(mesh), "--force", "--container", "small-mailer"]) == 2
+    assert capsys.readouterr().err == f"anyorder: error: output {str(mesh)!r} is also an input; choose another name\n"
+    assert mesh.read_bytes() == before
+
+
+def test_a_resolution_too_fine_for_one_box_of_the_catalogue_is_refused_before_any_box_is_tried(tmp_path, capsys):
+    # 3 mm cells fit the small mailer (a few hundred thousand cells) but not the shipping box: an optimisation
+    # that tried the small boxes first used to fail only when it reached the large one
+    items = tmp_path / "items.json"
+    items.write_text(json.dumps({"items": ["box:0.05,0.05,0.05"]}))
+    from anyorder.oracle.catalogue import default_catalogue
+
+    largest = max(default_catalogue(), key=lambda box: box.length * box.width)
+    cell = (largest.length * largest.width / 4_000_000) ** 0.5 * 0.9
+    assert main(["certify", str(items), "-o", str(tmp_path / "c.json"), "--resolution", f"{cell:.6f}"]) == 2
+    line = capsys.readouterr().err
+    assert line.startswith("anyorder: error: container ") and "past the limit" in line and line.count("\n") == 1
+    assert not (tmp_path / "c.json").exists()
 
 
 def test_pack_never_writes_a_scene_over_a_mesh_file_of_the_certificate(tmp_path, capsys) -> None:

@@ -9,15 +9,15 @@ from conftest import EXAMPLES, SLOW_ITEMS, anyorder, refused
 
 def test_certify_out_of_time_exits_3_and_names_the_boxes(tmp_path) -> None:
     # 3 CPU s (the limit on the CPU clock, so waiting for a busy machine does not count): past loading the five
-    # items (under 1.5), and well short of the seven the small mailer takes to decide
+    # items (under 1.5), short of the small mailer and the mailer together (about 3 and 5 CPU s to refute)
     out = tmp_path / "o.json"
     run = anyorder("certify", SLOW_ITEMS, "-o", out, "--time-limit", "3", "--quiet", cpu_limits=True)
     assert run.code == 3, run.err
-    assert "time limit" in run.message and "small-mailer" in run.message
     doc = json.loads(out.read_text())
     assert doc["format"] == "anyorder-attempt/1"
-    assert doc["timed_out"] == ["small-mailer"]
-    assert "mailer" in doc["not_tried"] and "shipping-box" in doc["not_tried"]
+    assert doc["timed_out"] in (["small-mailer"], ["mailer"])
+    assert "time limit" in run.message and f"out of time in {doc['timed_out'][0]};" in run.message
+    assert "medium-box" in doc["not_tried"] and "shipping-box" in doc["not_tried"]
     assert "no container of the catalogue has a guarantee" not in doc["reason"]
     assert "no guarantee found" not in run.out
 
@@ -79,10 +79,20 @@ def test_fig11_counts_timeouts_apart(tmp_path) -> None:
     assert "| NDOP | 1 | 1 | 1 |" in section, section
 
 
-def test_certify_json_answers_when_time_runs_out_while_the_items_load(tmp_path) -> None:
-    run = anyorder("certify", EXAMPLES / "four-items.json", "-o", tmp_path / "o.json", "--time-limit", "0.001",
+def test_certify_json_answers_when_time_runs_out_before_any_box_is_tried(tmp_path) -> None:
+    # a nanosecond is gone by the time the items file is read: no box tried, no file, still one JSON answer
+    run = anyorder("certify", EXAMPLES / "four-items.json", "-o", tmp_path / "o.json", "--time-limit", "1e-9",
                    "--json", "--quiet")
     assert run.code == 3 and "time limit" in run.err
     answer = json.loads(run.out)
     assert answer["timed_out"] is True and answer["certified"] is False and answer["attempts"] == []
     assert not (tmp_path / "o.json").exists()
+
+
+def test_certify_out_of_time_in_the_first_box_says_so_and_keeps_the_attempt(tmp_path) -> None:
+    run = anyorder("certify", EXAMPLES / "four-items.json", "-o", tmp_path / "o.json", "--time-limit", "0.001",
+                   "--json", "--quiet")
+    assert run.code == 3 and "time limit" in run.err and "not tried: mailer" in run.err
+    answer = json.loads(run.out)
+    assert answer["timed_out"] is True and answer["certified"] is False
+    assert [a["outcome"] for a in answer["attempts"]] == ["timeout"]

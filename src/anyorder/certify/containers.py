@@ -29,7 +29,7 @@ from anyorder.certify.qop import QopResult, certify_qop
 from anyorder.deadline import deadline_after, planning_deadline, remaining
 from anyorder.errors import InputError, TimeLimitReached
 from anyorder.model import Container, Item, ItemId, Plan
-from anyorder.options import CertifyOptions
+from anyorder.options import CertifyOptions, require_strategy_limit
 from anyorder.oracle.base import Oracle, PlanFailure
 
 
@@ -66,26 +66,6 @@ class ContainerChoice:
     attempts: tuple[Attempt, ...]
     stats: dict[str, Any] = field(default_factory=dict)
     last_refuted: NdopResult | QopResult | None = None
-
-
-def require_strategy_limit(options: CertifyOptions) -> None:
-    """Refuse ``large-to-small`` without a time limit: it returns the best found in time, so it needs one.
-
-    Raises
-    ------
-    InputError
-        When ``options.strategy`` is ``large-to-small`` and ``options.time_limit`` is None.
-
-    Examples
-    --------
-    >>> require_strategy_limit(CertifyOptions(strategy="large-to-small", time_limit=5))
-    >>> require_strategy_limit(CertifyOptions(strategy="large-to-small"))
-    Traceback (most recent call last):
-    ...
-    anyorder.errors.InputError: the large-to-small strategy needs a time limit
-    """
-    if options.strategy == "large-to-small" and options.time_limit is None:
-        raise InputError("the large-to-small strategy needs a time limit")
 
 
 def optimise_container(

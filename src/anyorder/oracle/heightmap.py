@@ -32,10 +32,8 @@ import trimesh
 
 from anyorder.disk_cache import load_arrays, mesh_cache_file, save_arrays
 from anyorder.errors import InputError
+from anyorder.limits import DEFAULT_RESOLUTION, check_grid
 from anyorder.model import Container
-
-DEFAULT_RESOLUTION = 0.005
-"""Metres per heightmap cell (5 mm)."""
 
 # Overlaps thinner than this count as touching, not covering: a face lying exactly on
 # a cell boundary must not spill into the neighbouring cell.  It is far below any
@@ -114,26 +112,6 @@ def _cell_bounds(
     else:
         bound = np.minimum(_max3(zs)[owner], base + np.maximum(reach_x, 0.0) + np.maximum(reach_y, 0.0))
     return cell[:, 0] * shape[1] + cell[:, 1], bound
-
-
-def check_grid(length: float, width: float, resolution: float, what: str) -> None:
-    """Refuse a heightmap past :data:`~anyorder.limits.MAX_GRID_CELLS` cells before it is allocated.
-
-    Examples
-    --------
-    >>> check_grid(0.6, 0.4, 0.005, "a tote")
-    >>> check_grid(1e6, 1.0, 0.005, "a hangar")
-    Traceback (most recent call last):
-    anyorder.errors.InputError: a hangar at 0.005 m cells needs 4e+10 heightmap cells, past the limit of 4000000
-    """
-    from anyorder.limits import MAX_GRID_CELLS
-
-    if not (np.isfinite(length) and np.isfinite(width)):
-        raise InputError(f"{what} has no finite size")
-    cells = math.ceil(length / resolution - 1e-9) * math.ceil(width / resolution - 1e-9)
-    if cells > MAX_GRID_CELLS:
-        raise InputError(f"{what} at {resolution:g} m cells needs {cells:.3g} heightmap cells, past the limit of "
-                         f"{MAX_GRID_CELLS}")
 
 
 def rasterize(
