@@ -10,8 +10,13 @@ resident memory.  A loop with coverage sessions is given a progress callback
 seconds of ``time.perf_counter``, so the ms per round is the session's); the
 loop before sessions is timed around each fresh ``verify_instance`` in CPU
 seconds.  A cell stops at ``--cap-seconds`` CPU seconds of its child
-process (planning included; the kernel's ``RLIMIT_CPU``, so the load of a
-shared machine does not move the budget), and every time reported is CPU
+process (planning included), on the child's own clock (``time.process_time``,
+read by a watchdog thread four times a second, so the load of a shared
+machine does not move the budget; a call that holds the GIL, such as one
+solver call, can run past it by its own length), with the kernel's
+``RLIMIT_CPU`` at 1.5 times the budget as a backstop only: on a virtual
+machine the kernel's account of a process's CPU can lag the process's own
+clock (the fourteenth run in ``docs/results.md``).  Every time reported is CPU
 seconds of the child except the ms per round of a session loop; larger n of a capped (variant, engine,
 loop) are skipped.  ``--labels`` names the two trees in the tables when both have sessions.
 
@@ -36,9 +41,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+OUT_OF_BUDGET = 86  # the child's exit status when its watchdog stops it at the budget
 CHILD = r"""
-import json, resource, sys, time
-n, keep, buffer, n_classes, engine = json.loads(sys.argv[1])
+import json, os, resource, sys, threading, time
+n, keep, buffer, n_classes, engine, cap = json.loads(sys.argv[1])
 import anyorder.certify.ndop as ndop
 if engine == "satcnf":  # the sat engine with its solver session at every size (no order table)
     engine = "sat"
@@ -52,11 +58,23 @@ from anyorder.oracle.synthetic import SyntheticOracle
 state = {"plans": 0, "verify_calls": 0, "verify_seconds": 0.0}
 start = time.process_time()
 last = [start]
+sync_now = [lambda: None]
 
 def report(capped=None):
     out = dict(state, seconds=time.process_time() - start, capped=capped,
                peak_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
-    print(json.dumps(out), flush=True)
+    sys.stdout.write(json.dumps(out) + "\n")  # one write: the watchdog thread reports too
+    sys.stdout.flush()
+
+def watchdog():  # the budget on the process's own CPU clock, four times a second (the GIL allowing)
+    while True:
+        time.sleep(0.25)
+        if time.process_time() - start > cap:
+            sync_now[0]()
+            report("time")
+            os._exit(OUT_OF_BUDGET)
+
+threading.Thread(target=watchdog, daemon=True).start()
 
 def timed(call):
     def run(*args, **kwargs):
@@ -87,6 +105,7 @@ if hasattr(ndop, "open_session"):  # a loop with sessions: plans from the progre
         if sessions:  # the session's own count and clock of its answers (compact rounds keep them too)
             state["verify_calls"] = sessions[-1].stats["calls"]
             state["verify_seconds"] = sessions[-1].stats["seconds"]
+    sync_now[0] = sync
 
     def progress(event):
         if event.get("stage") != "planning":
@@ -122,7 +141,7 @@ else:  # the loop before sessions: time each fresh verify_instance, count the or
         r = ndop.certify_ndop(items, box, oracle, CertifyOptions(engine=engine, buffer=buffer, max_plans=None),
                               classes=classes)
 report("" if r.certified else "failed")
-"""
+""".replace("OUT_OF_BUDGET", str(OUT_OF_BUDGET))
 
 PAPER_STD = {1.0: 6, 0.5: 8}  # the paper's standard NDOP-Solve: largest n within 10 minutes (Sec. IX-C)
 VARIANTS = [("Std", 0, 0), ("Buf 1", 1, 0), ("Buf 2", 2, 0), ("Buf 3", 3, 0),
@@ -132,13 +151,15 @@ VARIANTS = [("Std", 0, 0), ("Buf 1", 1, 0), ("Buf 2", 2, 0), ("Buf 3", 3, 0),
 def run_cell(src: str, n: int, keep: float, buffer: int, n_classes: int, engine: str, cap: float) -> dict:
     """One NDOP-Solve run in a child process on the source tree ``src``, stopped at ``cap`` CPU seconds.
 
-    The kernel enforces the budget (``RLIMIT_CPU``: SIGXCPU at ``cap``); the
-    child prints its progress (plans, verification calls and CPU seconds) every
-    quarter CPU second, and a stopped cell reports the last of those lines.
+    The child's watchdog enforces the budget on its own CPU clock (exit status
+    ``OUT_OF_BUDGET``), the kernel's ``RLIMIT_CPU`` at 1.5 times it being the
+    backstop; the child prints its progress (plans, verification calls and CPU
+    seconds) every quarter CPU second, and a stopped cell reports the last of
+    those lines (its seconds set to ``cap``).
     """
     env = dict(os.environ, PYTHONPATH=src)
-    args = json.dumps([n, keep, buffer, n_classes, engine])
-    limit = max(1, math.ceil(cap))
+    args = json.dumps([n, keep, buffer, n_classes, engine, cap])
+    limit = max(1, math.ceil(cap * 1.5) + 10)  # the backstop only: the child's watchdog stops it at ``cap``
 
     def cpu_limit() -> None:
         resource.setrlimit(resource.RLIMIT_CPU, (limit, limit + 5))
@@ -150,11 +171,11 @@ def run_cell(src: str, n: int, keep: float, buffer: int, n_classes: int, engine:
                               timeout=cap * 100 + 600, preexec_fn=cpu_limit)
     except subprocess.TimeoutExpired:  # wall-clock safety net only (a machine loaded a hundredfold)
         return empty
-    lines = [json.loads(x) for x in done.stdout.splitlines() if x.startswith("{")]
+    lines = [json.loads(x) for x in done.stdout.splitlines() if x.startswith("{") and x.endswith("}")]
     if done.returncode == 0 and lines:
         return lines[-1]
-    if done.returncode in (-signal.SIGXCPU, -signal.SIGKILL):
-        return dict(lines[-1], seconds=float(limit), capped="time") if lines else empty
+    if done.returncode in (OUT_OF_BUDGET, -signal.SIGXCPU, -signal.SIGKILL):
+        return dict(lines[-1], seconds=float(cap), capped="time") if lines else empty
     raise SystemExit(f"cell {args} on {src} failed:\n{done.stderr}")
 
 

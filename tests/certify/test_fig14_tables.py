@@ -39,3 +39,18 @@ def test_tables_read_back_and_later_tables_win(results: dict, later: dict) -> No
     both = bench.read_tables(text + "\n" + bench.tables(later, markdown=True))
     assert set(both) == set(results) | set(later)
     assert all(_same(both[k], later.get(k, results.get(k))) for k in both)
+
+
+def test_a_cell_is_stopped_at_its_budget_by_the_childs_own_clock() -> None:
+    import resource
+
+    src = str(Path(__file__).parents[2] / "src")
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    capped = bench.run_cell(src, 9, 1.0, 0, 0, "sat", 1.0)  # Std, p = 1, n = 9: 362,880 plans, far past 1 s
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    child_cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+    assert capped["capped"] == "time" and capped["seconds"] == 1.0 and 0 < capped["plans"] < 362_880
+    # the kernel's backstop would stop it only at 1.5 x 1 + 10 CPU s (imports included): the watchdog did
+    assert child_cpu < 8.0
+    done = bench.run_cell(src, 4, 1.0, 0, 0, "sat", 30.0)
+    assert done["capped"] == "" and done["plans"] == 24
