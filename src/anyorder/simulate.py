@@ -294,12 +294,14 @@ def _part_hull(points: np.ndarray, normal: np.ndarray) -> trimesh.Trimesh | None
     if len(points) < 3:
         return None
     for pts in (points, np.vstack([points, points - _FLAT_THICKNESS * normal])):
-        try:
-            hull = trimesh.convex.convex_hull(pts)
-        except Exception:  # flat or degenerate: try with the slab
-            continue
-        if hull.volume > 1e-12:
-            return hull
+        # a flat set can give a hull of zero volume, whose centre of mass trimesh divides by it: the slab is next
+        with np.errstate(divide="ignore", invalid="ignore"):
+            try:
+                hull = trimesh.convex.convex_hull(pts)
+            except Exception:  # flat or degenerate: try with the slab
+                continue
+            if hull.volume > 1e-12:
+                return hull
     return None
 
 

@@ -57,6 +57,27 @@ def test_a_brick_far_over_an_edge_topples_and_takes_the_blame() -> None:
     assert [m.item for m in replay.moved] == ["over"]
 
 
+def test_a_flat_piece_of_surface_gets_its_slab_without_numpy_warnings() -> None:
+    import warnings
+
+    from anyorder.simulate import _FLAT_THICKNESS, _part_hull
+
+    # four coplanar points of a toy airplane's scan: trimesh builds a hull of zero volume from them, and its
+    # centre of mass divides by that volume (ten lines of "invalid value encountered" in `anyorder simulate`)
+    flat = np.array([[0.06141955208553807, 0.03922862473306371, 0.13013152627012825],
+                     [0.06141955208553807, 0.04127778193954013, 0.13050116244949309],
+                     [0.06540521216495922, 0.03922862473306371, 0.13021636972220005],
+                     [0.06540521216495922, 0.04127778193954013, 0.13058600590156488]])
+    normal = np.cross(flat[1] - flat[0], flat[2] - flat[0])
+    normal /= np.linalg.norm(normal)
+    with warnings.catch_warnings(record=True) as caught:  # recorded, not raised: an error would take the slab path
+        warnings.simplefilter("always")
+        hull = _part_hull(flat, normal)
+    assert [str(w.message) for w in caught] == [] and hull is not None
+    area = np.linalg.norm(np.cross(flat[1] - flat[0], flat[2] - flat[0]))
+    assert hull.volume == pytest.approx(area * _FLAT_THICKNESS, rel=1e-6)
+
+
 def test_a_concave_solid_gets_convex_parts_close_to_it() -> None:
     # the ring of the docstring examples, so that one decomposition serves both in one process
     cup = trimesh.creation.annulus(0.03, 0.05, 0.04)
