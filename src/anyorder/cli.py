@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from anyorder.errors import AnyorderError, InputError, TimeLimitReached
-from anyorder.limits import MAX_YAW_STEPS, check_readable
+from anyorder.limits import DEFAULT_RESOLUTION, MAX_YAW_STEPS, check_grid, check_readable
 from anyorder.options import (
     CLASSES, ENGINES, MINIMIZE, MODES, ORACLES, STRATEGIES, CertifyOptions, OracleOptions, require_strategy_limit,
 )
@@ -226,10 +226,13 @@ def _catalogue(args: argparse.Namespace):
     return [find_container(boxes, args.container)] if args.container is not None else list(boxes)
 
 
-def _check_grids(boxes: Iterable[Any], resolution: float | None) -> None:
-    """Refuse a heightmap cell too fine for one of the containers to be tried, before any mesh loads."""
-    from anyorder.limits import DEFAULT_RESOLUTION, check_grid
+def _check_grids(boxes: Iterable[Any], resolution: float | None, oracle: str = "heightmap") -> None:
+    """Refuse a heightmap cell too fine for one of the containers to be tried, before any mesh loads.
 
+    Only the heightmap planner has a grid; another ``oracle`` is not checked.
+    """
+    if oracle != "heightmap":
+        return
     cell = DEFAULT_RESOLUTION if resolution is None else resolution
     for box in boxes:
         check_grid(box.length, box.width, cell, f"container {box.name!r}")
@@ -421,8 +424,8 @@ def _add_plan(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--container", default=None, metavar="NAME", help="container name in the catalogue")
     p.add_argument("-o", "--output", type=Path, default=None, metavar="PLAN.json", help="write the plan here")
     p.add_argument("--png", type=Path, default=None, metavar="FILE", help="write a picture of the packing here")
-    p.add_argument("--resolution", type=_positive_float, default=0.005, metavar="M",
-                   help="heightmap cell size in metres (default 0.005)")
+    p.add_argument("--resolution", type=_positive_float, default=DEFAULT_RESOLUTION, metavar="M",
+                   help=f"heightmap cell size in metres (default {DEFAULT_RESOLUTION:g})")
     p.add_argument("--yaw-steps", type=_yaw_steps, default=4, metavar="N",
                    help=f"yaw angles per resting pose, 1 to {MAX_YAW_STEPS} (default 4)")
     _add_units_option(p)
@@ -530,18 +533,17 @@ def _run_certify(args: argparse.Namespace) -> int:
     options = _certify_options(args, workers=args.workers, dask=args.dask)
     require_strategy_limit(options)
     boxes = _catalogue(args)  # the arguments are all checked before the certifiers and the meshes load
-    if args.oracle == "heightmap":
-        _check_grids(boxes, args.resolution)
+    _check_grids(boxes, args.resolution, args.oracle)
     from anyorder.api import certify_items
     from anyorder.oracle.items import load_items
 
     item_set = load_items(args.items, args.units)  # the entries only; the meshes load in the planner
-    _refuse_overwrite(args.output, inputs + _mesh_files(item.source for item in item_set), args.force)
+    _not_an_input(args.output, _mesh_files(item.source for item in item_set))
     try:
         with _progress(args) as show:
             result = certify_items(item_set, options, containers=boxes, progress=show)
     except TimeLimitReached:
-        if args.json:  # out of time while the items loaded: no box tried, no file written, but still an answer
+        if args.json:  # out of time before a box was tried: no file written, but still an answer
             _print_json({"certified": False, "timed_out": True, "container": None, "output": None, "stats": {},
                          "attempts": []})
         raise
@@ -1177,8 +1179,7 @@ def _run_dataset(args: argparse.Namespace) -> int:
 
     _refuse_overwrite(args.output, _given(args.containers))
     boxes = _boxes(args)
-    if args.oracle == "heightmap":
-        _check_grids(boxes, args.resolution)
+    _check_grids(boxes, args.resolution, args.oracle)
     oracle = OracleOptions(args.oracle, seed=args.oracle_seed, resolution=args.resolution).build()
     names = None
     if args.oracle != "synthetic":
@@ -1234,8 +1235,7 @@ def _run_batch(args: argparse.Namespace) -> int:
         _check_output_folder(args.certificates, "certificate folder")
     options = _certify_options(args)
     boxes = _catalogue(args)  # a bad catalogue or --container fails here, not in every task
-    if args.oracle == "heightmap":
-        _check_grids(boxes, args.resolution)
+    _check_grids(boxes, args.resolution, args.oracle)
     records = read_dataset(args.dataset)
     config = BatchConfig(
         options, container=args.container, catalogue=tuple(_boxes(args)) if args.containers else (),

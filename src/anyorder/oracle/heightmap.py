@@ -24,7 +24,6 @@ over the container's cell ``(i + a, j + b)``.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
