@@ -247,10 +247,17 @@ def check_grid(length: float, width: float, resolution: float, what: str) -> Non
     >>> check_grid(1e6, 1.0, 0.005, "a hangar")
     Traceback (most recent call last):
     anyorder.errors.InputError: a hangar at 0.005 m cells needs 4e+10 heightmap cells, past the limit of 4000000
+    >>> check_grid(0.3, 0.2, 1e-300, "a mailer")
+    Traceback (most recent call last):
+    anyorder.errors.InputError: a mailer at 1e-300 m cells needs inf heightmap cells, past the limit of 4000000
     """
     if not (math.isfinite(length) and math.isfinite(width)):
         raise InputError(f"{what} has no finite size")
-    cells = math.ceil(length / resolution - 1e-9) * math.ceil(width / resolution - 1e-9)
+    along, across = length / resolution - 1e-9, width / resolution - 1e-9
+    if math.isfinite(along) and math.isfinite(across) and along * across <= 2 * MAX_GRID_CELLS:
+        cells: float = math.ceil(along) * math.ceil(across)  # exact where the grid may fit
+    else:
+        cells = along * across  # a float (inf past its range), far past the limit: no integer to overflow
     if cells > MAX_GRID_CELLS:
         raise InputError(f"{what} at {resolution:g} m cells needs {cells:.3g} heightmap cells, past the limit of "
                          f"{MAX_GRID_CELLS}")

@@ -83,6 +83,8 @@ BAD_VALUES = [
     (["plan", "{items}", "--yaw-steps", "361"], "1..360"),
     (["plan", "{items}", "--resolution", "inf"], "--resolution"),
     (["plan", "{items}", "--resolution", "1e-5"], "heightmap cells, past the limit"),
+    (["plan", "{items}", "--resolution", "1e-320"], "needs inf heightmap cells, past the limit"),
+    (["certify", "{items}", "-o", "{out}", "--resolution", "1e-300"], "heightmap cells, past the limit"),
     (["certify", "{items}", "-o", "{out}", "--resolution", "1e-5"], "heightmap cells, past the limit"),
     (["batch", "{items}", "-o", "{tmp}/r.jsonl", "--resolution", "1e-5"], "heightmap cells, past the limit"),
     (["dataset", "--category", "5", "--count", "1", "-o", "{tmp}/d.jsonl", "--resolution", "1e-5"],
