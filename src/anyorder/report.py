@@ -13,7 +13,9 @@ groups the rows by category, mode, buffer, class setting and container scope
 * every group, in one table.
 
 Means and maxima are over all sets of a group, certified or not (the time of a
-failed set is the time spent before giving up), except the plans of the
+failed set is the time spent before giving up; CPU seconds of the working
+process for a set run under ``batch --cpu-limit``, wall seconds otherwise, and the
+tables mark which), except the plans of the
 certificate, which only certified sets have: for NDOP the plans whose
 dependency graphs cover every order in the certified container, for QOP the
 plans the policy tree uses.  Planner calls count every Offline-Pack call,
@@ -92,6 +94,7 @@ class GroupStats:
     plans_mean: float | None = None
     plans_max: int | None = None
     rows: tuple[Mapping[str, Any], ...] = field(repr=False, default=())
+    clock: str = "wall"  # "wall", "cpu" (every row ran under a CPU limit) or "mixed"
 
 
 def _category_rank(category: str) -> tuple[int, str]:
@@ -141,9 +144,27 @@ def group_key(row: Mapping[str, Any]) -> GroupKey:
                     str(row.get("classes") or "auto"), row.get("requested_container") or "optimise")
 
 
+def row_time(row: Mapping[str, Any]) -> tuple[float, str]:
+    """A row's time and its clock: the CPU seconds of the working process for a set run under a CPU limit
+    (``batch --cpu-limit``, the limit it was held to), else the wall seconds.
+
+    Examples
+    --------
+    >>> row_time({"seconds": 3.5, "cpu_seconds": 2.0, "cpu_limit": 60.0})
+    (2.0, 'cpu')
+    >>> row_time({"seconds": 3.5})
+    (3.5, 'wall')
+    """
+    if row.get("cpu_limit") is not None and row.get("cpu_seconds") is not None:
+        return float(row["cpu_seconds"]), "cpu"
+    return float(row.get("seconds") or 0.0), "wall"
+
+
 def summarise(key: GroupKey, rows: Sequence[Mapping[str, Any]]) -> GroupStats:
-    """Aggregate one group's rows."""
-    times = [float(r.get("seconds") or 0.0) for r in rows]
+    """Aggregate one group's rows (times on the clock each row was limited by, :func:`row_time`)."""
+    timed = [row_time(r) for r in rows]
+    times = [t for t, _ in timed]
+    clocks = {c for _, c in timed}
     calls = [int(r.get("oracle_calls") or 0) for r in rows]
     certified = sum(bool(r.get("certified")) for r in rows)
     plans = [int(r["plans"]) for r in rows if r.get("certified") and r.get("plans") is not None]
@@ -153,6 +174,7 @@ def summarise(key: GroupKey, rows: Sequence[Mapping[str, Any]]) -> GroupStats:
         round(100.0 * certified / n, 6) if n else 0.0, sum(times) / n if n else 0.0, max(times, default=0.0),
         sum(calls) / n if n else 0.0, max(calls, default=0),
         sum(plans) / len(plans) if plans else None, max(plans) if plans else None, tuple(rows),
+        clocks.pop() if len(clocks) == 1 else ("mixed" if clocks else "wall"),
     )
 
 
@@ -171,6 +193,12 @@ def group_rows(rows: Iterable[Mapping[str, Any]]) -> list[GroupStats]:
 
 def _num(x: float) -> str:
     return f"{x:,.2f}" if abs(x) < 1000 else f"{x:,.0f}"
+
+
+def _time_cell(g: GroupStats) -> str:
+    """Mean / max time, marked when it is CPU seconds (or a mix of both clocks)."""
+    mark = {"cpu": " CPU", "mixed": " CPU and wall"}.get(g.clock, "")
+    return f"{_num(g.time_mean)} / {_num(g.time_max)}{mark}"
 
 
 def _plans_cell(g: GroupStats) -> str:
@@ -203,7 +231,7 @@ _TABLE_HEADER = ("Items", "Sets", "Success (%)", "Time mean / max (s)", "Planner
 def _paper_table(groups: Sequence[GroupStats], paper: Mapping[str, tuple[float, ...]]) -> str:
     body = []
     for g in groups:
-        body.append([_category_cell(g, False), str(g.sets), f"{g.success:.1f}", f"{_num(g.time_mean)} / {_num(g.time_max)}",
+        body.append([_category_cell(g, False), str(g.sets), f"{g.success:.1f}", _time_cell(g),
                      f"{_num(g.calls_mean)} / {g.calls_max}", _plans_cell(g), *_paper_cells(paper.get(g.key.category))])
     return _table(_TABLE_HEADER, body)
 
@@ -222,7 +250,7 @@ def table_two(groups: Sequence[GroupStats]) -> str:
     body = []
     for g in chosen:
         body.append([_category_cell(g, False) + f" in {g.key.scope}", str(g.sets), f"{g.success:.1f}",
-                     f"{_num(g.time_mean)} / {_num(g.time_max)}", f"{_num(g.calls_mean)} / {g.calls_max}",
+                     _time_cell(g), f"{_num(g.calls_mean)} / {g.calls_max}",
                      _plans_cell(g), *_paper_cells(PAPER_TABLE_II.get(g.key.category))])
     return _table(_TABLE_HEADER, body)
 
@@ -244,7 +272,7 @@ def table_fig15(groups: Sequence[GroupStats]) -> str:
         if g is None:
             continue
         body.append([name, str(g.sets), f"{g.success:.1f}", f"{_num(g.calls_mean)} / {g.calls_max}",
-                     _plans_cell(g), f"{_num(g.time_mean)} / {_num(g.time_max)}", f"{paper[0]:g} / {paper[1]:g}"])
+                     _plans_cell(g), _time_cell(g), f"{paper[0]:g} / {paper[1]:g}"])
     return _table(("NDOP", "Sets", "Success (%)", "Planner calls mean / max", "Plans of the certificate mean / max",
                    "Time mean / max (s)", "Paper calls mean / max"), body)
 
@@ -264,7 +292,7 @@ def table_fig16(groups: Sequence[GroupStats]) -> str:
     if not series:
         return "(fewer than two buffer sizes in any category)"
     body = [[c, str(g.key.buffer), str(g.sets), f"{g.success:.1f}", f"{_num(g.calls_mean)} / {g.calls_max}",
-             _plans_cell(g), f"{_num(g.time_mean)} / {_num(g.time_max)}"] for c, gs in series.items() for g in gs]
+             _plans_cell(g), _time_cell(g)] for c, gs in series.items() for g in gs]
     return _table(("Items", "Buffer k", "Sets", "Success (%)", "Planner calls mean / max",
                    "Plans of the certificate mean / max", "Time mean / max (s)"), body)
 
@@ -272,7 +300,7 @@ def table_fig16(groups: Sequence[GroupStats]) -> str:
 def table_groups(groups: Sequence[GroupStats]) -> str:
     """Every group, one row each."""
     body = [[g.key.category, g.key.mode, str(g.key.buffer), g.key.classes, g.key.scope, str(g.sets), str(g.certified),
-             f"{g.success:.1f}", str(g.timeouts), str(g.errors), f"{_num(g.time_mean)} / {_num(g.time_max)}",
+             f"{g.success:.1f}", str(g.timeouts), str(g.errors), _time_cell(g),
              f"{_num(g.calls_mean)} / {g.calls_max}"] for g in groups]
     return _table(("Items", "Mode", "k", "Classes", "Container", "Sets", "Certified", "Success (%)", "Timeouts",
                    "Errors", "Time mean / max (s)", "Planner calls mean / max"), body)
@@ -456,7 +484,8 @@ def render_markdown(groups: Sequence[GroupStats], sources: Sequence[str], figure
     parts = [
         "# anyorder experiment report", "",
         f"{rows} results from: " + ", ".join(f"`{s}`" for s in sources), "",
-        "Means and maxima are over all sets of a row, certified or not. Paper numbers: Wang & Hauser, Tables I-II "
+        "Means and maxima are over all sets of a row, certified or not. Times are wall seconds, or CPU seconds of "
+        "the process doing the work (marked CPU) for sets run under a CPU limit (`batch --cpu-limit`). Paper numbers: Wang & Hauser, Tables I-II "
         "and Sec. IX-C (1000 sets per category, APC + YCB objects).", "",
         "## Table I: NDOP container optimisation", "", table_one(groups), "",
         "## Table II: QOP in a fixed container", "", table_two(groups), "",

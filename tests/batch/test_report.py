@@ -116,3 +116,25 @@ def test_writes_markdown_and_figures_and_never_overwrites(tmp_path, capsys) -> N
     assert main(["report", str(tmp_path / "missing.jsonl")]) == 2
     with pytest.raises(InputError):
         build_report([])
+
+
+def test_cpu_limited_rows_report_cpu_seconds(tmp_path) -> None:
+    rows = [
+        {"id": "5-a", "category": "5", "mode": "ndop", "certified": True, "seconds": 9.0, "cpu_seconds": 2.0,
+         "cpu_limit": 120.0, "oracle_calls": 2, "plans": 1},
+        {"id": "5-b", "category": "5", "mode": "ndop", "certified": True, "seconds": 11.0, "cpu_seconds": 4.0,
+         "cpu_limit": 120.0, "oracle_calls": 2, "plans": 1},
+        {"id": "10-a", "category": "10", "mode": "ndop", "certified": True, "seconds": 5.0, "cpu_seconds": 4.0,
+         "cpu_limit": None, "oracle_calls": 2, "plans": 1},
+        {"id": "10-b", "category": "10", "mode": "ndop", "certified": True, "seconds": 7.0, "cpu_seconds": 6.0,
+         "cpu_limit": 60.0, "oracle_calls": 2, "plans": 1},
+    ]
+    path = tmp_path / "r.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    groups = {g.key.category: g for g in group_rows(load_rows([path]))}
+    assert (groups["5"].clock, groups["5"].time_mean, groups["5"].time_max) == ("cpu", 3.0, 4.0)
+    # a row without a CPU limit counts its wall seconds, even when its CPU seconds were recorded
+    assert (groups["10"].clock, groups["10"].time_mean) == ("mixed", 5.5)
+    table = _section(build_report([path]).markdown, "Table I")
+    assert table[2].startswith("| 5 | 2 | 100.0 | 3.00 / 4.00 CPU |")
+    assert table[3].startswith("| 10 | 2 | 100.0 | 5.50 / 6.00 CPU and wall |")
