@@ -16,11 +16,12 @@ sets are neither lost nor repeated):
 It prints one line per step with its wall time and the wall time per set.
 
 Steps and categories can be run separately into the same OUTDIR, each with
-its own ``--time-limit`` (results files accumulate; the report covers them all).
+its own ``--time-limit`` or ``--cpu-limit`` (results files accumulate; the report covers them all).
 
 Usage::
 
     python benchmarks/experiments.py out --sets 5 --time-limit 60 --workers 2
+    python benchmarks/experiments.py docs/scale --sets 100 --categories 10 --steps qop --cpu-limit 30 --workers 2
     python benchmarks/experiments.py out --sets 100 --time-limit 3600 --dask tcp://scheduler:8786 --workers 32
     python benchmarks/experiments.py out-syn --sets 20 --time-limit 30 --oracle synthetic
 """
@@ -121,6 +122,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("outdir", type=Path)
     parser.add_argument("--sets", type=int, default=10, help="item sets per category (paper: 1000)")
     parser.add_argument("--time-limit", type=float, default=600.0, help="seconds per item set and run")
+    parser.add_argument("--cpu-limit", type=float, default=None,
+                        help="CPU seconds of the working process per item set, in place of --time-limit (the same "
+                             "numbers on a busy machine; not with --dask)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--dask", default=None, metavar="local|tcp://HOST:PORT")
     parser.add_argument("--seed", type=int, default=0)
@@ -133,6 +137,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--categories", default=",".join(CATEGORIES),
                         help=f"datasets to draw (comma list of {', '.join(CATEGORIES)})")
     args = parser.parse_args(argv)
+    if args.cpu_limit is not None and args.dask is not None:
+        parser.error("--cpu-limit runs on the local process pool, not with --dask")
     steps = {s.strip() for s in args.steps.split(",") if s.strip()}
     categories = tuple(c.strip() for c in args.categories.split(",") if c.strip())
     buffer_categories = tuple(c.strip() for c in args.buffer_categories.split(",") if c.strip())
@@ -149,7 +155,9 @@ def main(argv: list[str] | None = None) -> int:
                          tuple(c for c in CATEGORIES if c in needed))
     table_sets = [r for c in TABLE_CATEGORIES if c in categories for r in data[c]]
     largest = max(default_catalogue(), key=lambda c: c.cost).name
-    base = CertifyOptions(time_limit=args.time_limit, oracle=OracleOptions(args.oracle, seed=args.seed))
+    base = CertifyOptions(time_limit=None if args.cpu_limit is not None else args.time_limit,
+                          oracle=OracleOptions(args.oracle, seed=args.seed))
+    cpu = args.cpu_limit
     results: list[Path] = []
 
     def step(name: str, records: list[DatasetRecord], config: BatchConfig) -> None:
@@ -158,16 +166,16 @@ def main(argv: list[str] | None = None) -> int:
         results.append(path)
 
     if "ndop" in steps:
-        step("ndop", table_sets, BatchConfig(base))
+        step("ndop", table_sets, BatchConfig(base, cpu_limit=cpu))
     if "qop" in steps:
-        step("qop", table_sets, BatchConfig(base.replace(mode="qop"), container=largest))
+        step("qop", table_sets, BatchConfig(base.replace(mode="qop"), container=largest, cpu_limit=cpu))
     if "classes" in steps:
-        step("two-class-equiv", data["10-two-class"], BatchConfig(base.replace(classes="auto")))
-        step("two-class-std", data["10-two-class"], BatchConfig(base.replace(classes="none")))
+        step("two-class-equiv", data["10-two-class"], BatchConfig(base.replace(classes="auto"), cpu_limit=cpu))
+        step("two-class-std", data["10-two-class"], BatchConfig(base.replace(classes="none"), cpu_limit=cpu))
     if "buffers" in steps:
         for k in (int(x) for x in args.buffers.split(",") if x.strip()):
             step(f"buffer-{k}", [r for c in buffer_categories for r in data[c]],
-                 BatchConfig(base.replace(buffer=k)))
+                 BatchConfig(base.replace(buffer=k), cpu_limit=cpu))
     report = build_report([p for p in results if p.exists()], args.outdir / "report", force=True)
     print(f"report: {args.outdir / 'report' / 'report.md'} ({', '.join(report.figures)}); "
           f"total wall time {time.monotonic() - wall:.1f} s", flush=True)
