@@ -37,6 +37,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from anyorder.batch import BatchConfig, ResultsWriter, read_results, run_batch
+from anyorder.cli import _positive_float as positive_seconds  # the CLI's own check: finite and above zero
 from anyorder.datasets import CATEGORIES, DatasetRecord, draw_one, prepare_draw
 from anyorder.options import CertifyOptions, OracleOptions
 from anyorder.oracle.catalogue import default_catalogue
@@ -121,8 +122,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("outdir", type=Path)
     parser.add_argument("--sets", type=int, default=10, help="item sets per category (paper: 1000)")
-    parser.add_argument("--time-limit", type=float, default=600.0, help="seconds per item set and run")
-    parser.add_argument("--cpu-limit", type=float, default=None,
+    parser.add_argument("--time-limit", type=positive_seconds, default=600.0, help="seconds per item set and run")
+    parser.add_argument("--cpu-limit", type=positive_seconds, default=None,
                         help="CPU seconds of the working process per item set, in place of --time-limit (the same "
                              "numbers on a busy machine; not with --dask)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
@@ -157,8 +158,10 @@ def main(argv: list[str] | None = None) -> int:
     largest = max(default_catalogue(), key=lambda c: c.cost).name
     base = CertifyOptions(time_limit=None if args.cpu_limit is not None else args.time_limit,
                           oracle=OracleOptions(args.oracle, seed=args.seed))
-    cpu = args.cpu_limit
     results: list[Path] = []
+
+    def config(options: CertifyOptions, **kwargs) -> BatchConfig:
+        return BatchConfig(options, cpu_limit=args.cpu_limit, **kwargs)
 
     def step(name: str, records: list[DatasetRecord], config: BatchConfig) -> None:
         path = args.outdir / f"{name}.jsonl"
@@ -166,16 +169,16 @@ def main(argv: list[str] | None = None) -> int:
         results.append(path)
 
     if "ndop" in steps:
-        step("ndop", table_sets, BatchConfig(base, cpu_limit=cpu))
+        step("ndop", table_sets, config(base))
     if "qop" in steps:
-        step("qop", table_sets, BatchConfig(base.replace(mode="qop"), container=largest, cpu_limit=cpu))
+        step("qop", table_sets, config(base.replace(mode="qop"), container=largest))
     if "classes" in steps:
-        step("two-class-equiv", data["10-two-class"], BatchConfig(base.replace(classes="auto"), cpu_limit=cpu))
-        step("two-class-std", data["10-two-class"], BatchConfig(base.replace(classes="none"), cpu_limit=cpu))
+        step("two-class-equiv", data["10-two-class"], config(base.replace(classes="auto")))
+        step("two-class-std", data["10-two-class"], config(base.replace(classes="none")))
     if "buffers" in steps:
         for k in (int(x) for x in args.buffers.split(",") if x.strip()):
             step(f"buffer-{k}", [r for c in buffer_categories for r in data[c]],
-                 BatchConfig(base.replace(buffer=k), cpu_limit=cpu))
+                 config(base.replace(buffer=k)))
     report = build_report([p for p in results if p.exists()], args.outdir / "report", force=True)
     print(f"report: {args.outdir / 'report' / 'report.md'} ({', '.join(report.figures)}); "
           f"total wall time {time.monotonic() - wall:.1f} s", flush=True)

@@ -18,6 +18,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from anyorder.errors import InputError
 from anyorder.report import PAPER_FIG15, PAPER_TABLE_I, PAPER_TABLE_II, GroupKey, GroupStats, group_rows, load_rows
 
 _CLOCK = {"cpu": "CPU s", "wall": "s", "mixed": "s (CPU and wall)"}
@@ -101,7 +102,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--before", nargs="+", type=Path, required=True, help="results files of the earlier run")
     parser.add_argument("--after", nargs="+", type=Path, required=True, help="results files of the later run")
     args = parser.parse_args(argv)
-    before, after = group_rows(load_rows(args.before)), group_rows(load_rows(args.after))
+    try:
+        before, after = group_rows(load_rows(args.before)), group_rows(load_rows(args.after))
+    except InputError as exc:  # a missing or unreadable results file: one line, as the CLI answers
+        print(f"{parser.prog}: {exc}", file=sys.stderr)
+        return 2
     print(compare(before, after))
     note = fig15_note(after)
     if note:

@@ -32,3 +32,12 @@ def test_cpu_limit_is_refused_with_dask(tmp_path, capsys) -> None:
     assert stop.value.code == 2
     assert "--cpu-limit" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("value", ["0", "-3", "nan", "inf"])
+def test_a_bad_cpu_limit_is_refused_before_any_dataset_is_drawn(tmp_path, capsys, value) -> None:
+    with pytest.raises(SystemExit) as stop:
+        bench.main([str(tmp_path / "out"), "--cpu-limit", value, "--oracle", "synthetic"])
+    assert stop.value.code == 2
+    assert "--cpu-limit" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
