@@ -485,8 +485,8 @@ def render_markdown(groups: Sequence[GroupStats], sources: Sequence[str], figure
         "# anyorder experiment report", "",
         f"{rows} results from: " + ", ".join(f"`{s}`" for s in sources), "",
         "Means and maxima are over all sets of a row, certified or not. Times are wall seconds, or CPU seconds of "
-        "the process doing the work (marked CPU) for sets run under a CPU limit (`batch --cpu-limit`). Paper numbers: Wang & Hauser, Tables I-II "
-        "and Sec. IX-C (1000 sets per category, APC + YCB objects).", "",
+        "the process doing the work (marked CPU) for sets run under a CPU limit (`batch --cpu-limit`). "
+        "Paper numbers: Wang & Hauser, Tables I-II and Sec. IX-C (1000 sets per category, APC + YCB objects).", "",
         "## Table I: NDOP container optimisation", "", table_one(groups), "",
         "## Table II: QOP in a fixed container", "", table_two(groups), "",
         "## Fig. 11: container found, offline vs NDOP", "",
