@@ -346,16 +346,52 @@ def test_covering_column_by_column_equals_whole_rows_bit_for_bit(shapes, seed):
             assert len(got[0]) > 0 and all(np.array_equal(a, b) for a, b in zip(got, want))
 
 
+def _entries(grid: triangle_grid.TriangleGrid) -> tuple[np.ndarray, np.ndarray]:
+    """Every (triangle, bucket) pair of a grid, triangle by triangle, each triangle's buckets x-major (arrays)."""
+    c_lo, c_hi = grid._c_lo, grid._c_hi
+    counts = (c_hi - c_lo + 1).prod(axis=1)
+    tri = np.repeat(np.arange(len(c_lo)), counts)
+    local = np.arange(len(tri)) - np.repeat(np.cumsum(counts) - counts, counts)
+    width_y = (c_hi[:, 1] - c_lo[:, 1] + 1)[tri]
+    along_x, along_y = np.divmod(local, width_y)
+    return tri, (c_lo[tri, 0] + along_x) * grid.shape[1] + c_lo[tri, 1] + along_y
+
+
+def _fine_index_by_sorting(grid: triangle_grid.TriangleGrid) -> tuple[np.ndarray, np.ndarray]:
+    """The finer index in arrays: every (triangle, bucket) pair's sub-cells, stably sorted by sub-cell."""
+    sub_side = triangle_grid._SUB
+    tri, bucket = _entries(grid)
+    boxes = grid._boxes()
+    cell = grid._cell_of(bucket)
+    s_lo, s_hi = grid._sub(boxes[tri, :2], cell), grid._sub(boxes[tri, 2:], cell)
+    counts = (s_hi - s_lo + 1).prod(axis=1)
+    entry = np.repeat(np.arange(len(tri)), counts)
+    local = np.arange(len(entry)) - np.repeat(np.cumsum(counts) - counts, counts)
+    width_y = (s_hi[:, 1] - s_lo[:, 1] + 1)[entry]
+    sub = (s_lo[entry, 0] + local // width_y) * sub_side + s_lo[entry, 1] + local % width_y
+    key = bucket[entry] * sub_side**2 + sub
+    members = tri[entry[np.argsort(key, kind="stable")]]
+    return np.concatenate([[0], np.cumsum(np.bincount(key, minlength=len(grid.start) * sub_side**2))]), members
+
+
 def test_a_grid_buckets_its_triangles_as_by_the_general_sort(shapes):
     """The members of each bucket (a compiled counting sort) are those of a stable sort on 64-bit bucket indices
-    of every (triangle, bucket) pair, for the items' meshes and for moved ones at random poses."""
+    of every (triangle, bucket) pair, and so are the members of each sub-cell of the finer index, for the items'
+    meshes, moved ones at random poses and random triangles (degenerate ones too)."""
     moved = [triangles_and_hard_points(shapes, 900 + seed)[0] for seed in range(4)]
-    for triangles in [np.asarray(shape.mesh.triangles) for shape in shapes] + moved:
+    rng = np.random.default_rng(77)
+    scattered = [rng.uniform(-1.0, 1.0, (n, 3, 3)) * rng.uniform(0.0, 1.0, (n, 1, 1)) for n in (1, 5, 40)]
+    flat = np.zeros((3, 3, 3))
+    flat[1, 1, 0] = 1e-3  # a sliver: its box spans every sub-cell
+    for triangles in [np.asarray(shape.mesh.triangles) for shape in shapes] + moved + scattered + [flat]:
         grid = triangle_grid.TriangleGrid(triangles)
-        tri, bucket = grid._entries
+        tri, bucket = _entries(grid)
         assert int(bucket.max()) < 1 << 16
         assert np.array_equal(grid.members, tri[np.argsort(bucket.astype(np.int64), kind="stable")])
         assert np.array_equal(np.diff(grid.start), np.bincount(bucket, minlength=len(grid.start) - 1))
+        start, members = grid._fine_index()
+        want_start, want_members = _fine_index_by_sorting(grid)
+        assert np.array_equal(start, want_start) and np.array_equal(members, want_members)
 
 
 def test_dense_box_pairs_equal_the_reduction_along_the_coordinates():

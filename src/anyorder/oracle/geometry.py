@@ -39,7 +39,7 @@ from anyorder.errors import InputError
 from anyorder.model import Item, Pose
 from anyorder.oracle.base import CONTACT_TOLERANCE
 from anyorder.oracle.bodies import PlacedBody
-from anyorder.oracle.triangle_grid import TriangleGrid, mesh_grid, side_grid
+from anyorder.oracle.triangle_grid import TriangleGrid, fresh_envelope, mesh_grid, side_grid
 
 MAX_FACES = 3000
 MAX_RESTING_POSES = 4
@@ -671,6 +671,23 @@ def grid_surface_heights(grid: TriangleGrid, points_xy: np.ndarray, side: str = 
     return _envelope(grid, points, highest=(side == "top"))[0]
 
 
+def fresh_surface_heights(triangles: np.ndarray, points_xy: np.ndarray, side: str = "top") -> np.ndarray:
+    """:func:`grid_surface_heights` on ``TriangleGrid(triangles)``, the same floats, without the grid's arrays: for
+    triangles asked about once (an item's underside at one pose of many settling tries,
+    :meth:`~anyorder.oracle.triangle_grid.PoseFaces.triangles`).
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> from anyorder.oracle.triangle_grid import side_grid
+    >>> box = trimesh.creation.box((0.2, 0.2, 0.1))
+    >>> grid = side_grid(box.vertices, box.faces, "bottom")
+    >>> fresh_surface_heights(grid.triangles, np.array([[0.0, 0.0], [0.5, 0.5]]), "bottom").round(6).tolist()
+    [-0.05, nan]
+    """
+    return fresh_envelope(triangles, points_xy, eps=_EPS, highest=(side == "top"))
+
+
 def surface_height_bounds(mesh: trimesh.Trimesh, points_xy: np.ndarray, side: str = "top") -> tuple[np.ndarray, np.ndarray]:
     """Cheap bounds on :func:`surface_heights` per point: ``low <= height <= high`` wherever it is found.
 
@@ -693,7 +710,10 @@ def surface_height_bounds(mesh: trimesh.Trimesh, points_xy: np.ndarray, side: st
 def _envelope(grid: TriangleGrid, points: np.ndarray, highest: bool) -> tuple[np.ndarray, np.ndarray]:
     """Max (or min) over triangles covering each point of the triangle's height there, and that triangle (the
     first of its pairs on a tie; :meth:`~anyorder.oracle.triangle_grid.TriangleGrid.envelope`)."""
-    return grid.envelope(points, eps=1e-9, highest=highest)
+    return grid.envelope(points, eps=_EPS, highest=highest)
+
+
+_EPS = 1e-9  # the barycentric widening of every vertical-line query
 
 
 # An irrational-looking shift keeps vertical rays off mesh edges and vertices.

@@ -46,7 +46,7 @@ import numpy as np
 import trimesh
 
 from anyorder.oracle.base import TOUCH_TOLERANCE
-from anyorder.oracle.geometry import grid_surface_heights, support_margin, surface_heights
+from anyorder.oracle.geometry import fresh_surface_heights, support_margin, surface_heights
 from anyorder.oracle.triangle_grid import PoseFaces
 
 SETTLE_CLEARANCE = 5e-5
@@ -280,9 +280,10 @@ class _Gaps:
         theirs = np.concatenate(under) if under else np.zeros((0, 3))
         if len(theirs):
             moved = self.vertices @ rotation.T + shift  # this pose is asked about once
-            # the grid side_grid builds for the moved mesh (the same faces, chosen from the turned normals)
-            underside = grid_surface_heights(_pose_faces(self.mesh).grid(moved, rotation, "bottom"), theirs[:, :2],
-                                             side="bottom")
+            # the heights of the grid side_grid builds for the moved mesh (the same faces, chosen from the turned
+            # normals), without building its arrays
+            underside = fresh_surface_heights(_pose_faces(self.mesh).triangles(moved, rotation, "bottom"),
+                                              theirs[:, :2], side="bottom")
             found = np.isfinite(underside)
             gaps = np.concatenate([gaps, underside[found] - theirs[found, 2]])
             points = np.concatenate([points, theirs[found]])

@@ -23,7 +23,9 @@ import trimesh
 
 from anyorder.oracle.triangle_kernel import bucket_members as _bucket_members
 from anyorder.oracle.triangle_kernel import covering_pairs as _covering_pairs
-from anyorder.oracle.triangle_kernel import envelope_kernel as _envelope_kernel
+from anyorder.oracle.triangle_kernel import grid_envelope as _grid_envelope
+from anyorder.oracle.triangle_kernel import fine_members as _fine_members
+from anyorder.oracle.triangle_kernel import fresh_envelope as _fresh_envelope
 
 _MAX_CELLS_PER_AXIS = 256
 _SUB = 3  # sub-cells per bucket side of the finer index a grid queried more than once builds
@@ -75,26 +77,11 @@ class TriangleGrid:
         # each bucket's triangles in increasing order (a counting sort, compiled)
         self.start, self.members = _bucket_members(self._c_lo, self._c_hi, int(self.shape[1]), int(self.shape.prod()))
         self._z: tuple[np.ndarray, np.ndarray] | None = None  # the buckets' z ranges, when first asked
-        self._pairs: tuple[np.ndarray, np.ndarray] | None = None
         self._fine: tuple[np.ndarray, np.ndarray] | None = None
         self._terms: np.ndarray | None = None
         self._box: np.ndarray | None = None
         self._rows_data: np.ndarray | None = None
         self._queries = 0
-
-    @property
-    def _entries(self) -> tuple[np.ndarray, np.ndarray]:
-        """Every (triangle, bucket) pair, triangle by triangle, each triangle's buckets x-major: for the finer
-        index (made when first asked)."""
-        if self._pairs is None:
-            c_lo, c_hi = self._c_lo, self._c_hi
-            counts = (c_hi - c_lo + 1).prod(axis=1)
-            tri = np.repeat(np.arange(len(c_lo)), counts)
-            local = np.arange(len(tri)) - np.repeat(np.cumsum(counts) - counts, counts)
-            width_y = (c_hi[:, 1] - c_lo[:, 1] + 1)[tri]
-            along_x, along_y = np.divmod(local, width_y)
-            self._pairs = (tri, (c_lo[tri, 0] + along_x) * self.shape[1] + c_lo[tri, 1] + along_y)
-        return self._pairs
 
     @property
     def z_low(self) -> np.ndarray:
@@ -168,21 +155,10 @@ class TriangleGrid:
         :meth:`covering` are those of the bucket alone, with fewer pairs tested.
         """
         if self._fine is None:
-            tri, bucket = self._entries
-            boxes = self._boxes()
-            cell = self._cell_of(bucket)
-            s_lo = self._sub(boxes[tri, :2], cell)
-            s_hi = self._sub(boxes[tri, 2:], cell)
-            counts = (s_hi - s_lo + 1).prod(axis=1)
-            entry = np.repeat(np.arange(len(tri)), counts)
-            local = np.arange(len(entry)) - np.repeat(np.cumsum(counts) - counts, counts)
-            width_y = (s_hi[:, 1] - s_lo[:, 1] + 1)[entry]
-            sub = (s_lo[entry, 0] + local // width_y) * _SUB + s_lo[entry, 1] + local % width_y
-            key = bucket[entry] * (_SUB * _SUB) + sub
-            order = np.argsort(key, kind="stable")
-            members = tri[entry[order]]
-            start = np.concatenate([[0], np.cumsum(np.bincount(key, minlength=len(self.start) * _SUB * _SUB))])
-            self._fine = (start, members)
+            # (the sub-cells of each triangle's buckets, x-major, counted and filled in the compiled loop)
+            self._fine = _fine_members(self._c_lo, self._c_hi, np.ascontiguousarray(self._boxes()),
+                                       float(self.origin[0]), float(self.origin[1]), float(self.cell),
+                                       int(self.shape[1]), len(self.start) * _SUB * _SUB, _SUB)
         return self._fine
 
     def _cells(self, xy: np.ndarray) -> np.ndarray:
@@ -279,12 +255,19 @@ class TriangleGrid:
         points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         heights = np.full(len(points), np.nan)
         best = np.full(len(points), -1, dtype=np.int64)
-        source = self._pairs_source(points, eps)
-        if source is None:
+        if len(points) == 0 or len(self.members) == 0:
             return heights, best
-        near, bucket, start, members = source
-        _envelope_kernel(np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]), near, bucket,
-                         start, members, self._rows(), float(eps), bool(highest), heights, best)
+        if abs(eps) > 1e-7:
+            raise ValueError(f"covering widens triangles by at most 1e-7, got eps={eps!r}")
+        # the buckets found in the compiled loop (the same as _pairs_source's); a grid asked before is asked through
+        # its finer index, which gives the same answers (built here even if none of these points lies inside)
+        fine = self._queries >= 1
+        start, members = self._fine_index() if fine else (self.start, self.members)
+        inside = _grid_envelope(np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]),
+                                float(self.origin[0]), float(self.origin[1]), float(self.cell), int(self.shape[0]),
+                                int(self.shape[1]), start, members, self._rows(), float(eps), bool(highest),
+                                _SUB if fine else 0, heights, best)
+        self._queries += 1 if inside else 0
         return heights, best
 
     def _rows(self) -> np.ndarray:
@@ -295,6 +278,25 @@ class TriangleGrid:
             self._rows_data = np.ascontiguousarray(np.concatenate([self._boxes(), self._triangle_terms()], axis=1))
         return self._rows_data
 
+
+
+def fresh_envelope(triangles: np.ndarray, points: np.ndarray, eps: float, highest: bool) -> np.ndarray:
+    """``TriangleGrid(triangles).envelope(points, eps, highest)[0]`` for a grid asked once: the same floats, from
+    one compiled pass that builds the grid's numbers and index and queries them (no arrays of the grid kept).
+
+    Examples
+    --------
+    >>> tri = np.array([[[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0]],
+    ...                 [[0.0, 0.0, 2.0], [1.0, 0.0, 2.0], [0.0, 1.0, 2.0]]])
+    >>> fresh_envelope(tri, np.array([[0.2, 0.2], [0.9, 0.9]]), 0.0, True).tolist()
+    [2.0, nan]
+    """
+    if abs(eps) > 1e-7:
+        raise ValueError(f"covering widens triangles by at most 1e-7, got eps={eps!r}")
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    triangles = np.ascontiguousarray(np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3))
+    return _fresh_envelope(triangles, np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]),
+                           float(eps), bool(highest), float(_MAX_CELLS_PER_AXIS))
 
 
 def compile_kernels() -> None:
@@ -311,6 +313,7 @@ def compile_kernels() -> None:
     points = np.array([[0.2, 0.2], [0.9, 0.9]])
     grid.covering(points, eps=0.0)
     grid.envelope(points, eps=0.0, highest=True)
+    fresh_envelope(grid.triangles, points, eps=0.0, highest=True)
 
 def _facing(mesh: trimesh.Trimesh, side: str) -> np.ndarray:
     """Indices of the faces a vertical ray can first meet from above ("top"), below ("bottom"), or all."""
@@ -430,9 +433,13 @@ class PoseFaces:
             keep[unsure] = sign * normals_z > _THRESHOLD
         return np.nonzero(keep)[0]
 
+    def triangles(self, moved: np.ndarray, rotation: np.ndarray, side: str) -> np.ndarray:
+        """The triangles of :func:`side_grid` of the mesh at ``moved``, (T, 3, 3): the same ones in the same order."""
+        return np.asarray(moved, dtype=np.float64)[self.faces[self.kept(moved, rotation, side)]]
+
     def grid(self, moved: np.ndarray, rotation: np.ndarray, side: str) -> TriangleGrid:
         """:func:`side_grid` of the mesh at ``moved``: the same triangles in the same order."""
-        return TriangleGrid(np.asarray(moved, dtype=np.float64)[self.faces[self.kept(moved, rotation, side)]])
+        return TriangleGrid(self.triangles(moved, rotation, side))
 
 
 def _side_pick(triangles: np.ndarray, side: str) -> np.ndarray:

@@ -1,0 +1,106 @@
+"""Vertical-line heights found in one compiled pass are the heights of the pair listing, bit for bit.
+
+``TriangleGrid.envelope`` finds each point's bucket (or sub-cell) inside its compiled loop, and
+``fresh_envelope`` also builds the grid's numbers and bucket index there, for a triangle set asked once.  Both
+must give exactly what the grid's pair listing (``covering``, its buckets found in arrays) gives: the greatest
+(least) height over the pairs of each point, and the first triangle of that height.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from anyorder.model import Item
+from anyorder.oracle.items import load_shape
+from anyorder.oracle.triangle_grid import TriangleGrid, fresh_envelope
+
+
+def _listed_envelope(grid: TriangleGrid, points: np.ndarray, eps: float, highest: bool) -> tuple[np.ndarray,
+                                                                                                 np.ndarray]:
+    """The envelope from the pairs ``covering`` lists: per point the first pair of the greatest (least) height."""
+    heights = np.full(len(points), np.nan)
+    best = np.full(len(points), -1, dtype=np.int64)
+    point, triangle, z = grid.covering(points, eps)
+    for p, t, h in zip(point.tolist(), triangle.tolist(), z.tolist()):
+        if best[p] == -1 or (highest and h > heights[p]) or (not highest and h < heights[p]):
+            heights[p], best[p] = h, t
+    return heights, best
+
+
+def _points(rng: np.random.Generator, triangles: np.ndarray, count: int) -> np.ndarray:
+    """Random points over the triangles' box and a margin, their corners and the midpoints of their edges."""
+    flat = triangles.reshape(-1, 3)
+    lo, hi = flat.min(axis=0)[:2] - 0.01, flat.max(axis=0)[:2] + 0.01
+    return np.concatenate([rng.uniform(lo, hi, (count, 2)), triangles[:, 0, :2],
+                           (triangles[:, 0, :2] + triangles[:, 1, :2]) / 2])
+
+
+def _same(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> bool:
+    return bool(np.array_equal(a[0], b[0], equal_nan=True) and np.array_equal(a[1], b[1]))
+
+
+@pytest.fixture(scope="module")
+def meshes():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        sources = ("ycb:025_mug", "ycb:056_tennis_ball", "ycb:003_cracker_box", "box:0.08,0.06,0.05")
+        return [load_shape(Item(f"m{k}", src)).mesh for k, src in enumerate(sources)]
+
+
+@pytest.mark.parametrize("highest", [True, False])
+def test_grid_envelope_equals_the_pair_listing_on_first_and_later_queries(meshes, highest):
+    rng = np.random.default_rng(31)
+    for mesh in meshes:
+        triangles = np.asarray(mesh.vertices)[np.asarray(mesh.faces)]
+        grid, listing = TriangleGrid(triangles), TriangleGrid(triangles)
+        for query in range(4):  # the first query goes through whole buckets, the later ones through sub-cells
+            points = _points(rng, triangles, 300)
+            got = grid.envelope(points, 1e-9, highest)
+            assert _same(got, _listed_envelope(listing, points, 1e-9, highest)), query
+        assert grid._fine is not None
+
+
+def test_a_query_outside_the_grid_leaves_everything_unfound(meshes):
+    triangles = np.asarray(meshes[0].vertices)[np.asarray(meshes[0].faces)]
+    heights, best = TriangleGrid(triangles).envelope(np.array([[5.0, 5.0], [-5.0, 0.0]]), 1e-9, True)
+    assert np.isnan(heights).all() and (best == -1).all()
+
+
+@pytest.mark.parametrize("side", ["top", "bottom"])
+def test_fresh_envelope_equals_a_new_grid_at_turned_poses(meshes, side):
+    rng = np.random.default_rng(32)
+    for mesh in meshes:
+        for _ in range(8):
+            pose = trimesh.transformations.rotation_matrix(rng.uniform(0, 2 * np.pi), rng.normal(size=3))
+            moved = np.asarray(mesh.vertices) @ pose[:3, :3].T + rng.uniform(0.0, 0.5, 3)
+            triangles = moved[np.asarray(mesh.faces)]
+            points = _points(rng, triangles, 300)
+            expected = TriangleGrid(triangles).envelope(points, 1e-9, side == "top")[0]
+            assert np.array_equal(fresh_envelope(triangles, points, 1e-9, side == "top"), expected, equal_nan=True)
+
+
+coordinate = st.floats(-1.0, 1.0, allow_nan=False, width=32).map(float)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.tuples(*[coordinate] * 9), min_size=0, max_size=30), st.integers(0, 2**31), st.booleans(),
+       st.sampled_from([0.0, 1e-9, -1e-9, 1e-7]))
+def test_fresh_envelope_equals_a_new_grid_on_random_triangle_sets(corners, seed, highest, eps):
+    """Any triangles, degenerate and overlapping ones too; points anywhere, on corners and edges."""
+    triangles = np.array(corners, dtype=float).reshape(-1, 3, 3)
+    rng = np.random.default_rng(seed)
+    points = _points(rng, triangles, 60) if len(triangles) else rng.uniform(-1, 1, (10, 2))
+    expected = TriangleGrid(triangles).envelope(points, eps, highest)
+    assert np.array_equal(fresh_envelope(triangles, points, eps, highest), expected[0], equal_nan=True)
+    assert _same(expected, _listed_envelope(TriangleGrid(triangles), points, eps, highest))
+
+
+def test_fresh_envelope_refuses_a_widening_the_grid_refuses():
+    with pytest.raises(ValueError, match="at most 1e-7"):
+        fresh_envelope(np.zeros((1, 3, 3)), np.zeros((1, 2)), 1e-6, True)
