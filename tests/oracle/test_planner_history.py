@@ -91,3 +91,21 @@ def test_a_reduced_effort_planner_shares_grasps_and_answers_as_a_fresh_one() -> 
     assert _answer(quick.plan(items, container)) == _answer(HeightmapPlanner(max_tries=2, backtracks=0).plan(
         items, container))
     assert _answer(planner.plan(items, container)) == _answer(HeightmapPlanner(max_tries=2).plan(items, container))
+
+
+def test_a_kept_container_with_fixed_items_answers_as_a_fresh_build() -> None:
+    """QOP asks for plans around the same fixed items again and again; the planner keeps the container with them
+    in it (a copy each call), and every call answers as a fresh planner does, also after a call that packed
+    around the kept pile (which must not change it)."""
+    items, container = _set("5-0009"), _box("large-box")
+    first = HeightmapPlanner().plan(items, container)
+    assert isinstance(first, Plan)
+    fixed = {v: first.poses[v] for v in first.order[:2]}
+    planner = HeightmapPlanner()
+    answers = [_answer(planner.plan(items, container, fixed=fixed)) for _ in range(3)]
+    assert len(planner._fixed_piles) == 1  # built once, reused twice
+    assert answers[0][0] == "plan" and answers == [_answer(HeightmapPlanner().plan(items, container, fixed=fixed))] * 3
+    fewer = {v: fixed[v] for v in first.order[:1]}  # another prefix: another kept pile, the same answers as fresh
+    assert _answer(planner.plan(items, container, fixed=fewer)) == _answer(
+        HeightmapPlanner().plan(items, container, fixed=fewer))
+    assert len(planner._fixed_piles) == 2

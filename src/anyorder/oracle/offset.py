@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import fcl
 import numpy as np
@@ -83,11 +84,18 @@ def _bvh(vertices: np.ndarray, faces: np.ndarray) -> fcl.BVHModel:
 @dataclass(frozen=True, eq=False)
 class OffsetShape:
     """A mesh (turned, in its own frame) offset inwards, and the fcl hierarchy of a surface made from it (the
-    offset surface itself, or for a load the walls of its sweep)."""
+    offset surface itself, or for a load the walls of its sweep), built when first asked: a load whose box meets
+    nothing is never swept."""
 
     shrunk: trimesh.Trimesh
-    model: fcl.BVHModel
     local_bounds: np.ndarray  # of `shrunk`, (2, 3)
+    surface: Callable[[trimesh.Trimesh], trimesh.Trimesh] | None = None
+
+    @cached_property
+    def model(self) -> fcl.BVHModel:
+        """The fcl hierarchy of ``surface(shrunk)`` (default: of ``shrunk``)."""
+        hull = self.shrunk if self.surface is None else self.surface(self.shrunk)
+        return _bvh(hull.vertices, hull.faces)
 
 
 _SHAPES: OrderedDict[tuple, tuple[trimesh.Trimesh, OffsetShape]] = OrderedDict()
@@ -113,9 +121,8 @@ def offset_shape(mesh: trimesh.Trimesh, rotation: np.ndarray | None, distance: f
         turned = mesh if rotation is None else trimesh.Trimesh(np.asarray(mesh.vertices) @ rotation.T, mesh.faces,
                                                                 process=False)
         shrunk = inward_offset(turned, distance)
-        hull = shrunk if surface is None else surface(shrunk)
         v = np.asarray(shrunk.vertices)
-        shape = OffsetShape(shrunk, _bvh(hull.vertices, hull.faces), np.array([v.min(axis=0), v.max(axis=0)]))
+        shape = OffsetShape(shrunk, np.array([v.min(axis=0), v.max(axis=0)]), surface)
         cached = (mesh, shape)
         _SHAPES[key] = cached
         while len(_SHAPES) > _CACHE_SIZE:

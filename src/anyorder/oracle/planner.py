@@ -118,6 +118,7 @@ _DIRECTIONS = np.array([[np.cos(t), np.sin(t)] for t in np.arange(8) * np.pi / 8
 # Settled poses a planner keeps, by (item mesh, start pose, drop limit), least recently asked first.
 _SETTLE_MEMO_SIZE = 4096
 _SETTLE_ENTRIES_PER_START = 8
+_FIXED_PILES = 64  # containers with their fixed items kept by a planner
 
 
 def _body_key(body: PlacedBody) -> tuple:
@@ -380,6 +381,8 @@ class HeightmapPlanner:
         self._grasp_cache: dict[tuple, tuple[trimesh.Trimesh, list[np.ndarray]]] = {}
         # settling answers by (item mesh, start, drop limit), each with the supports it depended on (exact reuse)
         self._settled: OrderedDict[tuple, list[_SettleEntry]] = OrderedDict()
+        # the container with its fixed items, by container and fixed items (see _start_pile)
+        self._fixed_piles: OrderedDict[tuple, tuple[tuple[trimesh.Trimesh, ...], _Pile]] = OrderedDict()
 
     def reduced_effort(self) -> HeightmapPlanner:
         """A planner for speculative requests: the same settings and caches, no backtracking.
@@ -523,10 +526,23 @@ class HeightmapPlanner:
     def _start_pile(
         self, container: Container, fixed: Mapping[ItemId, Pose], shapes: Mapping[ItemId, ItemShape]
     ) -> _Pile:
-        pile = _Pile(container, Heightmap(container, self.resolution), CollisionScene())
-        for v, pose in fixed.items():
-            self._accept(pile, v, place(shapes[v], pose), pose, None, None)
-        return pile
+        """The container with the fixed items in it, in their order.
+
+        A function of the container, the fixed items (id, mesh, mass, pose) in order and the planner's settings
+        alone; kept (QOP asks the same prefix of its policy tree again and again) and given as a copy.
+        """
+        key = (container, tuple((v, id(shapes[v].mesh), shapes[v].mass, pose) for v, pose in fixed.items()))
+        kept = self._fixed_piles.get(key)
+        if kept is None or any(mesh is not shapes[v].mesh for v, mesh in zip(fixed, kept[0])):
+            pile = _Pile(container, Heightmap(container, self.resolution), CollisionScene())
+            for v, pose in fixed.items():
+                self._accept(pile, v, place(shapes[v], pose), pose, None, None)
+            kept = (tuple(shapes[v].mesh for v in fixed), pile)  # the meshes held: their ids stay theirs
+            self._fixed_piles[key] = kept
+            while len(self._fixed_piles) > _FIXED_PILES:
+                self._fixed_piles.popitem(last=False)
+        self._fixed_piles.move_to_end(key)
+        return kept[1].snapshot()
 
     def _pack_unbuffered(
         self,
