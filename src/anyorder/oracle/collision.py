@@ -33,6 +33,7 @@ from anyorder.model import Container
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.geometry import contains_points
 from anyorder.oracle.offset import PlacedOffset, offsets_meet, placed_offset, planner_offset
+from anyorder.oracle.triangle_grid import corner_extremes
 
 DEFAULT_TOLERANCE = 0.0005
 WALL_THICKNESS = 0.05
@@ -148,8 +149,7 @@ def _mesh_of(body_or_mesh: PlacedBody | trimesh.Trimesh) -> trimesh.Trimesh:
 def _surface_points(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray, budget: int) -> np.ndarray:
     """Vertices and subdivided face points of ``mesh`` inside the box ``[lo, hi]``."""
     triangles = np.asarray(mesh.triangles)
-    t_lo = triangles.min(axis=1)
-    t_hi = triangles.max(axis=1)
+    t_lo, t_hi = corner_extremes(triangles)
     near = np.all(t_hi >= lo, axis=1) & np.all(t_lo <= hi, axis=1)
     if not np.any(near):
         return np.empty((0, 3))

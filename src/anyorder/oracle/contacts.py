@@ -50,6 +50,7 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from anyorder.model import Container
 from anyorder.oracle.base import CONTACT_TOLERANCE
 from anyorder.oracle.bodies import PlacedBody
+from anyorder.oracle.triangle_grid import corner_extremes
 
 FLOOR = "floor"
 WALLS = ("wall x-", "wall x+", "wall y-", "wall y+")
@@ -362,8 +363,8 @@ def _surface(body: PlacedBody) -> _Surface:
         ends = vertices[topology.edges]
         bounds = np.asarray(mesh.bounds)
         return _Surface(
-            vertices, triangles, triangles.min(axis=1), triangles.max(axis=1), np.asarray(mesh.face_normals),
-            bounds[0], bounds[1], topology, ends, ends.min(axis=1), ends.max(axis=1),
+            vertices, triangles, *corner_extremes(triangles), np.asarray(mesh.face_normals),
+            bounds[0], bounds[1], topology, ends, *corner_extremes(ends),
             np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1),
         )
 

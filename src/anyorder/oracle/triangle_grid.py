@@ -33,12 +33,22 @@ _CACHE_SIZE = 512
 _GRIDS: OrderedDict[tuple[int, int, str], tuple[trimesh.Trimesh, "TriangleGrid", np.ndarray]] = OrderedDict()
 
 
-def _corner_extremes(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per triangle, the least and the greatest of its three corners' values ((T, 3) or (T, 3, 2) -> (T,) or
-    (T, 2) each): ``values.min(axis=1)`` and ``values.max(axis=1)`` exactly (a minimum is exact in any order),
-    by two elementwise comparisons instead of a reduction along an axis of length 3."""
-    first, second, third = values[:, 0], values[:, 1], values[:, 2]
-    return np.minimum(np.minimum(first, second), third), np.maximum(np.maximum(first, second), third)
+def corner_extremes(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row, the least and the greatest of its corners' values along axis 1 (two or three corners: a
+    triangle's, an edge's; (N, k) or (N, k, d) -> (N,) or (N, d) each): ``values.min(axis=1)`` and
+    ``values.max(axis=1)`` exactly (a minimum is exact in any order), by elementwise comparisons instead of a
+    reduction along a short axis, which numpy makes slowly.
+
+    Examples
+    --------
+    >>> lo, hi = corner_extremes(np.array([[[0.0, 5.0], [2.0, 1.0], [1.0, 3.0]]]))
+    >>> lo.tolist(), hi.tolist()
+    ([[0.0, 1.0]], [[2.0, 5.0]])
+    """
+    low, high = np.minimum(values[:, 0], values[:, 1]), np.maximum(values[:, 0], values[:, 1])
+    for corner in range(2, values.shape[1]):
+        low, high = np.minimum(low, values[:, corner]), np.maximum(high, values[:, corner])
+    return low, high
 
 
 class TriangleGrid:
@@ -65,7 +75,7 @@ class TriangleGrid:
             self._z = (np.full(1, np.inf), np.full(1, -np.inf))
             self._terms, self._box, self._fine, self._queries, self._rows_data = None, None, None, 0, None
             return
-        lo, hi = _corner_extremes(self.triangles[:, :, :2])
+        lo, hi = corner_extremes(self.triangles[:, :, :2])
         self._lo, self._hi = lo, hi
         self.origin = lo.min(axis=0)
         span = np.maximum(hi.max(axis=0) - self.origin, 1e-9)
@@ -99,7 +109,7 @@ class TriangleGrid:
         heights, never needs it)."""
         if self._z is None:
             cells = len(self.start) - 1
-            z_min, z_max = _corner_extremes(self.triangles[:, :, 2])
+            z_min, z_max = corner_extremes(self.triangles[:, :, 2])
             z_low, z_high = np.full(cells, np.inf), np.full(cells, -np.inf)
             filled = np.nonzero(self.start[1:] > self.start[:-1])[0]  # buckets in order, each a run of members
             z_low[filled] = np.minimum.reduceat(z_min[self.members], self.start[filled])
