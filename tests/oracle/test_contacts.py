@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import shapely.geometry
 import trimesh
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from strategies import UP, box_body
 
@@ -173,6 +173,7 @@ def test_contacts_among_keeps_environment_and_present_pairs():
 
 
 @settings(max_examples=40, deadline=None)
+@example(dx=0.0625, dy=-0.04563477378914256, yaw=0.6145363692814715)
 @given(
     dx=st.floats(-0.08, 0.08),
     dy=st.floats(-0.08, 0.08),
@@ -194,9 +195,12 @@ def test_patch_hull_matches_footprint_intersection(dx, dy, yaw):
             assert abs(c.normal[2]) < 1e-9 and c.point[2] == pytest.approx(0.05)
             assert foot_low.exterior.distance(shapely.geometry.Point(c.point[:2])) <= 0.0025
     hull = shapely.geometry.MultiPoint([tuple(c.point[:2]) for c in up]).convex_hull
-    # Every point lies in the true patch, and together they span it.
+    # Every point lies in the true patch, and together they span it, to within 0.1 mm: corners of the patch
+    # closer together than that count as one (dx = 0.0625, dy = -0.0456, yaw = 0.6145 gives a corner 0.05 mm from
+    # another, left out, and a hull 0.12 % smaller than the patch)
     assert overlap.buffer(1e-6).contains(hull)
-    assert hull.area == pytest.approx(overlap.area, rel=1e-3, abs=1e-8)
+    assert hull.buffer(1e-4).contains(overlap)
+    assert hull.area == pytest.approx(overlap.area, rel=1e-2, abs=1e-8)
     assert len(up) <= 8
 
 

@@ -192,11 +192,14 @@ def test_suction_grasps_asked_in_chunks_equal_one_rim_at_a_time(shapes, seed):
             assert all(np.array_equal(a, b) for a, b in zip(batched, expected))
 
 
-def test_triangle_extremes_equal_the_reductions():
+@pytest.mark.parametrize("shape", [(500, 3, 2), (500, 3, 3), (300, 2, 3), (200, 3), (100, 2)])
+def test_triangle_and_edge_extremes_equal_the_reductions(shape):
     rng = np.random.default_rng(7)
-    values = rng.normal(size=(500, 3, 2))
+    values = rng.normal(size=shape)
     values[::7, 1] = values[::7, 0]  # ties
-    low, high = triangle_grid._corner_extremes(values)
+    values[::11, 0] = 0.0
+    values[::11, 1] = -0.0  # signed zeros
+    low, high = triangle_grid.corner_extremes(values)
     assert np.array_equal(low, values.min(axis=1)) and np.array_equal(high, values.max(axis=1))
 
 
