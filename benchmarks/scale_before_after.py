@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from anyorder.errors import InputError
-from anyorder.report import PAPER_FIG15, PAPER_TABLE_I, PAPER_TABLE_II, GroupKey, GroupStats, group_rows, load_rows
+from anyorder.report import PAPER_FIG15, GroupKey, GroupStats, group_rows, load_rows, paper_table
 
 _CLOCK = {"cpu": "CPU s", "wall": "s", "mixed": "s (CPU and wall)"}
 
@@ -32,11 +32,9 @@ def paper_success(key: GroupKey) -> str:
     >>> paper_success(GroupKey("10", "ndop", 0, "auto", "optimise")), paper_success(GroupKey("10", "ndop", 1, "auto", "optimise"))
     ('64.0', '-')
     """
-    if key.buffer == 0 and key.classes == "auto":
-        table = PAPER_TABLE_I if key.mode == "ndop" and key.scope == "optimise" else (
-            PAPER_TABLE_II if key.mode == "qop" and key.scope != "optimise" else {})
-        if key.category in table:
-            return f"{table[key.category][0]:.1f}"
+    table = paper_table(key) if key.classes == "auto" else None
+    if table is not None and key.category in table:
+        return f"{table[key.category][0]:.1f}"
     return "-"
 
 

@@ -236,15 +236,35 @@ def _paper_table(groups: Sequence[GroupStats], paper: Mapping[str, tuple[float, 
     return _table(_TABLE_HEADER, body)
 
 
+def paper_table(key: GroupKey) -> Mapping[str, tuple[float, ...]] | None:
+    """The paper's table a group's rows compare with: Table I (NDOP container optimisation without a buffer),
+    Table II (QOP in a fixed container without a buffer), or None.
+
+    Examples
+    --------
+    >>> paper_table(GroupKey("10", "ndop", 0, "auto", "optimise")) is PAPER_TABLE_I
+    True
+    >>> paper_table(GroupKey("10", "ndop", 1, "auto", "optimise")) is None
+    True
+    """
+    if key.buffer != 0:
+        return None
+    if key.mode == "ndop" and key.scope == "optimise":
+        return PAPER_TABLE_I
+    if key.mode == "qop" and key.scope != "optimise":
+        return PAPER_TABLE_II
+    return None
+
+
 def table_one(groups: Sequence[GroupStats]) -> str:
     """Table I: NDOP container optimisation, no buffer, one row per category (and class setting)."""
-    chosen = [g for g in groups if g.key.mode == "ndop" and g.key.buffer == 0 and g.key.scope == "optimise"]
+    chosen = [g for g in groups if paper_table(g.key) is PAPER_TABLE_I]
     return _paper_table(chosen, PAPER_TABLE_I) if chosen else "(no NDOP container-optimisation rows)"
 
 
 def table_two(groups: Sequence[GroupStats]) -> str:
     """Table II: QOP in a fixed container, no buffer."""
-    chosen = [g for g in groups if g.key.mode == "qop" and g.key.buffer == 0 and g.key.scope != "optimise"]
+    chosen = [g for g in groups if paper_table(g.key) is PAPER_TABLE_II]
     if not chosen:
         return "(no QOP rows in a fixed container)"
     body = []
