@@ -109,3 +109,11 @@ def test_a_kept_container_with_fixed_items_answers_as_a_fresh_build() -> None:
     assert _answer(planner.plan(items, container, fixed=fewer)) == _answer(
         HeightmapPlanner().plan(items, container, fixed=fewer))
     assert len(planner._fixed_piles) == 2
+    # one item more than a kept prefix: its pile is the kept one's copy with that item placed
+    more = {v: first.poses[v] for v in first.order[:3]}
+    placed: list[str] = []
+    accept = planner._accept
+    planner._accept = lambda pile, v, *rest: placed.append(v) or accept(pile, v, *rest)
+    assert _answer(planner.plan(items, container, fixed=more)) == _answer(
+        HeightmapPlanner().plan(items, container, fixed=more))
+    assert placed[0] == first.order[2] and first.order[0] not in placed and first.order[1] not in placed

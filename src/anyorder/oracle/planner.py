@@ -526,23 +526,33 @@ class HeightmapPlanner:
     def _start_pile(
         self, container: Container, fixed: Mapping[ItemId, Pose], shapes: Mapping[ItemId, ItemShape]
     ) -> _Pile:
-        """The container with the fixed items in it, in their order.
+        """The container with the fixed items in it, placed in their order.
 
         A function of the container, the fixed items (id, mesh, mass, pose) in order and the planner's settings
-        alone; kept (QOP asks the same prefix of its policy tree again and again) and given as a copy.
+        alone, so it is kept and given as a copy; a new one starts from the kept pile of its longest kept
+        prefix (QOP asks for plans around the prefixes of its policy tree, each a node's parent's and one item
+        more) and places the rest, as a fresh build would after that prefix.
         """
-        key = (container, tuple((v, id(shapes[v].mesh), shapes[v].mass, pose) for v, pose in fixed.items()))
-        kept = self._fixed_piles.get(key)
-        if kept is None or any(mesh is not shapes[v].mesh for v, mesh in zip(fixed, kept[0])):
+        entries = tuple((v, id(shapes[v].mesh), shapes[v].mass, pose) for v, pose in fixed.items())
+        meshes = tuple(shapes[v].mesh for v in fixed)
+        start = 0
+        pile = None
+        for length in range(len(entries), 0, -1):
+            kept = self._fixed_piles.get((container, entries[:length]))
+            if kept is not None and all(a is b for a, b in zip(kept[0], meshes)):  # the ids are still theirs
+                self._fixed_piles.move_to_end((container, entries[:length]))
+                start, pile = length, kept[1].snapshot()
+                break
+        if pile is None:
             pile = _Pile(container, Heightmap(container, self.resolution), CollisionScene())
-            for v, pose in fixed.items():
-                self._accept(pile, v, place(shapes[v], pose), pose, None, None)
-            kept = (tuple(shapes[v].mesh for v in fixed), pile)  # the meshes held: their ids stay theirs
-            self._fixed_piles[key] = kept
-            while len(self._fixed_piles) > _FIXED_PILES:
-                self._fixed_piles.popitem(last=False)
-        self._fixed_piles.move_to_end(key)
-        return kept[1].snapshot()
+        if start == len(entries):
+            return pile
+        for v, pose in list(fixed.items())[start:]:
+            self._accept(pile, v, place(shapes[v], pose), pose, None, None)
+        self._fixed_piles[(container, entries)] = (meshes, pile.snapshot())  # the meshes held: their ids stay theirs
+        while len(self._fixed_piles) > _FIXED_PILES:
+            self._fixed_piles.popitem(last=False)
+        return pile
 
     def _pack_unbuffered(
         self,
