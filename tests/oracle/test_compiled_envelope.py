@@ -1,9 +1,10 @@
-"""Vertical-line heights found in one compiled pass are the heights of the pair listing, bit for bit.
+"""Vertical-line heights and ray crossings found in one compiled pass are those of the pair listing, bit for bit.
 
 ``TriangleGrid.envelope`` finds each point's bucket (or sub-cell) inside its compiled loop, and
 ``fresh_envelope`` also builds the grid's numbers and bucket index there, for a triangle set asked once.  Both
 must give exactly what the grid's pair listing (``covering``, its buckets found in arrays) gives: the greatest
-(least) height over the pairs of each point, and the first triangle of that height.
+(least) height over the pairs of each point, and the first triangle of that height.  ``TriangleGrid.crossings``
+counts the pairs above each point (the ray parity of ``contains_points``) the same way.
 """
 
 from __future__ import annotations
@@ -104,3 +105,17 @@ def test_fresh_envelope_equals_a_new_grid_on_random_triangle_sets(corners, seed,
 def test_fresh_envelope_refuses_a_widening_the_grid_refuses():
     with pytest.raises(ValueError, match="at most 1e-7"):
         fresh_envelope(np.zeros((1, 3, 3)), np.zeros((1, 2)), 1e-6, True)
+
+
+def test_crossings_equal_the_pairs_above_each_point_on_first_and_later_queries(meshes):
+    rng = np.random.default_rng(33)
+    for mesh in meshes:
+        triangles = np.asarray(mesh.vertices)[np.asarray(mesh.faces)]
+        grid, listing = TriangleGrid(triangles), TriangleGrid(triangles)
+        lo, hi = triangles.reshape(-1, 3).min(axis=0) - 0.01, triangles.reshape(-1, 3).max(axis=0) + 0.01
+        for query in range(3):
+            points = np.concatenate([rng.uniform(lo, hi, (400, 3)), triangles[:, 0], triangles[:, :2].mean(axis=1)])
+            point, _, z = listing.covering(points[:, :2], 0.0)
+            expected = np.bincount(point[z > points[point, 2]], minlength=len(points))
+            assert np.array_equal(grid.crossings(points, 0.0), expected), query
+            assert (expected % 2 == 1).any() and (expected % 2 == 0).any()

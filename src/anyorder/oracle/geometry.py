@@ -742,7 +742,5 @@ def contains_points(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
     """
     points = np.asarray(points, dtype=float).reshape(-1, 3)
     grid, _ = mesh_grid(mesh, "all")
-    pts, _, z = grid.covering(points[:, :2] + _RAY_SHIFT, eps=0.0)
-    above = z > points[pts, 2]
-    crossings = np.bincount(pts[above], minlength=len(points))
-    return crossings % 2 == 1
+    shifted = np.column_stack([points[:, :2] + _RAY_SHIFT, points[:, 2]])
+    return grid.crossings(shifted, eps=0.0) % 2 == 1

@@ -25,6 +25,7 @@ from anyorder.oracle.triangle_kernel import bucket_members as _bucket_members
 from anyorder.oracle.triangle_kernel import covering_pairs as _covering_pairs
 from anyorder.oracle.triangle_kernel import grid_envelope as _grid_envelope
 from anyorder.oracle.triangle_kernel import fine_members as _fine_members
+from anyorder.oracle.triangle_kernel import grid_crossings as _grid_crossings
 from anyorder.oracle.triangle_kernel import fresh_envelope as _fresh_envelope
 
 _MAX_CELLS_PER_AXIS = 256
@@ -279,6 +280,30 @@ class TriangleGrid:
                                 _SUB if fine else 0, heights, best)
         self._queries += 1 if inside else 0
         return heights, best
+
+    def crossings(self, points: np.ndarray, eps: float) -> np.ndarray:
+        """Per point (N, 3), how many of the triangles :meth:`covering` pairs it with (by its x, y) lie above it:
+        the crossings of a vertical ray upwards, counted in the compiled loop without listing the pairs.
+
+        Examples
+        --------
+        >>> tri = np.array([[[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0]],
+        ...                 [[0.0, 0.0, 2.0], [1.0, 0.0, 2.0], [0.0, 1.0, 2.0]]])
+        >>> TriangleGrid(tri).crossings(np.array([[0.2, 0.2, 0.0], [0.2, 0.2, 1.5], [0.9, 0.9, 0.0]]), 0.0).tolist()
+        [2, 1, 0]
+        """
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        if len(points) == 0 or len(self.members) == 0:
+            return np.zeros(len(points), dtype=np.int64)
+        if abs(eps) > 1e-7:
+            raise ValueError(f"covering widens triangles by at most 1e-7, got eps={eps!r}")
+        fine = self._queries >= 1  # as in envelope: the finer index once the grid was asked before
+        start, members = self._fine_index() if fine else (self.start, self.members)
+        self._queries += 1
+        return _grid_crossings(np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]),
+                               np.ascontiguousarray(points[:, 2]), float(self.origin[0]), float(self.origin[1]),
+                               float(self.cell), int(self.shape[0]), int(self.shape[1]), start, members, self._rows(),
+                               float(eps), _SUB if fine else 0)
 
     def _rows(self) -> np.ndarray:
         """The widened boxes (:meth:`_boxes`) and the triangle terms (:meth:`_triangle_terms`) side by side, one

@@ -158,6 +158,25 @@ def fresh_envelope(triangles, xs, ys, eps, highest, max_cells_per_axis):  # prag
     return heights
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _point_bucket(px, py, origin_x, origin_y, cell, shape_x, shape_y, sub):  # pragma: no cover
+    """The bucket of a point (with ``sub`` > 0 its sub-cell of the finer index), -1 outside the grid: the
+    floating-point operations of ``TriangleGrid._buckets`` and ``_sub``."""
+    if not (px >= origin_x - 1e-12 and px <= origin_x + shape_x * cell + 1e-12
+            and py >= origin_y - 1e-12 and py <= origin_y + shape_y * cell + 1e-12):
+        return -1
+    qx = (px - origin_x) / cell
+    qy = (py - origin_y) / cell
+    bx = min(max(np.int64(np.floor(qx)), 0), shape_x - 1)
+    by = min(max(np.int64(np.floor(qy)), 0), shape_y - 1)
+    b = bx * shape_y + by
+    if sub > 0:
+        sx = _sub_cell(px, origin_x, cell, bx, sub)
+        sy = _sub_cell(py, origin_y, cell, by, sub)
+        b = b * (sub * sub) + sx * sub + sy
+    return b
+
+
 @njit(cache=True, nogil=True)
 def grid_envelope(xs, ys, origin_x, origin_y, cell, shape_x, shape_y, start, members, rows, eps, highest, sub,
                   heights, best):  # pragma: no cover
@@ -167,26 +186,14 @@ def grid_envelope(xs, ys, origin_x, origin_y, cell, shape_x, shape_y, start, mem
     :meth:`~anyorder.oracle.triangle_grid.TriangleGrid._buckets` (and, with ``sub``, ``_sub``: the finer
     index's sub-cells, ``sub`` per side): fills ``heights`` and ``best`` and returns how many points lie inside
     the grid."""
-    low_x, low_y = origin_x - 1e-12, origin_y - 1e-12
-    high_x, high_y = origin_x + shape_x * cell + 1e-12, origin_y + shape_y * cell + 1e-12
     one_eps = 1.0 + eps
     inside = 0
     for p in range(len(xs)):
         px, py = xs[p], ys[p]
-        if not (px >= low_x and px <= high_x and py >= low_y and py <= high_y):
+        b = _point_bucket(px, py, origin_x, origin_y, cell, shape_x, shape_y, sub)
+        if b < 0:
             continue
         inside += 1
-        qx = (px - origin_x) / cell
-        qy = (py - origin_y) / cell
-        bx = min(max(np.int64(np.floor(qx)), 0), shape_x - 1)
-        by = min(max(np.int64(np.floor(qy)), 0), shape_y - 1)
-        b = bx * shape_y + by
-        if sub > 0:
-            fx = min(max(qx - bx, -1.0), 2.0)
-            fy = min(max(qy - by, -1.0), 2.0)
-            sx = min(max(np.int64(np.floor(fx * sub)), 0), sub - 1)
-            sy = min(max(np.int64(np.floor(fy * sub)), 0), sub - 1)
-            b = b * (sub * sub) + sx * sub + sy
         found = -1
         value = np.nan
         for s in range(start[b], start[b + 1]):
@@ -249,3 +256,23 @@ def fine_members(c_lo, c_hi, boxes, origin_x, origin_y, cell, width, keys, sub):
     members = np.empty(start[keys], dtype=np.int64)
     _fine_pass(c_lo, c_hi, boxes, origin_x, origin_y, cell, width, sub, count, start[:-1].copy(), members)
     return start, members
+
+
+@njit(cache=True, nogil=True)
+def grid_crossings(xs, ys, zs, origin_x, origin_y, cell, shape_x, shape_y, start, members, rows, eps,
+                   sub):  # pragma: no cover
+    """Per point, how many of the triangles :func:`covering_pairs` pairs it with lie above it (height greater
+    than ``zs``), the points' buckets (and with ``sub`` their sub-cells) found as in :func:`grid_envelope`; the
+    count of a vertical ray's crossings, whatever order the pairs come in."""
+    one_eps = 1.0 + eps
+    counts = np.zeros(len(xs), dtype=np.int64)
+    for p in range(len(xs)):
+        px, py = xs[p], ys[p]
+        b = _point_bucket(px, py, origin_x, origin_y, cell, shape_x, shape_y, sub)
+        if b < 0:
+            continue
+        for s in range(start[b], start[b + 1]):
+            hit, z = _pair_height(px, py, rows[members[s]], eps, one_eps)
+            if hit and z > zs[p]:
+                counts[p] += 1
+    return counts
