@@ -11,7 +11,7 @@ import trimesh
 
 from anyorder.model import Item
 from anyorder.oracle import settle, triangle_grid
-from anyorder.oracle.geometry import grid_surface_heights, pose_surface_heights
+from anyorder.oracle.geometry import fresh_surface_heights, pose_surface_heights
 from anyorder.oracle.items import load_shape
 from anyorder.oracle.triangle_grid import PoseFaces, side_grid
 
@@ -40,8 +40,8 @@ def _same_as_side_grid(faces: PoseFaces, mesh: trimesh.Trimesh, pose: np.ndarray
     moved = np.asarray(mesh.vertices) @ pose[:3, :3].T + pose[:3, 3]
     for side in ("top", "bottom"):
         expected = side_grid(moved, np.asarray(mesh.faces), side)
-        got = faces.grid(moved, pose[:3, :3], side)
-        assert np.array_equal(got.triangles, expected.triangles)
+        got = faces.triangles(moved, pose[:3, :3], side)
+        assert np.array_equal(got, expected.triangles)
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -120,5 +120,5 @@ def test_settling_asks_the_underside_of_the_grid_side_grid_builds(meshes):
         lo, hi = moved.min(axis=0)[:2] - 0.01, moved.max(axis=0)[:2] + 0.01
         points = np.concatenate([rng.uniform(lo, hi, (800, 2)), moved[:, :2]])
         expected = pose_surface_heights(moved, np.asarray(mesh.faces), points, "bottom")
-        got = grid_surface_heights(faces.grid(moved, pose[:3, :3], "bottom"), points, "bottom")
+        got = fresh_surface_heights(faces.triangles(moved, pose[:3, :3], "bottom"), points, "bottom")
         assert np.array_equal(got, expected, equal_nan=True)

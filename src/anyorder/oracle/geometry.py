@@ -654,26 +654,9 @@ def pose_surface_heights(vertices: np.ndarray, faces: np.ndarray, points_xy: np.
     return _envelope(side_grid(vertices, faces, side), points, highest=(side == "top"))[0]
 
 
-def grid_surface_heights(grid: TriangleGrid, points_xy: np.ndarray, side: str = "top") -> np.ndarray:
-    """:func:`pose_surface_heights` on a grid already built for the pose (for example by
-    :meth:`~anyorder.oracle.triangle_grid.PoseFaces.grid`, which chooses the faces :func:`side_grid` chooses).
-
-    Examples
-    --------
-    >>> import trimesh
-    >>> from anyorder.oracle.triangle_grid import side_grid
-    >>> box = trimesh.creation.box((0.2, 0.2, 0.1))
-    >>> grid = side_grid(box.vertices, box.faces, "bottom")
-    >>> grid_surface_heights(grid, np.array([[0.0, 0.0], [0.5, 0.5]]), "bottom").round(6).tolist()
-    [-0.05, nan]
-    """
-    points = np.asarray(points_xy, dtype=float).reshape(-1, 2)
-    return _envelope(grid, points, highest=(side == "top"))[0]
-
-
 def fresh_surface_heights(triangles: np.ndarray, points_xy: np.ndarray, side: str = "top") -> np.ndarray:
-    """:func:`grid_surface_heights` on ``TriangleGrid(triangles)``, the same floats, without the grid's arrays: for
-    triangles asked about once (an item's underside at one pose of many settling tries,
+    """:func:`pose_surface_heights` of a mesh's triangles on one side, ``TriangleGrid(triangles)``'s heights, the
+    same floats, without the grid's arrays: for triangles asked about once (an item's underside at one pose of many settling tries,
     :meth:`~anyorder.oracle.triangle_grid.PoseFaces.triangles`).
 
     Examples

@@ -412,7 +412,7 @@ class PoseFaces:
     >>> box = trimesh.creation.box((0.2, 0.2, 0.1))
     >>> turn = trimesh.transformations.rotation_matrix(0.3, [1.0, 0.5, 0.0])[:3, :3]
     >>> moved = np.asarray(box.vertices) @ turn.T + [0.1, 0.2, 0.3]
-    >>> kept = PoseFaces(box.vertices, box.faces).grid(moved, turn, "bottom").triangles
+    >>> kept = PoseFaces(box.vertices, box.faces).triangles(moved, turn, "bottom")
     >>> bool(np.array_equal(kept, side_grid(moved, box.faces, "bottom").triangles))
     True
     """
@@ -472,9 +472,6 @@ class PoseFaces:
         """The triangles of :func:`side_grid` of the mesh at ``moved``, (T, 3, 3): the same ones in the same order."""
         return np.asarray(moved, dtype=np.float64)[self.faces[self.kept(moved, rotation, side)]]
 
-    def grid(self, moved: np.ndarray, rotation: np.ndarray, side: str) -> TriangleGrid:
-        """:func:`side_grid` of the mesh at ``moved``: the same triangles in the same order."""
-        return TriangleGrid(self.triangles(moved, rotation, side))
 
 
 def _side_pick(triangles: np.ndarray, side: str) -> np.ndarray:
