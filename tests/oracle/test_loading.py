@@ -271,3 +271,31 @@ def test_the_recorded_apple_blocks_the_soup_at_the_planners_tolerance_as_the_che
     apple, soup, box = _apple_beside_soup()
     assert loading_obstructions(soup, None, [apple], box) == ["apple"]
     assert loading_obstructions(soup, None, [], box) == []
+
+
+def test_sweep_walls_rise_from_the_rim_that_unique_rows_find():
+    """The rim of the downward faces (edges of exactly one of them), found from one integer per edge, is the one
+    numpy's unique rows give, edge for edge, on scanned meshes turned as settling turns them."""
+    import warnings
+
+    from anyorder.model import Item
+    from anyorder.oracle.items import load_shape
+    from anyorder.oracle.loading import sweep_walls
+
+    rng = np.random.default_rng(41)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        meshes = [load_shape(Item("m", src)).mesh for src in ("ycb:025_mug", "ycb:003_cracker_box", "ycb:051_large_clamp")]
+    for mesh in meshes:
+        for _ in range(4):
+            turn = trimesh.transformations.rotation_matrix(rng.uniform(0, 0.2), rng.normal(size=3))[:3, :3]
+            turned = trimesh.Trimesh(np.asarray(mesh.vertices) @ turn.T, mesh.faces, process=False)
+            down = np.asarray(turned.faces)[np.asarray(turned.face_normals)[:, 2] < -1e-12]
+            edges = np.concatenate([down[:, [0, 1]], down[:, [1, 2]], down[:, [2, 0]]])
+            _, inverse, counts = np.unique(np.sort(edges, axis=1), axis=0, return_inverse=True, return_counts=True)
+            rim = edges[counts[inverse.ravel()] == 1]
+            walls = sweep_walls(turned, 0.3)
+            n = len(turned.vertices)
+            assert len(rim) > 0 and len(walls.faces) == len(down) + 2 * len(rim)
+            assert np.array_equal(walls.faces[len(down): len(down) + len(rim)],
+                                  np.c_[rim[:, 0], rim[:, 1], rim[:, 1] + n])

@@ -119,9 +119,12 @@ def sweep_walls(mesh: trimesh.Trimesh, lift: float = LIFT) -> trimesh.Trimesh:
     vertices = np.asarray(mesh.vertices, dtype=float)
     down = np.asarray(mesh.faces)[np.asarray(mesh.face_normals)[:, 2] < -1e-12]
     edges = np.concatenate([down[:, [0, 1]], down[:, [1, 2]], down[:, [2, 0]]])
-    _, inverse, counts = np.unique(np.sort(edges, axis=1), axis=0, return_inverse=True, return_counts=True)
-    rim = edges[counts[inverse.ravel()] == 1]
     n = len(vertices)
+    ends = np.sort(edges, axis=1)
+    # each undirected edge as one integer (the same groups as unique rows, without numpy's slow row sort)
+    _, inverse, counts = np.unique(ends[:, 0].astype(np.int64) * n + ends[:, 1], return_inverse=True,
+                                   return_counts=True)
+    rim = edges[counts[inverse] == 1]
     quads = np.concatenate([np.c_[rim[:, 0], rim[:, 1], rim[:, 1] + n], np.c_[rim[:, 0], rim[:, 1] + n, rim[:, 0] + n]])
     return trimesh.Trimesh(np.concatenate([vertices, vertices + [0.0, 0.0, lift]]), np.concatenate([down, quads]),
                            process=False)
