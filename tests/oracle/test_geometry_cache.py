@@ -192,6 +192,16 @@ def test_suction_grasps_asked_in_chunks_equal_one_rim_at_a_time(shapes, seed):
             assert all(np.array_equal(a, b) for a, b in zip(batched, expected))
 
 
+@pytest.mark.parametrize("shape", [(2500, 3), (40, 8), (1, 2), (300, 1)])
+def test_column_extremes_equal_the_reductions_down_the_columns(shape):
+    rng = np.random.default_rng(9)
+    values = rng.normal(size=shape)
+    values[1::2] = values[0]  # rows repeated: ties in every column
+    low, high = triangle_grid.column_extremes(values)
+    assert np.array_equal(low, values.min(axis=0)) and np.array_equal(high, values.max(axis=0))
+    assert np.array_equal(triangle_grid.column_extremes(values[:, :1])[0], values[:, :1].min(axis=0))
+
+
 @pytest.mark.parametrize("shape", [(500, 3, 2), (500, 3, 3), (300, 2, 3), (200, 3), (100, 2)])
 def test_triangle_and_edge_extremes_equal_the_reductions(shape):
     rng = np.random.default_rng(7)

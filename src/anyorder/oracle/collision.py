@@ -33,7 +33,7 @@ from anyorder.model import Container
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.geometry import contains_points
 from anyorder.oracle.offset import PlacedOffset, offsets_meet, placed_offset, planner_offset
-from anyorder.oracle.triangle_grid import corner_extremes
+from anyorder.oracle.triangle_grid import column_extremes, corner_extremes
 
 DEFAULT_TOLERANCE = 0.0005
 WALL_THICKNESS = 0.05
@@ -96,8 +96,7 @@ def contained(mesh: trimesh.Trimesh, container: Container, tolerance: float = DE
     >>> contained(box, Container("c", 0.1, 0.2, 0.2)), contained(box, Container("c", 0.09, 0.2, 0.2))
     (True, False)
     """
-    lo = np.asarray(mesh.vertices).min(axis=0)
-    hi = np.asarray(mesh.vertices).max(axis=0)
+    lo, hi = column_extremes(np.asarray(mesh.vertices))
     top = np.array([container.length, container.width, container.height])
     bound = tolerance - _ROUNDING
     return bool(np.all(lo >= -bound) and np.all(hi <= top + bound))

@@ -105,6 +105,7 @@ from anyorder.oracle.loading import loading_blocked, loading_obstructions
 from anyorder.oracle.request import check_request, linear_extension
 from anyorder.oracle.settle import Settled, out_of_reach, settle
 from anyorder.oracle.stability import pile_equilibrium
+from anyorder.oracle.triangle_grid import column_extremes
 
 # Rasterised orientations by (source, mass, density, yaw steps, resolution), least recently used first.
 _MAPS_CACHE: OrderedDict[tuple, tuple[trimesh.Trimesh, list[OrientedMaps]]] = OrderedDict()
@@ -897,7 +898,8 @@ class HeightmapPlanner:
         centre = m.shift[:2] / self.resolution
         reach = corners @ _DIRECTIONS.T
         offset = centre @ _DIRECTIONS.T
-        return bool(np.all(reach.max(axis=0) >= offset) and np.all(reach.min(axis=0) <= offset))
+        low, high = column_extremes(reach)
+        return bool(np.all(high >= offset) and np.all(low <= offset))
 
     def _settle(self, pile: _Pile, shape: ItemShape, start: np.ndarray, drop_limit: float) -> Settled:
         """Settle the item from ``start`` onto the floor and the bodies placed (:mod:`anyorder.oracle.settle`).

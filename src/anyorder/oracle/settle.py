@@ -47,7 +47,7 @@ import trimesh
 
 from anyorder.oracle.base import TOUCH_TOLERANCE
 from anyorder.oracle.geometry import fresh_surface_heights, support_margin, surface_heights
-from anyorder.oracle.triangle_grid import PoseFaces
+from anyorder.oracle.triangle_grid import PoseFaces, column_extremes
 
 SETTLE_CLEARANCE = 5e-5
 """Metres: a settled item is left this far above the surface it was lowered or turned onto."""
@@ -259,7 +259,7 @@ class _Gaps:
         rotation, shift = transform[:3, :3], transform[:3, 3]
         facing = _facing(self.faces, len(self.vertices), self.owner, self.normals @ rotation[2], down=True)
         points = self.local[facing] @ rotation.T + shift
-        lo, hi = points.min(axis=0), points.max(axis=0)
+        lo, hi = column_extremes(points)
         self.box_low, self.box_high = np.minimum(self.box_low, lo), np.maximum(self.box_high, hi)
         below = np.zeros(len(points))  # the floor
         under = []
