@@ -119,3 +119,23 @@ def test_crossings_equal_the_pairs_above_each_point_on_first_and_later_queries(m
             expected = np.bincount(point[z > points[point, 2]], minlength=len(points))
             assert np.array_equal(grid.crossings(points, 0.0), expected), query
             assert (expected % 2 == 1).any() and (expected % 2 == 0).any()
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(0, 2**31), st.integers(0, 400), st.floats(-0.2, 1.2), st.floats(0.0, 1.0), st.floats(-0.2, 1.2),
+       st.floats(0.0, 1.0), st.floats(-0.2, 1.2))
+def test_settlings_box_query_equals_the_array_version(seed, count, lo_x, width, lo_y, depth, hi_z):
+    """The support points inside a box, from the compiled loop, are those of the slice of the x order sorted back
+    and the y and z masks, in the same order (ties in x and points on the box's faces included)."""
+    from anyorder.oracle.triangle_kernel import points_in_box
+
+    rng = np.random.default_rng(seed)
+    points = np.round(rng.uniform(0.0, 1.0, (count, 3)), 2)  # coarse: many ties and points on the faces
+    by_x = np.argsort(points[:, 0], kind="stable")
+    xs = points[by_x, 0]
+    lo, hi = np.array([lo_x, lo_y]), np.array([lo_x + width, lo_y + depth, hi_z])
+    pick = np.sort(by_x[np.searchsorted(xs, lo[0], side="left"): np.searchsorted(xs, hi[0], side="right")])
+    theirs = points[pick]
+    expected = theirs[(theirs[:, 1] >= lo[1]) & (theirs[:, 1] <= hi[1]) & (theirs[:, 2] <= hi[2])]
+    got = points_in_box(points, by_x, xs, lo[0], lo[1], hi[0], hi[1], hi[2])
+    assert got.shape == expected.shape and np.array_equal(got, expected)

@@ -48,6 +48,7 @@ import trimesh
 from anyorder.oracle.base import TOUCH_TOLERANCE
 from anyorder.oracle.geometry import fresh_surface_heights, support_margin, surface_heights
 from anyorder.oracle.triangle_grid import PoseFaces, column_extremes
+from anyorder.oracle.triangle_kernel import points_in_box
 
 SETTLE_CLEARANCE = 5e-5
 """Metres: a settled item is left this far above the surface it was lowered or turned onto."""
@@ -195,9 +196,7 @@ def _upper_within(mesh: trimesh.Trimesh, lo: np.ndarray, hi: np.ndarray) -> np.n
     """The upper sample points of a support (:func:`_upper`) with ``lo <= x, y <= hi`` and ``z <= hi[2]``, in
     their own order (a slice of the x order, then sorted back)."""
     upper, by_x, xs = _upper(mesh)
-    pick = np.sort(by_x[np.searchsorted(xs, lo[0], side="left") : np.searchsorted(xs, hi[0], side="right")])
-    theirs = upper[pick]
-    return theirs[(theirs[:, 1] >= lo[1]) & (theirs[:, 1] <= hi[1]) & (theirs[:, 2] <= hi[2])]
+    return points_in_box(upper, by_x, xs, float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]), float(hi[2]))
 
 
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:

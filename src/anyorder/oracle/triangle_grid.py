@@ -24,6 +24,7 @@ import trimesh
 from anyorder.oracle.triangle_kernel import bucket_members as _bucket_members
 from anyorder.oracle.triangle_kernel import covering_pairs as _covering_pairs
 from anyorder.oracle.triangle_kernel import grid_envelope as _grid_envelope
+from anyorder.oracle.triangle_kernel import points_in_box as _points_in_box
 from anyorder.oracle.triangle_kernel import fine_members as _fine_members
 from anyorder.oracle.triangle_kernel import grid_crossings as _grid_crossings
 from anyorder.oracle.triangle_kernel import fresh_envelope as _fresh_envelope
@@ -350,7 +351,8 @@ def fresh_envelope(triangles: np.ndarray, points: np.ndarray, eps: float, highes
 
 
 def compile_kernels() -> None:
-    """Compile (a machine's first use) or load from numba's disk cache the grid's compiled loops, now.
+    """Compile (a machine's first use) or load from numba's disk cache the grid's compiled loops (and settling's
+    box query of support points), now.
 
     A caller that times its work (``batch --cpu-limit``) calls this first, so the one-time cost is not
     counted as the work's.  The loops are compiled for the argument types a grid passes them.
@@ -362,8 +364,14 @@ def compile_kernels() -> None:
     grid = TriangleGrid(np.array([[[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0]]]))
     points = np.array([[0.2, 0.2], [0.9, 0.9]])
     grid.covering(points, eps=0.0)
-    grid.envelope(points, eps=0.0, highest=True)
+    for _ in range(2):  # the whole buckets, then the finer index (its compiled counting sort and sub-cells)
+        grid.envelope(points, eps=0.0, highest=True)
+        grid.crossings(np.column_stack([points, np.zeros(len(points))]), eps=0.0)
+    grid.covering(points, eps=0.0)
     fresh_envelope(grid.triangles, points, eps=0.0, highest=True)
+    corners = grid.triangles[0]
+    order = np.argsort(corners[:, 0], kind="stable")
+    _points_in_box(corners, order, corners[order, 0], 0.0, 0.0, 1.0, 1.0, 1.0)  # settling's support points
 
 def _facing(mesh: trimesh.Trimesh, side: str) -> np.ndarray:
     """Indices of the faces a vertical ray can first meet from above ("top"), below ("bottom"), or all."""

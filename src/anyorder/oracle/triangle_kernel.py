@@ -276,3 +276,21 @@ def grid_crossings(xs, ys, zs, origin_x, origin_y, cell, shape_x, shape_y, start
             if hit and z > zs[p]:
                 counts[p] += 1
     return counts
+
+
+@njit(cache=True, nogil=True)
+def points_in_box(points, by_x, xs, lo_x, lo_y, hi_x, hi_y, hi_z):  # pragma: no cover
+    """The rows of ``points`` (N, 3) with ``lo_x <= x <= hi_x``, ``lo_y <= y <= hi_y`` and ``z <= hi_z``, in their
+    own order: the run of ``by_x`` (the rows' order by x, ``xs`` their x in that order) between the x bounds, sorted
+    back, then the y and z tests (the comparisons of ``settle._upper_within``)."""
+    first = np.searchsorted(xs, lo_x, side="left")
+    last = np.searchsorted(xs, hi_x, side="right")
+    pick = np.sort(by_x[first:last])
+    out = np.empty((len(pick), 3))
+    n = 0
+    for index in pick:
+        y, z = points[index, 1], points[index, 2]
+        if y >= lo_y and y <= hi_y and z <= hi_z:
+            out[n, 0], out[n, 1], out[n, 2] = points[index, 0], y, z
+            n += 1
+    return out[:n]
