@@ -656,8 +656,8 @@ def pose_surface_heights(vertices: np.ndarray, faces: np.ndarray, points_xy: np.
 
 def fresh_surface_heights(triangles: np.ndarray, points_xy: np.ndarray, side: str = "top") -> np.ndarray:
     """:func:`pose_surface_heights` of a mesh's triangles on one side, ``TriangleGrid(triangles)``'s heights, the
-    same floats, without the grid's arrays: for triangles asked about once (an item's underside at one pose of many settling tries,
-    :meth:`~anyorder.oracle.triangle_grid.PoseFaces.triangles`).
+    same floats, without the grid's arrays: for triangles asked about once (an item's underside at one pose of
+    many settling tries, :meth:`~anyorder.oracle.triangle_grid.PoseFaces.triangles`).
 
     Examples
     --------

@@ -23,11 +23,11 @@ import trimesh
 
 from anyorder.oracle.triangle_kernel import bucket_members as _bucket_members
 from anyorder.oracle.triangle_kernel import covering_pairs as _covering_pairs
+from anyorder.oracle.triangle_kernel import fine_members as _fine_members
+from anyorder.oracle.triangle_kernel import fresh_envelope as _fresh_envelope
+from anyorder.oracle.triangle_kernel import grid_crossings as _grid_crossings
 from anyorder.oracle.triangle_kernel import grid_envelope as _grid_envelope
 from anyorder.oracle.triangle_kernel import points_in_box as _points_in_box
-from anyorder.oracle.triangle_kernel import fine_members as _fine_members
-from anyorder.oracle.triangle_kernel import grid_crossings as _grid_crossings
-from anyorder.oracle.triangle_kernel import fresh_envelope as _fresh_envelope
 
 _MAX_CELLS_PER_AXIS = 256
 _SUB = 3  # sub-cells per bucket side of the finer index a grid queried more than once builds
@@ -66,6 +66,12 @@ def corner_extremes(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     for corner in range(2, values.shape[1]):
         low, high = np.minimum(low, values[:, corner]), np.maximum(high, values[:, corner])
     return low, high
+
+
+def _check_widening(eps: float) -> None:
+    """Refuse a widening beyond what the grid's widened boxes allow for (1e-7 in barycentric terms)."""
+    if abs(eps) > 1e-7:
+        raise ValueError(f"covering widens triangles by at most 1e-7, got eps={eps!r}")
 
 
 class TriangleGrid:
@@ -228,8 +234,7 @@ class TriangleGrid:
         against: the whole buckets on a grid's first query, the finer index after (the same answers)."""
         if len(points) == 0 or len(self.members) == 0:
             return None
-        if abs(eps) > 1e-7:
-            raise ValueError(f"covering widens triangles by at most 1e-7, got eps={eps!r}")
+        _check_widening(eps)
         near, bucket = self._buckets(points)
         if len(near) == 0:
             return None
@@ -284,16 +289,9 @@ class TriangleGrid:
         best = np.full(len(points), -1, dtype=np.int64)
         if len(points) == 0 or len(self.members) == 0:
             return heights, best
-        if abs(eps) > 1e-7:
-            raise ValueError(f"covering widens triangles by at most 1e-7, got eps={eps!r}")
-        # the buckets found in the compiled loop (the same as _pairs_source's); a grid asked before is asked through
-        # its finer index, which gives the same answers (built here even if none of these points lies inside)
-        fine = self._queries >= 1
-        start, members = self._fine_index() if fine else (self.start, self.members)
+        _check_widening(eps)
         inside = _grid_envelope(np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]),
-                                float(self.origin[0]), float(self.origin[1]), float(self.cell), int(self.shape[0]),
-                                int(self.shape[1]), start, members, self._rows(), float(eps), bool(highest),
-                                _SUB if fine else 0, heights, best)
+                                *self._compiled_index(), self._rows(), float(eps), bool(highest), heights, best)
         self._queries += 1 if inside else 0
         return heights, best
 
@@ -311,15 +309,20 @@ class TriangleGrid:
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         if len(points) == 0 or len(self.members) == 0:
             return np.zeros(len(points), dtype=np.int64)
-        if abs(eps) > 1e-7:
-            raise ValueError(f"covering widens triangles by at most 1e-7, got eps={eps!r}")
-        fine = self._queries >= 1  # as in envelope: the finer index once the grid was asked before
-        start, members = self._fine_index() if fine else (self.start, self.members)
+        _check_widening(eps)
+        index = self._compiled_index()
         self._queries += 1
         return _grid_crossings(np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]),
-                               np.ascontiguousarray(points[:, 2]), float(self.origin[0]), float(self.origin[1]),
-                               float(self.cell), int(self.shape[0]), int(self.shape[1]), start, members, self._rows(),
-                               float(eps), _SUB if fine else 0)
+                               np.ascontiguousarray(points[:, 2]), *index, self._rows(), float(eps))
+
+    def _compiled_index(self) -> tuple[float, float, float, int, int, np.ndarray, np.ndarray, int]:
+        """What a compiled query (:meth:`envelope`, :meth:`crossings`) reads of the grid to find each point's
+        bucket itself: its origin, cell and shape, and the bucket index with its sub-cells per side, the whole
+        buckets on a grid's first query and the finer index after (the same answers; built here even when none of
+        the points of the query lies inside)."""
+        start, members, sub = (*self._fine_index(), _SUB) if self._queries >= 1 else (self.start, self.members, 0)
+        return (float(self.origin[0]), float(self.origin[1]), float(self.cell), int(self.shape[0]),
+                int(self.shape[1]), start, members, sub)
 
     def _rows(self) -> np.ndarray:
         """The widened boxes (:meth:`_boxes`) and the triangle terms (:meth:`_triangle_terms`) side by side, one
@@ -328,7 +331,6 @@ class TriangleGrid:
         if self._rows_data is None:
             self._rows_data = np.ascontiguousarray(np.concatenate([self._boxes(), self._triangle_terms()], axis=1))
         return self._rows_data
-
 
 
 def fresh_envelope(triangles: np.ndarray, points: np.ndarray, eps: float, highest: bool) -> np.ndarray:
@@ -342,8 +344,7 @@ def fresh_envelope(triangles: np.ndarray, points: np.ndarray, eps: float, highes
     >>> fresh_envelope(tri, np.array([[0.2, 0.2], [0.9, 0.9]]), 0.0, True).tolist()
     [2.0, nan]
     """
-    if abs(eps) > 1e-7:
-        raise ValueError(f"covering widens triangles by at most 1e-7, got eps={eps!r}")
+    _check_widening(eps)
     points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     triangles = np.ascontiguousarray(np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3))
     return _fresh_envelope(triangles, np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]),
@@ -367,11 +368,11 @@ def compile_kernels() -> None:
     for _ in range(2):  # the whole buckets, then the finer index (its compiled counting sort and sub-cells)
         grid.envelope(points, eps=0.0, highest=True)
         grid.crossings(np.column_stack([points, np.zeros(len(points))]), eps=0.0)
-    grid.covering(points, eps=0.0)
     fresh_envelope(grid.triangles, points, eps=0.0, highest=True)
     corners = grid.triangles[0]
     order = np.argsort(corners[:, 0], kind="stable")
     _points_in_box(corners, order, corners[order, 0], 0.0, 0.0, 1.0, 1.0, 1.0)  # settling's support points
+
 
 def _facing(mesh: trimesh.Trimesh, side: str) -> np.ndarray:
     """Indices of the faces a vertical ray can first meet from above ("top"), below ("bottom"), or all."""
@@ -494,7 +495,6 @@ class PoseFaces:
     def triangles(self, moved: np.ndarray, rotation: np.ndarray, side: str) -> np.ndarray:
         """The triangles of :func:`side_grid` of the mesh at ``moved``, (T, 3, 3): the same ones in the same order."""
         return np.asarray(moved, dtype=np.float64)[self.faces[self.kept(moved, rotation, side)]]
-
 
 
 def _side_pick(triangles: np.ndarray, side: str) -> np.ndarray:

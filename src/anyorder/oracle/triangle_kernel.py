@@ -153,7 +153,7 @@ def fresh_envelope(triangles, xs, ys, eps, highest, max_cells_per_axis):  # prag
         rows[t, 12] = triangles[t, 1, 2] - az
         rows[t, 13] = triangles[t, 2, 2] - az
     start, members = bucket_members(c_lo, c_hi, shape_y, shape_x * shape_y)
-    grid_envelope(xs, ys, origin_x, origin_y, cell, shape_x, shape_y, start, members, rows, eps, highest, 0, heights,
+    grid_envelope(xs, ys, origin_x, origin_y, cell, shape_x, shape_y, start, members, 0, rows, eps, highest, heights,
                   np.full(len(xs), -1, dtype=np.int64))
     return heights
 
@@ -178,7 +178,7 @@ def _point_bucket(px, py, origin_x, origin_y, cell, shape_x, shape_y, sub):  # p
 
 
 @njit(cache=True, nogil=True)
-def grid_envelope(xs, ys, origin_x, origin_y, cell, shape_x, shape_y, start, members, rows, eps, highest, sub,
+def grid_envelope(xs, ys, origin_x, origin_y, cell, shape_x, shape_y, start, members, sub, rows, eps, highest,
                   heights, best):  # pragma: no cover
     """Each point's highest (lowest) height and its triangle, the first of its pairs (in :func:`covering_pairs`'
     order) with the greatest (least) height, a nan height losing to any other (where every pair's height is nan,
@@ -259,8 +259,8 @@ def fine_members(c_lo, c_hi, boxes, origin_x, origin_y, cell, width, keys, sub):
 
 
 @njit(cache=True, nogil=True)
-def grid_crossings(xs, ys, zs, origin_x, origin_y, cell, shape_x, shape_y, start, members, rows, eps,
-                   sub):  # pragma: no cover
+def grid_crossings(xs, ys, zs, origin_x, origin_y, cell, shape_x, shape_y, start, members, sub, rows,
+                   eps):  # pragma: no cover
     """Per point, how many of the triangles :func:`covering_pairs` pairs it with lie above it (height greater
     than ``zs``), the points' buckets (and with ``sub`` their sub-cells) found as in :func:`grid_envelope`; the
     count of a vertical ray's crossings, whatever order the pairs come in."""
