@@ -131,3 +131,20 @@ def test_qop_asks_for_an_offline_plan_only_after_a_search_that_found_none():
     unconstrained = [box for box, fixed, precedences in oracle.log if not fixed and not precedences]
     assert unconstrained == ["s"]
     assert qop.stats["oracle_calls"] == len(oracle.log)
+
+
+def test_a_limit_that_runs_out_between_two_boxes_names_the_box_it_cut():
+    """The offline check in the first box fails just as the time runs out: the row says which box the limit kept
+    from being tried (a timeout), not only the failed check before it."""
+    import time
+
+    class SlowFailure(SyntheticOracle):
+        def plan(self, items, container, **kwargs):
+            time.sleep(0.3)  # past the whole limit, inside the planner's own work
+            return PlanFailure("too small")
+
+    result = optimise_container(_items(2), BOXES, SlowFailure(keep_probability=1.0, seed=0),
+                                CertifyOptions(mode="ndop", time_limit=0.1))
+    assert result.container is None
+    assert [a.outcome for a in result.attempts] == ["offline-failed", "timeout"]
+    assert result.attempts[1].container == "m"  # the next box by cost after the small one

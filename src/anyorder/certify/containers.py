@@ -128,7 +128,8 @@ def optimise_container(
         if best is not None and strategy == "large-to-small" and box.cost >= best[0].cost:
             continue
         left = remaining(deadline)
-        if left is not None and left <= 0:
+        if left is not None and left <= 0:  # the limit came between two boxes: this one is the one it cut
+            attempts.append(Attempt(box.name, "timeout", 0.0))
             break
         if progress:
             progress({"stage": "container", "container": box.name})
