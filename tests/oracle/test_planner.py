@@ -223,10 +223,11 @@ def test_an_item_the_gripper_cannot_hold_fails_with_a_reason():
     dice = [Item("dice", "ycb:062_dice"), Item("brick", "box:0.05,0.05,0.05")]
     planner = _planner()
     first = planner.plan(dice, Container("c", 0.3, 0.2, 0.1))
-    again = planner.plan(dice, Container("c", 0.3, 0.2, 0.1))  # its grasps are kept: the same answer
+    passed_over = planner.stats["ungraspable"]
+    again = planner.plan(dice, Container("c", 0.3, 0.2, 0.1))  # its placement search is kept: the same answer
     for answer in (first, again):
         assert isinstance(answer, PlanFailure) and answer.item == "dice" and "grasp" in answer.reason
-    assert again.reason == first.reason and planner.stats["ungraspable"] > 0
+    assert again.reason == first.reason and passed_over > 0 and planner.stats["placements_reused"] > 0
 
 
 class _LidFirst(HeightmapPlanner):

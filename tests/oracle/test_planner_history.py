@@ -77,7 +77,12 @@ def test_a_planner_that_planned_other_sets_answers_as_a_fresh_one(set_id, box, s
         assert warm.stats.get("ungraspable", 0) > 0
     found = warm.plan(items, container)
     assert _answer(found) == _answer(expected)
-    # the same search, step for step: candidates, verifications, rejections by check, restarts, undone placements
+    assert warm.stats.get("placements_reused", 0) > 0  # it planned this set before: its searches are kept
+    # without the kept placement searches, the same search step for step: candidates, verifications, rejections
+    # by check, restarts, undone placements (the other kept answers change none of it)
+    warm._placements.clear()
+    found = warm.plan(items, container)
+    assert _answer(found) == _answer(expected)
     assert _found(warm.stats) == _found(fresh.stats)
 
 
@@ -117,3 +122,26 @@ def test_a_kept_container_with_fixed_items_answers_as_a_fresh_build() -> None:
     assert _answer(planner.plan(items, container, fixed=more)) == _answer(
         HeightmapPlanner().plan(items, container, fixed=more))
     assert placed[0] == first.order[2] and first.order[0] not in placed and first.order[1] not in placed
+
+
+def test_kept_placement_searches_answer_as_fresh_ones() -> None:
+    """The planner keeps each item's placement search by the pile it met (the items in it, their poses, how each was
+    put in) and gives it again only for the same pile: two orders with a common start share their first placements,
+    an item fixed at a pose is another pile than the same item planned there, and every answer is a fresh planner's."""
+    items, container = _set("5-0009"), _box("large-box")
+    planner = HeightmapPlanner()
+    first = planner.plan(items, container)
+    assert isinstance(first, Plan)
+    order = first.order
+    again = [*order[:2], *reversed(order[2:])]  # the same start, then another order
+    chain = list(zip(again, again[1:]))
+    answer = planner.plan(items, container, precedences=chain)
+    assert planner.stats.get("placements_reused", 0) >= 2  # the first two placements, at least (counted per call)
+    assert _answer(answer) == _answer(HeightmapPlanner().plan(items, container, precedences=chain))
+    fixed = {order[0]: first.poses[order[0]]}
+    seen = len(planner._placements)
+    answer = planner.plan(items, container, fixed=fixed, precedences=chain)
+    assert len(planner._placements) > seen  # the fixed first item is a pile of its own: searched anew
+    assert _answer(answer) == _answer(HeightmapPlanner().plan(items, container, fixed=fixed, precedences=chain))
+    with_prior = planner.plan(items, container, prior=first, precedences=chain)
+    assert _answer(with_prior) == _answer(HeightmapPlanner().plan(items, container, prior=first, precedences=chain))

@@ -120,6 +120,7 @@ _DIRECTIONS = np.array([[np.cos(t), np.sin(t)] for t in np.arange(8) * np.pi / 8
 _SETTLE_MEMO_SIZE = 4096
 _SETTLE_ENTRIES_PER_START = 8
 _FIXED_PILES = 64  # containers with their fixed items kept by a planner
+_PLACEMENT_MEMO_SIZE = 1024  # answers of one item's placement search a planner keeps, least recently asked first
 
 
 def _body_key(body: PlacedBody) -> tuple:
@@ -153,6 +154,16 @@ class _SettleEntry:
                 continue
             return False
         return tuple(found) == self.consulted
+
+
+@dataclass(frozen=True)
+class _PlacementEntry:
+    """One item's placement search answered: why it failed, or what joined the pile (:meth:`_Pile` ``_accept``)."""
+
+    mesh: trimesh.Trimesh  # the item's mesh, and the pile's (held, so that the ids in the key stay theirs)
+    held: tuple[trimesh.Trimesh, ...]
+    reason: str | None
+    accepted: tuple[Any, ...] | None  # (body, pose, verdict, grid) on success
 
 
 def _touching_group(start: ItemId, contacts: Sequence[Any], environment: Sequence[str]) -> set[ItemId]:
@@ -239,13 +250,17 @@ class _Pile:
     order: list[ItemId] = field(default_factory=list)
     # heightmap positions (orientation, i, j) an item may not take: a backtracking search undid them
     banned: dict[ItemId, frozenset[tuple[int, int, int]]] = field(default_factory=dict)
+    # what was put in, in order: (item, id of its mesh, mass, pose, how) with how "fixed", "pose" (placed at a pose
+    # the heightmap rasterises anew) or the heightmap cell (i, j, z) it was placed at; the pile is a function of it
+    trail: tuple[tuple[Any, ...], ...] = ()
+    held: tuple[trimesh.Trimesh, ...] = ()  # the meshes of the trail, in order, so that their ids stay theirs
 
     def snapshot(self) -> _Pile:
         """A copy that :meth:`restore` can bring back (the bodies and meshes themselves are shared)."""
         return _Pile(
             self.container, self.heightmap.copy(), self.scene.copy(), dict(self.bodies), dict(self.poses),
             list(self.contacts), list(self.touching), dict(self.cells), dict(self.ancestors), dict(self.tools),
-            dict(self.grasps), list(self.order), dict(self.banned),
+            dict(self.grasps), list(self.order), dict(self.banned), self.trail, self.held,
         )
 
     def restore(self, saved: _Pile) -> None:
@@ -384,6 +399,8 @@ class HeightmapPlanner:
         self._settled: OrderedDict[tuple, list[_SettleEntry]] = OrderedDict()
         # the container with its fixed items, by container and fixed items (see _start_pile)
         self._fixed_piles: OrderedDict[tuple, tuple[tuple[trimesh.Trimesh, ...], _Pile]] = OrderedDict()
+        # one item's placement answers by the pile's trail and the request (see _place_item)
+        self._placements: OrderedDict[tuple, _PlacementEntry] = OrderedDict()
 
     def reduced_effort(self) -> HeightmapPlanner:
         """A planner for speculative requests: the same settings and caches, no backtracking.
@@ -736,7 +753,36 @@ class HeightmapPlanner:
     # --- one item -------------------------------------------------------------
 
     def _place_item(self, pile: _Pile, shape: ItemShape, prior_pose: Pose | None) -> str | None:
-        """Place one item (prior pose first, then the best candidates); None on success, else why not."""
+        """Place one item (prior pose first, then the best candidates); None on success, else why not.
+
+        The search (:meth:`_search_placement`) is a function of the pile (its trail), the item (mesh, mass), the
+        prior pose, the positions banned for it and the planner's settings alone, so its answer is kept and given
+        again where the same request meets the same pile: restarts, backtracking and the next planner calls
+        (NDOP's orders with a common start, QOP's requests around one node) repeat placements step for step.
+        """
+        v = shape.item.id
+        key = (pile.container, pile.trail, v, id(shape.mesh), shape.mass, prior_pose, pile.banned.get(v, frozenset()))
+        kept = self._placements.get(key)
+        if kept is not None and kept.mesh is shape.mesh and all(a is b for a, b in zip(kept.held, pile.held)):
+            self._placements.move_to_end(key)
+            self.stats["placements_reused"] = self.stats.get("placements_reused", 0) + 1
+        else:
+            reason, accepted = self._search_placement(pile, shape, prior_pose)
+            kept = _PlacementEntry(shape.mesh, pile.held, reason, accepted)
+            self._placements[key] = kept
+            while len(self._placements) > _PLACEMENT_MEMO_SIZE:
+                self._placements.popitem(last=False)
+        if kept.accepted is not None:
+            self._accept(pile, v, *kept.accepted)
+        return kept.reason
+
+    def _search_placement(
+        self, pile: _Pile, shape: ItemShape, prior_pose: Pose | None
+    ) -> tuple[str | None, tuple[Any, ...] | None]:
+        """(None, what :meth:`_accept` takes) for the first placement that passes, else (why not, None).
+
+        The prior pose first, then the best candidates.  The pile is left as it was.
+        """
         v = shape.item.id
         reasons: list[str] = []
         check_planning_deadline(self.stats)
@@ -750,8 +796,7 @@ class HeightmapPlanner:
                 body = place(shape, pose)
                 verdict = self._verify(pile, body, self._grasps(shape, pose))
                 if verdict.reason is None:
-                    self._accept(pile, v, body, pose, verdict, None)
-                    return None
+                    return None, (body, pose, verdict, None)
                 reasons.append(f"prior pose rejected ({verdict.reason})")
             else:
                 self._rejected("settling", settled.reason)
@@ -760,7 +805,7 @@ class HeightmapPlanner:
         candidates = self._candidates(pile, maps, pile.banned.get(v, frozenset()))
         first = next(candidates, None)
         if first is None:
-            return "no free position leaves it inside the container"
+            return "no free position leaves it inside the container", None
         tried: list[_Candidate] = []
         for cand in itertools.chain([first], candidates):
             if len(tried) >= self.max_tries:
@@ -793,13 +838,12 @@ class HeightmapPlanner:
             verdict = self._verify(pile, body, self._grasps(shape, pose))
             if verdict.reason is None:
                 z = float(pose.translation[2] - m.shift[2])
-                self._accept(pile, v, body, pose, verdict, None if settled.turned else (m, cand.i, cand.j, z))
-                return None
+                return None, (body, pose, verdict, None if settled.turned else (m, cand.i, cand.j, z))
             reasons.append(verdict.reason)
         if not reasons:  # every candidate orientation is one the gripper cannot grasp
-            return "the gripper finds no grasp on it in any orientation that fits"
+            return "the gripper finds no grasp on it in any orientation that fits", None
         common = max(set(reasons), key=reasons.count)
-        return f"{len(tried)} best placements rejected, most often: {common}"
+        return f"{len(tried)} best placements rejected, most often: {common}", None
 
     def _scored_candidates(self, pile: _Pile, maps: Sequence[OrientedMaps]) -> Iterator[_Candidate]:
         """Every orientation x position scored; the best few per orientation, best first.
@@ -1089,6 +1133,10 @@ class HeightmapPlanner:
         pile.bodies[v] = body
         pile.poses[v] = pose
         pile.order.append(v)
+        how = "fixed" if verdict is None else "pose" if grid is None else grid[1:]
+        mesh = body.local_mesh if body.local_mesh is not None else body.mesh
+        pile.trail = (*pile.trail, (v, id(mesh), body.mass, pose, how))
+        pile.held = (*pile.held, mesh)
 
 
 def first_fitting_container(
