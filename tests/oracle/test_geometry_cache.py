@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import warnings
 
+import fcl
 import numpy as np
 import pytest
 import trimesh
@@ -460,3 +461,28 @@ def test_the_envelope_of_a_point_off_every_triangle_is_empty():
     assert np.isnan(heights).all() and best.tolist() == [-1, -1]
     heights, best = triangle_grid.TriangleGrid(tri[:0]).envelope(np.array([[0.1, 0.1]]), 0.0, False)
     assert np.isnan(heights).all() and best.tolist() == [-1]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_sweeps_asked_with_their_near_triangles_answer_as_the_whole_hierarchy(shapes, seed):
+    """A load asked about once or twice is swept with a hierarchy of its walls' triangles near the obstacle only
+    (``OffsetShape.model_near``); every answer is the whole hierarchy's, crossing or not."""
+    rng = np.random.default_rng(700 + seed)
+    answers = []
+    for _ in range(12):
+        item, *others = random_bodies(shapes, rng, count=4)
+        lift = np.array([0.0, 0.0, rng.uniform(0.0, 0.08)])
+        item = PlacedBody(item.id, item.mesh.copy().apply_translation(lift), item.mass, item.com + lift,
+                          item.local_mesh, np.vstack([np.c_[item.transform[:3, :3], item.transform[:3, 3] + lift],
+                                                      [0.0, 0.0, 0.0, 1.0]]))
+        offset._SHAPES.clear()
+        load = offset.placed_offset(item, 0.0002, loading.sweep_walls)
+        obstacles = [offset.placed_offset(o, 0.0002) for o in others]
+        near = [load.collides(o) for o in obstacles[: offset.WHOLE_AFTER]]
+        assert "model" not in load.shape.__dict__  # answered from near triangles only
+        whole = [fcl.collide(load.fcl(), o.fcl(), fcl.CollisionRequest(), fcl.CollisionResult()) > 0
+                 for o in obstacles]
+        assert near == whole[: offset.WHOLE_AFTER]
+        assert [load.collides(o) for o in obstacles] == whole  # the whole hierarchy from now on
+        answers.extend(whole)
+    assert any(answers) and not all(answers)

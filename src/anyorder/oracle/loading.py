@@ -42,7 +42,6 @@ from __future__ import annotations
 import itertools
 from collections.abc import Iterator, Sequence
 
-import fcl
 import numpy as np
 import trimesh
 
@@ -133,12 +132,11 @@ def sweep_walls(mesh: trimesh.Trimesh, lift: float = LIFT) -> trimesh.Trimesh:
 def _reaches_into(load: Sequence[PlacedOffset], obstacle: PlacedOffset) -> bool:
     """Does the (offset) obstacle reach into the region the (offset) load parts sweep: surfaces crossing, or the
     obstacle wholly inside it?"""
-    request = fcl.CollisionRequest()
     for part in load:
         lo, hi = part.bounds[0], part.bounds[1] + [0.0, 0.0, LIFT]
         if np.any(hi < obstacle.bounds[0]) or np.any(obstacle.bounds[1] < lo):
             continue
-        if fcl.collide(part.fcl(), obstacle.fcl(), request, fcl.CollisionResult()) > 0:
+        if part.collides(obstacle):
             return True
         p = obstacle.first_vertex()
         xy = (p[:2] - part.offset[:2])[None, :]

@@ -29,10 +29,17 @@ import trimesh
 
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.geometry import contains_points
+from anyorder.oracle.triangle_grid import corner_extremes
 
 #: The planner's inward offset of every item (and of a load's gripper), as a fraction of the penetration tolerance.
 SHRINK_FRACTION = 0.4
 _CACHE_SIZE = 512
+#: How many collision questions an offset shape answers with hierarchies of its near triangles before it builds
+#: the whole one (:meth:`OffsetShape.model_near`).
+WHOLE_AFTER = 2
+#: How far (m) beyond the other shape's box a triangle still counts as near: far above the rounding of any
+#: triangle test, far below the offsets.
+NEAR_SLACK = 1e-6
 
 
 def planner_offset(tolerance: float) -> float:
@@ -85,20 +92,56 @@ def _bvh(vertices: np.ndarray, faces: np.ndarray) -> fcl.BVHModel:
 class OffsetShape:
     """A mesh (turned, in its own frame) offset inwards, and the fcl hierarchy of a surface made from it (the
     offset surface itself, or for a load the walls of its sweep), built when first asked: a load whose box meets
-    nothing is never swept."""
+    nothing is never swept.
+
+    Most turned loads are asked about once or twice (a settled pose's own rotation), so the first
+    ``WHOLE_AFTER`` questions get a hierarchy of only the surface's triangles near the other shape
+    (:meth:`model_near`), and the whole hierarchy is built when asked more often.
+    """
 
     shrunk: trimesh.Trimesh
     local_bounds: np.ndarray  # of `shrunk`, (2, 3)
     surface: Callable[[trimesh.Trimesh], trimesh.Trimesh] | None = None
+    asked: list[int] = field(default_factory=lambda: [0])  # questions answered by hierarchies of near triangles
+
+    @cached_property
+    def hull(self) -> trimesh.Trimesh:
+        """``surface(shrunk)`` (default: ``shrunk``)."""
+        return self.shrunk if self.surface is None else self.surface(self.shrunk)
 
     @cached_property
     def model(self) -> fcl.BVHModel:
-        """The fcl hierarchy of ``surface(shrunk)`` (default: of ``shrunk``)."""
-        hull = self.shrunk if self.surface is None else self.surface(self.shrunk)
-        return _bvh(hull.vertices, hull.faces)
+        """The fcl hierarchy of :attr:`hull`."""
+        return _bvh(self.hull.vertices, self.hull.faces)
+
+    @cached_property
+    def triangle_boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """The least and greatest corner of each triangle of :attr:`hull`, (F, 3) each."""
+        corners = np.asarray(self.hull.vertices, dtype=float)[np.asarray(self.hull.faces)]
+        return corner_extremes(corners)
+
+    def model_near(self, lo: np.ndarray, hi: np.ndarray) -> fcl.BVHModel | None:
+        """A hierarchy for a collision test with a shape inside the box ``[lo, hi]`` (in this shape's frame).
+
+        The whole hierarchy once it is built or this shape has been asked more than ``WHOLE_AFTER`` times;
+        before, one of the triangles whose boxes come within ``NEAR_SLACK`` of the box (None when there are
+        none).  fcl reports a collision when some pair of triangles intersects, and no triangle left out
+        comes near the other shape, so both hierarchies give the same answer.
+        """
+        if "model" in self.__dict__ or self.asked[0] >= WHOLE_AFTER:
+            return self.model
+        self.asked[0] += 1
+        low, high = self.triangle_boxes
+        near = np.nonzero(np.all(low <= hi + NEAR_SLACK, axis=1) & np.all(high >= lo - NEAR_SLACK, axis=1))[0]
+        if len(near) == 0:
+            return None
+        faces = np.asarray(self.hull.faces)[near]
+        used, local = np.unique(faces, return_inverse=True)
+        return _bvh(np.asarray(self.hull.vertices, dtype=float)[used], local.reshape(faces.shape))
 
 
 _SHAPES: OrderedDict[tuple, tuple[trimesh.Trimesh, OffsetShape]] = OrderedDict()
+_IDENTITY = np.eye(3)
 
 
 def offset_shape(mesh: trimesh.Trimesh, rotation: np.ndarray | None, distance: float,
@@ -149,6 +192,18 @@ class PlacedOffset:
     def fcl(self) -> fcl.CollisionObject:
         """The shape's hierarchy moved to the place."""
         return fcl.CollisionObject(self.shape.model, fcl.Transform(self.rotation, self.offset))
+
+    def collides(self, other: PlacedOffset) -> bool:
+        """Do the two offset surfaces cross (fcl)?  When this place only shifts its shape, the shape may answer
+        with a hierarchy of its triangles near ``other`` (:meth:`OffsetShape.model_near`): the same answer."""
+        request, result = fcl.CollisionRequest(), fcl.CollisionResult()
+        if not np.array_equal(self.rotation, _IDENTITY):
+            return fcl.collide(self.fcl(), other.fcl(), request, result) > 0
+        model = self.shape.model_near(other.bounds[0] - self.offset, other.bounds[1] - self.offset)
+        if model is None:
+            return False
+        return fcl.collide(fcl.CollisionObject(model, fcl.Transform(self.rotation, self.offset)), other.fcl(),
+                           request, result) > 0
 
     def first_vertex(self) -> np.ndarray:
         """(3,) float, a point of the offset surface at the place."""
