@@ -123,10 +123,18 @@ class OffsetShape:
     def model_near(self, lo: np.ndarray, hi: np.ndarray) -> fcl.BVHModel | None:
         """A hierarchy for a collision test with a shape inside the box ``[lo, hi]`` (in this shape's frame).
 
-        The whole hierarchy once it is built or this shape has been asked more than ``WHOLE_AFTER`` times;
-        before, one of the triangles whose boxes come within ``NEAR_SLACK`` of the box (None when there are
-        none).  fcl reports a collision when some pair of triangles intersects, and no triangle left out
+        The whole hierarchy once it is built or this shape has answered ``WHOLE_AFTER`` questions with near
+        triangles; before, one of the triangles whose boxes come within ``NEAR_SLACK`` of the box (None when
+        there are none).  fcl reports a collision when some pair of triangles intersects, and no triangle left out
         comes near the other shape, so both hierarchies give the same answer.
+
+        Examples
+        --------
+        >>> shape = offset_shape(trimesh.creation.box(bounds=[[0, 0, 0], [0.1, 0.1, 0.1]]), None, 0.01)
+        >>> shape.model_near(np.full(3, 0.5), np.full(3, 0.6)) is None  # nothing near a box far away
+        True
+        >>> shape.model_near(np.zeros(3), np.full(3, 0.02)).num_tries_(), shape.asked[0]  # a corner's 3 faces
+        (6, 2)
         """
         if "model" in self.__dict__ or self.asked[0] >= WHOLE_AFTER:
             return self.model
@@ -195,7 +203,15 @@ class PlacedOffset:
 
     def collides(self, other: PlacedOffset) -> bool:
         """Do the two offset surfaces cross (fcl)?  When this place only shifts its shape, the shape may answer
-        with a hierarchy of its triangles near ``other`` (:meth:`OffsetShape.model_near`): the same answer."""
+        with a hierarchy of its triangles near ``other`` (:meth:`OffsetShape.model_near`): the same answer.
+
+        Examples
+        --------
+        >>> a = placed_offset(trimesh.creation.box(bounds=[[0, 0, 0], [0.1, 0.1, 0.1]]), 0.001)
+        >>> b = placed_offset(trimesh.creation.box(bounds=[[0.05, 0.05, 0.05], [0.2, 0.2, 0.2]]), 0.001)
+        >>> a.collides(b), a.collides(placed_offset(trimesh.creation.box(bounds=[[0.3, 0, 0], [0.4, 0.1, 0.1]]), 0.001))
+        (True, False)
+        """
         request, result = fcl.CollisionRequest(), fcl.CollisionResult()
         if not np.array_equal(self.rotation, _IDENTITY):
             return fcl.collide(self.fcl(), other.fcl(), request, result) > 0
