@@ -37,7 +37,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from anyorder.batch import BatchConfig, ResultsWriter, read_results, run_batch
-from anyorder.cli import _positive_float as positive_seconds  # the CLI's own check: finite and above zero
+from anyorder.cli import positive_float as positive_seconds  # the CLI's own check: finite and above zero
 from anyorder.datasets import CATEGORIES, DatasetRecord, draw_one, prepare_draw
 from anyorder.options import CertifyOptions, OracleOptions
 from anyorder.oracle.catalogue import default_catalogue

@@ -47,7 +47,18 @@ def _finite_float(text: str) -> float:
     return value
 
 
-def _positive_float(text: str) -> float:
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number above zero (seconds, metres, a friction coefficient).
+
+    Examples
+    --------
+    >>> positive_float("2.5")
+    2.5
+    >>> positive_float("0")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be positive: '0'
+    """
     value = _finite_float(text)
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be positive: {text!r}")
@@ -246,7 +257,7 @@ def _oracle_parent() -> argparse.ArgumentParser:
     p.add_argument("--keep-probability", type=float, default=0.5, metavar="P",
                    help="synthetic oracle: each edge of the full CDG kept with probability P (default 0.5)")
     p.add_argument("--seed", type=int, default=0, help="synthetic oracle seed (default 0)")
-    p.add_argument("--resolution", type=_positive_float, default=None, metavar="M",
+    p.add_argument("--resolution", type=positive_float, default=None, metavar="M",
                    help="heightmap planner: cell size in metres")
     return p
 
@@ -267,7 +278,7 @@ def _certify_parent() -> argparse.ArgumentParser:
     p.add_argument("--max-nodes", type=_non_negative_int, default=5000, metavar="N",
                    help="QOP: give up on a container past N policy tree nodes built; a subtree shared by "
                         "arrival prefixes counts once (default 5000)")
-    p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S", help="seconds per item set")
+    p.add_argument("--time-limit", type=positive_float, default=None, metavar="S", help="seconds per item set")
     p.add_argument("--counterexamples", type=_positive_int, default=1, metavar="N",
                    help="NDOP: draw N distinct counterexamples per round (default 1)")
     p.add_argument("--minimize", choices=MINIMIZE, default="none",
@@ -315,7 +326,7 @@ def _add_verify(sub: argparse._SubParsersAction) -> None:
                         "DIMACS and DRUP files beside it (same name, .cnf and .drup)")
     p.add_argument("--dimacs", type=Path, default=None, metavar="FILE",
                    help="write the instance's canonical CNF (unsatisfiable iff covered) as DIMACS here")
-    p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S", help="seconds")
+    p.add_argument("--time-limit", type=positive_float, default=None, metavar="S", help="seconds")
     p.add_argument("--solver", choices=SAT_SOLVERS, default=None,
                    help=f"sat engine: the PySAT solver (default cadical195; --proof needs one of "
                         f"{', '.join(PROOF_SOLVERS)})")
@@ -424,7 +435,7 @@ def _add_plan(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--container", default=None, metavar="NAME", help="container name in the catalogue")
     p.add_argument("-o", "--output", type=Path, default=None, metavar="PLAN.json", help="write the plan here")
     p.add_argument("--png", type=Path, default=None, metavar="FILE", help="write a picture of the packing here")
-    p.add_argument("--resolution", type=_positive_float, default=DEFAULT_RESOLUTION, metavar="M",
+    p.add_argument("--resolution", type=positive_float, default=DEFAULT_RESOLUTION, metavar="M",
                    help=f"heightmap cell size in metres (default {DEFAULT_RESOLUTION:g})")
     p.add_argument("--yaw-steps", type=_yaw_steps, default=4, metavar="N",
                    help=f"yaw angles per resting pose, 1 to {MAX_YAW_STEPS} (default 4)")
@@ -677,7 +688,7 @@ def _add_complexity(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--size", type=int, default=10, metavar="N", help="variables of the ratio sweep (default 10)")
     p.add_argument("--seeds", type=int, default=4, help="formulas per point (default 4)")
     p.add_argument("--engines", default="recursive,sat,cpsat", help="comma list (default recursive,sat,cpsat)")
-    p.add_argument("--time-limit", type=_positive_float, default=2.0, metavar="S",
+    p.add_argument("--time-limit", type=positive_float, default=2.0, metavar="S",
                    help="seconds per run; timeouts are counted (default 2)")
     p.add_argument("--plot", type=Path, default=None, metavar="OUT.png", help="write a PNG plot here")
     p.add_argument("--force", action="store_true", help="replace an existing plot file")
@@ -737,16 +748,16 @@ def _add_check(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("certificate", type=_input_file("certificate"), help="certificate file (anyorder-certificate/1)")
-    p.add_argument("--max-mu", type=_positive_float, default=0.5, metavar="MU",
+    p.add_argument("--max-mu", type=positive_float, default=0.5, metavar="MU",
                    help="largest friction coefficient accepted (default 0.5)")
-    p.add_argument("--max-contact-margin", type=_positive_float, default=0.0025, metavar="M",
+    p.add_argument("--max-contact-margin", type=positive_float, default=0.0025, metavar="M",
                    help="largest contact margin accepted, metres (default 0.0025)")
-    p.add_argument("--max-penetration", type=_positive_float, default=0.0005, metavar="M",
+    p.add_argument("--max-penetration", type=positive_float, default=0.0005, metavar="M",
                    help="largest penetration tolerance accepted, metres (default 0.0005)")
     p.add_argument("--max-down-sets", type=_non_negative_int, default=100_000, metavar="N",
                    help="reject a plan whose CDG has more down-sets than this (default 100000)")
     p.add_argument("--no-geometry", action="store_true", help="skip the geometric recheck")
-    p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S",
+    p.add_argument("--time-limit", type=positive_float, default=None, metavar="S",
                    help="seconds; running out exits 3 (no verdict)")
     p.add_argument("--export", type=Path, default=None, metavar="DIR",
                    help="also write the canonical CNF (DIMACS, coverage.cnf) and the coverage proof (DRAT, "
@@ -968,13 +979,13 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
                    help="arrival order (certificate) or packing order (plan; must respect its CDG)")
     p.add_argument("--items", type=_input_file("items file"), default=None, metavar="ITEMS.json",
                    help="items file, for a plan file that names no items")
-    p.add_argument("--distance", type=_positive_float, default=sim.DEFAULT_DISTANCE_TOLERANCE, metavar="M",
+    p.add_argument("--distance", type=positive_float, default=sim.DEFAULT_DISTANCE_TOLERANCE, metavar="M",
                    help=f"an item moved if its centre of mass ends farther than this (default {sim.DEFAULT_DISTANCE_TOLERANCE})")
-    p.add_argument("--degrees", type=_positive_float, default=sim.DEFAULT_ANGLE_TOLERANCE, metavar="DEG",
+    p.add_argument("--degrees", type=positive_float, default=sim.DEFAULT_ANGLE_TOLERANCE, metavar="DEG",
                    help=f"... or it turned more than this (default {sim.DEFAULT_ANGLE_TOLERANCE:g})")
     p.add_argument("--mu", type=float, default=None,
                    help="friction coefficient (default: the certificate's, else 0.5)")
-    p.add_argument("--settle", type=_positive_float, default=sim.DEFAULT_SETTLE, metavar="S",
+    p.add_argument("--settle", type=positive_float, default=sim.DEFAULT_SETTLE, metavar="S",
                    help=f"seconds of settling after each placement (default {sim.DEFAULT_SETTLE:g})")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -1168,7 +1179,7 @@ def _add_dataset(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--oracle", choices=ORACLES, default="heightmap",
                    help="planner deciding which sets are kept; synthetic keeps every set (for combinatorial tests)")
     p.add_argument("--oracle-seed", type=int, default=0, help="synthetic oracle seed (default 0)")
-    p.add_argument("--resolution", type=_positive_float, default=None, metavar="M",
+    p.add_argument("--resolution", type=positive_float, default=None, metavar="M",
                    help="heightmap planner: cell size in metres")
     p.add_argument("--quiet", action="store_true", help="no progress display")
 
@@ -1220,7 +1231,7 @@ def _add_batch(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dask", default=None, metavar="local|tcp://HOST:PORT", help="run the tasks on a Dask cluster")
     p.add_argument("--certificates", type=Path, default=None, metavar="DIR",
                    help="write DIR/<id>.json (certificate) or DIR/<id>.attempt.json (refuted attempt)")
-    p.add_argument("--cpu-limit", type=_positive_float, default=None, metavar="S",
+    p.add_argument("--cpu-limit", type=positive_float, default=None, metavar="S",
                    help="CPU seconds per item set, of the process doing the work, in place of --time-limit: the "
                         "same answers on a busy machine, and a set out of time keeps what it tried (recorded in "
                         "each row; not with --time-limit or --dask)")
