@@ -158,7 +158,8 @@ class _SettleEntry:
 
 @dataclass(frozen=True)
 class _PlacementEntry:
-    """One item's placement search answered: why it failed, or what joined the pile (:meth:`_Pile` ``_accept``)."""
+    """One item's placement search answered: why it failed, or what joined the pile (the arguments of
+    :meth:`HeightmapPlanner._accept` after the item's id)."""
 
     mesh: trimesh.Trimesh  # the item's mesh, and the pile's (held, so that the ids in the key stay theirs)
     held: tuple[trimesh.Trimesh, ...]
