@@ -139,3 +139,63 @@ def test_settlings_box_query_equals_the_array_version(seed, count, lo_x, width, 
     expected = theirs[(theirs[:, 1] >= lo[1]) & (theirs[:, 1] <= hi[1]) & (theirs[:, 2] <= hi[2])]
     got = points_in_box(points, by_x, xs, lo[0], lo[1], hi[0], hi[1], hi[2])
     assert got.shape == expected.shape and np.array_equal(got, expected)
+
+
+@pytest.mark.parametrize("width", [0.01, 0.9])
+def test_settlings_box_query_takes_either_path_with_the_same_rows(width):
+    """A box over a small run of the x order (sorted back) and one over most of the points (every row tested):
+    both give the rows of the masks, in their own order."""
+    from anyorder.oracle.triangle_kernel import points_in_box
+
+    rng = np.random.default_rng(7)
+    points = np.round(rng.uniform(0.0, 1.0, (2000, 3)), 3)
+    by_x = np.argsort(points[:, 0], kind="stable")
+    lo, hi = np.array([0.05, 0.1]), np.array([0.05 + width, 0.8, 0.7])
+    run = np.searchsorted(points[by_x, 0], hi[0], side="right") - np.searchsorted(points[by_x, 0], lo[0])
+    assert (16 * run < len(points)) == (width < 0.05)  # the two paths of the loop
+    mask = ((points[:, 0] >= lo[0]) & (points[:, 0] <= hi[0]) & (points[:, 1] >= lo[1]) & (points[:, 1] <= hi[1])
+            & (points[:, 2] <= hi[2]))
+    got = points_in_box(points, by_x, points[by_x, 0], lo[0], lo[1], hi[0], hi[1], hi[2])
+    assert len(got) > 0 and np.array_equal(got, points[mask])
+
+
+def _facing_reference(faces, vertex_count, owner, normal_z, down):
+    """Settling's choice of sample points by ``np.minimum.at`` / ``np.maximum.at`` over the faces' corners."""
+    per_vertex = np.full(vertex_count, np.inf if down else -np.inf)
+    (np.minimum if down else np.maximum).at(per_vertex, faces.ravel(), np.repeat(normal_z, 3))
+    if down:
+        return (per_vertex[owner[:, 0]] < 0.5) | (per_vertex[owner[:, 1]] < 0.5)
+    return (per_vertex[owner[:, 0]] > -0.5) | (per_vertex[owner[:, 1]] > -0.5)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(0, 2**31), st.integers(1, 60), st.integers(0, 80), st.booleans(), st.booleans())
+def test_facing_samples_equal_the_array_version(seed, vertices, face_count, down, with_nan):
+    """The compiled choice of sample points next to a face turned down (up) is the array version's, with unused
+    vertices, normals exactly at the threshold and a nan normal (which ``np.minimum.at`` propagates)."""
+    from anyorder.oracle.triangle_kernel import facing_samples
+
+    rng = np.random.default_rng(seed)
+    faces = rng.integers(0, vertices, (face_count, 3)).astype(np.int64)
+    normal_z = rng.choice([-1.0, -0.5, -0.2, 0.0, 0.2, 0.5, 1.0], face_count) if face_count else np.zeros(0)
+    if with_nan and face_count:
+        normal_z[rng.integers(0, face_count)] = np.nan
+    owner = rng.integers(0, vertices, (3 * vertices, 2)).astype(np.int64)
+    got = facing_samples(faces, vertices, owner, normal_z, down, 0.5)
+    assert np.array_equal(got, _facing_reference(faces, vertices, owner, normal_z, down))
+
+
+def test_facing_samples_of_a_ball():
+    """A ball's points next to a face turned down (normal z below 0.5) leave out its top cap, and those next to a
+    face turned up its bottom cap; both equal the array version."""
+    from anyorder.oracle.settle import _facing, _samples
+
+    ball = trimesh.creation.icosphere(subdivisions=2, radius=0.05)
+    points, owner = _samples(ball)
+    faces, normal_z = np.asarray(ball.faces), np.asarray(ball.face_normals)[:, 2]
+    down = _facing(faces, len(ball.vertices), owner, normal_z, down=True)
+    up = _facing(faces, len(ball.vertices), owner, normal_z, down=False)
+    assert not down[np.argmax(points[:, 2])] and down[np.argmin(points[:, 2])]
+    assert up[np.argmax(points[:, 2])] and not up[np.argmin(points[:, 2])]
+    assert np.array_equal(down, _facing_reference(faces, len(ball.vertices), owner, normal_z, True))
+    assert np.array_equal(up, _facing_reference(faces, len(ball.vertices), owner, normal_z, False))

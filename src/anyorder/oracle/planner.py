@@ -213,6 +213,20 @@ def buffer_load(arrival: Sequence[ItemId], order: Sequence[ItemId]) -> int:
     return worst
 
 
+def most_frequent(reasons: Sequence[str]) -> str:
+    """The reason given most often, the first of them to occur on a tie (never the order of a set of strings,
+    which changes from one process to the next).
+
+    Examples
+    --------
+    >>> most_frequent(["too high", "blocked", "blocked", "too high"])
+    'too high'
+    >>> most_frequent(["too high", "blocked", "blocked"])
+    'blocked'
+    """
+    return max(reasons, key=reasons.count)
+
+
 @dataclass
 class _Candidate:
     score: float
@@ -843,7 +857,7 @@ class HeightmapPlanner:
             reasons.append(verdict.reason)
         if not reasons:  # every candidate orientation is one the gripper cannot grasp
             return "the gripper finds no grasp on it in any orientation that fits", None
-        common = max(set(reasons), key=reasons.count)
+        common = most_frequent(reasons)
         return f"{len(tried)} best placements rejected, most often: {common}", None
 
     def _scored_candidates(self, pile: _Pile, maps: Sequence[OrientedMaps]) -> Iterator[_Candidate]:

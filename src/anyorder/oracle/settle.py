@@ -48,7 +48,7 @@ import trimesh
 from anyorder.oracle.base import TOUCH_TOLERANCE
 from anyorder.oracle.geometry import fresh_surface_heights, support_margin, surface_heights
 from anyorder.oracle.triangle_grid import PoseFaces, column_extremes
-from anyorder.oracle.triangle_kernel import points_in_box
+from anyorder.oracle.triangle_kernel import facing_samples, points_in_box
 
 SETTLE_CLEARANCE = 5e-5
 """Metres: a settled item is left this far above the surface it was lowered or turned onto."""
@@ -170,11 +170,8 @@ def _facing(faces: np.ndarray, vertex_count: int, owner: np.ndarray, normal_z: n
     Only such points can meet a surface below (for the item) or an item above (for a support):
     a point whose every face looks the other way is never the first to touch.
     """
-    per_vertex = np.full(vertex_count, np.inf if down else -np.inf)
-    (np.minimum if down else np.maximum).at(per_vertex, faces.ravel(), np.repeat(normal_z, 3))
-    if down:
-        return (per_vertex[owner[:, 0]] < _FACING) | (per_vertex[owner[:, 1]] < _FACING)
-    return (per_vertex[owner[:, 0]] > -_FACING) | (per_vertex[owner[:, 1]] > -_FACING)
+    return facing_samples(faces, vertex_count, owner, np.ascontiguousarray(normal_z, dtype=np.float64), down,
+                          _FACING)
 
 
 def _upper(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -23,6 +23,7 @@ import trimesh
 
 from anyorder.oracle.triangle_kernel import bucket_members as _bucket_members
 from anyorder.oracle.triangle_kernel import covering_pairs as _covering_pairs
+from anyorder.oracle.triangle_kernel import facing_samples as _facing_samples
 from anyorder.oracle.triangle_kernel import fine_members as _fine_members
 from anyorder.oracle.triangle_kernel import fresh_envelope as _fresh_envelope
 from anyorder.oracle.triangle_kernel import grid_crossings as _grid_crossings
@@ -372,6 +373,10 @@ def compile_kernels() -> None:
     corners = grid.triangles[0]
     order = np.argsort(corners[:, 0], kind="stable")
     _points_in_box(corners, order, corners[order, 0], 0.0, 0.0, 1.0, 1.0, 1.0)  # settling's support points
+    faces = np.array([[0, 1, 2]], dtype=np.int64)
+    owner = np.array([[0, 0], [0, 1]], dtype=np.int64)
+    for down in (True, False):  # settling's points next to faces turned down / up
+        _facing_samples(faces, 3, owner, np.array([-1.0]), down, 0.5)
 
 
 def _facing(mesh: trimesh.Trimesh, side: str) -> np.ndarray:

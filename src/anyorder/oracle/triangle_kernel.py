@@ -9,6 +9,9 @@ same order as the array version this replaces (no fast-math, so the same bits).
 highest (or lowest) height and its triangle, the first of equal ones, without
 listing the pairs; :func:`fresh_envelope` does the same for a triangle set
 asked once, building the grid's numbers and bucket index in the same pass.
+Settling's two per-pose loops over sample points live here too:
+:func:`points_in_box` (a support's points under the item) and
+:func:`facing_samples` (the item's points next to a face turned down).
 """
 
 from __future__ import annotations
@@ -281,16 +284,49 @@ def grid_crossings(xs, ys, zs, origin_x, origin_y, cell, shape_x, shape_y, start
 @njit(cache=True, nogil=True)
 def points_in_box(points, by_x, xs, lo_x, lo_y, hi_x, hi_y, hi_z):  # pragma: no cover
     """The rows of ``points`` (N, 3) with ``lo_x <= x <= hi_x``, ``lo_y <= y <= hi_y`` and ``z <= hi_z``, in their
-    own order: the run of ``by_x`` (the rows' order by x, ``xs`` their x in that order) between the x bounds, sorted
-    back, then the y and z tests (the comparisons of ``settle._upper_within``)."""
+    own order (the comparisons of ``settle._upper_within``).
+
+    ``by_x`` is the rows' order by x and ``xs`` their x in that order.  When the x bounds hold a small run of that
+    order, the run is sorted back and tested; otherwise (an item over most of its support, the usual case) every row
+    is tested in turn, which costs less than sorting the run and finds the same rows in the same order."""
     first = np.searchsorted(xs, lo_x, side="left")
     last = np.searchsorted(xs, hi_x, side="right")
-    pick = np.sort(by_x[first:last])
-    out = np.empty((len(pick), 3))
+    out = np.empty((last - first, 3))
     n = 0
-    for index in pick:
-        y, z = points[index, 1], points[index, 2]
-        if y >= lo_y and y <= hi_y and z <= hi_z:
-            out[n, 0], out[n, 1], out[n, 2] = points[index, 0], y, z
+    if 16 * (last - first) < len(points):
+        for index in np.sort(by_x[first:last]):
+            y, z = points[index, 1], points[index, 2]
+            if y >= lo_y and y <= hi_y and z <= hi_z:
+                out[n, 0], out[n, 1], out[n, 2] = points[index, 0], y, z
+                n += 1
+        return out[:n]
+    for index in range(len(points)):
+        x, y, z = points[index, 0], points[index, 1], points[index, 2]
+        if x >= lo_x and x <= hi_x and y >= lo_y and y <= hi_y and z <= hi_z:
+            out[n, 0], out[n, 1], out[n, 2] = x, y, z
             n += 1
     return out[:n]
+
+
+@njit(cache=True, nogil=True)
+def facing_samples(faces, vertex_count, owner, normal_z, down, threshold):  # pragma: no cover
+    """Which sample points lie next to a face turned down (``down``: some incident face's normal z below
+    ``threshold``) or up (above ``-threshold``), for ``settle._facing``: each vertex's least (greatest) normal z over
+    its faces, as ``np.minimum.at`` (``np.maximum.at``) finds it (a nan propagates), then each point's two owner
+    vertices."""
+    per_vertex = np.full(vertex_count, np.inf if down else -np.inf)
+    for f in range(faces.shape[0]):
+        value = normal_z[f]
+        for corner in range(3):
+            v = faces[f, corner]
+            current = per_vertex[v]
+            if current == current and (value != value or (value < current if down else value > current)):
+                per_vertex[v] = value
+    result = np.empty(owner.shape[0], dtype=np.bool_)
+    for p in range(owner.shape[0]):
+        a, b = per_vertex[owner[p, 0]], per_vertex[owner[p, 1]]
+        if down:
+            result[p] = a < threshold or b < threshold
+        else:
+            result[p] = a > -threshold or b > -threshold
+    return result
