@@ -9,6 +9,8 @@ import fcl
 import numpy as np
 import pytest
 import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from anyorder.model import Container, Item
 from anyorder.oracle import collision, contacts, loading, offset, stability, triangle_grid
@@ -478,11 +480,48 @@ def test_sweeps_asked_with_their_near_triangles_answer_as_the_whole_hierarchy(sh
         offset._SHAPES.clear()
         load = offset.placed_offset(item, 0.0002, loading.sweep_walls)
         obstacles = [offset.placed_offset(o, 0.0002) for o in others]
-        near = [load.collides(o) for o in obstacles[: offset.WHOLE_AFTER]]
+        asked = (obstacles * offset.WHOLE_AFTER)[: offset.WHOLE_AFTER]
+        near = [load.collides(o) for o in asked]
         assert "model" not in load.shape.__dict__  # answered from near triangles only
         whole = [fcl.collide(load.fcl(), o.fcl(), fcl.CollisionRequest(), fcl.CollisionResult()) > 0
                  for o in obstacles]
-        assert near == whole[: offset.WHOLE_AFTER]
+        assert near == (whole * offset.WHOLE_AFTER)[: offset.WHOLE_AFTER]
         assert [load.collides(o) for o in obstacles] == whole  # the whole hierarchy from now on
         answers.extend(whole)
     assert any(answers) and not all(answers)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31), st.integers(0, 60), st.integers(0, 60), st.floats(0.001, 0.3))
+def test_the_near_boxes_keep_every_box_that_meets_another(seed, count, others, size):
+    """The grid's near test keeps every box that comes within the slack of one of the other boxes (and, on
+    boxes spread over a region much larger than they are, leaves most of the far ones out)."""
+    from anyorder.oracle.offset_kernel import GRID_CELLS, boxes_near
+
+    rng = np.random.default_rng(seed)
+    def boxes(n):
+        low = rng.uniform(0.0, 1.0, (n, 3))
+        return low, low + rng.uniform(0.0, size, (n, 3))
+    low, high = boxes(count)
+    other_low, other_high = boxes(others)
+    slack = 1e-6
+    kept = boxes_near(low, high, other_low, other_high, slack, GRID_CELLS)
+    meets = np.array([np.any(np.all(low[k] <= other_high + slack, axis=1) & np.all(high[k] >= other_low - slack,
+                                                                                      axis=1)) for k in range(count)],
+                     dtype=bool)
+    assert kept.shape == (count,) and np.all(kept[meets])
+
+
+def test_the_near_boxes_leave_out_the_far_ones():
+    """500 small boxes spread over a metre, five others: the near test keeps those within a cell or so of the
+    five, a few of the 500, and every one that meets them."""
+    from anyorder.oracle.offset_kernel import GRID_CELLS, boxes_near
+
+    rng = np.random.default_rng(3)
+    low = rng.uniform(0.0, 1.0, (500, 3))
+    high = low + 0.005
+    other_low = rng.uniform(0.0, 1.0, (5, 3))
+    other_low[0] = low[17] + 0.002  # one of the five meets box 17
+    other_high = other_low + 0.01
+    kept = boxes_near(low, high, other_low, other_high, 1e-6, GRID_CELLS)
+    assert kept[17] and kept.sum() < 50

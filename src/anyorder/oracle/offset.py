@@ -29,14 +29,16 @@ import trimesh
 
 from anyorder.oracle.bodies import PlacedBody
 from anyorder.oracle.geometry import contains_points
+from anyorder.oracle.offset_kernel import GRID_CELLS, boxes_near
 from anyorder.oracle.triangle_grid import corner_extremes
 
 #: The planner's inward offset of every item (and of a load's gripper), as a fraction of the penetration tolerance.
 SHRINK_FRACTION = 0.4
 _CACHE_SIZE = 512
 #: How many collision questions an offset shape answers with hierarchies of its near triangles before it builds
-#: the whole one (:meth:`OffsetShape.model_near`).
-WHOLE_AFTER = 2
+#: the whole one (:meth:`OffsetShape.model_near`): a whole hierarchy of a sweep takes about as long as 30 of
+#: the near ones.
+WHOLE_AFTER = 16
 #: How far (m) beyond the other shape's box a triangle still counts as near: far above the rounding of any
 #: triangle test, far below the offsets.
 NEAR_SLACK = 1e-6
@@ -120,13 +122,17 @@ class OffsetShape:
         corners = np.asarray(self.hull.vertices, dtype=float)[np.asarray(self.hull.faces)]
         return corner_extremes(corners)
 
-    def model_near(self, lo: np.ndarray, hi: np.ndarray) -> fcl.BVHModel | None:
-        """A hierarchy for a collision test with a shape inside the box ``[lo, hi]`` (in this shape's frame).
+    def model_near(self, lo: np.ndarray, hi: np.ndarray,
+                   boxes: tuple[np.ndarray, np.ndarray] | None = None) -> fcl.BVHModel | None:
+        """A hierarchy for a collision test with a shape inside the box ``[lo, hi]`` (in this shape's frame), whose
+        triangles have the boxes ``boxes`` (least and greatest corners, (M, 3) each, in this shape's frame) if given.
 
         The whole hierarchy once it is built or this shape has answered ``WHOLE_AFTER`` questions with near
-        triangles; before, one of the triangles whose boxes come within ``NEAR_SLACK`` of the box (None when
-        there are none).  fcl reports a collision when some pair of triangles intersects, and no triangle left out
-        comes near the other shape, so both hierarchies give the same answer.
+        triangles; before, one of the triangles whose boxes come within ``NEAR_SLACK`` of the box and of some box
+        of ``boxes`` (a superset of them, :func:`~anyorder.oracle.offset_kernel.boxes_near`; None when there are
+        none).  fcl reports a collision when some pair of triangles intersects, two triangles intersect only where
+        their boxes meet, and no triangle left out comes near the other shape's triangles, so both hierarchies
+        give the same answer.
 
         Examples
         --------
@@ -135,12 +141,17 @@ class OffsetShape:
         True
         >>> shape.model_near(np.zeros(3), np.full(3, 0.02)).num_tries_(), shape.asked[0]  # a corner's 3 faces
         (6, 2)
+        >>> corner = (np.zeros((1, 3)), np.full((1, 3), 0.02))  # a triangle at the corner: the same faces
+        >>> shape.model_near(np.zeros(3), np.full(3, 0.1), corner).num_tries_()
+        6
         """
         if "model" in self.__dict__ or self.asked[0] >= WHOLE_AFTER:
             return self.model
         self.asked[0] += 1
         low, high = self.triangle_boxes
         near = np.nonzero(np.all(low <= hi + NEAR_SLACK, axis=1) & np.all(high >= lo - NEAR_SLACK, axis=1))[0]
+        if len(near) and boxes is not None:
+            near = near[boxes_near(low[near], high[near], boxes[0], boxes[1], NEAR_SLACK, GRID_CELLS)]
         if len(near) == 0:
             return None
         faces = np.asarray(self.hull.faces)[near]
@@ -215,11 +226,30 @@ class PlacedOffset:
         request, result = fcl.CollisionRequest(), fcl.CollisionResult()
         if not np.array_equal(self.rotation, _IDENTITY):
             return fcl.collide(self.fcl(), other.fcl(), request, result) > 0
-        model = self.shape.model_near(other.bounds[0] - self.offset, other.bounds[1] - self.offset)
+        boxes = None
+        if "model" not in self.shape.__dict__ and self.shape.asked[0] < WHOLE_AFTER:
+            low, high = other.triangle_boxes()
+            boxes = (low - self.offset, high - self.offset)
+        model = self.shape.model_near(other.bounds[0] - self.offset, other.bounds[1] - self.offset, boxes)
         if model is None:
             return False
         return fcl.collide(fcl.CollisionObject(model, fcl.Transform(self.rotation, self.offset)), other.fcl(),
                            request, result) > 0
+
+    def triangle_boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """The least and greatest corner of each triangle of the shape's surface (its :attr:`OffsetShape.hull`)
+        at the place, (F, 3) each.
+
+        Examples
+        --------
+        >>> low, high = placed_offset(trimesh.creation.box(bounds=[[0, 0, 0], [0.1, 0.1, 0.1]]), 0.01).triangle_boxes()
+        >>> low.min(axis=0).round(6).tolist(), high.max(axis=0).round(6).tolist()
+        ([0.01, 0.01, 0.01], [0.09, 0.09, 0.09])
+        """
+        hull = self.shape.hull
+        moved = np.asarray(hull.vertices, dtype=float) @ self.rotation.T + self.offset
+        low, high = corner_extremes(moved[np.asarray(hull.faces)])
+        return np.ascontiguousarray(low), np.ascontiguousarray(high)
 
     def first_vertex(self) -> np.ndarray:
         """(3,) float, a point of the offset surface at the place."""
