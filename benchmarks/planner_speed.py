@@ -4,7 +4,7 @@ Each side runs in its own Python process with its own ``PYTHONPATH`` (a source
 tree), on the same sets of ``docs/scale/datasets/10.jsonl`` (or ``5.jsonl``),
 in the largest box of the default catalogue.  Item meshes and their rasterised
 orientations are prepared before the clock starts (both sides cache them per
-process); each planner call is then timed in wall-clock and in process CPU
+process), and so are numba's compiled loops where the tree has them; each planner call is then timed in wall-clock and in process CPU
 seconds (CPU time is what other programs on a shared machine do not inflate).
 
 Usage::
@@ -54,6 +54,12 @@ def worker(category: str, ids: list[int], profile: str | None) -> None:
     for items in sets:
         for item in items:
             warm._orientations(load_shape(item))
+    try:  # numba's loops compiled or loaded from its disk cache before the clock, as a batch does
+        from anyorder.oracle.triangle_grid import compile_kernels
+    except ImportError:  # a tree from before the compiled loops
+        pass
+    else:
+        compile_kernels()
     profiler = cProfile.Profile() if profile else None
     for index, items in zip(ids, sets):
         planner = HeightmapPlanner()

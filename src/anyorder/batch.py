@@ -248,15 +248,11 @@ def _compile_kernels() -> None:
     # numba compiles the proof kernel, the triangle grid's loops and the sweeps' near test on a machine's first
     # use (tens of seconds, then seconds to load from the disk cache in each new process): not a set's work, and
     # the CPU limit's backstop timer must not interrupt the compiler (its error would end the set, not a timeout).
-    import numpy as np
-
-    from anyorder.oracle.offset_kernel import GRID_CELLS, boxes_near
     from anyorder.oracle.triangle_grid import compile_kernels
     from anyorder.proofs.drup import elaborate_lrat
 
     elaborate_lrat([[1, 2], [-1, 2], [1, -2], [-1, -2]], ["2 0", "0"])
     compile_kernels()
-    boxes_near(np.zeros((1, 3)), np.ones((1, 3)), np.zeros((1, 3)), np.ones((1, 3)), 1e-6, GRID_CELLS)
 
 
 class _OutOfCpu(BaseException):

@@ -354,7 +354,7 @@ def fresh_envelope(triangles: np.ndarray, points: np.ndarray, eps: float, highes
 
 def compile_kernels() -> None:
     """Compile (a machine's first use) or load from numba's disk cache the grid's compiled loops (and settling's
-    box query of support points), now.
+    and the loading sweeps' loops), now.
 
     A caller that times its work (``batch --cpu-limit``) calls this first, so the one-time cost is not
     counted as the work's.  The loops are compiled for the argument types a grid passes them.
@@ -377,6 +377,10 @@ def compile_kernels() -> None:
     owner = np.array([[0, 0], [0, 1]], dtype=np.int64)
     for down in (True, False):  # settling's points next to faces turned down / up
         _facing_samples(faces, 3, owner, np.array([-1.0]), down, 0.5)
+    from anyorder.oracle.offset_kernel import GRID_CELLS, boxes_near  # the loading sweeps' near test
+
+    box = np.zeros((1, 3))
+    boxes_near(box, box + 1.0, box, box + 1.0, 1e-6, GRID_CELLS)
 
 
 def _facing(mesh: trimesh.Trimesh, side: str) -> np.ndarray:
