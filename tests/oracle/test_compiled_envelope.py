@@ -162,7 +162,8 @@ def test_settlings_box_query_takes_either_path_with_the_same_rows(width):
 def _facing_reference(faces, vertex_count, owner, normal_z, down):
     """Settling's choice of sample points by ``np.minimum.at`` / ``np.maximum.at`` over the faces' corners."""
     per_vertex = np.full(vertex_count, np.inf if down else -np.inf)
-    (np.minimum if down else np.maximum).at(per_vertex, faces.ravel(), np.repeat(normal_z, 3))
+    with np.errstate(invalid="ignore"):  # a nan normal propagates, as it should
+        (np.minimum if down else np.maximum).at(per_vertex, faces.ravel(), np.repeat(normal_z, 3))
     if down:
         return (per_vertex[owner[:, 0]] < 0.5) | (per_vertex[owner[:, 1]] < 0.5)
     return (per_vertex[owner[:, 0]] > -0.5) | (per_vertex[owner[:, 1]] > -0.5)
