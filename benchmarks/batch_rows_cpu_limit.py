@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 import time
@@ -26,7 +27,9 @@ from typing import Any
 
 
 class _OutOfCpu(BaseException):
-    """Raised by the timer's signal; a BaseException so that the tree's ``except Exception`` does not catch it."""
+    """Raised by the timer's signal; a BaseException so that the tree's ``except Exception`` does not catch it.
+
+    The same timer as ``anyorder.batch.cpu_limit``, which the trees this script is for do not have."""
 
 
 def _stop(signum: int, frame: Any) -> None:
@@ -41,8 +44,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--mode", default="ndop", choices=("ndop", "qop"))
     parser.add_argument("--container", default=None, help="one container (default: container optimisation)")
     args = parser.parse_args(argv)
-    if not args.cpu_limit > 0:
-        parser.error("--cpu-limit must be positive")
+    if not (math.isfinite(args.cpu_limit) and args.cpu_limit > 0):
+        parser.error(f"--cpu-limit must be a positive number of seconds, got {args.cpu_limit!r}")
+    if not args.dataset.is_file():
+        parser.error(f"no dataset file {args.dataset}")
 
     warnings.simplefilter("ignore")
     from anyorder.batch import BatchConfig, make_task, run_one

@@ -4,8 +4,9 @@ Each side runs in its own Python process with its own ``PYTHONPATH`` (a source
 tree), on the same sets of ``docs/scale/datasets/10.jsonl`` (or ``5.jsonl``),
 in the largest box of the default catalogue.  Item meshes and their rasterised
 orientations are prepared before the clock starts (both sides cache them per
-process), and so are numba's compiled loops where the tree has them; each planner call is then timed in wall-clock and in process CPU
-seconds (CPU time is what other programs on a shared machine do not inflate).
+process), and so are numba's compiled loops where the tree has them; each
+planner call is then timed in wall-clock and in process CPU seconds (CPU time
+is what other programs on a shared machine do not inflate).
 
 Usage::
 

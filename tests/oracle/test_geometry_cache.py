@@ -494,8 +494,7 @@ def test_sweeps_asked_with_their_near_triangles_answer_as_the_whole_hierarchy(sh
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 2**31), st.integers(0, 60), st.integers(0, 60), st.floats(0.001, 0.3))
 def test_the_near_boxes_keep_every_box_that_meets_another(seed, count, others, size):
-    """The grid's near test keeps every box that comes within the slack of one of the other boxes (and, on
-    boxes spread over a region much larger than they are, leaves most of the far ones out)."""
+    """The grid's near test keeps every box that comes within the slack of one of the other boxes."""
     from anyorder.oracle.offset_kernel import GRID_CELLS, boxes_near
 
     rng = np.random.default_rng(seed)

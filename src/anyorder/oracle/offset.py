@@ -82,6 +82,11 @@ def inward_offset(mesh: trimesh.Trimesh, distance: float) -> trimesh.Trimesh:
     return trimesh.Trimesh(np.asarray(mesh.vertices, dtype=float) - normals * step[:, None], faces, process=False)
 
 
+def _triangle_boxes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least and greatest corner of each triangle, (F, 3) each."""
+    return corner_extremes(vertices[np.asarray(faces)])
+
+
 def _bvh(vertices: np.ndarray, faces: np.ndarray) -> fcl.BVHModel:
     model = fcl.BVHModel()
     model.beginModel(len(vertices), len(faces))
@@ -119,13 +124,18 @@ class OffsetShape:
     @cached_property
     def triangle_boxes(self) -> tuple[np.ndarray, np.ndarray]:
         """The least and greatest corner of each triangle of :attr:`hull`, (F, 3) each."""
-        corners = np.asarray(self.hull.vertices, dtype=float)[np.asarray(self.hull.faces)]
-        return corner_extremes(corners)
+        return _triangle_boxes(np.asarray(self.hull.vertices, dtype=float), self.hull.faces)
+
+    @property
+    def answers_whole(self) -> bool:
+        """Whether :meth:`model_near` gives the whole hierarchy (built, or ``WHOLE_AFTER`` questions answered)."""
+        return "model" in self.__dict__ or self.asked[0] >= WHOLE_AFTER
 
     def model_near(self, lo: np.ndarray, hi: np.ndarray,
-                   boxes: tuple[np.ndarray, np.ndarray] | None = None) -> fcl.BVHModel | None:
+                   boxes: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None) -> fcl.BVHModel | None:
         """A hierarchy for a collision test with a shape inside the box ``[lo, hi]`` (in this shape's frame), whose
-        triangles have the boxes ``boxes`` (least and greatest corners, (M, 3) each, in this shape's frame) if given.
+        triangles have the boxes ``boxes()`` (least and greatest corners, (M, 3) each, in this shape's frame) if
+        given; ``boxes`` is called only when some triangle comes near the box.
 
         The whole hierarchy once it is built or this shape has answered ``WHOLE_AFTER`` questions with near
         triangles; before, one of the triangles whose boxes come within ``NEAR_SLACK`` of the box and of some box
@@ -141,17 +151,18 @@ class OffsetShape:
         True
         >>> shape.model_near(np.zeros(3), np.full(3, 0.02)).num_tries_(), shape.asked[0]  # a corner's 3 faces
         (6, 2)
-        >>> corner = (np.zeros((1, 3)), np.full((1, 3), 0.02))  # a triangle at the corner: the same faces
+        >>> corner = lambda: (np.zeros((1, 3)), np.full((1, 3), 0.02))  # a triangle at the corner: the same faces
         >>> shape.model_near(np.zeros(3), np.full(3, 0.1), corner).num_tries_()
         6
         """
-        if "model" in self.__dict__ or self.asked[0] >= WHOLE_AFTER:
+        if self.answers_whole:
             return self.model
         self.asked[0] += 1
         low, high = self.triangle_boxes
         near = np.nonzero(np.all(low <= hi + NEAR_SLACK, axis=1) & np.all(high >= lo - NEAR_SLACK, axis=1))[0]
         if len(near) and boxes is not None:
-            near = near[boxes_near(low[near], high[near], boxes[0], boxes[1], NEAR_SLACK, GRID_CELLS)]
+            other_low, other_high = boxes()
+            near = near[boxes_near(low[near], high[near], other_low, other_high, NEAR_SLACK, GRID_CELLS)]
         if len(near) == 0:
             return None
         faces = np.asarray(self.hull.faces)[near]
@@ -226,10 +237,10 @@ class PlacedOffset:
         request, result = fcl.CollisionRequest(), fcl.CollisionResult()
         if not np.array_equal(self.rotation, _IDENTITY):
             return fcl.collide(self.fcl(), other.fcl(), request, result) > 0
-        boxes = None
-        if "model" not in self.shape.__dict__ and self.shape.asked[0] < WHOLE_AFTER:
+        def boxes() -> tuple[np.ndarray, np.ndarray]:  # the other's triangle boxes in this shape's frame
             low, high = other.triangle_boxes()
-            boxes = (low - self.offset, high - self.offset)
+            return low - self.offset, high - self.offset
+
         model = self.shape.model_near(other.bounds[0] - self.offset, other.bounds[1] - self.offset, boxes)
         if model is None:
             return False
@@ -247,9 +258,7 @@ class PlacedOffset:
         ([0.01, 0.01, 0.01], [0.09, 0.09, 0.09])
         """
         hull = self.shape.hull
-        moved = np.asarray(hull.vertices, dtype=float) @ self.rotation.T + self.offset
-        low, high = corner_extremes(moved[np.asarray(hull.faces)])
-        return np.ascontiguousarray(low), np.ascontiguousarray(high)
+        return _triangle_boxes(np.asarray(hull.vertices, dtype=float) @ self.rotation.T + self.offset, hull.faces)
 
     def first_vertex(self) -> np.ndarray:
         """(3,) float, a point of the offset surface at the place."""
