@@ -6,7 +6,8 @@
   certify it, the shared one with no more nodes, and its certificate, written with shared subtrees, passes the
   independent checker.
 
-About a minute of CPU each (two QOP searches and the geometric check), so they run with ``make test-slow``.
+Both search the tree (``floor_first=False``): in the shipping box a floor-only plan of either set packs in every
+order, which would make the tree one leaf.  About a minute of CPU each (two QOP searches and the geometric check), so they run with ``make test-slow``.
 """
 
 from __future__ import annotations
@@ -48,10 +49,10 @@ def _assert_certificate_checks(result: QopResult, items: list[Item], oracle: Hei
 @pytest.mark.slow
 def test_a_set_the_greedy_tree_refutes_is_certified_and_checks(tmp_path: Path) -> None:
     items, box = _set_in_shipping_box("5-0099")
-    greedy = certify_qop(items, box, HeightmapPlanner(), OPTIONS, revisions=0)
+    greedy = certify_qop(items, box, HeightmapPlanner(), OPTIONS, revisions=0, floor_first=False)
     assert not greedy.certified and "does not fit" in greedy.failure.reason
     oracle = HeightmapPlanner()
-    result = certify_qop(items, box, oracle, OPTIONS)
+    result = certify_qop(items, box, oracle, OPTIONS, floor_first=False)
     assert result.certified and result.stats["revisions"] >= 1
     _assert_certificate_checks(result, items, oracle, tmp_path)
 
@@ -59,9 +60,9 @@ def test_a_set_the_greedy_tree_refutes_is_certified_and_checks(tmp_path: Path) -
 @pytest.mark.slow
 def test_the_shared_search_certifies_a_real_set_as_the_unshared_one_does(tmp_path: Path) -> None:
     items, box = _set_in_shipping_box("5-0035")
-    plain = certify_qop(items, box, HeightmapPlanner(), OPTIONS, share=False)
+    plain = certify_qop(items, box, HeightmapPlanner(), OPTIONS, share=False, floor_first=False)
     oracle = HeightmapPlanner()
-    shared = certify_qop(items, box, oracle, OPTIONS)
+    shared = certify_qop(items, box, oracle, OPTIONS, floor_first=False)
     assert plain.certified and shared.certified
     assert shared.stats["nodes"] <= plain.stats["nodes"]
     _assert_certificate_checks(shared, items, oracle, tmp_path)

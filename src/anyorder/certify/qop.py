@@ -38,6 +38,12 @@ oracle's ``reduced_effort()`` planner when it has one (the heightmap planner
 without backtracking), and a refusal is followed by the plain request at full
 effort; only full-effort refusals ever refute.
 
+Before any of this the oracle's floor-only planner, when it offers one (``floor_only_planner()``: the
+heightmap planner with every item on the container floor), is asked for one plan.  With no item on another,
+only an item stopped from rolling by a neighbour or in the way of another's load depends on anything; when
+the plan's CDG has no edges at all it packs in every arrival order at the same poses, so the root is a leaf
+and the tree is that one plan.  Otherwise (no such plan, or one with edges) the search starts as below.
+
 Two arrival prefixes that reach the same packed items at the same poses with the same items held
 face the same future: the same remaining arrivals in the same box.  The search solves such a state
 once (a transposition table keyed by the frozenset of (item, pose key) and the held tuple): a
@@ -288,6 +294,30 @@ class _QopSearch:
                    if v not in answer.grasps and (v, pose_key(p)) in self.grasp_at}
         return replace(answer, grasps={**answer.grasps, **missing}) if missing else answer
 
+    def floor_states(self) -> list[_State]:
+        """The root's plan state from a plan with every item on the floor, when it packs in every order.
+
+        Asked of the oracle's ``floor_only_planner()``; kept only when its CDG has no edges (the root is
+        then a leaf).  A refusal, or a plan with edges, refutes nothing: the search starts without it.
+        """
+        make = getattr(self.oracle, "floor_only_planner", None)
+        if make is None:
+            return []
+        t0 = time.perf_counter()
+        try:
+            with planning_deadline(remaining(self.deadline)):
+                answer = make().plan(self.items, self.container)
+        finally:
+            self.stats["oracle_calls"] += 1
+            self.stats["oracle_seconds"] += time.perf_counter() - t0
+        if isinstance(answer, PlanFailure) or answer.cdg.edges:
+            return []
+        self.plans.append(answer)
+        for v in answer.order:
+            if v in answer.grasps:
+                self.grasp_at[(v, pose_key(answer.poses[v]))] = answer.grasps[v]
+        return [_State(len(self.plans) - 1, frozenset(), {})]
+
     def make_leaf(self, node: PolicyNode, state: _State) -> _Pairs:
         """Make ``node`` a leaf following ``state``'s plan; the order pairs among the packed items it needs."""
         node.leaf_plan = state.plan
@@ -520,6 +550,7 @@ def certify_qop(
     revisions_per_node: int = REVISIONS_PER_NODE,
     share: bool = True,
     ahead: int = AHEAD,
+    floor_first: bool = True,
 ) -> QopResult:
     """QOP-Solve: a policy tree whose placements never change once made.
 
@@ -550,6 +581,10 @@ def certify_qop(
         A new plan is first asked to pack up to this many of the arrivals still to come that found no
         placement before right after the arrival (at reduced effort when the oracle offers
         ``reduced_effort()``; the plain request follows a refusal).  0: never (the search before).
+    floor_first : bool
+        First ask the oracle's ``floor_only_planner()`` (when it has one) for a plan with every item on
+        the floor; if its CDG has no edges it packs in every arrival order and the tree is that one leaf
+        (the default).  False: never (the search before).
 
     Returns
     -------
@@ -577,7 +612,7 @@ def certify_qop(
                         revisions, revisions_per_node, share, ahead)
     root = PolicyNode()
     try:
-        search.recurse(root, [_Frame([], 0)], [], (), ())
+        search.recurse(root, [_Frame(search.floor_states() if floor_first else [], 0)], [], (), ())
     except _Failed as exc:
         return _result(search, start, False, None, _what_was_tried(exc.failure, search.stats), exc.prefix)
     except TimeLimitReached:  # from the search or a planner call: carry the search's counts

@@ -58,6 +58,17 @@ placement one further back (the last few placements are revisited, each once),
 A refutation names the item that failed in the natural order and lists the
 placements undone and the restarts tried.
 
+Floor only
+----------
+With ``floor_only`` (:meth:`HeightmapPlanner.floor_only_planner`) every item
+goes on the container floor: only positions whose resting height is the floor
+are candidates, the items are packed in the order of the floor they need at
+least (their smallest footprint over the orientations, largest first), and a
+position scores the share of the floor its footprint covers (plus a hundredth
+of its height over the container's).  Such a plan has no supports but the
+floor, so its CDG holds only the rolling items a neighbour stops and the loads a
+neighbour is in the way of; often it has no edge at all and packs in every order.
+
 With ``buffer = k > 0`` (Offline-Pack-Buf, Sec. VIII-A) the precedences describe
 an *arrival* order: the arrival order ``a`` is the fixed items, then a linear
 extension of ``precedences`` chosen as above (reported in ``stats["arrival"]``).
@@ -111,6 +122,9 @@ from anyorder.oracle.triangle_grid import column_extremes
 _MAPS_CACHE: OrderedDict[tuple, tuple[trimesh.Trimesh, list[OrientedMaps]]] = OrderedDict()
 _MAPS_CACHE_SIZE = 256
 _CORNER_WEIGHT = 1e-3
+# With ``floor_only`` a position scores the share of the floor the item covers, plus this weight times its
+# height over the container's: of two orientations with one footprint, the lower (it stands more steadily).
+_FLOOR_TOP_WEIGHT = 0.01
 # Added to the score of a position whose centre of mass is not over its support: more than
 # any HM difference, so such positions are tried only after every supported one.
 _UNSUPPORTED_PENALTY = 10.0
@@ -330,6 +344,9 @@ class HeightmapPlanner:
         inside the polygon of its floor contacts within ``TOUCH_TOLERANCE``
         (``LOAD_MARGIN``, 2 mm; :mod:`anyorder.oracle.load_margin`).  0 leaves
         it out.
+    floor_only : bool
+        Every item on the container floor (no item on another), the items needing the most floor first,
+        each position scored by the share of the floor it covers; see :meth:`floor_only_planner`.
 
     Attributes
     ----------
@@ -371,6 +388,7 @@ class HeightmapPlanner:
         tilt_margin: float = TILT_MARGIN_DEGREES,
         touching_balance: bool = True,
         load_margin: float = LOAD_MARGIN,
+        floor_only: bool = False,
     ) -> None:
         if not resolution > 0:
             raise InputError(f"the heightmap resolution must be positive, got {resolution!r}")
@@ -405,6 +423,7 @@ class HeightmapPlanner:
         self.tilt_margin = float(tilt_margin)
         self.touching_balance = bool(touching_balance)
         self.load_margin = float(load_margin)
+        self.floor_only = bool(floor_only)
         self._backtracks_left = 0
         self._repeat_skipped = False  # the last unbuffered attempt searched its dead end at once (see below)
         self.stats: dict[str, Any] = {}
@@ -436,6 +455,30 @@ class HeightmapPlanner:
         quick.backtracks = 0
         quick.stats = {}
         return quick
+
+    def floor_only_planner(self) -> HeightmapPlanner:
+        """A planner that puts every item on the container floor: plans whose CDG has few edges, often none.
+
+        Only rolling items stopped by a neighbour (and a neighbour in the way of a load) then depend on
+        another item, so such a plan packs in nearly any arrival order; a plan with no edges at all
+        packs in every order, which certifies QOP and NDOP at once.  The items needing the most floor
+        go first.  The two planners share their settling and grasp answers, not their kept
+        placements (a placement's answer depends on the rule).
+
+        Examples
+        --------
+        >>> from anyorder.model import Container, Item
+        >>> flat = HeightmapPlanner(resolution=0.01).floor_only_planner()
+        >>> items = [Item("a", "box:0.1,0.1,0.05"), Item("b", "box:0.1,0.1,0.05")]
+        >>> plan = flat.plan(items, Container("c", 0.3, 0.2, 0.1))
+        >>> sorted(round(p.translation[2], 3) for p in plan.poses.values()), plan.cdg.edges  # each on a side face
+        ([0.05, 0.05], ())
+        """
+        flat = copy.copy(self)  # shallow: the settling and grasp caches are the same objects
+        flat.floor_only = True
+        flat.stats = {}
+        flat._placements = OrderedDict()
+        return flat
 
     # --- shapes -------------------------------------------------------------
 
@@ -503,6 +546,9 @@ class HeightmapPlanner:
             prior_rank = {v: i for i, v in enumerate(prior.order)} if prior is not None else {}
             volume = {v: float(shapes[v].mesh.volume) for v in ids}
             urgent: list[ItemId] = []  # items that failed late in an earlier attempt go first when free to
+
+            if self.floor_only:  # the floor is what runs out: the items that need most of it go first
+                volume = {v: float(min(m.footprint.sum() for m in self._orientations(shapes[v]))) for v in ids}
 
             def priority(v: ItemId) -> tuple[int, int, int, float]:
                 rank = urgent.index(v) if v in urgent else len(urgent)
@@ -882,7 +928,7 @@ class HeightmapPlanner:
             z = hm.resting_heights(m, self.score_pool, grids)
             if z.size == 0:
                 continue
-            valid = np.isfinite(z)
+            valid = np.isfinite(z) & (z <= 0.0) if self.floor_only else np.isfinite(z)
             if not valid.any():
                 continue
             count_x, count_y = z.shape
@@ -892,7 +938,10 @@ class HeightmapPlanner:
             cells = float(footprint.sum())
             under = correlation(footprint, m.bottom)[:count_x, :count_y]
             gap = (cells * zz + float(m.bottom[footprint].sum()) - under) / cells
-            score = (zz + m.extents[2]) / height + self.gap_weight * np.maximum(gap, 0.0) / height
+            if self.floor_only:  # every position is on the floor: spend as little of it as possible
+                score = np.full(z.shape, cells / float(hm.heights.size)) + _FLOOR_TOP_WEIGHT * m.extents[2] / height
+            else:
+                score = (zz + m.extents[2]) / height + self.gap_weight * np.maximum(gap, 0.0) / height
             if placed:
                 na, nb = m.cell_shape
                 ii, jj = np.arange(count_x), np.arange(count_y)
@@ -918,7 +967,7 @@ class HeightmapPlanner:
         for score, index, i, j in ranked:
             m = maps[index]
             exact = hm.resting_height_at(m, i, j)
-            if not np.isfinite(exact):
+            if not np.isfinite(exact) or (self.floor_only and exact > 0.0):
                 continue
             if not self._supported(hm, m, i, j, exact):
                 heapq.heappush(waiting, (score + _UNSUPPORTED_PENALTY, index, i, j, exact))
