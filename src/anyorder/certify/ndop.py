@@ -12,6 +12,10 @@ table of every order, the rounds run on index arrays from then on
 (:mod:`anyorder.certify.compact`): the same counterexamples and plans, the
 plans made when the run ends.
 
+When the oracle cannot pack a counterexample, its floor-only planner (when it has one) is asked for a plan
+with every item on the floor before anything is refuted (:mod:`anyorder.certify.floor_plan`): if that plan's
+CDG has no edges it covers every order alone, and it is the certificate (the plans before it are dropped).
+
 Optionally several counterexamples are drawn per round and planned in
 parallel on a process pool or a Dask cluster (:mod:`anyorder.certify.planners`): after the first, each further one is found by
 adding a *virtual* CDG that covers every completion of the previous prefixes,
@@ -26,6 +30,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from anyorder.certify.compact import compact_rounds, compact_route
+from anyorder.certify.floor_plan import order_free_plan
 from anyorder.certify.planners import PlanPool
 from anyorder.certify.sessions import open_session
 from anyorder.deadline import deadline_after, planning_deadline, remaining as time_left
@@ -63,7 +68,8 @@ class NdopResult:
         The arrival order (or prefix) no plan could be found for.
     stats : dict
         ``plans``, ``rounds``, ``oracle_calls``, ``verify_calls``, ``verify_seconds``,
-        ``oracle_seconds``, ``seconds``.
+        ``oracle_seconds``, ``seconds``; ``floor_plan`` (True) when the one plan is a floor-only plan
+        that covers every order, found after the oracle refused a counterexample.
     """
 
     certified: bool
@@ -118,6 +124,21 @@ def serves(plan: Plan, precedences: Sequence[Edge]) -> bool:
     return find_cycle(plan.cdg.items, list(precedences) + list(plan.cdg.edges)) is None
 
 
+def _floor_plan(oracle: Oracle, items: Sequence[Item], container: Container, stats: dict[str, Any],
+                seconds_left: float | None, out_of_time: Callable[[], TimeLimitReached]) -> Plan | None:
+    """The oracle's floor-only plan when it covers every order alone (:mod:`anyorder.certify.floor_plan`)."""
+    try:
+        plan, asked, seconds = order_free_plan(oracle, items, container, seconds_left)
+    except TimeLimitReached:  # a call stopped at the deadline counts too
+        stats["oracle_calls"] += 1
+        raise out_of_time() from None
+    stats["oracle_calls"] += asked
+    stats["oracle_seconds"] += seconds
+    if plan is not None:
+        stats["floor_plan"] = True
+    return plan
+
+
 def _smallest(
     ids: tuple[ItemId, ...], cdgs: Sequence[CDG], classes: Mapping[ItemId, str] | None, buffer: int,
     minimize: str, engine: str, time_limit: float | None,
@@ -141,6 +162,7 @@ def certify_ndop(
     classes: Mapping[ItemId, str] | None = None,
     initial_plans: Sequence[Plan] = (),
     progress: Progress | None = None,
+    floor_fallback: bool = True,
 ) -> NdopResult:
     """NDOP-Solve: plans whose CDGs cover every arrival order, or the order that failed.
 
@@ -169,6 +191,10 @@ def certify_ndop(
         Plans to start from (for example the offline plan of container optimisation).
     progress : callable, optional
         Called with a dict (``plans``, ``open``, ``container``, ``stage``) as it goes.
+    floor_fallback : bool
+        Before reporting that the oracle cannot pack a counterexample, ask its floor-only planner (when
+        it has one) for a plan with every item on the floor; if that plan's CDG has no edges it covers
+        every order alone and is the certificate (``stats["floor_plan"]``; the default).  False: never.
 
     Returns
     -------
@@ -273,6 +299,10 @@ def certify_ndop(
             for (answer, seconds), c, job in zip(answers, batch, jobs):
                 stats["oracle_seconds"] += seconds
                 if isinstance(answer, PlanFailure):
+                    floor = _floor_plan(oracle, items, container, stats, remaining(), out_of_time) if floor_fallback else None
+                    if floor is not None:
+                        plans[:] = [floor]
+                        return finish(True)
                     return finish(False, answer, c)
                 if buffer == 0 and classes is None and not serves(answer, job[3]):
                     raise OracleError("the oracle returned a plan that does not honour the requested precedences")

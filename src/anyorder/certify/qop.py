@@ -77,6 +77,7 @@ from anyorder.model import Container, Item, ItemId, Plan, Pose
 from anyorder.options import CertifyOptions
 from anyorder.orders import prefix_cover
 from anyorder.certify.caps import CapReached
+from anyorder.certify.floor_plan import order_free_plan
 from anyorder.oracle.base import Oracle, PlanFailure
 from anyorder.policy import GreedyRunner, PolicyNode
 
@@ -297,25 +298,22 @@ class _QopSearch:
     def floor_states(self) -> list[_State]:
         """The root's plan state from a plan with every item on the floor, when it packs in every order.
 
-        Asked of the oracle's ``floor_only_planner()``; kept only when its CDG has no edges (the root is
-        then a leaf).  A refusal, or a plan with edges, refutes nothing: the search starts without it.
+        :func:`~anyorder.certify.floor_plan.order_free_plan`; nothing when there is none, so a refusal, or a
+        plan with edges, refutes nothing: the search starts without it.
         """
-        make = getattr(self.oracle, "floor_only_planner", None)
-        if make is None:
-            return []
-        t0 = time.perf_counter()
         try:
-            with planning_deadline(remaining(self.deadline)):
-                answer = make().plan(self.items, self.container)
-        finally:
+            plan, asked, seconds = order_free_plan(self.oracle, self.items, self.container, remaining(self.deadline))
+        except TimeLimitReached:  # a call stopped at the deadline counts too
             self.stats["oracle_calls"] += 1
-            self.stats["oracle_seconds"] += time.perf_counter() - t0
-        if isinstance(answer, PlanFailure) or answer.cdg.edges:
+            raise
+        self.stats["oracle_calls"] += asked
+        self.stats["oracle_seconds"] += seconds
+        if plan is None:
             return []
-        self.plans.append(answer)
-        for v in answer.order:
-            if v in answer.grasps:
-                self.grasp_at[(v, pose_key(answer.poses[v]))] = answer.grasps[v]
+        self.plans.append(plan)
+        for v in plan.order:
+            if v in plan.grasps:
+                self.grasp_at[(v, pose_key(plan.poses[v]))] = plan.grasps[v]
         return [_State(len(self.plans) - 1, frozenset(), {})]
 
     def make_leaf(self, node: PolicyNode, state: _State) -> _Pairs:
