@@ -2,7 +2,8 @@
 
 * On random sets of boxes, a floor-only plan puts every item's lowest point on the floor, and its CDG has no
   support edges (no item rests on another).
-* Where the floor is too small but stacking fits, the plain planner stacks and the floor-only planner refuses.
+* Where the floor is too small but stacking fits, the plain planner stacks and the floor-only planner refuses: at
+  once when the items' smallest footprints cover more cells than the floor, else after its search.
 * Asking the floor-only planner leaves the plain planner's answers as a fresh planner's (the two share settling
   and grasps, not placements).
 """
@@ -45,8 +46,12 @@ def test_the_floor_only_planner_refuses_what_only_stacking_packs() -> None:
     box = Container("narrow", 0.12, 0.12, 0.10)
     stacked = HeightmapPlanner(resolution=0.01).plan(items, box)
     assert isinstance(stacked, Plan) and len(stacked.cdg.edges) == 1
-    flat = HeightmapPlanner(resolution=0.01).floor_only_planner().plan(items, box)
-    assert isinstance(flat, PlanFailure) and "does not fit" in flat.reason
+    planner = HeightmapPlanner(resolution=0.01).floor_only_planner()
+    flat = planner.plan(items, box)
+    assert isinstance(flat, PlanFailure) and planner.stats["refuted_by"] == "floor area"  # 2 x 11 x 11 cells > 12 x 12
+    one_more = [Item("slab", "box:0.11,0.11,0.03"), Item("cube", "box:0.02,0.02,0.02")]  # the cells suffice: searched
+    searched = planner.plan(one_more, box)
+    assert isinstance(searched, PlanFailure) and "refuted_by" not in planner.stats and "does not fit" in searched.reason
 
 
 def test_asking_the_floor_only_planner_leaves_the_plain_answers_unchanged() -> None:

@@ -68,6 +68,10 @@ position scores the share of the floor its footprint covers (plus a hundredth
 of its height over the container's).  Such a plan has no supports but the
 floor, so its CDG holds only the rolling items a neighbour stops and the loads a
 neighbour is in the way of; often it has no edge at all and packs in every order.
+A request whose items' smallest footprints (over the orientations low enough for
+the container) cover more cells than the floor has is refused at once: not a
+proof (an overhang may lie over another item's cells), but this planner would
+find no floor for one of them.
 
 With ``buffer = k > 0`` (Offline-Pack-Buf, Sec. VIII-A) the precedences describe
 an *arrival* order: the arrival order ``a`` is the fixed items, then a linear
@@ -225,6 +229,12 @@ def buffer_load(arrival: Sequence[ItemId], order: Sequence[ItemId]) -> int:
             packed += 1
         worst = max(worst, len(arrived) - packed)
     return worst
+
+
+def _least_footprint(maps: Sequence[OrientedMaps], height: float) -> float:
+    """The fewest heightmap cells the item covers in an orientation low enough for the container (inf: none is)."""
+    cells = [float(m.footprint.sum()) for m in maps if m.extents[2] <= height + 1e-9]
+    return min(cells, default=float("inf"))
 
 
 def most_frequent(reasons: Sequence[str]) -> str:
@@ -548,7 +558,14 @@ class HeightmapPlanner:
             urgent: list[ItemId] = []  # items that failed late in an earlier attempt go first when free to
 
             if self.floor_only:  # the floor is what runs out: the items that need most of it go first
-                volume = {v: float(min(m.footprint.sum() for m in self._orientations(shapes[v]))) for v in ids}
+                volume = {v: _least_footprint(self._orientations(shapes[v]), container.height) for v in ids}
+                floor = Heightmap(container, self.resolution).heights.size
+                if sum(volume[v] for v in ids if v not in fixed) > floor:
+                    # Their smallest footprints cover more cells than the floor has.  Not a proof (an item's
+                    # overhang may lie over another's cells), but this planner would find no floor for some item.
+                    self.stats["refuted_by"] = "floor area"
+                    return self._fail("the items' smallest footprints need more floor than the container has",
+                                      None, start)
 
             def priority(v: ItemId) -> tuple[int, int, int, float]:
                 rank = urgent.index(v) if v in urgent else len(urgent)
