@@ -70,5 +70,6 @@ def test_a_floor_too_small_leaves_the_refutation() -> None:
     plain = certify_ndop(items, box, oracle, OPTIONS, initial_plans=[start], floor_fallback=False)
     asked = certify_ndop(items, box, oracle, OPTIONS, initial_plans=[start])
     assert not plain.certified and not asked.certified and "floor_plan" not in asked.stats
-    assert asked.failure.reason == plain.failure.reason
+    assert asked.failure.reason.startswith(plain.failure.reason)  # and says what the floor-only planner found
+    assert "every item on the floor was tried as well: the items' smallest footprints need more floor" in asked.failure.reason
     assert asked.stats["oracle_calls"] == plain.stats["oracle_calls"] + 1

@@ -4,6 +4,7 @@
   independent checker accepts the certificate (every subset of the items is checked as a pile).
 * When the floor cannot hold the items the search is the one without the question, a planner call more.
 * An oracle without a floor-only planner is searched as before.
+* A refutation says what the floor-only planner found.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from pathlib import Path
 from anyorder.certify.export import build_certificate
 from anyorder.certify.qop import certify_qop
 from anyorder.model import Container, Item
+from anyorder.oracle.base import PlanFailure
 from anyorder.oracle.planner import HeightmapPlanner
 from anyorder.oracle.synthetic import SyntheticOracle
 from anyorder.options import CertifyOptions
@@ -46,6 +48,8 @@ def test_a_floor_too_small_leaves_the_search_as_it_was() -> None:
     asked = certify_qop(items, box, HeightmapPlanner(resolution=0.01), OPTIONS)
     plain = certify_qop(items, box, HeightmapPlanner(resolution=0.01), OPTIONS, floor_first=False)
     assert asked.certified == plain.certified
+    if not asked.certified:
+        assert asked.failure.reason.startswith(plain.failure.reason) and "on the floor was tried" in asked.failure.reason
     assert asked.stats["oracle_calls"] == plain.stats["oracle_calls"] + 1
     for key in ("nodes", "leaves", "plans"):
         assert asked.stats[key] == plain.stats[key]
@@ -58,3 +62,21 @@ def test_an_oracle_without_a_floor_planner_is_searched_as_before() -> None:
     first = certify_qop(items, box, SyntheticOracle(keep_probability=0.0, seed=0), OPTIONS)
     second = certify_qop(items, box, SyntheticOracle(keep_probability=0.0, seed=0), OPTIONS, floor_first=False)
     assert first.stats == {**second.stats, "seconds": first.stats["seconds"], "oracle_seconds": first.stats["oracle_seconds"]}
+
+
+class _NothingAroundFixedItems(HeightmapPlanner):
+    """The heightmap planner, refusing every request with items already in the box."""
+
+    def plan(self, items, container, *, fixed=None, prior=None, precedences=(), buffer=0):  # type: ignore[override]
+        if fixed:
+            return PlanFailure("refused: this planner plans an empty box only")
+        return super().plan(items, container, prior=prior, precedences=precedences, buffer=buffer)
+
+
+def test_a_refutation_says_what_the_floor_only_planner_found() -> None:
+    items = [Item(f"slab{k}", "box:0.11,0.11,0.03") for k in range(2)] + [Item("tile", "box:0.05,0.05,0.03")]
+    box = Container("narrow", 0.12, 0.12, 0.10)  # one stack of three: some arrival needs a plan around another
+    result = certify_qop(items, box, _NothingAroundFixedItems(resolution=0.01), OPTIONS)
+    assert not result.certified and result.failure.reason.startswith("refused")
+    assert ("a plan with every item on the floor was tried as well: the items' smallest footprints need more floor"
+            in result.failure.reason)

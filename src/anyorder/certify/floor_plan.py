@@ -11,14 +11,41 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from anyorder.deadline import planning_deadline
 from anyorder.model import Container, Item, Plan
 from anyorder.oracle.base import Oracle, PlanFailure
 
 
+@dataclass(frozen=True)
+class FloorAnswer:
+    """What the floor-only question found.
+
+    Attributes
+    ----------
+    plan : Plan or None
+        A floor-only plan with no CDG edge, if one was found.
+    asked : bool
+        Whether the oracle was asked (it offers ``floor_only_planner()``).
+    seconds : float
+        How long the call took.
+    why : str
+        When asked and no plan came back: the planner's refusal, or how many edges its plan had.
+    """
+
+    plan: Plan | None
+    asked: bool
+    seconds: float = 0.0
+    why: str = ""
+
+    def tried(self) -> str:
+        """A clause for a refutation saying what the question found ("" when it was not asked)."""
+        return f"a plan with every item on the floor was tried as well: {self.why}" if self.asked and self.why else ""
+
+
 def order_free_plan(oracle: Oracle, items: Sequence[Item], container: Container,
-                    seconds_left: float | None = None) -> tuple[Plan | None, bool, float]:
+                    seconds_left: float | None = None) -> FloorAnswer:
     """The oracle's floor-only plan when its CDG has no edges.
 
     Parameters
@@ -32,9 +59,8 @@ def order_free_plan(oracle: Oracle, items: Sequence[Item], container: Container,
 
     Returns
     -------
-    (Plan or None, bool, float)
-        The plan (None if the oracle has no floor-only planner, refuses, or its plan has an edge), whether
-        the oracle was asked, and the seconds the call took.
+    FloorAnswer
+        Its ``plan`` is None if the oracle has no floor-only planner, refuses, or plans an edge.
 
     Raises
     ------
@@ -45,19 +71,22 @@ def order_free_plan(oracle: Oracle, items: Sequence[Item], container: Container,
     --------
     >>> from anyorder.oracle.planner import HeightmapPlanner
     >>> items = [Item("a", "box:0.1,0.1,0.05"), Item("b", "box:0.1,0.1,0.05")]
-    >>> plan, asked, _ = order_free_plan(HeightmapPlanner(resolution=0.01), items, Container("c", 0.3, 0.2, 0.1))
-    >>> asked, plan.cdg.edges
+    >>> answer = order_free_plan(HeightmapPlanner(resolution=0.01), items, Container("c", 0.3, 0.2, 0.1))
+    >>> answer.asked, answer.plan.cdg.edges
     (True, ())
-    >>> order_free_plan(HeightmapPlanner(resolution=0.01), items, Container("c", 0.12, 0.12, 0.09))[0] is None
-    True
+    >>> order_free_plan(HeightmapPlanner(resolution=0.01), items, Container("c", 0.12, 0.12, 0.09)).tried()
+    "a plan with every item on the floor was tried as well: the items' smallest footprints need more floor than the container has"
     """
     make = getattr(oracle, "floor_only_planner", None)
     if make is None:
-        return None, False, 0.0
+        return FloorAnswer(None, False)
     start = time.perf_counter()
     with planning_deadline(seconds_left):
         answer = make().plan(items, container)
     seconds = time.perf_counter() - start
-    if isinstance(answer, PlanFailure) or answer.cdg.edges:
-        return None, True, seconds
-    return answer, True, seconds
+    if isinstance(answer, PlanFailure):
+        return FloorAnswer(None, True, seconds, answer.reason)
+    if answer.cdg.edges:
+        n = len(answer.cdg.edges)
+        return FloorAnswer(None, True, seconds, f"its CDG has {n} edge{'s' if n > 1 else ''}")
+    return FloorAnswer(answer, True, seconds)

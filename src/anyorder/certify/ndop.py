@@ -26,11 +26,11 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from anyorder.certify.compact import compact_rounds, compact_route
-from anyorder.certify.floor_plan import order_free_plan
+from anyorder.certify.floor_plan import FloorAnswer, order_free_plan
 from anyorder.certify.planners import PlanPool
 from anyorder.certify.sessions import open_session
 from anyorder.deadline import deadline_after, planning_deadline, remaining as time_left
@@ -125,18 +125,18 @@ def serves(plan: Plan, precedences: Sequence[Edge]) -> bool:
 
 
 def _floor_plan(oracle: Oracle, items: Sequence[Item], container: Container, stats: dict[str, Any],
-                seconds_left: float | None, out_of_time: Callable[[], TimeLimitReached]) -> Plan | None:
-    """The oracle's floor-only plan when it covers every order alone (:mod:`anyorder.certify.floor_plan`)."""
+                seconds_left: float | None, out_of_time: Callable[[], TimeLimitReached]) -> FloorAnswer:
+    """The floor-only question (:mod:`anyorder.certify.floor_plan`), counted in ``stats``."""
     try:
-        plan, asked, seconds = order_free_plan(oracle, items, container, seconds_left)
+        answer = order_free_plan(oracle, items, container, seconds_left)
     except TimeLimitReached:  # a call stopped at the deadline counts too
         stats["oracle_calls"] += 1
         raise out_of_time() from None
-    stats["oracle_calls"] += asked
-    stats["oracle_seconds"] += seconds
-    if plan is not None:
+    stats["oracle_calls"] += answer.asked
+    stats["oracle_seconds"] += answer.seconds
+    if answer.plan is not None:
         stats["floor_plan"] = True
-    return plan
+    return answer
 
 
 def _smallest(
@@ -299,10 +299,13 @@ def certify_ndop(
             for (answer, seconds), c, job in zip(answers, batch, jobs):
                 stats["oracle_seconds"] += seconds
                 if isinstance(answer, PlanFailure):
-                    floor = _floor_plan(oracle, items, container, stats, remaining(), out_of_time) if floor_fallback else None
-                    if floor is not None:
-                        plans[:] = [floor]
-                        return finish(True)
+                    if floor_fallback:
+                        floor = _floor_plan(oracle, items, container, stats, remaining(), out_of_time)
+                        if floor.plan is not None:
+                            plans[:] = [floor.plan]
+                            return finish(True)
+                        if floor.tried():
+                            answer = replace(answer, reason=f"{answer.reason} ({floor.tried()})")
                     return finish(False, answer, c)
                 if buffer == 0 and classes is None and not serves(answer, job[3]):
                     raise OracleError("the oracle returned a plan that does not honour the requested precedences")

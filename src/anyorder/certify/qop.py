@@ -77,7 +77,7 @@ from anyorder.model import Container, Item, ItemId, Plan, Pose
 from anyorder.options import CertifyOptions
 from anyorder.orders import prefix_cover
 from anyorder.certify.caps import CapReached
-from anyorder.certify.floor_plan import order_free_plan
+from anyorder.certify.floor_plan import FloorAnswer, order_free_plan
 from anyorder.oracle.base import Oracle, PlanFailure
 from anyorder.policy import GreedyRunner, PolicyNode
 
@@ -241,6 +241,7 @@ class _QopSearch:
         # The transposition table: (packed items with pose keys, held items) -> completed subtrees.
         self.sharing = share
         self.table: dict[tuple[frozenset[_Placement], tuple[ItemId, ...]], list[_Solved]] = {}
+        self.floor = FloorAnswer(None, False)  # what the floor-only question found (floor_states)
 
     # --- plan-state helpers -------------------------------------------------
 
@@ -302,12 +303,13 @@ class _QopSearch:
         plan with edges, refutes nothing: the search starts without it.
         """
         try:
-            plan, asked, seconds = order_free_plan(self.oracle, self.items, self.container, remaining(self.deadline))
+            self.floor = order_free_plan(self.oracle, self.items, self.container, remaining(self.deadline))
         except TimeLimitReached:  # a call stopped at the deadline counts too
             self.stats["oracle_calls"] += 1
             raise
-        self.stats["oracle_calls"] += asked
-        self.stats["oracle_seconds"] += seconds
+        self.stats["oracle_calls"] += self.floor.asked
+        self.stats["oracle_seconds"] += self.floor.seconds
+        plan = self.floor.plan
         if plan is None:
             return []
         self.plans.append(plan)
@@ -612,7 +614,10 @@ def certify_qop(
     try:
         search.recurse(root, [_Frame(search.floor_states() if floor_first else [], 0)], [], (), ())
     except _Failed as exc:
-        return _result(search, start, False, None, _what_was_tried(exc.failure, search.stats), exc.prefix)
+        failure = _what_was_tried(exc.failure, search.stats)
+        if search.floor.tried():
+            failure = replace(failure, reason=f"{failure.reason} ({search.floor.tried()})")
+        return _result(search, start, False, None, failure, exc.prefix)
     except TimeLimitReached:  # from the search or a planner call: carry the search's counts
         raise TimeLimitReached(time_limit or 0.0, dict(search.stats)) from None
     return _result(search, start, True, root, None, ())
