@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from anyorder.deadline import planning_deadline
 from anyorder.model import Container, Item, Plan
@@ -39,9 +39,12 @@ class FloorAnswer:
     seconds: float = 0.0
     why: str = ""
 
-    def tried(self) -> str:
-        """A clause for a refutation saying what the question found ("" when it was not asked)."""
-        return f"a plan with every item on the floor was tried as well: {self.why}" if self.asked and self.why else ""
+    def noted(self, failure: PlanFailure) -> PlanFailure:
+        """``failure`` with its reason saying what the question found (unchanged when it was not asked)."""
+        if not (self.asked and self.why):
+            return failure
+        return replace(failure, reason=f"{failure.reason} (a plan with every item on the floor was tried as well: "
+                                       f"{self.why})")
 
 
 def order_free_plan(oracle: Oracle, items: Sequence[Item], container: Container,
@@ -74,8 +77,9 @@ def order_free_plan(oracle: Oracle, items: Sequence[Item], container: Container,
     >>> answer = order_free_plan(HeightmapPlanner(resolution=0.01), items, Container("c", 0.3, 0.2, 0.1))
     >>> answer.asked, answer.plan.cdg.edges
     (True, ())
-    >>> order_free_plan(HeightmapPlanner(resolution=0.01), items, Container("c", 0.12, 0.12, 0.09)).tried()
-    "a plan with every item on the floor was tried as well: the items' smallest footprints need more floor than the container has"
+    >>> refused = order_free_plan(HeightmapPlanner(resolution=0.01), items, Container("c", 0.12, 0.12, 0.09))
+    >>> refused.noted(PlanFailure("item b does not fit")).reason
+    "item b does not fit (a plan with every item on the floor was tried as well: the items' smallest footprints need more floor than the container has)"
     """
     make = getattr(oracle, "floor_only_planner", None)
     if make is None:

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 from anyorder.certify.compact import compact_rounds, compact_route
@@ -304,8 +304,7 @@ def certify_ndop(
                         if floor.plan is not None:
                             plans[:] = [floor.plan]
                             return finish(True)
-                        if floor.tried():
-                            answer = replace(answer, reason=f"{answer.reason} ({floor.tried()})")
+                        answer = floor.noted(answer)
                     return finish(False, answer, c)
                 if buffer == 0 and classes is None and not serves(answer, job[3]):
                     raise OracleError("the oracle returned a plan that does not honour the requested precedences")

@@ -300,7 +300,8 @@ class _QopSearch:
         """The root's plan state from a plan with every item on the floor, when it packs in every order.
 
         :func:`~anyorder.certify.floor_plan.order_free_plan`; nothing when there is none, so a refusal, or a
-        plan with edges, refutes nothing: the search starts without it.
+        plan with edges, refutes nothing: the search starts without it.  The plan has no edges, so the root is
+        its leaf and no later plan is asked for around its placements (their grasps need no recording).
         """
         try:
             self.floor = order_free_plan(self.oracle, self.items, self.container, remaining(self.deadline))
@@ -309,13 +310,9 @@ class _QopSearch:
             raise
         self.stats["oracle_calls"] += self.floor.asked
         self.stats["oracle_seconds"] += self.floor.seconds
-        plan = self.floor.plan
-        if plan is None:
+        if self.floor.plan is None:
             return []
-        self.plans.append(plan)
-        for v in plan.order:
-            if v in plan.grasps:
-                self.grasp_at[(v, pose_key(plan.poses[v]))] = plan.grasps[v]
+        self.plans.append(self.floor.plan)
         return [_State(len(self.plans) - 1, frozenset(), {})]
 
     def make_leaf(self, node: PolicyNode, state: _State) -> _Pairs:
@@ -614,9 +611,7 @@ def certify_qop(
     try:
         search.recurse(root, [_Frame(search.floor_states() if floor_first else [], 0)], [], (), ())
     except _Failed as exc:
-        failure = _what_was_tried(exc.failure, search.stats)
-        if search.floor.tried():
-            failure = replace(failure, reason=f"{failure.reason} ({search.floor.tried()})")
+        failure = search.floor.noted(_what_was_tried(exc.failure, search.stats))
         return _result(search, start, False, None, failure, exc.prefix)
     except TimeLimitReached:  # from the search or a planner call: carry the search's counts
         raise TimeLimitReached(time_limit or 0.0, dict(search.stats)) from None

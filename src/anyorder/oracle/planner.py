@@ -554,22 +554,22 @@ class HeightmapPlanner:
                 return self._fail(refuted[1], refuted[0], start)
             named = {v for e in required.edges for v in e}
             prior_rank = {v: i for i, v in enumerate(prior.order)} if prior is not None else {}
-            volume = {v: float(shapes[v].mesh.volume) for v in ids}
             urgent: list[ItemId] = []  # items that failed late in an earlier attempt go first when free to
-
             if self.floor_only:  # the floor is what runs out: the items that need most of it go first
-                volume = {v: _least_footprint(self._orientations(shapes[v]), container.height) for v in ids}
+                size = {v: _least_footprint(self._orientations(shapes[v]), container.height) for v in ids}
                 floor = Heightmap(container, self.resolution).heights.size
-                if sum(volume[v] for v in ids if v not in fixed) > floor:
+                if sum(size[v] for v in ids if v not in fixed) > floor:
                     # Their smallest footprints cover more cells than the floor has.  Not a proof (an item's
                     # overhang may lie over another's cells), but this planner would find no floor for some item.
                     self.stats["refuted_by"] = "floor area"
                     return self._fail("the items' smallest footprints need more floor than the container has",
                                       None, start)
+            else:  # the largest volume first
+                size = {v: float(shapes[v].mesh.volume) for v in ids}
 
             def priority(v: ItemId) -> tuple[int, int, int, float]:
                 rank = urgent.index(v) if v in urgent else len(urgent)
-                return (rank, 0 if v in named else 1, prior_rank.get(v, len(ids)), -volume[v])
+                return (rank, 0 if v in named else 1, prior_rank.get(v, len(ids)), -size[v])
 
             prior_poses = {} if prior is None else dict(prior.poses)
             first_failure: tuple[str, ItemId | None] = ("", None)
@@ -939,7 +939,8 @@ class HeightmapPlanner:
             for b, w in enumerate(placed):
                 closure[a, b] = 1.0 if (w == u or w in pile.ancestors[u]) else 0.0
         ranked: list[tuple[float, int, int, int]] = []
-        correlation = MapCorrelation(hm.heights)  # the map's spectra shared by the orientations
+        # the map's spectra shared by the orientations (the gap beneath an item; none on the bare floor)
+        correlation = None if self.floor_only else MapCorrelation(hm.heights)
         grids: dict = {}  # and its padded, pooled grids
         for index, m in enumerate(maps):
             z = hm.resting_heights(m, self.score_pool, grids)
@@ -950,14 +951,14 @@ class HeightmapPlanner:
                 continue
             count_x, count_y = z.shape
             self.stats["candidates"] += int(valid.sum())
-            zz = np.where(valid, z, 0.0)
             footprint = m.footprint
             cells = float(footprint.sum())
-            under = correlation(footprint, m.bottom)[:count_x, :count_y]
-            gap = (cells * zz + float(m.bottom[footprint].sum()) - under) / cells
-            if self.floor_only:  # every position is on the floor: spend as little of it as possible
+            if correlation is None:  # floor only: every position is on the floor; spend as little of it as possible
                 score = np.full(z.shape, cells / float(hm.heights.size)) + _FLOOR_TOP_WEIGHT * m.extents[2] / height
             else:
+                zz = np.where(valid, z, 0.0)
+                under = correlation(footprint, m.bottom)[:count_x, :count_y]
+                gap = (cells * zz + float(m.bottom[footprint].sum()) - under) / cells
                 score = (zz + m.extents[2]) / height + self.gap_weight * np.maximum(gap, 0.0) / height
             if placed:
                 na, nb = m.cell_shape
